@@ -1,0 +1,41 @@
+"""Command-line entry point: ``python -m sdrepro <command> ...`` (also ``sdrepro``).
+
+Commands are dispatched to the module that owns them, imported lazily so that
+``sdrepro stability`` does not pay for the engine's imports and vice versa.
+Exit codes: 0 success, 1 a claim or run failed, 2 bad input (names the field).
+"""
+from __future__ import annotations
+
+import importlib
+import sys
+
+#: command -> (module, function, one-line help)
+COMMANDS = {
+    "run": ("sdrepro.cli_run", "main_run", "run a scene: sdrepro run SCENE.toml --out DIR [--set k=v ...] [--resume]"),
+    "validate": ("sdrepro.cli_run", "main_validate", "check a scene without running it"),
+    "stability": ("sdrepro.cli_stability", "main", "linear stability of a sliding layer (paper 3.3); 'stability map' for gdot_c*(tau, phi_a)"),
+}
+
+
+def _usage() -> str:
+    lines = ["usage: python -m sdrepro <command> [options]", "", "commands:"]
+    lines += [f"  {name:10s} {info[2]}" for name, info in COMMANDS.items()]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or argv[0] in ("-h", "--help"):
+        print(_usage())
+        return 0
+    name, rest = argv[0], argv[1:]
+    if name not in COMMANDS:
+        print(f"sdrepro: unknown command {name!r}\n\n{_usage()}", file=sys.stderr)
+        return 2
+    module_name, func_name, _ = COMMANDS[name]
+    func = getattr(importlib.import_module(module_name), func_name)
+    return int(func(rest) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
