@@ -1,0 +1,280 @@
+"""Paper claims, their acceptance bands, and verdicts.
+
+The claims of the paper live in ``reference_data/claims.toml`` (one table per
+claim, grouped by topic, each with the paper's value, the acceptance band, the
+section and a quote). Bands are copied from the project brief and never
+widened. Every reproduction script and test turns measured values into
+verdicts through :func:`judge` and writes them with :class:`VerdictTable`, so
+all results share one layout::
+
+    {"verdicts": {"S3_critical_shear_rate": {"value": 21.3, "band": [32, 48],
+                  "verdict": "deviation", "reason": "..."}}, ...}
+
+Verdicts:
+
+* ``pass``: the measured value lies in the band (inclusive), or a qualitative
+  claim's rule holds;
+* ``miss``: it does not, and no documented deviation exists;
+* ``deviation``: it does not, and ``reference_data/deviations.toml`` documents
+  why (measured value, evidence). A deviation is still not a pass; it is a
+  finding that has been investigated.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable
+
+VERDICTS = ("pass", "miss", "deviation")
+
+
+def reference_dir() -> Path:
+    """Location of ``reference_data/`` (the repository's, or $SDREPRO_REFERENCE_DATA)."""
+    env = os.environ.get("SDREPRO_REFERENCE_DATA")
+    path = Path(env) if env else Path(__file__).resolve().parents[1] / "reference_data"
+    if not (path / "claims.toml").is_file():
+        raise FileNotFoundError(
+            f"reference data not found at {path}: run from a checkout of sdrepro or set "
+            "SDREPRO_REFERENCE_DATA to the folder holding claims.toml"
+        )
+    return path
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One quantitative or qualitative claim of the paper.
+
+    Attributes:
+        id: claim identifier, e.g. ``"S3_critical_shear_rate"``.
+        group: topic table it belongs to (``"stability"``, ``"viscosity"``, ...).
+        paper: the paper's value or statement.
+        band: inclusive acceptance interval ``(lo, hi)``, or None for qualitative claims.
+        unit: unit of the compared value ("" if dimensionless).
+        kind: what exactly is compared.
+        section: where in the paper.
+        quote: the paper's words.
+        extra: any further fields (``gdot``, ``band_halfwidth``, ...).
+    """
+
+    id: str
+    group: str
+    paper: Any
+    band: tuple[float, float] | None
+    unit: str
+    kind: str
+    section: str
+    quote: str
+    extra: dict = field(default_factory=dict)
+
+
+_KNOWN = {"paper", "band", "unit", "kind", "section", "quote"}
+
+
+def load_claims(path: str | Path | None = None) -> dict[str, Claim]:
+    """Read every claim of ``claims.toml`` into a mapping id -> :class:`Claim`."""
+    path = Path(path) if path is not None else reference_dir() / "claims.toml"
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    claims: dict[str, Claim] = {}
+    for group, table in data.items():
+        for cid, entry in table.items():
+            band = entry.get("band")
+            if band is not None:
+                if len(band) != 2 or not band[0] <= band[1]:
+                    raise ValueError(f"{path}: claim {cid}: band must be [lo, hi] with lo <= hi")
+                band = (float(band[0]), float(band[1]))
+            claims[cid] = Claim(
+                id=cid,
+                group=group,
+                paper=entry.get("paper"),
+                band=band,
+                unit=entry.get("unit", ""),
+                kind=entry.get("kind", ""),
+                section=entry.get("section", ""),
+                quote=entry.get("quote", ""),
+                extra={k: v for k, v in entry.items() if k not in _KNOWN},
+            )
+    return claims
+
+
+def load_deviations(path: str | Path | None = None) -> dict[str, dict]:
+    """Documented deviations: claim id -> {"reason": ..., "evidence": ...}."""
+    path = Path(path) if path is not None else reference_dir() / "deviations.toml"
+    if not Path(path).is_file():
+        return {}
+    with open(path, "rb") as fh:
+        return tomllib.load(fh)
+
+
+@dataclass(frozen=True)
+class Verdict:
+    """The verdict on one claim."""
+
+    claim_id: str
+    value: Any
+    band: tuple[float, float] | None
+    verdict: str
+    reason: str = ""
+
+    def as_dict(self) -> dict:
+        return {
+            "value": _jsonable(self.value),
+            "band": list(self.band) if self.band is not None else None,
+            "verdict": self.verdict,
+            "reason": self.reason,
+        }
+
+
+def in_band(value: float, band: tuple[float, float]) -> bool:
+    """True when ``band[0] <= value <= band[1]`` (False for NaN)."""
+    return bool(math.isfinite(value) and band[0] <= value <= band[1])
+
+
+def judge(
+    claim_id: str,
+    value: Any,
+    *,
+    passed: bool | None = None,
+    reason: str = "",
+    claims: dict[str, Claim] | None = None,
+    deviations: dict[str, dict] | None = None,
+) -> Verdict:
+    """Turn a measured value into a verdict on claim ``claim_id``.
+
+    Args:
+        claim_id: an id of ``claims.toml``.
+        value: the measured value (a number for banded claims; anything
+            JSON-serialisable for qualitative ones).
+        passed: for claims without a band, whether the claim's rule (its
+            ``kind``) holds. Must be None for banded numeric claims, whose
+            verdict comes from the band alone.
+        reason: how the value was obtained / why it passed or failed.
+        claims, deviations: preloaded tables (default: read reference_data/).
+
+    Returns:
+        A :class:`Verdict`; a miss becomes ``deviation`` only when
+        ``deviations.toml`` documents that claim.
+    """
+    claims = load_claims() if claims is None else claims
+    if claim_id not in claims:
+        raise KeyError(f"unknown claim id {claim_id!r}; see reference_data/claims.toml")
+    claim = claims[claim_id]
+    if claim.band is not None and passed is None:
+        try:
+            number = float(value)
+        except (TypeError, ValueError):
+            raise TypeError(f"claim {claim_id} has a band; value must be a number, got {value!r}")
+        ok = in_band(number, claim.band)
+    elif passed is not None:
+        ok = bool(passed)
+    else:
+        raise ValueError(f"claim {claim_id} has no band: pass passed=True/False from its rule")
+    if ok:
+        return Verdict(claim_id, value, claim.band, "pass", reason)
+    deviations = load_deviations() if deviations is None else deviations
+    if claim_id in deviations:
+        note = deviations[claim_id].get("reason", "")
+        return Verdict(claim_id, value, claim.band, "deviation", "; ".join(x for x in (reason, note) if x))
+    return Verdict(claim_id, value, claim.band, "miss", reason)
+
+
+class VerdictTable:
+    """An ordered collection of verdicts for one reproduction, with writers."""
+
+    def __init__(self, name: str, verdicts: Iterable[Verdict] = (), meta: dict | None = None):
+        self.name = name
+        self.verdicts: list[Verdict] = list(verdicts)
+        self.meta = dict(meta or {})
+
+    def add(self, verdict: Verdict) -> Verdict:
+        self.verdicts.append(verdict)
+        return verdict
+
+    @property
+    def all_passed(self) -> bool:
+        return all(v.verdict == "pass" for v in self.verdicts)
+
+    @property
+    def misses(self) -> list[Verdict]:
+        return [v for v in self.verdicts if v.verdict == "miss"]
+
+    def as_dict(self) -> dict:
+        return {
+            "name": self.name,
+            "meta": _jsonable(self.meta),
+            "verdicts": {v.claim_id: v.as_dict() for v in self.verdicts},
+        }
+
+    def write_json(self, path: str | Path) -> Path:
+        return atomic_write_text(path, json.dumps(self.as_dict(), indent=2) + "\n")
+
+    def format(self) -> str:
+        """Plain-text table, one line per claim."""
+        lines = [f"{self.name}: verdicts"]
+        for v in self.verdicts:
+            band = "" if v.band is None else f"[{v.band[0]:g}, {v.band[1]:g}]"
+            lines.append(f"  {v.claim_id:32s} {v.verdict.upper():9s} value={_short(v.value):>14s} band={band:18s} {v.reason}")
+        return "\n".join(lines)
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (temporary file + os.replace)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def collect_report(results_dir: str | Path) -> str:
+    """Markdown report of every ``verdicts.json`` under ``results_dir``."""
+    results_dir = Path(results_dir)
+    claims = load_claims()
+    rows = ["# sdrepro report", "", "| result | claim | paper | band | ours | verdict | reason |", "|---|---|---|---|---|---|---|"]
+    for path in sorted(results_dir.glob("*/verdicts.json")):
+        data = json.loads(path.read_text())
+        for cid, v in data.get("verdicts", {}).items():
+            paper = claims[cid].paper if cid in claims else "?"
+            band = "" if v.get("band") is None else f"[{v['band'][0]:g}, {v['band'][1]:g}]"
+            rows.append(f"| {path.parent.name} | {cid} | {_short(paper)} | {band} | {_short(v.get('value'))} | {v.get('verdict')} | {v.get('reason', '')} |")
+        meta = data.get("meta", {})
+        if meta:
+            rows.append(f"| {path.parent.name} | (meta) | | | {_short(meta)} | | |")
+    return "\n".join(rows) + "\n"
+
+
+def _short(value: Any) -> str:
+    if isinstance(value, float):
+        return f"{value:.6g}"
+    text = json.dumps(_jsonable(value)) if not isinstance(value, str) else value
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
+def _jsonable(value: Any) -> Any:
+    try:
+        import numpy as np
+    except ImportError:  # pragma: no cover
+        np = None
+    if np is not None and isinstance(value, np.ndarray):
+        return value.tolist()
+    if np is not None and isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, dict):
+        return {str(k): _jsonable(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_jsonable(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return str(value)
+    return value
