@@ -10,6 +10,7 @@ TOML layout (every table and key is listed in ``_SCHEMA`` below)::
 
     name = "ordered-n25"
     duration = 500.0          # [strain]
+    equilibration = 0.0       # [strain], T_e of the summary averages
     sample_every = 0.1        # [strain]
     checkpoint_every = 10.0   # [strain]
     observers = ["positions", "velocities", "viscosity", "gaps", "steps"]
@@ -84,7 +85,7 @@ __all__ = [
 #: random non-overlapping (seeded), positions from a file, final state of a run.
 INIT_KINDS = ("lattice", "random", "file", "run")
 #: Integrators known to the engine (``sdrepro.integrate.INTEGRATORS``).
-INTEGRATOR_NAMES = ("ab4", "adaptive")
+INTEGRATOR_NAMES = ("ab4", "adaptive", "ab2", "euler")
 #: Observers a scene may declare (``sdrepro.observers.OBSERVERS``).
 OBSERVER_NAMES = ("positions", "velocities", "viscosity", "gaps", "steps")
 FAR_FIELD_KINDS = ("ewald", "none")
@@ -381,6 +382,9 @@ class Integrator:
         dt_max: largest step the adaptive scheme may take [strain].
         gap_fraction: adaptive scheme: bound on the per-step change of every
             near gap as a fraction of that gap [-], in (0, 1).
+        atol: adaptive scheme: local error tolerance on positions per step [a].
+
+    "ab2" and "euler" are low-order baselines of ``sdrepro.integrate``.
     """
 
     name: str = "ab4"
@@ -388,9 +392,11 @@ class Integrator:
     dt_min: float = 1e-9
     dt_max: float = 1e-2
     gap_fraction: float = 0.1
+    atol: float = 1e-6
 
     def __post_init__(self):
         p = "integrator"
+        object.__setattr__(self, "atol", _float(f"{p}.atol", self.atol, positive=True))
         _choice(f"{p}.name", self.name, INTEGRATOR_NAMES)
         for name in ("dt", "dt_min", "dt_max"):
             object.__setattr__(self, name, _float(f"{p}.{name}", getattr(self, name), positive=True))
@@ -424,6 +430,9 @@ class Scene:
             exactly when the "viscosity" observer is declared.
         integrator: time integrator and step.
         duration: strain at which the run ends [strain], > 0.
+        equilibration: strain T_e before which samples are left out of the
+            summary averages [strain], in [0, duration) (paper section 2: the
+            time average of eta is taken over T_e <= t <= T_s).
         sample_every: sampling interval of the observers [strain], > 0.
         checkpoint_every: interval between checkpoints [strain], > 0.
         observers: declared observers, a subset of ``OBSERVER_NAMES``.
@@ -439,6 +448,7 @@ class Scene:
     stresslets: bool = False
     integrator: Integrator = field(default_factory=Integrator)
     duration: float = 1.0
+    equilibration: float = 0.0
     sample_every: float = 0.1
     checkpoint_every: float = 10.0
     observers: tuple[str, ...] = ()
@@ -460,6 +470,11 @@ class Scene:
         _bool("effects.stresslets", self.stresslets)
         for attr in ("duration", "sample_every", "checkpoint_every"):
             object.__setattr__(self, attr, _float(attr, getattr(self, attr), positive=True))
+        object.__setattr__(self, "equilibration", _float("equilibration", self.equilibration, nonnegative=True))
+        if self.equilibration >= self.duration:
+            raise SceneError("equilibration", f"T_e = {self.equilibration} is not below duration = "
+                             f"{self.duration}", "lower equilibration (e.g. --set equilibration=0) or "
+                             "raise duration")
         if isinstance(self.observers, str) or not isinstance(self.observers, (tuple, list)):
             raise SceneError("observers", f"expected a list of names, got {self.observers!r}",
                              f"write e.g. observers = [\"positions\", \"viscosity\"]")
@@ -544,6 +559,7 @@ class Scene:
         return {
             "name": self.name,
             "duration": self.duration,
+            "equilibration": self.equilibration,
             "sample_every": self.sample_every,
             "checkpoint_every": self.checkpoint_every,
             "observers": list(self.observers),
@@ -551,7 +567,7 @@ class Scene:
             "flow": flow,
             "effects": effects,
             "integrator": {"name": i.name, "dt": i.dt, "dt_min": i.dt_min, "dt_max": i.dt_max,
-                           "gap_fraction": i.gap_fraction},
+                           "gap_fraction": i.gap_fraction, "atol": i.atol},
         }
 
     @classmethod
@@ -600,7 +616,7 @@ class Scene:
         if not isinstance(observers, (list, tuple)):
             raise SceneError("observers", f"expected a list of names, got {observers!r}",
                              'write e.g. observers = ["positions", "viscosity"]')
-        top = {k: d[k] for k in ("duration", "sample_every", "checkpoint_every") if k in d}
+        top = {k: d[k] for k in ("duration", "equilibration", "sample_every", "checkpoint_every") if k in d}
         return cls(
             name=name,
             particles=Particles(**particles),
@@ -622,12 +638,14 @@ class Scene:
     def hash(self) -> str:
         """SHA-256 of everything that determines the trajectory.
 
-        ``duration`` is left out so that a run may be resumed and extended to a
-        longer strain; every other field (including ``sample_every`` and
-        ``checkpoint_every``) must match for a checkpoint to be accepted.
+        ``name``, ``duration`` and ``equilibration`` are left out (a run may be
+        resumed and extended to a longer strain; T_e only affects the summary);
+        every other field (including ``sample_every`` and ``checkpoint_every``)
+        must match for a checkpoint to be accepted.
         """
         d = self.to_dict()
         d.pop("duration")
+        d.pop("equilibration")
         d.pop("name")
         text = json.dumps(d, sort_keys=True, separators=(",", ":"))
         return hashlib.sha256(text.encode()).hexdigest()
@@ -641,6 +659,7 @@ class Scene:
 _SCHEMA: dict[str, Any] = {
     "name": None,
     "duration": None,
+    "equilibration": None,
     "sample_every": None,
     "checkpoint_every": None,
     "observers": None,
@@ -653,7 +672,8 @@ _SCHEMA: dict[str, Any] = {
         "electrostatic": {"tau": None, "gdot_star": None},
         "overlap_repulsion": {"tau1": None, "gdot1_star": None},
     },
-    "integrator": {"name": None, "dt": None, "dt_min": None, "dt_max": None, "gap_fraction": None},
+    "integrator": {"name": None, "dt": None, "dt_min": None, "dt_max": None, "gap_fraction": None,
+                   "atol": None},
 }
 
 
