@@ -1,0 +1,162 @@
+"""Tests for sdrepro.hydro.two_body_far (R2B∞, the far-field two-body resistance).
+
+References used here (copied, with their sources):
+
+* REFERENCE.md §5 table "R2B∞ scalars in K&K normalisation, λ = 1", which
+  equals Townsend's `scalars_general_resistance.txt` minus `_d.txt`
+  (Pecnut/stokesian-dynamics, MIT) to 6 digits: s′ = 2.5, 3, 4.
+* Far-field limits of the resistance functions: for r → ∞ the inverse of the
+  RPY pair mobility gives X^A_12 = −3/(2r) + O(r⁻³), Y^A_12 = −3/(4r) + O(r⁻³)
+  (Kim & Karrila 1991, §11.3; leading terms of J&O 1984 eq. 3.15/4.13 with
+  f_1 = 3/2, 3/4 at λ = 1).
+"""
+
+import numpy as np
+import pytest
+
+from sdrepro.hydro import two_sphere
+from sdrepro.hydro.two_body_far import (
+    SCALAR_NAMES,
+    d_scalar_table,
+    d_scalars_into,
+    mobility_scalars_sd,
+    r2b_inf_scalars,
+    r2b_inf_table,
+)
+
+ORDER = ("XA", "YA", "YB", "XC", "YC", "XG", "YG", "YH", "XM", "YM", "ZM")
+# REFERENCE.md §5, rows "(11)" then "(12)" for each s'.
+TABLE_R2B_INF = {
+    2.5: (
+        (1.592077, 1.156922, -0.116629, 1.004113, 1.040817, 0.573820, 0.038201, 0.001719,
+         1.156468, 1.025131, 1.000420),
+        (-0.921661, -0.394993, 0.288728, -0.064263, 0.042966, -0.823815, -0.065582, 0.085122,
+         0.296270, -0.078148, -0.020489),
+    ),
+    3.0: (
+        (1.346696, 1.090332, -0.055959, 1.001374, 1.015925, 0.290711, 0.014136, -0.000305,
+         1.069079, 1.009425, 1.000068),
+        (-0.650029, -0.296162, 0.184329, -0.037088, 0.021888, -0.500847, -0.028669, 0.047512,
+         0.171742, -0.059988, -0.008231),
+    ),
+    4.0: (
+        (1.167137, 1.043035, -0.020322, 1.000244, 1.004054, 0.106559, 0.003249, -0.000194,
+         1.019139, 1.001953, 1.000004),
+        (-0.425434, -0.204373, 0.098096, -0.015629, 0.008470, -0.253269, -0.008444, 0.019669,
+         0.073671, -0.031300, -0.001953),
+    ),
+}  # fmt: skip
+
+
+def _exact_available():
+    try:
+        two_sphere.scalar_table(np.array([3.0]), "exact")
+    except NotImplementedError:
+        return False
+    return True
+
+
+EXACT = _exact_available()
+needs_exact = pytest.mark.xfail(
+    not EXACT,
+    reason="two_sphere form='exact' has not landed yet (helper two-sphere)",
+    raises=NotImplementedError,
+    strict=True,
+)
+
+
+@pytest.mark.parametrize("s", sorted(TABLE_R2B_INF), ids=lambda s: f"s={s}")
+def test_r2b_inf_matches_reference_table(s):
+    got = r2b_inf_scalars(s)
+    for row, suffix in zip(TABLE_R2B_INF[s], ("11", "12")):
+        for letter, ref in zip(ORDER, row):
+            assert got[letter + suffix] == pytest.approx(ref, abs=6e-7), letter + suffix
+
+
+def test_jitted_even_sector_path_equals_3d_path():
+    r = np.array([2.0, 2.001, 2.3, 3.7, 6.0, 15.0])
+    full = r2b_inf_scalars(r)
+    tab = r2b_inf_table(r)
+    for k, name in enumerate(SCALAR_NAMES):
+        np.testing.assert_allclose(tab[:, k], full[name], rtol=1e-12, atol=1e-13, err_msg=name)
+
+
+def test_array_and_scalar_forms_agree():
+    a = r2b_inf_scalars(np.array([2.7]))
+    b = r2b_inf_scalars(2.7)
+    assert set(a) == set(SCALAR_NAMES) and isinstance(b["XA11"], float)
+    for name in SCALAR_NAMES:
+        assert a[name][0] == pytest.approx(b[name], rel=1e-15, abs=1e-300)
+
+
+def test_far_limit_leading_terms():
+    r = 1000.0
+    got = r2b_inf_scalars(r)
+    assert got["XA12"] == pytest.approx(-1.5 / r, abs=5 / r**3)
+    assert got["YA12"] == pytest.approx(-0.75 / r, abs=5 / r**3)
+    for name in ("XA11", "YA11", "XC11", "YC11", "XM11", "YM11", "ZM11"):
+        assert got[name] == pytest.approx(1.0, abs=5 / r**2), name
+
+
+def test_mobility_scalars_sign_of_rotlet():
+    """REFERENCE.md §4.2 sign check: F_y on β at +x spins α with Ω_z = +3F/(4r²)."""
+    r = 3.0
+    m = mobility_scalars_sd(r)
+    # Omega_z <- F_y = y^b * eps_{z y k} d_k with d = x (receiver -> source) = -y^b
+    assert -m["yb"] == pytest.approx(0.75 / r**2)
+
+
+def test_inverse_is_spd_down_to_contact():
+    for r in (2.0, 2.0 + 1e-10, 2.5, 4.0):
+        full = r2b_inf_scalars(r)
+        # the axial systems of the 22x22 are 2x2: [[X11, X12], [X12, X11]] must be SPD
+        for letter in ("XA", "YA", "XC", "YC", "XM", "YM", "ZM"):
+            x11, x12 = full[letter + "11"], full[letter + "12"]
+            assert x11 > abs(x12), (r, letter)
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.array([[2.5]])])
+def test_bad_r(bad):
+    with pytest.raises(ValueError, match="r must be"):
+        r2b_inf_scalars(bad)
+
+
+def test_d_scalar_kernel_equals_table_difference():
+    r = np.array([2.0 + 1e-6, 2.004, 2.008])
+    table = d_scalar_table(r, "lubrication")
+    ref = two_sphere.scalar_table(r, "lubrication") - r2b_inf_table(r)
+    np.testing.assert_allclose(table, ref, rtol=1e-14, atol=1e-14)
+    out = np.empty(22)
+    for k, rv in enumerate(r):
+        assert d_scalars_into(rv, 1, out) == 0
+        np.testing.assert_allclose(out, ref[k], rtol=1e-13, atol=1e-13)
+
+
+def test_d_scalar_kernel_floors_overlap():
+    out = np.empty(22)
+    assert d_scalars_into(1.9, 1, out) == 1
+    ref = two_sphere.scalar_table(np.array([1.9]), "lubrication")[0]  # floored by two_sphere
+    ref = ref - r2b_inf_table(np.array([2.0 + two_sphere.MIN_GAP]))[0]
+    assert np.all(np.isfinite(out))
+    np.testing.assert_allclose(out, ref, rtol=1e-12)
+
+
+def test_d_scalar_kernel_rejects_bad_form():
+    with pytest.raises(ValueError, match="form_code"):
+        d_scalars_into(2.5, 3, np.empty(22))
+
+
+@needs_exact
+def test_d_scalars_decay_faster_than_functions():
+    """R2B − R2B∞ falls off faster than the 12 functions themselves (REFERENCE.md §5)."""
+    r = np.array([4.0, 8.0])
+    exact = two_sphere.scalar_table(r, "exact")
+    d = d_scalar_table(r, "exact")
+    for k, name in enumerate(SCALAR_NAMES):
+        f = exact[:, k] - (1.0 if name in ("XA11", "YA11", "XC11", "YC11", "XM11", "YM11", "ZM11") else 0.0)
+        if abs(f[1]) < 1e-12:
+            continue
+        # ratio |d|/|f| shrinks by at least 2x when r doubles
+        assert abs(d[1, k]) / abs(f[1]) < 0.5 * abs(d[0, k]) / abs(f[0]) + 1e-12, name
+    # and the largest correction at r = 4 is small (about 2e-3 in X^A_11, REFERENCE.md §5)
+    assert np.max(np.abs(d[0])) < 0.05
