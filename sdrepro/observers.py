@@ -34,6 +34,7 @@ import numpy as np
 __all__ = [
     "NEAR_CONTACT_GAP",
     "Observer",
+    "StrainObserver",
     "PositionsObserver",
     "VelocitiesObserver",
     "ViscosityObserver",
@@ -109,6 +110,16 @@ class Observer:
         """Keep only the first ``n`` samples."""
         for k in self._buffers:
             del self._buffers[k][n:]
+
+
+class StrainObserver(Observer):
+    """The sampling strain [-] (and so time, in units of 1/gdot); always present."""
+
+    name = "strain"
+    columns = {"strain": "strain of the sample [-]"}
+
+    def _measure(self, scene, state, kin):
+        return {"strain": float(state.strain)}
 
 
 class PositionsObserver(Observer):
@@ -242,10 +253,13 @@ OBSERVERS: dict[str, type[Observer]] = {
 def build_observers(names: Iterable[str]) -> list[Observer]:
     """Fresh observers for the declared names, in the declared order.
 
+    A :class:`StrainObserver` (the sampling strain, bookkeeping only) always
+    comes first, so every output has its time axis.
+
     Raises:
         ValueError: an unknown name (naming the known ones).
     """
-    out = []
+    out: list[Observer] = [StrainObserver()]
     for name in names:
         if name not in OBSERVERS:
             raise ValueError(f"observers: unknown observer {name!r}; choose from {', '.join(OBSERVERS)}")

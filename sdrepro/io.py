@@ -1,0 +1,538 @@
+"""Run outputs and checkpoints: atomic files, trajectory, time series, metadata, summary.
+
+An output directory of ``sdrepro run`` holds
+
+* ``trajectory.npz`` — ``t`` (T,) sampling strains, ``box`` = (h_x, h_y) [a],
+  ``offsets`` (T,) Lees-Edwards offsets [a], and the arrays of the declared
+  observers (``positions`` (T, N, 2) [a], ``velocities`` (T, N, 2) [gdot a],
+  ``omega`` (T, N) [gdot], ``eta`` (T,)), the layout that
+  ``sdrepro.analysis.trajectory.Trajectory.from_npz`` reads;
+* ``timeseries.csv`` — one row per sample: ``strain`` and the scalar columns of
+  the declared observers (eta and its parts, min_gap, counts, step sizes);
+* ``metadata.json`` — the scene (as a dict), its hash, seed, git revision,
+  package versions, wall time and step counts;
+* ``summary.json`` — ``eta_mean``, ``eta_std_error`` (sub-average method,
+  :func:`sdrepro.observers.block_average`) over strain >= T_e, ``min_gap``,
+  ``overlaps``, ``steps``, ``wall_s``, ``complete``;
+* ``checkpoint.npz`` — everything needed to continue the run bitwise.
+
+Every file is written atomically (temporary file in the same directory,
+flushed and fsynced, then ``os.replace``), so a killed run never leaves a
+half-written file. ``summary.json`` is written last and only by a finished
+run: a directory without it is not a complete result.
+
+Checkpoints store the engine state generically: any (nested) frozen
+dataclass from the ``sdrepro`` package, NumPy arrays (bitwise), Python
+scalars, tuples, lists, dicts and ``numpy.random.Generator`` objects (with
+their bit-generator state) are encoded, and nothing else is accepted, so a
+state that cannot be restored exactly fails at save time, not at resume time.
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import importlib
+import io as _io
+import json
+import math
+import os
+import platform
+import subprocess
+import tempfile
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = [
+    "CheckpointError",
+    "CHECKPOINT_VERSION",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "write_json",
+    "write_npz",
+    "write_timeseries_csv",
+    "read_timeseries_csv",
+    "write_trajectory",
+    "git_revision",
+    "package_versions",
+    "encode_tree",
+    "decode_tree",
+    "save_checkpoint",
+    "load_checkpoint",
+    "load_positions",
+    "load_final_positions",
+    "load_final_strain",
+    "make_summary",
+    "OUTPUT_FILES",
+]
+
+#: Bumped when the checkpoint layout changes; older checkpoints are refused.
+CHECKPOINT_VERSION = 1
+
+#: Names of the files of an output directory.
+OUTPUT_FILES = {
+    "trajectory": "trajectory.npz",
+    "timeseries": "timeseries.csv",
+    "metadata": "metadata.json",
+    "summary": "summary.json",
+    "checkpoint": "checkpoint.npz",
+}
+
+
+#: Top-level packages whose dataclasses a checkpoint may rebuild (import on load).
+TRUSTED_MODULES: tuple[str, ...] = ("sdrepro",)
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, corrupt, of another version or of another scene."""
+
+
+# ---------------------------------------------------------------------------
+# atomic writes
+# ---------------------------------------------------------------------------
+
+
+def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically (temp file in the same dir + ``os.replace``)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except FileNotFoundError:
+            pass
+        raise
+    return path
+
+
+def atomic_write_text(path: str | Path, text: str) -> Path:
+    """Write UTF-8 ``text`` atomically."""
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def write_json(path: str | Path, obj: Any) -> Path:
+    """Write ``obj`` as indented JSON atomically (non-finite floats as strings)."""
+    return atomic_write_text(path, json.dumps(_json_safe(obj), indent=2, sort_keys=True) + "\n")
+
+
+def _json_safe(obj):
+    if isinstance(obj, Mapping):
+        return {str(k): _json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_safe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _json_safe(obj.tolist())
+    if isinstance(obj, (np.integer,)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        v = float(obj)
+        if math.isnan(v):
+            return "nan"
+        if math.isinf(v):
+            return "inf" if v > 0 else "-inf"
+        return v
+    return obj
+
+
+def write_npz(path: str | Path, arrays: Mapping[str, np.ndarray]) -> Path:
+    """Save arrays to an uncompressed ``.npz`` atomically."""
+    buf = _io.BytesIO()
+    np.savez(buf, **{k: np.asarray(v) for k, v in arrays.items()})
+    return atomic_write_bytes(path, buf.getvalue())
+
+
+# ---------------------------------------------------------------------------
+# trajectory and time series
+# ---------------------------------------------------------------------------
+
+
+def write_timeseries_csv(path: str | Path, columns: Mapping[str, np.ndarray]) -> Path:
+    """Write equal-length columns as CSV (header row; floats with ``repr`` precision).
+
+    Raises:
+        ValueError: columns of different lengths.
+    """
+    names = list(columns)
+    cols = [np.asarray(columns[k]) for k in names]
+    lengths = {len(c) for c in cols}
+    if len(lengths) > 1:
+        raise ValueError(f"columns: lengths differ {dict(zip(names, map(len, cols)))}")
+    buf = _io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    writer.writerow(names)
+    for row in zip(*cols):
+        writer.writerow([repr(float(v)) if isinstance(v, (float, np.floating)) else int(v)
+                         if isinstance(v, (int, np.integer)) else v for v in row])
+    return atomic_write_text(path, buf.getvalue())
+
+
+def read_timeseries_csv(path: str | Path) -> dict[str, np.ndarray]:
+    """Read a CSV written by :func:`write_timeseries_csv` into float64 columns."""
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    names = rows[0]
+    data = np.array([[float(v) for v in r] for r in rows[1:]], dtype=np.float64).reshape(-1, len(names))
+    return {k: data[:, c] for c, k in enumerate(names)}
+
+
+def write_trajectory(path: str | Path, t: np.ndarray, arrays: Mapping[str, np.ndarray],
+                     box: tuple[float, float], offsets: np.ndarray | None = None) -> Path:
+    """Write the trajectory ``.npz`` in the layout ``sdrepro.analysis.trajectory`` reads.
+
+    Args:
+        path: the ``.npz`` file.
+        t: (T,) sampling strains [-].
+        arrays: per-sample arrays (``positions`` (T, N, 2), ``velocities``,
+            ``omega``, ``eta`` (T,), ...).
+        box: ``(h_x, h_y)`` cell size [a].
+        offsets: (T,) Lees-Edwards offsets delta [a] of the image layer at +h_y.
+    """
+    out = {"t": np.asarray(t, dtype=np.float64), "box": np.asarray(box, dtype=np.float64)}
+    if offsets is not None:
+        out["offsets"] = np.asarray(offsets, dtype=np.float64)
+    for k, v in arrays.items():
+        if k in out:
+            raise ValueError(f"arrays: {k!r} clashes with a reserved trajectory name")
+        out[k] = v
+    return write_npz(path, out)
+
+
+# ---------------------------------------------------------------------------
+# provenance
+# ---------------------------------------------------------------------------
+
+
+def git_revision(start: str | Path | None = None) -> str:
+    """``git describe --always --dirty`` of the package's repository, or "unknown"."""
+    where = Path(start) if start is not None else Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "describe", "--always", "--dirty", "--abbrev=40"], cwd=where,
+                             capture_output=True, text=True, timeout=10, check=True)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of Python, sdrepro and its numerical dependencies."""
+    out = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in ("sdrepro", "numpy", "scipy", "numba", "tqdm"):
+        try:
+            out[name] = getattr(importlib.import_module(name), "__version__", "unknown")
+        except ImportError:
+            out[name] = "not installed"
+    return out
+
+
+# ---------------------------------------------------------------------------
+# generic, exact encoding of engine state
+# ---------------------------------------------------------------------------
+
+
+def encode_tree(obj: Any, arrays: dict[str, np.ndarray], prefix: str = "a") -> Any:
+    """Encode ``obj`` as JSON-able data, moving arrays into ``arrays`` (bitwise).
+
+    Accepted: None, bool, int, float (incl. inf/nan, exact via ``repr``), str,
+    NumPy scalars and arrays, tuple, list, dict with str keys, frozen
+    dataclasses defined in ``sdrepro``, and ``numpy.random.Generator``.
+
+    Raises:
+        TypeError: anything else (so a state that cannot be restored exactly
+            fails when it is saved).
+    """
+    if obj is None or isinstance(obj, (bool, str)):
+        return obj
+    if isinstance(obj, (int, np.integer)) and not isinstance(obj, bool):
+        return {"__int__": str(int(obj))}
+    if isinstance(obj, (float, np.floating)):
+        return {"__float__": repr(float(obj))}
+    if isinstance(obj, np.ndarray):
+        key = f"{prefix}{len(arrays)}"
+        arrays[key] = obj
+        return {"__array__": key}
+    if isinstance(obj, tuple):
+        return {"__tuple__": [encode_tree(v, arrays, prefix) for v in obj]}
+    if isinstance(obj, list):
+        return [encode_tree(v, arrays, prefix) for v in obj]
+    if isinstance(obj, dict):
+        if not all(isinstance(k, str) for k in obj):
+            raise TypeError(f"checkpoint: dict keys must be strings, got {list(obj)[:3]}")
+        return {"__dict__": {k: encode_tree(v, arrays, prefix) for k, v in obj.items()}}
+    if isinstance(obj, np.random.Generator):
+        bg = obj.bit_generator
+        return {"__rng__": type(bg).__name__, "state": encode_tree(bg.state, arrays, prefix)}
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        cls = type(obj)
+        if cls.__module__.split(".")[0] not in TRUSTED_MODULES:
+            raise TypeError(f"checkpoint: dataclass {cls.__module__}.{cls.__qualname__} is not "
+                            "from sdrepro; it cannot be restored safely")
+        return {"__dataclass__": f"{cls.__module__}:{cls.__qualname__}",
+                "fields": {f.name: encode_tree(getattr(obj, f.name), arrays, prefix)
+                           for f in dataclasses.fields(obj) if f.init}}
+    raise TypeError(f"checkpoint: cannot store a {type(obj).__module__}.{type(obj).__qualname__} "
+                    "exactly; keep engine state to arrays, scalars, tuples and sdrepro dataclasses")
+
+
+def decode_tree(data: Any, arrays: Mapping[str, np.ndarray]) -> Any:
+    """Inverse of :func:`encode_tree`."""
+    if data is None or isinstance(data, (bool, str)):
+        return data
+    if isinstance(data, list):
+        return [decode_tree(v, arrays) for v in data]
+    if not isinstance(data, dict):
+        raise CheckpointError(f"checkpoint: unexpected encoded value {data!r}")
+    if "__int__" in data:
+        return int(data["__int__"])
+    if "__float__" in data:
+        return float(data["__float__"])
+    if "__array__" in data:
+        return np.array(arrays[data["__array__"]], copy=True)
+    if "__tuple__" in data:
+        return tuple(decode_tree(v, arrays) for v in data["__tuple__"])
+    if "__dict__" in data:
+        return {k: decode_tree(v, arrays) for k, v in data["__dict__"].items()}
+    if "__rng__" in data:
+        bg_cls = getattr(np.random, data["__rng__"])
+        bg = bg_cls()
+        bg.state = decode_tree(data["state"], arrays)
+        return np.random.Generator(bg)
+    if "__dataclass__" in data:
+        module, qualname = data["__dataclass__"].split(":")
+        if module.split(".")[0] not in TRUSTED_MODULES:
+            raise CheckpointError(f"checkpoint: refusing to build {module}:{qualname}")
+        cls: Any = importlib.import_module(module)
+        for part in qualname.split("."):
+            cls = getattr(cls, part)
+        return cls(**{k: decode_tree(v, arrays) for k, v in data["fields"].items()})
+    raise CheckpointError(f"checkpoint: unknown encoding {sorted(data)}")
+
+
+def save_checkpoint(path: str | Path, *, scene, state, observers: list, extra: Mapping | None = None) -> Path:
+    """Write a checkpoint atomically.
+
+    Args:
+        path: the ``.npz`` file.
+        scene: the :class:`sdrepro.scene.Scene` (its hash is stored and checked on load).
+        state: the engine state (``sdrepro.engine.SDState``; see :func:`encode_tree`).
+        observers: the run's observers; their buffers are stored.
+        extra: small JSON-able bookkeeping (wall time so far, step counters, ...).
+    """
+    arrays: dict[str, np.ndarray] = {}
+    header = {
+        "version": CHECKPOINT_VERSION,
+        "scene_hash": scene.hash(),
+        "scene": scene.to_dict(),
+        "state": encode_tree(state, arrays, "s"),
+        "observers": {},
+        "extra": _json_safe(dict(extra or {})),
+    }
+    for obs in observers:
+        names = {}
+        for k, v in obs.state_dict().items():
+            key = f"o{len(arrays)}"
+            arrays[key] = np.asarray(v)
+            names[k] = key
+        header["observers"][obs.name] = names
+    arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    return write_npz(path, arrays)
+
+
+def load_checkpoint(path: str | Path, scene, observers: list) -> tuple[Any, dict]:
+    """Read a checkpoint of ``scene``, restoring the observers' buffers in place.
+
+    Returns:
+        ``(state, extra)``: the engine state and the bookkeeping dict.
+
+    Raises:
+        CheckpointError: missing or unreadable file, another layout version,
+            another scene (hash differs; the message names the fields that
+            differ), or observers that do not match.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"--resume: no checkpoint at {path}; run without --resume to start afresh")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+        header = json.loads(arrays.pop("header").tobytes().decode("utf-8"))
+    except Exception as exc:  # noqa: BLE001 - any failure here means a bad file
+        raise CheckpointError(f"--resume: cannot read the checkpoint {path} ({exc}); "
+                              "delete it and rerun without --resume") from None
+    if header.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(f"--resume: checkpoint {path} has layout version {header.get('version')}, "
+                              f"this sdrepro writes {CHECKPOINT_VERSION}; rerun without --resume")
+    if header["scene_hash"] != scene.hash():
+        diffs = _dict_diff(header["scene"], scene.to_dict())
+        diffs = [d for d in diffs if d.split(":")[0] not in ("name", "duration", "equilibration")]
+        raise CheckpointError(
+            f"--resume: the checkpoint in {path.parent} is from a different scene (hash "
+            f"{header['scene_hash'][:12]} vs {scene.hash()[:12]}; differs in: {', '.join(diffs) or '?'}); "
+            "resume with the scene and --set options of the original run, or use a new --out")
+    saved = header["observers"]
+    if set(saved) != {o.name for o in observers}:
+        raise CheckpointError(f"--resume: checkpoint observers {sorted(saved)} differ from the scene's "
+                              f"{sorted(o.name for o in observers)}; use a new --out")
+    for obs in observers:
+        obs.load_state_dict({k: arrays[key] for k, key in saved[obs.name].items()})
+    state = decode_tree(header["state"], arrays)
+    return state, header.get("extra", {})
+
+
+def _dict_diff(a: Mapping, b: Mapping, prefix: str = "") -> list[str]:
+    out = []
+    for k in sorted(set(a) | set(b)):
+        path = f"{prefix}{k}"
+        va, vb = a.get(k, "<absent>"), b.get(k, "<absent>")
+        if isinstance(va, Mapping) and isinstance(vb, Mapping):
+            out += _dict_diff(va, vb, path + ".")
+        elif va != vb:
+            out.append(f"{path}: {va!r} -> {vb!r}")
+    return out
+
+
+# ---------------------------------------------------------------------------
+# initial positions from files and runs
+# ---------------------------------------------------------------------------
+
+
+def load_positions(path: str | Path, n: int | None = None) -> np.ndarray:
+    """Initial positions for ``particles.init = "file"``.
+
+    Args:
+        path: an ``.npz`` holding ``positions`` (N, 2), or a text file of N rows
+            "x y" [a].
+        n: expected number of particles (``particles.n``), checked if given.
+
+    Returns:
+        (N, 2) float64 centres [a].
+
+    Raises:
+        SceneError: naming ``particles.path`` (or ``particles.n``) and the fix.
+    """
+    from sdrepro.scene import SceneError
+
+    p = Path(path)
+    if not p.is_file():
+        raise SceneError("particles.path", f"no such file {p}", "give an .npz with 'positions' or a text file")
+    if p.suffix == ".npz":
+        with np.load(p, allow_pickle=False) as z:
+            if "positions" not in z.files:
+                raise SceneError("particles.path", f"{p} has no 'positions' array", "save it as positions=...")
+            x = np.array(z["positions"], dtype=np.float64)
+    else:
+        try:
+            x = np.loadtxt(p, dtype=np.float64, ndmin=2)
+        except ValueError as exc:
+            raise SceneError("particles.path", f"cannot read {p} ({exc})", "write N rows of 'x y'") from None
+    if x.ndim != 2 or x.shape[1] != 2:
+        raise SceneError("particles.path", f"positions in {p} have shape {x.shape}", "need (N, 2)")
+    _check_n(x, n, p)
+    return x
+
+
+def _final_sample(run_dir: str | Path):
+    from sdrepro.scene import SceneError
+
+    p = Path(run_dir)
+    traj = p / OUTPUT_FILES["trajectory"]
+    if not traj.is_file():
+        raise SceneError("particles.path", f"{p} holds no {OUTPUT_FILES['trajectory']}",
+                         "point to the --out directory of a run that observed positions")
+    with np.load(traj, allow_pickle=False) as z:
+        if "positions" not in z.files or len(z["positions"]) == 0:
+            raise SceneError("particles.path", f"{traj} has no positions",
+                             "the source run must declare the \"positions\" observer")
+        return np.array(z["positions"][-1], dtype=np.float64), float(z["t"][-1]), traj
+
+
+def load_final_positions(run_dir: str | Path, n: int | None = None) -> np.ndarray:
+    """Positions (N, 2) [a] of the last sample of another run (``particles.init = "run"``).
+
+    Args:
+        run_dir: the ``--out`` directory of a run whose scene observed "positions".
+        n: expected number of particles, checked if given.
+
+    The positions are wrapped into the primary cell at that run's final strain
+    (:func:`load_final_strain`); the Lees-Edwards offset there is
+    ``final_strain * h`` (mod h), which a continuation may want to keep.
+
+    Raises:
+        SceneError: naming ``particles.path`` (or ``particles.n``) and the fix.
+    """
+    x, _, traj = _final_sample(run_dir)
+    _check_n(x, n, traj)
+    return x
+
+
+def load_final_strain(run_dir: str | Path) -> float:
+    """Strain [-] of the last sample of another run (see :func:`load_final_positions`)."""
+    return _final_sample(run_dir)[1]
+
+
+def _check_n(x: np.ndarray, n: int | None, source) -> None:
+    from sdrepro.scene import SceneError
+
+    if not np.all(np.isfinite(x)):
+        raise SceneError("particles.path", f"{source} has non-finite positions", "give finite (x, y)")
+    if n is not None and len(x) != n:
+        raise SceneError("particles.n", f"is {n} but {source} holds {len(x)} particles",
+                         f"set particles.n = {len(x)} (and the same phi_a as the source)")
+
+
+# ---------------------------------------------------------------------------
+# summary
+# ---------------------------------------------------------------------------
+
+
+def make_summary(strain: np.ndarray, columns: Mapping[str, np.ndarray], *, equilibration: float,
+                 steps: int, wall_s: float, complete: bool, min_blocks: int = 16) -> dict:
+    """The ``summary.json`` content of a run.
+
+    Args:
+        strain: (T,) sampling strains.
+        columns: scalar series of the observers (``eta``, ``min_gap``, ``n_overlap``, ...).
+        equilibration: T_e [strain]; eta is averaged over samples with strain >= T_e
+            (paper section 2).
+        steps: integrator steps taken.
+        wall_s: wall time of the run, resumed segments included [s].
+        complete: True when the run reached its duration.
+        min_blocks: passed to :func:`sdrepro.observers.block_average_detail`.
+
+    Returns:
+        Dict with ``eta_mean``, ``eta_std_error``, ``eta_block_size``,
+        ``eta_error_converged``, ``eta_samples``, ``eta_hydro_mean``,
+        ``eta_interparticle_mean`` (None without the viscosity observer),
+        ``min_gap``, ``overlaps`` (largest number of overlapping pairs in any
+        sample; None without the gaps observer), ``samples``, ``steps``,
+        ``wall_s``, ``equilibration``, ``complete``.
+    """
+    from sdrepro.observers import block_average_detail
+
+    strain = np.asarray(strain, dtype=np.float64)
+    out: dict[str, Any] = {"samples": int(strain.size), "steps": int(steps), "wall_s": float(wall_s),
+                           "equilibration": float(equilibration), "complete": bool(complete),
+                           "final_strain": float(strain[-1]) if strain.size else 0.0}
+    keep = strain >= equilibration - 1e-12
+    for key in ("eta", "eta_hydro", "eta_interparticle"):
+        out[f"{key}_mean"] = None
+    out.update(eta_std_error=None, eta_block_size=None, eta_error_converged=None, eta_samples=0)
+    if "eta" in columns and np.any(keep):
+        res = block_average_detail(np.asarray(columns["eta"])[keep], min_blocks)
+        out.update(eta_mean=res.mean, eta_std_error=res.std_error, eta_block_size=res.block_size,
+                   eta_error_converged=res.converged, eta_samples=int(np.count_nonzero(keep)))
+        for key in ("eta_hydro", "eta_interparticle"):
+            if key in columns:
+                out[f"{key}_mean"] = float(np.mean(np.asarray(columns[key])[keep]))
+    out["min_gap"] = float(np.min(columns["min_gap"])) if "min_gap" in columns and len(columns["min_gap"]) else None
+    out["overlaps"] = int(np.max(columns["n_overlap"])) if "n_overlap" in columns and len(columns["n_overlap"]) else None
+    out["near_contacts_max"] = (int(np.max(columns["n_near_contact"]))
+                                if "n_near_contact" in columns and len(columns["n_near_contact"]) else None)
+    return out
