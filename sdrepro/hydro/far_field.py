@@ -1,0 +1,301 @@
+"""Ewald-summed FTS far-field mobility M∞ of a periodic, sheared monolayer.
+
+Paper §2 (Dratler, Schowalter & Hoffman 1997, text before eq. 5): the far
+field is "efficiently incorporated ... using an Ewald sum (see Brady et al.
+1988)"; the monolayer of N spheres in the z = 0 plane is replicated in the
+plane (Lees–Edwards sheared cell h_x × h_y) and "periodically replicated in
+the z-direction ... at z = ±z_cell and z = ±2z_cell, with z_cell = 100h_cell".
+
+This module builds the grand mobility of that 3D lattice at FTS level with the
+RPY/Faxén operators of REFERENCE.md §4.1, Ewald split (Hasimoto/Beenakker) as
+in REFERENCE.md §4.3, and reduces it exactly to the monolayer even sector
+(REFERENCE.md §3): per particle
+
+    rows (U_x − U∞_x, U_y − U∞_y, Ω_z − Ω∞_z, −E1, −E2, −E3)
+    columns (F_x, F_y, T_z, S1, S2, S3),
+
+the loads exerted by the particles on the fluid, in the orthonormal traceless
+basis e1 = (xx − yy)/√2, e2 = (xy + yx)/√2, e3 = (xx + yy − 2zz)/√6
+(REFERENCE.md §1.6). Units are SD units (REFERENCE.md §1.1, a = 1): an
+isolated sphere has the diagonal self block (1, 1, 3/4, 9/10, 9/10, 9/10).
+R∞ = (M∞)⁻¹ is the far-field resistance (:func:`resistance`).
+
+The same kernels run on any lattice ℓ1 = (h_x, 0, 0), ℓ2 = (δ, h_y, 0),
+ℓ3 = (0, 0, z_cell): with z_cell = h_x = h_y and one sphere this is the simple
+cubic lattice of Hasimoto (1959), which the tests use.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+
+from sdrepro.hydro import _ewald
+
+__all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "SCHEMES"]
+
+#: Image schemes: ``"ewald"`` converged to ``tol``; ``"paper"`` the paper's
+#: literal truncation of the real-space image domains (see :func:`mobility`).
+SCHEMES = ("ewald", "paper")
+
+#: Default z period in units of h_y (paper §2: z_cell = 100 h_cell).
+Z_CELL_FACTOR = 100.0
+
+#: Default splitting parameter λ·sqrt(h_x h_y) (balances the real-space and
+#: reciprocal work; any value gives the same matrix to ``tol``).
+XI_CELL_FACTOR = 3.0
+
+#: Image range of the paper's scheme: cells that abut the computational cell
+#: "or abut those" (paper §2), i.e. |n_1|, |n_2| ≤ 2, and z images up to ±2.
+PAPER_IMAGE_RANGE = 2
+
+_SQPI = math.sqrt(math.pi)
+
+
+def lees_edwards_offset(strain: float, hx: float, hy: float) -> float:
+    """Lees–Edwards offset δ = γ h_y wrapped into [−h_x/2, h_x/2) (REFERENCE.md §6).
+
+    Args:
+        strain: accumulated shear strain γ [-].
+        hx, hy: cell lengths [a].
+
+    Returns:
+        δ [a]; the lattice for δ and δ ± h_x is the same.
+    """
+    d = (strain * hy + 0.5 * hx) % hx - 0.5 * hx
+    return float(d) if d < 0.5 * hx else float(d - hx)
+
+
+def ewald_parameters(hx: float, hy: float, tol: float, xi: float | None) -> tuple[float, float, float]:
+    """Splitting parameter and cutoffs for a requested tolerance.
+
+    The real-space terms decay as erfc(λr) and e^{−λ²r²} times powers of λr,
+    the reciprocal ones as e^{−k²/4λ²} times powers of k/2λ; with
+    s = sqrt(ln(1/tol)) + 1 the cutoffs are r_c = s/λ and k_c = 2λs. The
+    resulting truncation error per entry is below ``tol`` (absolute, SD
+    units; measured in tests/test_far_field.py).
+
+    Args:
+        hx, hy: cell lengths [a].
+        tol: target absolute error per matrix entry.
+        xi: splitting parameter λ [1/a], or None for XI_CELL_FACTOR/sqrt(hx hy).
+
+    Returns:
+        ``(lam, r_cut, k_cut)`` in [1/a], [a], [1/a].
+    """
+    lam = XI_CELL_FACTOR / math.sqrt(hx * hy) if xi is None else float(xi)
+    s = math.sqrt(math.log(1.0 / tol)) + 1.0
+    return lam, s / lam, 2.0 * lam * s
+
+
+def _check_inputs(positions, cell, strain, z_cell, tol, xi, scheme):
+    pos = np.asarray(positions, dtype=np.float64)
+    if pos.ndim != 2 or pos.shape[1] not in (2, 3) or pos.shape[0] < 1:
+        raise ValueError(
+            f"positions must have shape (N, 2) or (N, 3) with N >= 1; got {pos.shape}.")
+    if not np.all(np.isfinite(pos)):
+        raise ValueError("positions contain NaN or inf.")
+    if pos.shape[1] == 3:
+        if np.any(pos[:, 2] != 0.0):
+            raise ValueError(
+                "positions[:, 2] must be 0: the far field is built for a monolayer in the "
+                "z = 0 plane; pass (N, 2) in-plane centres.")
+        pos = pos[:, :2]
+    pos = np.ascontiguousarray(pos)
+    c = np.asarray(cell, dtype=np.float64)
+    if c.shape != (2,) or not np.all(np.isfinite(c)) or np.any(c <= 0.0):
+        raise ValueError(f"cell must be (h_x, h_y) with positive finite lengths [a]; got {cell!r}.")
+    hx, hy = float(c[0]), float(c[1])
+    if not math.isfinite(strain):
+        raise ValueError(f"strain must be finite; got {strain!r}.")
+    zc = Z_CELL_FACTOR * hy if z_cell is None else float(z_cell)
+    if not (math.isfinite(zc) and zc > 0.0):
+        raise ValueError(f"z_cell must be a positive length [a] or None (= 100 h_y); got {z_cell!r}.")
+    if not (0.0 < tol <= 1e-2):
+        raise ValueError(f"tol must be in (0, 1e-2]; got {tol!r}.")
+    if xi is not None and not (math.isfinite(xi) and xi > 0.0):
+        raise ValueError(f"xi (splitting parameter, 1/a) must be positive or None; got {xi!r}.")
+    if scheme not in SCHEMES:
+        raise ValueError(f"scheme must be one of {SCHEMES}; got {scheme!r}.")
+    return pos, hx, hy, zc
+
+
+def _check_distinct(pos, hx, hy, delta):
+    n = pos.shape[0]
+    if n < 2:
+        return
+    d = pos[:, None, :] - pos[None, :, :]
+    ny = np.round(d[..., 1] / hy)
+    dy = d[..., 1] - ny * hy
+    dx = d[..., 0] - ny * delta
+    dx -= np.round(dx / hx) * hx
+    r2 = dx * dx + dy * dy
+    r2[np.arange(n), np.arange(n)] = np.inf
+    k = np.unravel_index(np.argmin(r2), r2.shape)
+    if r2[k] < 1e-20:
+        raise ValueError(
+            f"positions {k[0]} and {k[1]} coincide (modulo the lattice); the far field "
+            "needs distinct centres.")
+
+
+def _wave_vectors(hx, hy, delta, k_cut):
+    """In-plane reciprocal vectors of the sheared cell in a half plane, |k| ≤ k_cut.
+
+    k = n1 b1 + n2 b2 with b1 = (2π/h_x)(1, −δ/h_y), b2 = (0, 2π/h_y)
+    (REFERENCE.md §6). Returns ``(kpar (K, 2), weight (K,))``: k = 0 first
+    (weight 1), then one of each ±k pair (weight 2).
+    """
+    out = [(0.0, 0.0, 1.0)]
+    n1max = int(math.floor(k_cut * hx / (2.0 * math.pi)))
+    for n1 in range(0, n1max + 1):
+        kx = 2.0 * math.pi * n1 / hx
+        rem = k_cut * k_cut - kx * kx
+        if rem < 0.0:
+            continue
+        kym = math.sqrt(rem)
+        shift = -2.0 * math.pi * n1 * delta / (hx * hy)
+        lo = math.ceil((-kym - shift) * hy / (2.0 * math.pi))
+        hi = math.floor((kym - shift) * hy / (2.0 * math.pi))
+        for n2 in range(lo, hi + 1):
+            if n1 == 0 and n2 <= 0:
+                continue
+            ky = shift + 2.0 * math.pi * n2 / hy
+            if kx * kx + ky * ky <= k_cut * k_cut:
+                out.append((kx, ky, 2.0))
+    arr = np.array(out)
+    return np.ascontiguousarray(arr[:, :2]), arr[:, 2]
+
+
+def _self_block(lam: float) -> np.ndarray:
+    """Isolated-sphere block minus the smooth Ewald part at the origin.
+
+    REFERENCE.md §4.3 "Self terms": translation 1 − 6λ/√π + (40/3)λ³/√π
+    (Beenakker 1986), rotation 3/4 − 10λ³/√π, stresslet
+    9/10 − [12λ³ − (756/25)λ⁵]/√π (SD units, a = 1).
+    """
+    blk = np.zeros((6, 6))
+    at = 1.0 - 6.0 * lam / _SQPI + (40.0 / 3.0) * lam**3 / _SQPI
+    blk[0, 0] = blk[1, 1] = at
+    blk[2, 2] = 0.75 - 10.0 * lam**3 / _SQPI
+    ms = 0.9 - (12.0 * lam**3 - (756.0 / 25.0) * lam**5) / _SQPI
+    blk[3, 3] = blk[4, 4] = blk[5, 5] = ms
+    return blk
+
+
+def mobility(
+    positions: np.ndarray,
+    cell: tuple[float, float],
+    strain: float = 0.0,
+    z_cell: float | None = None,
+    tol: float = 1e-10,
+    xi: float | None = None,
+    scheme: str = "ewald",
+) -> np.ndarray:
+    """Periodic far-field grand mobility M∞ of the monolayer, even sector.
+
+    The lattice is ℓ1 = (h_x, 0, 0), ℓ2 = (δ, h_y, 0), ℓ3 = (0, 0, z_cell)
+    with δ = γ h_y wrapped into [−h_x/2, h_x/2) (the image cell at +h_y is
+    shifted by γ h_y in x; flow x, gradient y; REFERENCE.md §6). Operators:
+    RPY translation, rotlet, and the Faxén-corrected stresslet couplings of
+    REFERENCE.md §4.1, summed by the Ewald split of REFERENCE.md §4.3: a
+    real-space sum of the erfc-screened kernels (images within r_c), a
+    reciprocal sum with the cosine parts (U ← F, Ω ← T, Ω ← S, E ← S) and the
+    sine parts (U ← T, U ← S) of the smooth kernel, and self terms with the
+    translational, rotational and stresslet corrections. Because every
+    centre is at z = 0 the k_z sum is done once per in-plane wave vector.
+
+    **k = 0 (mean flow).** The k = 0 term of the reciprocal sum is left out,
+    as in any Ewald sum of Stokes flow: a net force on the cell is balanced
+    by a uniform back-force (pressure gradient) and the mean velocity of the
+    lattice is zero. For a monolayer in a tall cell the k_∥ = 0, k_z ≠ 0
+    terms then leave a mean-field constant K ≈ (π/2) z_cell/(h_x h_y), added
+    equally to every a_xx and a_yy entry, pair and self alike (REFERENCE.md
+    §4.3 "Monolayer in a tall cell"; ≈ 31.5 at h = 5, z_cell = 100h). It
+    multiplies Σ_β F_β only, so loads whose forces sum to zero — force-free
+    shear with pairwise interparticle forces — do not feel it and results do
+    not depend on z_cell; it is kept (not subtracted) so that M∞ is the
+    mobility of the paper's lattice. It makes M∞ worse conditioned as z_cell
+    grows.
+
+    Args:
+        positions: ``(N, 2)`` in-plane centres [a]; ``(N, 3)`` with z = 0 is
+            accepted. Centres must be distinct; overlapping spheres get the
+            non-overlapping RPY form (no clamp).
+        cell: ``(h_x, h_y)`` [a].
+        strain: shear strain γ [-] (time in SD units).
+        z_cell: z period [a]; None = the paper's 100 h_y.
+        tol: target absolute truncation error per entry (SD units); sets the
+            cutoffs (:func:`ewald_parameters`).
+        xi: Ewald splitting parameter λ [1/a]; None = 3.0/sqrt(h_x h_y). The
+            result does not depend on it (to ~tol).
+        scheme: ``"ewald"`` (converged) or ``"paper"``: the paper's literal
+            truncation, i.e. the real-space sum over exactly the image cells
+            n1, n2 ∈ {−2…2} ("image domains that abut the computational
+            domain, or abut those", paper §2) and n3 ∈ {−2…2} (z images at
+            ±z_cell, ±2z_cell), sources at their given (not minimum-image)
+            positions, with the converged reciprocal sum at the same λ. The
+            paper does not state its λ, so this is one reading of its scheme.
+
+    Returns:
+        ``(6N, 6N)`` symmetric matrix in SD units, particle-major, per
+        particle rows (U_x, U_y, Ω_z, E1, E2, E3) and columns
+        (F_x, F_y, T_z, S1, S2, S3).
+
+    Raises:
+        ValueError: bad shapes, non-finite values, z ≠ 0, non-positive cell,
+            tol outside (0, 1e-2], coincident centres, unknown scheme.
+    """
+    pos, hx, hy, zc = _check_inputs(positions, cell, strain, z_cell, tol, xi, scheme)
+    delta = lees_edwards_offset(float(strain), hx, hy)
+    _check_distinct(pos, hx, hy, delta)
+    lam, r_cut, k_cut = ewald_parameters(hx, hy, tol, xi)
+    n = pos.shape[0]
+    M = np.zeros((6 * n, 6 * n))
+    c, p = _ewald.erfc_iterate_coefficients(lam)
+    paper = scheme == "paper"
+    _ewald.real_space_sum(pos, hx, hy, delta, zc, lam, r_cut, c, p, paper,
+                          PAPER_IMAGE_RANGE, M)
+    kpar, weight = _wave_vectors(hx, hy, delta, k_cut)
+    C = np.zeros((kpar.shape[0], 6, 6))
+    S = np.zeros((kpar.shape[0], 6, 6))
+    _ewald.kz_presum(kpar, weight / (hx * hy * zc), zc, lam, k_cut, C, S)
+    _ewald.reciprocal_pair_sum(pos, kpar, C, S, M)
+    blk = _self_block(lam)
+    for a in range(n):
+        M[6 * a:6 * a + 6, 6 * a:6 * a + 6] += blk
+    return 0.5 * (M + M.T)
+
+
+def resistance(
+    positions: np.ndarray,
+    cell: tuple[float, float],
+    strain: float = 0.0,
+    **kw,
+) -> np.ndarray:
+    """Far-field resistance R∞ = (M∞)⁻¹ via Cholesky, with an SPD check.
+
+    Args:
+        positions, cell, strain: as for :func:`mobility`.
+        **kw: further keywords of :func:`mobility` (z_cell, tol, xi, scheme).
+
+    Returns:
+        ``(6N, 6N)`` symmetric positive-definite matrix in SD units, rows
+        (F_x, F_y, T_z, S1, S2, S3), columns
+        (U_x − U∞_x, U_y − U∞_y, Ω_z − Ω∞_z, −E1, −E2, −E3) per particle
+        (REFERENCE.md §1.2, §5).
+
+    Raises:
+        ValueError: as :func:`mobility`, or if M∞ is not positive definite
+            (e.g. strongly overlapping spheres).
+    """
+    M = mobility(positions, cell, strain, **kw)
+    try:
+        factor = scipy.linalg.cho_factor(M, lower=True, check_finite=True)
+    except np.linalg.LinAlgError as exc:
+        raise ValueError(
+            "far-field mobility M∞ is not positive definite (overlapping spheres or too "
+            "loose a tol); check positions or lower tol.") from exc
+    R = scipy.linalg.cho_solve(factor, np.eye(M.shape[0]), check_finite=False)
+    return 0.5 * (R + R.T)
