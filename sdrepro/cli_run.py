@@ -229,7 +229,7 @@ class RunDriver:
 
             self._bar = tqdm(total=self.scene.duration, initial=float(self.state.strain), unit="strain",
                              desc=self.scene.name, dynamic_ncols=True,
-                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.0f} "
+                             bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:g} "
                                         "[{elapsed}<{remaining}{postfix}]")
         try:
             self.save_checkpoint()  # a resumable point exists from the very start

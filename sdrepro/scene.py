@@ -497,6 +497,11 @@ class Scene:
         if self.far_field is None and self.lubrication is None:
             raise SceneError("effects", "neither far_field nor lubrication is on: there is no hydrodynamics",
                              "add [effects.lubrication] and/or [effects.far_field]")
+        if self.lubrication is not None and self.lubrication.cutoff > 0.5 * self.cell_size:
+            raise SceneError("effects.lubrication.cutoff",
+                             f"{self.lubrication.cutoff} exceeds half the cell, h/2 = {0.5 * self.cell_size:.4g}, "
+                             "so a pair's minimum image is not unique",
+                             "lower the cutoff, or raise particles.n / lower particles.phi_a")
         if self.electrostatic is not None:
             given = self.electrostatic.gdot_star
             if given is not None and not math.isclose(given, self.flow.gdot_star, rel_tol=1e-12):
@@ -597,18 +602,12 @@ class Scene:
                 particles["path"] = str((Path(base_dir) / path).resolve())
         effects = dict(d.get("effects", {}))
         far = effects.get("far_field")
+        # kind/form = "none" switches the effect off; its other keys are then ignored
+        # (so that --set effects.far_field.kind=none works on any scene)
         if far is not None and far.get("kind", "ewald") == "none":
-            extra = sorted(set(far) - {"kind"})
-            if extra:
-                raise SceneError(f"effects.far_field.{extra[0]}", "is set but kind = \"none\"",
-                                 "remove it, or set kind = \"ewald\"")
             far = None
         lub = effects.get("lubrication")
         if lub is not None and lub.get("form", "exact") == "none":
-            extra = sorted(set(lub) - {"form"})
-            if extra:
-                raise SceneError(f"effects.lubrication.{extra[0]}", "is set but form = \"none\"",
-                                 "remove it, or set form = \"exact\"")
             lub = None
         elec = effects.get("electrostatic")
         over = effects.get("overlap_repulsion")
@@ -694,13 +693,15 @@ def _check_keys(d, schema: Mapping, prefix: str) -> None:
     for key, value in d.items():
         path = f"{prefix}{key}"
         if key not in schema:
+            # the exact name in another table beats a near miss in this one
+            elsewhere = [p for p in _all_paths(_SCHEMA) if p.rsplit(".", 1)[-1] == key]
             hint = difflib.get_close_matches(key, list(schema), n=1, cutoff=0.6)
-            if not hint:  # maybe the key belongs to another table
-                elsewhere = [p for p in _all_paths(_SCHEMA) if p.rsplit(".", 1)[-1] == key]
-                fix = (f"did you mean {elsewhere[0]!r}?" if elsewhere else
-                       f"allowed here: {', '.join(schema)}")
-            else:
+            if elsewhere:
+                fix = f"did you mean '{elsewhere[0]}'?"
+            elif hint:
                 fix = f"did you mean '{prefix}{hint[0]}'?"
+            else:
+                fix = f"allowed here: {', '.join(schema)}"
             raise SceneError(path, "unknown key", fix)
         sub = schema[key]
         if isinstance(sub, dict):
