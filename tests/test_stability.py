@@ -421,3 +421,78 @@ def test_reproduction_script_verdicts(tmp_path):
     assert verdicts["S3_critical_shear_rate"]["verdict"] in ("miss", "deviation")
     misses = [c for c, v in verdicts.items() if v["verdict"] == "miss"]
     assert rc == (1 if misses else 0)
+
+
+# ------------------------------------------------ cross-implementation
+def _four_particle_velocities(layer, xhat, gdot_star, lubrication):
+    """The same layer as 4 particles in a periodic cell hx = 4 R0, assembled by
+    ``sdrepro.hydro.resistance`` (Lees–Edwards box, pair search, pair-list lift)."""
+    from sdrepro.box import LeesEdwardsBox
+    from sdrepro.hydro.resistance import assemble_resistance
+
+    R0 = layer.R0
+    p = np.array([[xhat[0], xhat[1]], [xhat[2], xhat[3]],
+                  [xhat[0] + 2 * R0, xhat[1]], [xhat[2] + 2 * R0, xhat[3]]])
+    R = assemble_resistance(p, LeesEdwardsBox(4 * R0, 20.0), 0.0, far_field="none",
+                            lubrication=lubrication, cutoff=3.0)
+    kin = np.concatenate([np.arange(6 * k, 6 * k + 3) for k in range(4)])
+    strain = np.concatenate([np.arange(6 * k + 3, 6 * k + 6) for k in range(4)])
+    _, _, force2, _ = layer._system(xhat)  # unit-strength forces of particles 1, 2
+    force = np.concatenate([force2, force2]) / gdot_star
+    V = np.linalg.solve(R[np.ix_(kin, kin)], R[np.ix_(kin, strain)] @ np.tile(st.STRAIN_VECTOR, 4) + force)
+    return np.array([xhat[1] + V[0], V[1], xhat[3] + V[3], V[4]]), V
+
+
+def test_velocities_match_the_periodic_resistance_assembly(layer):
+    x = layer.base_state + np.array([0.012, -0.008, -0.01, 0.015])
+    mine = layer.velocities(x, 30.0)
+    theirs, V = _four_particle_velocities(layer, x, 30.0, "lubrication")
+    np.testing.assert_allclose(mine, theirs, rtol=1e-11, atol=1e-13)
+    # periodicity of eq. (10): particles 3, 4 move like 1, 2
+    np.testing.assert_allclose(V[6:12], V[0:6], atol=1e-12)
+
+
+def test_numerical_scalar_derivative_path_gives_the_same_jacobian(jac):
+    """FunctionProvider (Richardson derivatives) on the near-field forms == analytic path."""
+    from sdrepro.hydro.two_sphere import scalar_table
+
+    prov = st.FunctionProvider("near_field_numeric", "test", lambda r: scalar_table(np.array([r]), "lubrication")[0],
+                               lambda r: st.ISOLATED_SCALARS)
+    other = st.SlidingLayer(lubrication=prov).jacobian()
+    np.testing.assert_allclose(other.hydro, jac.hydro, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(other.force, jac.force, rtol=1e-8, atol=1e-8)
+
+
+class _CutoffNearField:
+    """Near-field pair part, switched off beyond r = 3 (isolates one pair of the layer)."""
+
+    name = "near_field_cut"
+    description = "test"
+    derivative_method = "analytic"
+
+    def __init__(self):
+        self._inner = st.NearFieldProvider()
+
+    def values(self, r):
+        return self._inner.values(r) if r < 3.0 else np.zeros(22)
+
+    def derivatives(self, r):
+        return self._inner.derivatives(r) if r < 3.0 else np.zeros(22)
+
+
+@pytest.mark.parametrize("gap", [0.01, 0.05])
+def test_single_pair_on_the_compressional_axis_follows_batchelor_green(gap):
+    """Force- and torque-free pair, d at −45°: (U2 − U1)·d = r (d·E∞·d)(1 − A(r)) with
+    A = (4/(3r)) (X^G_11 − X^G_12)/(X^A_11 − X^A_12) (Batchelor & Green 1972; physics
+    reference §7c) — checks the strain coupling G̃ of the model, sign and size."""
+    layer = st.SlidingLayer(phi_a=0.3, lubrication=_CutoffNearField(), include_in_layer_force=False,
+                            include_adjacent_layers=False)
+    r = 2.0 + gap
+    d = np.array([1.0, -1.0]) / math.sqrt(2.0)
+    x = np.array([0.0, 0.0, r * d[0], r * d[1]])
+    u = layer.velocities(x, 1.0)
+    s = resistance_scalars(r, "lubrication")
+    A = 4.0 / (3.0 * r) * (s["XG11"] - s["XG12"]) / (s["XA11"] - s["XA12"])
+    approach = (u[2:4] - u[0:2]) @ d
+    assert approach == pytest.approx(r * (d[0] * d[1]) * (1.0 - A), rel=1e-12)
+    assert approach < 0.0  # the pair closes along the compressional axis
