@@ -321,3 +321,17 @@ def test_pairwise_additive_mode_is_indefinite_on_dense_lattice(form):
     assert expect < -0.2
     with pytest.raises(NotPositiveDefiniteError):
         cholesky_factor(R)
+
+
+def test_ewald_without_r_inf_builds_it_from_far_field_module():
+    from sdrepro.hydro import far_field  # helper "ewald"'s module
+
+    pos = np.array([[1.0, 1.0], [3.3, 1.5], [6.0, 6.2]])
+    box = LeesEdwardsBox(10.0, 10.0)
+    strain = 0.2
+    a = assemble_resistance(pos, box, strain, "ewald", "singular", 4.0)
+    r_inf = far_field.resistance(pos, (box.hx, box.hy), strain=strain)
+    b = assemble_resistance(pos, box, strain, "ewald", "singular", 4.0, r_inf=r_inf)
+    np.testing.assert_array_equal(a, b)
+    assert np.abs(a - r_inf).max() > 1e-3  # the pair term was added
+    cholesky_factor(a)
