@@ -50,7 +50,19 @@ Structure of the spectrum (derived here, tested in ``tests/test_stability.py``):
   force onto themselves and swaps 1 and 2), so J is block diagonal in the
   "translation" subspace ``(a, b, a, b)`` and the "pair" subspace
   ``(a, b, −a, −b)``; the doublet-forming mode of figure 13 lives in the
-  latter, which is why the two members move by exactly equal amounts.
+  latter, which is why the two members move by exactly equal amounts;
+* the mirror x -> −x maps the base state onto itself and reverses the shear,
+  i.e. (Stokes flow being reversible) reverses every velocity: the
+  hydrodynamic pair block is therefore purely off-diagonal and the force
+  block diagonal, ``[[f/gdot*, c1], [c2, k/gdot*]]`` in the (pair-x, pair-y)
+  basis; its determinant vanishes — a pair mode crosses zero — at
+  ``gdot_c* = (f k / (c1 c2))^½`` (:func:`pair_block`). Here f < 0 is the
+  in-layer repulsion restoring pair-x (eq. 6), k < 0 the net restoring of
+  pair-y (adjacent layers, eq. 14, minus the sideways push of the
+  neighbours), ``c1 = ∂u_x/∂y`` (shear advection minus hydrodynamic
+  entrainment, a small difference of O(1) terms) and ``c2 = ∂u_y/∂x`` (the
+  lubrication-induced transverse drift of a closer pair). Without the
+  in-layer repulsion (f = 0) the layer is unstable at every shear rate.
 
 Lubrication models. The paper's tensors were never published ("available
 from the JFM editorial office"), so the "lubrication interaction" of a pair is
@@ -122,6 +134,7 @@ __all__ = [
     "sensitivity_table",
     "stability_summary",
     "sign_pattern_ok",
+    "pair_block",
 ]
 
 #: Number of two-sphere scalar functions (SCALAR_NAMES of ``two_sphere``).
@@ -905,6 +918,27 @@ PAPER_SHEAR_RATES = np.arange(1.0, 101.0)
 FIGURE13_SHEAR_RATE = 100.0
 
 
+def pair_block(jac: LayerJacobian) -> dict:
+    """The (pair-x, pair-y) block of the coefficient matrix and the closed-form gdot_c*.
+
+    Returns ``c1`` (hydrodynamic ∂u_x/∂y), ``c2`` (∂u_y/∂x), ``f`` and ``k``
+    (force parts, multiplied by gdot*), the entries that should vanish by the
+    mirror symmetry (``symmetry_residual``), and
+    ``critical_gdot_star_closed_form = (f k/(c1 c2))^½`` (NaN if the product
+    is not positive). See the module docstring.
+    """
+    T = SYMMETRY_BASIS.T
+    H = (T @ jac.hydro @ T.T)[2:4, 2:4]
+    F = (T @ jac.force @ T.T)[2:4, 2:4]
+    product = F[0, 0] * F[1, 1] / (H[0, 1] * H[1, 0]) if H[0, 1] * H[1, 0] != 0 else float("nan")
+    return {
+        "c1_dux_dy": float(H[0, 1]), "c2_duy_dx": float(H[1, 0]),
+        "f_x_force": float(F[0, 0]), "k_y_force": float(F[1, 1]),
+        "symmetry_residual": float(max(abs(H[0, 0]), abs(H[1, 1]), abs(F[0, 1]), abs(F[1, 0]))),
+        "critical_gdot_star_closed_form": math.sqrt(product) if product > 0 else float("nan"),
+    }
+
+
 def sensitivity_table(models=None, tau: float | None = None, phi_a: float | None = None,
                       gdot_star_per_gdot: float | None = None) -> list[dict]:
     """Critical shear rate for each reading of the lubrication model (issue item 4).
@@ -927,8 +961,10 @@ def sensitivity_table(models=None, tau: float | None = None, phi_a: float | None
                "derivative_method": provider.derivative_method}
         try:
             layer = SlidingLayer(tau=tau, phi_a=phi_a, lubrication=provider)
-            gc = critical_gdot_star(layer.jacobian())
-            row.update(status="ok", critical_gdot_star=gc, critical_shear_rate=gc / ratio)
+            jac = layer.jacobian()
+            gc = critical_gdot_star(jac)
+            row.update(status="ok", critical_gdot_star=gc, critical_shear_rate=gc / ratio,
+                       pair_block=pair_block(jac))
         except (NotImplementedError, ImportError) as exc:
             row.update(status=f"unavailable: {type(exc).__name__}: {exc}",
                        critical_gdot_star=float("nan"), critical_shear_rate=float("nan"))
@@ -986,6 +1022,7 @@ def stability_summary(lubrication: str | ScalarProvider = DEFAULT_LUBRICATION,
         "most_unstable_eigenvector_at_100": m100.eigenvectors[:, 2].tolist(),
         "most_unstable_eigenvalue_at_100": float(m100.eigenvalues[2]),
         "jacobian_method": jac.method,
+        "pair_block": pair_block(jac),
         "jacobian_check": {"step": 1e-4, "per_rate": checks, "max": worst},
         "lubrication_model": {"name": layer.provider.name, "description": layer.provider.description},
     }

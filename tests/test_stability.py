@@ -496,3 +496,29 @@ def test_single_pair_on_the_compressional_axis_follows_batchelor_green(gap):
     approach = (u[2:4] - u[0:2]) @ d
     assert approach == pytest.approx(r * (d[0] * d[1]) * (1.0 - A), rel=1e-12)
     assert approach < 0.0  # the pair closes along the compressional axis
+
+
+def test_critical_rate_closed_form_from_the_pair_block(jac):
+    """Mirror x -> −x reverses the shear (Stokes reversibility): the hydrodynamic pair block
+    is off-diagonal and the force block diagonal, [[f/g, c1], [c2, k/g]] with g = gdot*;
+    its determinant vanishes, and a mode crosses zero, at g = sqrt(f k / (c1 c2))."""
+    T = st.SYMMETRY_BASIS.T
+    H = (T @ jac.hydro @ T.T)[2:4, 2:4]
+    F = (T @ jac.force @ T.T)[2:4, 2:4]
+    assert abs(H[0, 0]) < 1e-13 and abs(H[1, 1]) < 1e-13
+    assert abs(F[0, 1]) < 1e-12 and abs(F[1, 0]) < 1e-12
+    closed = math.sqrt(F[0, 0] * F[1, 1] / (H[0, 1] * H[1, 0]))
+    assert st.critical_gdot_star(jac) == pytest.approx(closed, rel=1e-10)
+
+
+def test_pair_block_summary_matches_the_root(jac):
+    pb = st.pair_block(jac)
+    assert pb["symmetry_residual"] < 1e-12
+    assert pb["c1_dux_dy"] > 0 and pb["c2_duy_dx"] > 0 and pb["f_x_force"] < 0 and pb["k_y_force"] < 0
+    assert pb["critical_gdot_star_closed_form"] == pytest.approx(st.critical_gdot_star(jac), rel=1e-10)
+
+
+def test_without_in_layer_repulsion_the_layer_is_always_unstable():
+    layer = st.SlidingLayer(include_in_layer_force=False)
+    gc, status = st.critical_gdot_star(layer.jacobian(), return_status=True)
+    assert math.isnan(gc) and status == "unstable_below_range"
