@@ -333,13 +333,12 @@ def _diagnose(info: int, block: int, pairs: ResistanceMatrix | None) -> str:
         gaps = pairs.gaps
         if np.any(mine):
             k = np.flatnonzero(mine)[np.argmin(gaps[mine])]
-            msg += (
-                f"; its closest partner is particle {int(pairs.j[k] if pairs.i[k] == particle else pairs.i[k])}"
-                f" at gap {gaps[k]:.3e} a"
-            )
+            partner = int(pairs.j[k] if pairs.i[k] == particle else pairs.i[k])
+            msg += f"; its closest partner is particle {partner} at gap {gaps[k]:.3e} a"
         k = int(np.argmin(gaps))
         msg += (
-            f"; smallest gap overall: pair ({int(pairs.i[k])}, {int(pairs.j[k])}) at {gaps[k]:.3e} a"
+            f"; smallest gap overall: pair ({int(pairs.i[k])}, {int(pairs.j[k])})"
+            f" at {gaps[k]:.3e} a"
             f"; {pairs.n_floored} pair(s) at the gap floor"
         )
     return msg + ". Check for overlaps, the cutoff, and that r_inf matches the positions."
@@ -370,7 +369,9 @@ def cholesky_factor(
     scale = max(float(np.max(np.abs(A))), 1e-300)
     asym = float(np.max(np.abs(A - A.T))) / scale
     if asym > 1e-10:
-        raise NotPositiveDefiniteError(f"matrix is not symmetric (max |A − Aᵀ|/max|A| = {asym:.2e}).")
+        raise NotPositiveDefiniteError(
+            f"matrix is not symmetric (max |A − Aᵀ|/max|A| = {asym:.2e})."
+        )
     L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=0)
     if info != 0:
         raise NotPositiveDefiniteError(_diagnose(int(info), block, pairs))

@@ -139,7 +139,9 @@ def _tensors(s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
     B = yb * np.einsum("ijk,k->ij", _EPS, d)
     C = xc * dd + yc * (dl - dd)
     G = xg * np.einsum("ij,k->ijk", dd - dl / 3.0, d) + yg * (
-        np.einsum("i,jk->ijk", d, dl) + np.einsum("j,ik->ijk", d, dl) - 2 * np.einsum("ij,k->ijk", dd, d)
+        np.einsum("i,jk->ijk", d, dl)
+        + np.einsum("j,ik->ijk", d, dl)
+        - 2 * np.einsum("ij,k->ijk", dd, d)
     )
     H = yh * (np.einsum("ikl,l,j->ijk", _EPS, d, d) + np.einsum("jkl,l,i->ijk", _EPS, d, d))
     d0 = 1.5 * np.einsum("ij,kl->ijkl", dd - dl / 3, dd - dl / 3)
@@ -374,7 +376,9 @@ def d_scalars_into(r: float, form_code: int, out: np.ndarray) -> int:
     from sdrepro.hydro._near_field_kernels import d_scalars_into_nb  # noqa: PLC0415
 
     if out.shape != (22,) or out.dtype != np.float64:
-        raise ValueError(f"out must be a float64 array of shape (22,); got {out.dtype} {out.shape}.")
+        raise ValueError(
+            f"out must be a float64 array of shape (22,); got {out.dtype} {out.shape}."
+        )
     if int(form_code) not in (0, 1):
         raise ValueError(f"form_code must be 0 (exact) or 1 (lubrication); got {form_code!r}.")
     return int(d_scalars_into_nb(float(r), int(form_code), out))
