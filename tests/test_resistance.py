@@ -335,3 +335,16 @@ def test_ewald_without_r_inf_builds_it_from_far_field_module():
     np.testing.assert_array_equal(a, b)
     assert np.abs(a - r_inf).max() > 1e-3  # the pair term was added
     cholesky_factor(a)
+
+
+@needs_exact
+@pytest.mark.parametrize("strain", [0.0, 0.27])
+def test_ewald_exact_is_spd_on_dense_lattice(strain):
+    """Full SD resistance ((M∞)⁻¹ + Σ(R2B − R2B∞)) at φ_a = 0.74, N = 16, perturbed lattice."""
+    spacing = math.sqrt(math.pi / 0.74)
+    pos = lattice(4, spacing, 0.02, seed=4)
+    box = LeesEdwardsBox(4 * spacing, 4 * spacing)
+    res = build_resistance(pos, box, strain, "ewald", "exact", cutoff=4.0)
+    cholesky_factor(res.matrix, res)
+    R_VV = split_blocks(res.matrix)[0]
+    cholesky_factor(R_VV, res, block=3)
