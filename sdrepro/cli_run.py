@@ -85,7 +85,15 @@ def _rng_for(scene: Scene) -> np.random.Generator:
 def build_initial_state(scene: Scene):
     """Initial engine state, checked for overlaps (``SceneError`` naming ``particles.*``)."""
     engine = _engine_module()
-    state = engine.initial_state(scene, _rng_for(scene))
+    try:
+        state = engine.initial_state(scene, _rng_for(scene))
+    except SceneError:
+        raise
+    except (ValueError, OSError) as exc:  # the engine names the field in its message
+        field, _, problem = str(exc).partition(": ")
+        if not problem or " " in field:
+            field, problem = "particles", str(exc)
+        raise SceneError(field, problem, "fix the [particles] table of the scene") from None
     positions = np.asarray(state.positions)
     if positions.shape != (scene.particles.n, 2):
         raise SceneError("particles.n", f"the initial state has {positions.shape[0]} particles, "

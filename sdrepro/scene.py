@@ -89,7 +89,7 @@ INTEGRATOR_NAMES = ("ab4", "adaptive", "ab2", "euler")
 #: Observers a scene may declare (``sdrepro.observers.OBSERVERS``).
 OBSERVER_NAMES = ("positions", "velocities", "viscosity", "gaps", "steps")
 FAR_FIELD_KINDS = ("ewald", "none")
-LUBRICATION_FORMS = ("exact", "lubrication", "none")
+LUBRICATION_FORMS = ("exact", "lubrication", "singular", "none")
 
 
 class SceneError(ValueError):
@@ -314,7 +314,11 @@ class Lubrication:
     """Pairwise near field R2B - R2B_inf (paper section 2; REFERENCE.md section 5).
 
     Attributes:
-        form: "exact" two-sphere functions or their "lubrication" asymptotic forms.
+        form: "exact" two-sphere functions, their "lubrication" asymptotic
+            forms, or "singular" (only the 1/xi and ln(1/xi) parts, shifted to
+            vanish at the cutoff; positive definite for dense scenes without
+            far field). See ``sdrepro.hydro.resistance`` for what each form
+            means with and without the far field.
         cutoff: centre distance r_c [a] beyond which a pair is not corrected, > 2.
     """
 
@@ -323,7 +327,7 @@ class Lubrication:
 
     def __post_init__(self):
         p = "effects.lubrication"
-        _choice(f"{p}.form", self.form, ("exact", "lubrication"))
+        _choice(f"{p}.form", self.form, LUBRICATION_FORMS[:-1])
         cutoff = _float(f"{p}.cutoff", self.cutoff)
         if not cutoff > 2.0:
             raise SceneError(f"{p}.cutoff", f"must exceed the contact distance 2 [a], got {cutoff}",

@@ -426,3 +426,83 @@ def test_dispatcher_routes_run_and_validate(scene_file, monkeypatch, capsys):
     install_stand_in(monkeypatch)
     assert main(["validate", str(scene_file)]) == 0
     assert main(["run", str(scene_file)]) == 2
+
+
+# --- end to end with the real engine ----------------------------------------------------------
+
+REAL = """\
+name = "real"
+duration = 0.3
+sample_every = 0.05
+checkpoint_every = 0.1
+observers = ["positions", "velocities", "viscosity", "gaps", "steps"]
+
+[particles]
+n = 9
+phi_a = 0.5
+init = "random"
+seed = 3
+
+[flow]
+shear_rate = 10.0
+
+[effects.far_field]
+kind = "ewald"
+t_inv = 0.1
+
+[effects.lubrication]
+form = "singular"
+cutoff = 3.0
+
+[effects.electrostatic]
+tau = 47.656
+
+[effects.overlap_repulsion]
+
+[integrator]
+name = "{integrator}"
+dt = 1e-2
+dt_max = 1e-2
+"""
+
+
+@pytest.mark.parametrize("integrator", ["ab4", "adaptive"])
+def test_real_engine_interrupted_and_resumed_equals_uninterrupted(tmp_path, monkeypatch, integrator, capsys):
+    from sdrepro import engine
+
+    f = tmp_path / "real.toml"
+    f.write_text(REAL.format(integrator=integrator))
+    assert run([f, "--out", tmp_path / "ref", "--quiet"]) == 0
+    summary = json.loads((tmp_path / "ref" / "summary.json").read_text())
+    assert summary["complete"] and summary["samples"] == 7 and summary["overlaps"] == 0
+    assert math.isfinite(summary["eta_mean"]) and summary["eta_mean"] > 1.0
+    # Ctrl-C in the middle of the second segment
+    original = engine.Simulation.step
+    fired = []
+
+    def step(self, *a, **k):
+        if not fired and self.state.strain > 0.17:
+            fired.append(self.state.strain)
+            raise KeyboardInterrupt
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(engine.Simulation, "step", step)
+    cut = tmp_path / "cut"
+    assert run([f, "--out", cut, "--quiet"]) == 1 and fired
+    assert not (cut / "summary.json").exists()
+    assert run([f, "--out", cut, "--quiet", "--resume"]) == 0
+    assert_same_run(tmp_path / "ref", cut)
+
+
+def test_real_engine_validate_and_bad_initial_state(tmp_path, capsys):
+    f = tmp_path / "real.toml"
+    f.write_text(REAL.format(integrator="ab4"))
+    assert cli_run.main_validate([str(f)]) == 0
+    assert "scene 'real': OK" in capsys.readouterr().out
+    # a lattice scene with a positions file of the wrong size
+    np.savetxt(tmp_path / "p.txt", np.array([[1.0, 1.0], [5.0, 5.0]]))
+    g = tmp_path / "file.toml"
+    g.write_text(REAL.format(integrator="ab4").replace('init = "random"\nseed = 3', 'init = "file"\npath = "p.txt"'))
+    assert run([g, "--out", tmp_path / "o"]) == 2
+    assert "particles." in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
