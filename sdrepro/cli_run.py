@@ -281,6 +281,10 @@ def main_run(argv: list[str] | None = None) -> int:
     except SceneError as exc:
         _err(prog, str(exc))
         return EXIT_BAD_INPUT
+    if scene.equilibration >= scene.duration and not args.quiet:
+        print(f"{prog}: warning: equilibration T_e = {scene.equilibration:g} >= duration = "
+              f"{scene.duration:g}: summary.json will have no eta average (--set equilibration=0)",
+              file=sys.stderr)
     out = Path(args.out)
     ckpt = out / sio.OUTPUT_FILES["checkpoint"]
     observers = build_observers(scene.observers)

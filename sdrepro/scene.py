@@ -435,8 +435,9 @@ class Scene:
         integrator: time integrator and step.
         duration: strain at which the run ends [strain], > 0.
         equilibration: strain T_e before which samples are left out of the
-            summary averages [strain], in [0, duration) (paper section 2: the
-            time average of eta is taken over T_e <= t <= T_s).
+            summary averages [strain], >= 0 (paper section 2: the time average
+            of eta is taken over T_e <= t <= T_s). A run shorter than T_e has
+            no summary average (``eta_mean`` None; the CLI warns).
         sample_every: sampling interval of the observers [strain], > 0.
         checkpoint_every: interval between checkpoints [strain], > 0.
         observers: declared observers, a subset of ``OBSERVER_NAMES``.
@@ -475,10 +476,6 @@ class Scene:
         for attr in ("duration", "sample_every", "checkpoint_every"):
             object.__setattr__(self, attr, _float(attr, getattr(self, attr), positive=True))
         object.__setattr__(self, "equilibration", _float("equilibration", self.equilibration, nonnegative=True))
-        if self.equilibration >= self.duration:
-            raise SceneError("equilibration", f"T_e = {self.equilibration} is not below duration = "
-                             f"{self.duration}", "lower equilibration (e.g. --set equilibration=0) or "
-                             "raise duration")
         if isinstance(self.observers, str) or not isinstance(self.observers, (tuple, list)):
             raise SceneError("observers", f"expected a list of names, got {self.observers!r}",
                              f"write e.g. observers = [\"positions\", \"viscosity\"]")

@@ -239,7 +239,7 @@ BAD = [
     ("observers", ["viscosity"], None),  # valid: stresslets follow the observer by default
     ("duration", 0.0, r"duration: must be > 0"),
     ("sample_every", 2.0, r"sample_every: 2\.0 exceeds duration"),
-    ("equilibration", 1.0, r"equilibration: T_e = 1\.0 is not below duration"),
+    ("equilibration", -1.0, r"equilibration: must be >= 0"),
     ("name", "", r"name: is empty"),
 ]
 
