@@ -158,8 +158,6 @@ ROTATION_GENERATOR = np.zeros((6, 6))
 ROTATION_GENERATOR[0:2, 0:2] = _J2
 ROTATION_GENERATOR[3:5, 3:5] = 2.0 * _J2
 
-_KIN = slice(0, 3)   # kinematic rows/cols (U_x, U_y, Ω_z) of a 6-block
-_STRAIN = slice(3, 6)
 
 
 # --------------------------------------------------------------------------
@@ -396,7 +394,10 @@ def _check_positive(name: str, value: float) -> float:
 
 
 def adjacent_layer_integral(tau: float, R0: float) -> float:
-    """The integral of eq. (14), ``I = ∫_{−R0/2}^{R0/2} g_y(x, 0) dx`` [a].
+    """The integral of eq. (14), ``I = ∫_{−R0/2}^{R0/2} g_y(x, 0) dx``.
+
+    ``I/R0`` is the paper's number; ``2 I/(R0 gdot*)`` is the y-force per unit
+    y-displacement [6 pi eta a gdot] exerted by both adjacent layers.
 
     Evaluated with ``scipy.integrate.quad`` on the analytic derivative of the
     integrand (relative tolerance 1e-13). The paper's value for tau = 47.656,
@@ -420,10 +421,11 @@ def adjacent_layer_integral_check(tau: float, R0: float, dy: float = 1e-3) -> fl
 
     Differentiates the combined force of eqs. (12) + (13) with respect to y'
     instead of differentiating the integrand: ``∫[g(x, y') − g(x, −y')] dx``
-    at ``y' = ±dy, ±dy/2, ±dy/4`` (each by adaptive quad over the full
-    interval), combined by Richardson extrapolation of the odd difference
-    (error O(dy⁶)), divided by 2. Agrees with :func:`adjacent_layer_integral`
-    to ~1e-10 relative.
+    (each integral by adaptive quad over the whole interval, relative
+    tolerance 5e-14) is differentiated at ``y' = 0`` by central differences
+    with steps ``dy, dy/2, dy/4, dy/8`` combined by Richardson extrapolation
+    (:func:`richardson_derivative`), then halved. Agrees with
+    :func:`adjacent_layer_integral` to ~1e-11 relative (tested to 1e-9).
     """
     tau = _check_positive("tau", tau)
     R0 = _check_positive("R0", R0)
