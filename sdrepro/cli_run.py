@@ -16,14 +16,16 @@ engine state and the observer buffers are saved atomically to
 rewritten. ``summary.json`` is written only when the run reaches its
 duration. A resumed run (``--resume``) starts from the checkpoint and goes
 through the same segments as an uninterrupted one, so it gives the same
-result bitwise. Ctrl-C stops the run and leaves the last checkpoint
-(at worst the one written at the start) for ``--resume``.
+result bitwise. Ctrl-C (or SIGTERM) stops the run and leaves the last
+checkpoint (at worst the one written at the start) for ``--resume``; a
+SIGKILL loses at most the segment in progress.
 """
 from __future__ import annotations
 
 import argparse
 import datetime as _dt
 import math
+import signal
 import sys
 import time
 from pathlib import Path
@@ -293,6 +295,9 @@ def main_run(argv: list[str] | None = None) -> int:
         if args.resume:
             state, extra = sio.load_checkpoint(ckpt, scene, observers)
             extra["resumes"] = int(extra.get("resumes", 0)) + 1
+            if float(state.strain) > scene.duration * (1 + _STRAIN_EPS):
+                raise SceneError("duration", f"{scene.duration:g} is below the checkpoint's strain "
+                                 f"{float(state.strain):g}", "resume with a duration >= that strain")
         else:
             existing = [n for n in (sio.OUTPUT_FILES["checkpoint"], sio.OUTPUT_FILES["summary"])
                         if (out / n).exists()]
@@ -308,6 +313,7 @@ def main_run(argv: list[str] | None = None) -> int:
             (out / name).unlink(missing_ok=True)
     extra["command"] = ["sdrepro", "run", *argv]
     driver = RunDriver(scene, out, state, observers, extra, quiet=args.quiet)
+    previous = _sigterm_as_interrupt()
     try:
         summary = driver.run()
     except KeyboardInterrupt:
@@ -320,11 +326,29 @@ def main_run(argv: list[str] | None = None) -> int:
         _err(prog, f"the run failed at strain {float(driver.state.strain):.6g}: {type(exc).__name__}: {exc}; "
                    f"the last checkpoint is in {out}")
         return EXIT_FAILED
+    finally:
+        _restore_sigterm(previous)
     if not args.quiet:
         print(f"{scene.name}: eta_mean = {summary['eta_mean']}, +- {summary['eta_std_error']}, "
               f"min_gap = {summary['min_gap']}, steps = {summary['steps']}, wall = {summary['wall_s']:.1f} s "
               f"-> {out}")
     return EXIT_OK
+
+
+def _sigterm_as_interrupt():
+    """Treat SIGTERM like Ctrl-C (a resumable stop); returns the previous handler."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    try:
+        return signal.signal(signal.SIGTERM, handler)
+    except ValueError:  # not the main thread: leave signals alone
+        return None
+
+
+def _restore_sigterm(previous) -> None:
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def _safe_partial(driver: RunDriver, error: str) -> None:

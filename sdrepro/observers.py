@@ -8,7 +8,8 @@ k = 0, 1, ...), with the engine state and the kinematics it computed there:
 * ``state.positions`` (N, 2) [a], ``state.strain`` [-], ``state.step`` (int);
   ``state.dt`` (the last step [strain]) if the engine keeps it;
 * ``kin.U`` (N, 2) translational velocities [gdot a], ``kin.omega`` (N,)
-  angular velocities [gdot], as the engine defines them (its docstring);
+  angular velocities [gdot], as ``sdrepro.engine.Kinematics`` defines them
+  (absolute: U includes the imposed (y, 0) at the particle's own y);
 * for "viscosity": the hydrodynamic and interparticle parts of eq. (7),
   read from ``kin`` (see :func:`_eta_parts` for the accepted names).
 

@@ -10,6 +10,7 @@ TOML layout (every table and key is listed in ``_SCHEMA`` below)::
 
     name = "ordered-n25"
     duration = 500.0          # [strain]
+    equilibration = 2.0       # [strain], T_e: summary averages use t >= T_e
     equilibration = 0.0       # [strain], T_e of the summary averages
     sample_every = 0.1        # [strain]
     checkpoint_every = 10.0   # [strain]
@@ -31,7 +32,7 @@ TOML layout (every table and key is listed in ``_SCHEMA`` below)::
     kind = "ewald"
     t_inv = 0.1
     [effects.lubrication]     # absent, or form = "none": no pair resistance
-    form = "exact"
+    form = "exact"            # exact | lubrication | singular
     cutoff = 4.0
     [effects.electrostatic]   # eq. (6) first term
     tau = 47.656
@@ -40,8 +41,9 @@ TOML layout (every table and key is listed in ``_SCHEMA`` below)::
     gdot1_star = 1.0
 
     [integrator]
-    name = "ab4"              # ab4 | adaptive
-    dt = 1e-3                 # [strain]
+    name = "ab4"              # ab4 | adaptive (| ab2 | euler baselines)
+    dt = 1e-3                 # [strain]; adaptive: the first trial step
+    # adaptive only: dt_min, dt_max [strain], gap_fraction [-], atol [a]
 
 An effect that is absent (or switched off with ``kind``/``form = "none"``) is
 ``None`` on the scene and is not computed at all (issue 5 item 1).

@@ -506,3 +506,30 @@ def test_real_engine_validate_and_bad_initial_state(tmp_path, capsys):
     assert run([g, "--out", tmp_path / "o"]) == 2
     assert "particles." in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
+
+
+def test_resume_below_the_checkpoint_strain_is_refused(tmp_path, scene_file, monkeypatch, capsys):
+    install_stand_in(monkeypatch)
+    out = tmp_path / "o"
+    assert run([scene_file, "--out", out, "--quiet"]) == 0
+    assert run([scene_file, "--out", out, "--quiet", "--resume", "--set", "duration=0.5"]) == 2
+    assert "duration: 0.5 is below the checkpoint's strain 1" in capsys.readouterr().err
+
+
+def test_sigterm_is_a_resumable_stop(tmp_path, scene_file, monkeypatch, capsys):
+    install_stand_in(monkeypatch)
+    assert run([scene_file, "--out", tmp_path / "ref", "--quiet"]) == 0
+    original = StandInEngine.Simulation.step
+
+    def step(self, dt):
+        if 0.3 < self.state.strain < 0.32:
+            os.kill(os.getpid(), signal.SIGTERM)
+        return original(self, dt)
+
+    monkeypatch.setattr(StandInEngine.Simulation, "step", step)
+    before = signal.getsignal(signal.SIGTERM)
+    assert run([scene_file, "--out", tmp_path / "cut", "--quiet"]) == 1
+    assert signal.getsignal(signal.SIGTERM) is before
+    monkeypatch.setattr(StandInEngine.Simulation, "step", original)
+    assert run([scene_file, "--out", tmp_path / "cut", "--quiet", "--resume"]) == 0
+    assert_same_run(tmp_path / "ref", tmp_path / "cut")
