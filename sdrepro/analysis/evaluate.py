@@ -1,0 +1,370 @@
+"""Claim evaluators: measured values -> verdicts, one function per claim group.
+
+Each ``evaluate_<group>`` takes what a reproduction script has (trajectories,
+eta series, Delta y_D series, time averages), computes the claim's value with
+the analysis functions of this package, and returns
+:class:`sdrepro.validation.Verdict` objects made by
+:func:`sdrepro.validation.judge`; scripts put them in a ``VerdictTable``.
+Claims whose inputs are not given are left out (no verdict), so a script can
+evaluate what it has run. Where a claim compares several values against one
+band (e.g. O1 at four shear rates) the value is a mapping and the verdict
+passes only if every value is in the band (checked with
+:func:`sdrepro.validation.in_band`).
+
+Which function computes each claim (see the individual docstrings for rules):
+
+=====================  ======================================================
+G1                     :func:`microstructure.between_layer_fraction` at 10 s^-1
+G2                     the same at 15 and inf, :func:`microstructure.l1_distance`
+G3                     between-layer fractions 10 < 12 < 15 and
+                       :func:`microstructure.order_intermittency` at 12
+G4                     :func:`microstructure.orientation_histogram` of
+                       :func:`microstructure.near_contact_angles` around the
+                       eta maximum at 15 s^-1
+O1-O6                  :func:`onset.detect_onset`, :func:`onset.ordered_mean_before`
+O7                     :func:`onset.ends_ordered`
+O8                     :func:`doublets.find_doublets`, :func:`doublets.rotation_strain`
+D1, D2, D3, D4         :func:`growth.growth_window`, :func:`growth.rates_increasing`,
+                       :func:`growth.saturation`, :func:`growth.relative_difference`
+F1, F2, F3             :func:`fourier.window_spectra`, :func:`fourier.dominant_frequency`,
+                       :func:`fourier.growing_peaks`, :func:`fourier.growth_at`
+Z1, Z2                 time averages (:func:`timeseries.time_average`) in band
+Z3                     :func:`critical_shear_rate`
+Z4                     run outcomes (disordered or not) from the four history runs
+Z5                     :func:`growth.growth_window` on Delta y_D for every N
+=====================  ======================================================
+"""
+from __future__ import annotations
+
+import math
+from typing import Mapping
+
+import numpy as np
+
+from sdrepro.analysis import doublets as _doub
+from sdrepro.analysis import fourier as _four
+from sdrepro.analysis import growth as _grow
+from sdrepro.analysis import microstructure as _micro
+from sdrepro.analysis import onset as _onset
+from sdrepro.analysis.trajectory import Trajectory
+from sdrepro.validation import Verdict, in_band, judge, load_claims
+
+__all__ = [
+    "MIN_GROWTH_DECADES",
+    "critical_shear_rate",
+    "evaluate_microstructure",
+    "evaluate_onset",
+    "evaluate_doublets",
+    "evaluate_fourier",
+    "evaluate_system_size",
+]
+
+#: Least growth of Delta y_D over the fitted window for claims D1 and Z5
+#: [decades]: an exponential fit over less than a factor 10 is not taken as
+#: evidence of exponential growth (the paper's growth spans many decades,
+#: figures 8 and 16).
+MIN_GROWTH_DECADES = 1.0
+
+INF = math.inf
+
+
+def _claims(claims):
+    return load_claims() if claims is None else claims
+
+
+def _all_in_band(values: Mapping, band) -> bool:
+    return bool(values) and all(in_band(float(v), band) for v in values.values())
+
+
+def critical_shear_rate(disorders: Mapping[float, bool]) -> float:
+    """Lowest simulated shear rate whose run disorders (V4, Z3) [s^-1]; inf if none."""
+    rates = sorted(g for g, d in disorders.items() if d)
+    return float(rates[0]) if rates else INF
+
+
+# ---------------------------------------------------------------- microstructure
+def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_layers: int,
+                            windows: Mapping | None = None, bin_width: float = 0.05,
+                            g4_half_window: float = 1.0, claims=None, deviations=None) -> list[Verdict]:
+    """Claims G1-G4 from trajectories keyed by shear rate (10, 12, 15, math.inf).
+
+    Args:
+        trajectories: shear rate [s^-1] -> :class:`Trajectory` (inf = hard spheres).
+        layer_spacing: layer spacing [a] (R0 for N = 25).
+        n_layers: layers in the cell (5 for N = 25).
+        windows: shear rate -> (t_e, t_s) averaging interval; default whole run.
+        bin_width: g(y) bin width [a].
+        g4_half_window: G4 uses the samples within this many strain units of
+            the eta maximum at 15 s^-1 (the paper's figure 5b is the
+            configuration at that maximum; a short window adds statistics).
+    """
+    claims = _claims(claims)
+    windows = windows or {}
+    frac, gy = {}, {}
+    y_max = min(tr.hy for tr in trajectories.values()) / 2.0
+    for key, tr in trajectories.items():
+        idx = tr.index_range(*windows.get(key, (None, None)))
+        frac[key] = _micro.between_layer_fraction(_micro.pair_dy(tr, idx), layer_spacing)
+        gy[key] = _micro.g_of_y(tr, idx, bin_width=bin_width, y_max=y_max)
+    out = []
+    if 10.0 in frac:
+        out.append(judge("G1_layers_at_10", frac[10.0], claims=claims, deviations=deviations,
+                         reason="between-layer fraction of g(y), |y - k R0| > 0.5"))
+    if all(k in frac for k in (10.0, 15.0, INF)):
+        l1_inf = _micro.l1_distance(gy[15.0], gy[INF])
+        l1_10 = _micro.l1_distance(gy[15.0], gy[10.0])
+        ok = frac[15.0] > 0.10 and frac[INF] > 0.10 and l1_inf < l1_10
+        out.append(judge("G2_disordered_at_15",
+                         {"fraction_15": frac[15.0], "fraction_inf": frac[INF],
+                          "L1_15_inf": l1_inf, "L1_15_10": l1_10},
+                         passed=ok, claims=claims, deviations=deviations,
+                         reason="needs fractions > 0.10 and L1(15, inf) < L1(15, 10)"))
+    if all(k in frac for k in (10.0, 12.0, 15.0)):
+        tr = trajectories[12.0]
+        inter = _micro.order_intermittency(tr, n_layers)
+        ok = frac[10.0] < frac[12.0] < frac[15.0] and inter.alternates
+        out.append(judge("G3_intermittent_at_12",
+                         {"fraction_10": frac[10.0], "fraction_12": frac[12.0], "fraction_15": frac[15.0],
+                          "alternates": inter.alternates, "intervals": inter.intervals},
+                         passed=ok, claims=claims, deviations=deviations,
+                         reason="needs fraction 10 < 12 < 15 and at least one return to order "
+                                "(layer order parameter psi); intervals between ordered periods reported"))
+    if 15.0 in trajectories and trajectories[15.0].eta is not None:
+        tr = trajectories[15.0]
+        k = int(np.argmax(tr.eta))
+        idx = tr.index_range(tr.t[k] - g4_half_window, tr.t[k] + g4_half_window)
+        ori = _micro.orientation_histogram(_micro.near_contact_angles(tr, idx))
+        out.append(judge("G4_clusters",
+                         {"t_eta_max": float(tr.t[k]), "peak_deg": ori.peak_deg,
+                          "axial_mean_deg": ori.axial_mean_deg, "n_pairs": ori.n_pairs},
+                         passed=ori.peaks_near(), claims=claims, deviations=deviations,
+                         reason="near-contact (gap < 0.01) pair orientation: histogram peak and axial "
+                                "mean within 22.5 deg of the compressive axis (135 deg)"))
+    return out
+
+
+# ---------------------------------------------------------------- onset
+def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tuple] | None = None,
+                   o7_eta_ordered: float | None = None, trajectory_12: Trajectory | None = None,
+                   doublet_window: tuple[float, float] = (-60.0, 20.0),
+                   criterion: _onset.OnsetCriterion = _onset.OnsetCriterion(),
+                   claims=None, deviations=None) -> list[Verdict]:
+    """Claims O1-O8.
+
+    Args:
+        eta_runs: shear rate (12, 15, 20, 100) -> ``(t, eta)`` of the runs
+            started from the ordered 10 s^-1 configuration.
+        o7_runs: ``{"ordered_start": (t, eta), "random_start": (t, eta)}`` at 10 s^-1.
+        o7_eta_ordered: ordered eta at 10 s^-1 for O7 (default: the ordered
+            mean of the ordered-start run's first 20 strain units).
+        trajectory_12: the 12 s^-1 trajectory for O8.
+        doublet_window: O8 looks for doublets in ``[onset + a, onset + b]``
+            (paper: doublets visible at 315, onset ~330, disorder by 344.6).
+        criterion: the onset rule.
+    """
+    claims = _claims(claims)
+    res = {g: _onset.detect_onset(t, e, criterion) for g, (t, e) in eta_runs.items()}
+    out = []
+    if res:
+        o1 = {g: _onset.ordered_mean_before(eta_runs[g][0], eta_runs[g][1], r.onset)
+              for g, r in res.items()}
+        band = claims["O1_ordered_eta"].band
+        out.append(judge("O1_ordered_eta", o1, passed=_all_in_band(o1, band), claims=claims,
+                         deviations=deviations, reason=f"mean eta before onset - 10 at each rate, band {band}"))
+        peaks = {g: float(np.max(np.asarray(eta_runs[g][1])[np.asarray(eta_runs[g][0]) >= r.onset]))
+                 for g, r in res.items() if r.onset is not None}
+        if peaks:
+            out.append(judge("O2_disordered_eta_peak", max(peaks.values()), claims=claims, deviations=deviations,
+                             reason=f"max instantaneous eta after onset over the runs; per rate {peaks}"))
+    onsets = {g: r.onset for g, r in res.items()}
+    rule = (f"first sustained eta > {criterion.high_factor} x ordered median "
+            f"(min {criterion.min_duration} strain)")
+    for cid, g in (("O3_onset_12", 12.0), ("O4_onset_100", 100.0)):
+        if g in res:
+            val = onsets[g] if onsets[g] is not None else math.nan
+            out.append(judge(cid, val, claims=claims, deviations=deviations,
+                             reason=rule if onsets[g] is not None else "no onset detected: " + rule))
+    if all(g in res for g in (12.0, 15.0, 20.0, 100.0)):
+        seq = [onsets[g] for g in (12.0, 15.0, 20.0, 100.0)]
+        ok = all(v is not None for v in seq) and all(a > b for a, b in zip(seq, seq[1:]))
+        out.append(judge("O5_onset_monotone", dict(zip((12, 15, 20, 100), seq)), passed=ok,
+                         claims=claims, deviations=deviations, reason="strictly decreasing onset times"))
+    if 12.0 in res:
+        r = res[12.0]
+        out.append(judge("O6_reorder_12", {"onset": r.onset, "reorder": r.reorder,
+                                           "disordered_periods": r.disordered_periods},
+                         passed=r.reorder is not None, claims=claims, deviations=deviations,
+                         reason=f"eta back below {criterion.low_factor} x ordered median for >= "
+                                f"{criterion.min_duration} strain after the onset"))
+    if o7_runs:
+        if o7_eta_ordered is None:
+            t, e = o7_runs["ordered_start"]
+            o7_eta_ordered = float(np.median(np.asarray(e)[np.asarray(t) <= t[0] + criterion.reference_duration]))
+        ends = {name: _onset.ends_ordered(t, e, o7_eta_ordered, criterion=criterion)
+                for name, (t, e) in o7_runs.items()}
+        out.append(judge("O7_order_is_preferred_at_10",
+                         {name: {"ends_ordered": ok, **d} for name, (ok, d) in ends.items()},
+                         passed=all(ok for ok, _ in ends.values()) and len(ends) == 2,
+                         claims=claims, deviations=deviations,
+                         reason=f"both runs end in an ordered period >= 50 strain with mean eta < "
+                                f"{criterion.low_factor} x {o7_eta_ordered:.3g}"))
+    if trajectory_12 is not None and onsets.get(12.0) is not None:
+        on = onsets[12.0]
+        found = _doub.find_doublets(trajectory_12, on + doublet_window[0], on + doublet_window[1])
+        if found:
+            best = _doub.select_doublet(found)
+            s90 = _doub.rotation_strain(best)
+            out.append(judge("O8_doublet_rotation", s90, claims=claims, deviations=deviations,
+                             reason=f"doublet {best.members}: strain from 10 to 100 deg clockwise; a free "
+                                    f"sphere needs {_doub.SINGLE_PARTICLE_90_DEG_STRAIN:.3g}"))
+        else:
+            out.append(judge("O8_doublet_rotation", math.nan, claims=claims, deviations=deviations,
+                             reason="no doublet found in the window around the onset"))
+    return out
+
+
+# ---------------------------------------------------------------- doublets
+def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, tuple] | None = None,
+                      r2_min: float = 0.95, claims=None, deviations=None) -> list[Verdict]:
+    """Claims D1-D4.
+
+    Args:
+        delta_y: shear rate (12, 15, 20, 30, 100) -> ``(t, Delta y_D)`` of the chosen doublet.
+        dt_check: shear rate (30, 100) -> ``((t, y) reference run, (t, y) dt = 1e-3 run)``.
+            Both are fitted over the same window: the reference's growth
+            window clipped to the span of the check run.
+    """
+    claims = _claims(claims)
+    out = []
+    fits = {}
+    for g, (t, y) in sorted(delta_y.items()):
+        try:
+            fits[g] = _grow.growth_window(t, y, r2_min=r2_min)
+        except ValueError:
+            fits[g] = None
+    if fits:
+        ok = all(f is not None and f.r2 >= r2_min and f.decades >= MIN_GROWTH_DECADES for f in fits.values())
+        out.append(judge("D1_exponential_growth",
+                         {g: (None if f is None else {"rate": f.rate, "stderr": f.stderr, "r2": f.r2,
+                                                      "window": [f.t_start, f.t_stop], "decades": f.decades})
+                          for g, f in fits.items()},
+                         passed=ok, claims=claims, deviations=deviations,
+                         reason=f"longest window with R^2 >= {r2_min} before the saturation break, "
+                                f">= {MIN_GROWTH_DECADES} decade(s) of growth, at every rate"))
+    good = {g: f for g, f in fits.items() if f is not None}
+    if len(good) >= 2:
+        gs = sorted(good)
+        ok, notes = _grow.rates_increasing([good[g].rate for g in gs], [good[g].stderr for g in gs])
+        ok = ok and len(good) == len(fits)
+        out.append(judge("D2_rate_increasing", {g: good[g].rate for g in gs}, passed=ok, claims=claims,
+                         deviations=deviations, reason="; ".join(notes) or "non-decreasing within 1 combined "
+                                                                           "standard error, last > first"))
+    sat = {}
+    for g in (20.0, 30.0, 100.0):
+        if g in delta_y:
+            s = _grow.saturation(*delta_y[g])
+            sat[g] = s.level if s.saturated else math.nan
+    if sat:
+        band = claims["D3_saturation"].band
+        out.append(judge("D3_saturation", sat, passed=_all_in_band(sat, band), claims=claims,
+                         deviations=deviations, reason="two-segment fit of ln Delta y_D; level at the break "
+                                                       "(nan: not saturated)"))
+    if dt_check:
+        rel = {}
+        for g, ((t_ref, y_ref), (t_chk, y_chk)) in dt_check.items():
+            w = _grow.growth_window(t_ref, y_ref, r2_min=r2_min)
+            a, b = w.t_start, min(w.t_stop, float(np.max(t_chk)))
+            ref = _grow.fit_exponential(t_ref, y_ref, a, b)
+            chk = _grow.fit_exponential(t_chk, y_chk, a, b)
+            rel[g] = _grow.relative_difference(chk, ref)[0]
+        band = claims["D4_dt_independence"].band
+        out.append(judge("D4_dt_independence", rel, passed=_all_in_band(rel, band), claims=claims,
+                         deviations=deviations, reason="|sigma(dt=1e-3) - sigma(ref)| / sigma(ref) over "
+                                                       "the same window"))
+    return out
+
+
+# ---------------------------------------------------------------- fourier
+def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=None,
+                     deviations=None) -> list[Verdict]:
+    """Claims F1-F3 from a cross-stream trajectory (mean motion removed).
+
+    Args:
+        t, y: from :func:`fourier.cross_stream_trajectory`.
+        windows: the eq. (9) windows; default :func:`fourier.fourier_windows`
+            (placed relative to ``onset`` when given).
+    """
+    claims = _claims(claims)
+    windows = windows or _four.fourier_windows(onset=onset)
+    sp = _four.window_spectra(t, y, windows)
+    out = [judge("F1_dominant_frequency", _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=2.0),
+                 claims=claims, deviations=deviations,
+                 reason=f"largest amplitude at 0 < f <= 2 in window {windows[0]}")]
+    peaks = _four.growing_peaks(sp)
+    targets = claims["F2_growing_peaks"].paper
+    halfwidth = float(claims["F2_growing_peaks"].extra.get("band_halfwidth", 0.1))
+    matched = _four.match_frequencies([p.f for p in peaks], targets, halfwidth)
+    out.append(judge("F2_growing_peaks", {"found": [p.f for p in peaks], "matched": matched},
+                     passed=all(v is not None for v in matched.values()), claims=claims, deviations=deviations,
+                     reason=f"growing maxima (last/first >= 2, >= 5% of the largest) within +-{halfwidth}"))
+    g1, g2 = _four.growth_at(sp, 1.0), _four.growth_at(sp, 2.0)
+    grow_matched = [p.growth for p in peaks if any(v is not None and p.f == v for v in matched.values())]
+    ok = bool(grow_matched) and max(g1, g2) < min(grow_matched)
+    out.append(judge("F3_harmonics_flat", {"growth_f1": g1, "growth_f2": g2,
+                                           "growth_peaks_min": min(grow_matched) if grow_matched else None},
+                     passed=ok, claims=claims, deviations=deviations,
+                     reason="last/first amplitude ratio at f = 1, 2 below that of every matched growing peak"))
+    return out
+
+
+# ---------------------------------------------------------------- system size
+def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = None,
+                         eta_high_n36: Mapping[float, float] | None = None,
+                         disorders_n36: Mapping[float, bool] | None = None,
+                         history: Mapping[tuple, bool] | None = None,
+                         delta_y: Mapping[int, tuple] | None = None,
+                         r2_min: float = 0.95, claims=None, deviations=None) -> list[Verdict]:
+    """Claims Z1-Z5.
+
+    Args:
+        eta_before_thickening: N -> time-averaged eta at the highest ordered rate.
+        eta_high_n36: shear rate (>= 20) -> time-averaged eta, N = 36.
+        disorders_n36: shear rate -> whether the N = 36 run disordered.
+        history: ``(N, start_rate)`` -> whether the 10 s^-1 run disordered, for
+            N in (36, 100) and start_rate in (1, 5).
+        delta_y: N -> ``(t, Delta y_D)`` at 20 s^-1.
+    """
+    claims = _claims(claims)
+    out = []
+    if eta_before_thickening:
+        band = claims["Z1_eta_ordered_all_N"].band
+        out.append(judge("Z1_eta_ordered_all_N", dict(eta_before_thickening),
+                         passed=_all_in_band(eta_before_thickening, band), claims=claims,
+                         deviations=deviations, reason=f"every N in band {band}"))
+    if eta_high_n36:
+        band = claims["Z2_eta_high_N36"].band
+        out.append(judge("Z2_eta_high_N36", dict(eta_high_n36), passed=_all_in_band(eta_high_n36, band),
+                         claims=claims, deviations=deviations, reason=f"every rate >= 20 in band {band}"))
+    if disorders_n36:
+        out.append(judge("Z3_critical_N36", critical_shear_rate(disorders_n36), claims=claims,
+                         deviations=deviations, reason="lowest simulated rate whose run disorders"))
+    if history:
+        expected = {(36, 1.0): True, (36, 5.0): False, (100, 1.0): True, (100, 5.0): False}
+        got = {k: bool(history.get(k)) for k in expected if k in history}
+        ok = len(got) == 4 and all(got[k] == v for k, v in expected.items())
+        out.append(judge("Z4_metastability", {f"N={n},from={s:g}": v for (n, s), v in got.items()},
+                         passed=ok, claims=claims, deviations=deviations,
+                         reason="disorders from 1 s^-1 start, stays ordered from 5 s^-1 start, N = 36 and 100"))
+    if delta_y:
+        res = {}
+        for n, (t, y) in sorted(delta_y.items()):
+            try:
+                f = _grow.growth_window(t, y, r2_min=r2_min)
+                res[n] = {"rate": f.rate, "r2": f.r2, "decades": f.decades, "initial": float(y[0]),
+                          "ok": f.decades >= MIN_GROWTH_DECADES}
+            except ValueError:
+                res[n] = {"initial": float(y[0]), "ok": False}
+        out.append(judge("Z5_doublets_all_N", res, passed=all(v["ok"] for v in res.values()), claims=claims,
+                         deviations=deviations, reason="exponential growth (R^2 >= 0.95, >= 1 decade) for every N; "
+                                                       "initial Delta y_D reported"))
+    return out

@@ -1,0 +1,234 @@
+"""Tests of sdrepro.analysis.evaluate: synthetic inputs built to satisfy (or to
+break) each claim give pass (or miss) verdicts with the bands of
+reference_data/claims.toml.
+
+The synthetic data follow the paper's descriptions (sections 3.1, 3.2, 3.4):
+ordered sliding layers on a square lattice with spacing R0 = (pi/0.74)^(1/2),
+disordered states as uniform random positions, eta ~ 4 ordered and ~25
+disordered, Delta y_D growing exponentially from 1e-10 and saturating at 1.
+"""
+import math
+
+import numpy as np
+import pytest
+
+from sdrepro.analysis.evaluate import (critical_shear_rate, evaluate_doublets, evaluate_fourier,
+                                       evaluate_microstructure, evaluate_onset, evaluate_system_size)
+from sdrepro.analysis.trajectory import Trajectory
+
+R0 = math.sqrt(math.pi / 0.74)
+NSIDE = 5
+H = NSIDE * R0
+INF = math.inf
+NO_DEVIATIONS = {}
+
+
+def verdicts(vs):
+    return {v.claim_id: v.verdict for v in vs}
+
+
+def le_wrap(true_pos, strain, hx, hy):
+    out = np.array(true_pos, dtype=float)
+    n_up = np.floor(out[..., 1] / hy)
+    out[..., 1] -= n_up * hy
+    out[..., 0] -= n_up * (np.asarray(strain)[:, None] * hy)
+    out[..., 0] -= hx * np.floor(out[..., 0] / hx)
+    return out
+
+
+def lattice(t, theta=None, pair=(14, 19)):
+    ix, iy = np.meshgrid(np.arange(NSIDE), np.arange(NSIDE), indexing="ij")
+    x0, y0 = (ix.ravel() + 0.5) * R0, (iy.ravel() + 0.5) * R0
+    x = x0[None, :] + y0[None, :] * t[:, None]
+    y = np.broadcast_to(y0, x.shape).copy()
+    if theta is not None:
+        u, d = pair
+        cx = 0.5 * (x[:, u] + x[:, d])
+        half = 0.5 * R0 * np.stack([np.cos(theta), np.sin(theta)], axis=-1)
+        x[:, u], y[:, u] = cx - half[:, 0], y0[u] - half[:, 1]
+        x[:, d], y[:, d] = cx + half[:, 0], y0[u] + half[:, 1]
+    return le_wrap(np.stack([x, y], axis=-1), t, H, H)
+
+
+def clusters(rng, box, axis_deg=135.0):
+    """4 near-contact pairs along axis_deg +- 8 deg in the lower-left quarter of a
+    (box x box) cell, 17 well-separated fillers (gaps >= 0.5) in its upper half."""
+    pos = []
+    for k in range(4):
+        c = np.array([(k % 2 + 0.5) * box / 4, (k // 2 + 0.5) * box / 4])
+        th = np.radians(axis_deg + rng.uniform(-8, 8))
+        half = 1.0025 * np.array([math.cos(th), math.sin(th)])
+        pos += [c - half, c + half]
+    slots = [(1.0 + 2.5 * i, box / 2 + 1.5 + 2.5 * j) for j in range(3) for i in range(8)]
+    pos += [np.array(s) for s in slots[:17]]
+    return np.array(pos)
+
+
+@pytest.fixture(scope="module")
+def micro_runs():
+    rng = np.random.default_rng(50)
+    t = np.arange(0.0, 200.0, 1.0)
+    runs = {10.0: Trajectory.from_arrays(t, lattice(t), (H, H)),
+            INF: Trajectory.from_arrays(t, rng.uniform(0, H, (t.size, 25, 2)), (H, H))}
+    p12 = lattice(t)
+    for a, b in ((50.0, 80.0), (120.0, 150.0)):
+        sel = (t >= a) & (t < b)
+        p12[sel] = rng.uniform(0, H, (np.count_nonzero(sel), 25, 2))
+    runs[12.0] = Trajectory.from_arrays(t, p12, (H, H))
+    # 15 s^-1: random, except clusters along the compressive axis around the
+    # eta maximum; a cell twice as large leaves room for well-separated fillers
+    p15 = rng.uniform(0, 2 * H, (t.size, 25, 2))
+    eta15 = 20.0 + rng.normal(0, 1.0, t.size)
+    eta15[89] = 150.0
+    for k in (88, 89, 90):
+        p15[k] = clusters(rng, 2 * H)
+    runs[15.0] = Trajectory.from_arrays(t, p15, (2 * H, 2 * H), eta=eta15)
+    return runs
+
+
+def test_microstructure_claims_pass_on_layered_vs_random(micro_runs):
+    got = verdicts(evaluate_microstructure(micro_runs, layer_spacing=R0, n_layers=NSIDE,
+                                           deviations=NO_DEVIATIONS))
+    assert got == {"G1_layers_at_10": "pass", "G2_disordered_at_15": "pass",
+                   "G3_intermittent_at_12": "pass", "G4_clusters": "pass"}
+
+
+def test_microstructure_claims_miss_when_10_is_disordered(micro_runs):
+    runs = dict(micro_runs)
+    runs[10.0] = runs[INF]
+    got = verdicts(evaluate_microstructure(runs, layer_spacing=R0, n_layers=NSIDE, deviations=NO_DEVIATIONS))
+    assert got["G1_layers_at_10"] == "miss"
+    assert got["G2_disordered_at_15"] == "miss"      # L1(15, inf) no longer below L1(15, 10)
+    assert got["G3_intermittent_at_12"] == "miss"
+
+
+def test_g4_misses_clusters_along_extensional_axis(micro_runs):
+    rng = np.random.default_rng(57)
+    tr = micro_runs[15.0]
+    pos = tr.positions.copy()
+    for k in (88, 89, 90):
+        pos[k] = clusters(rng, 2 * H, axis_deg=45.0)
+    runs = {15.0: Trajectory.from_arrays(tr.t, pos, (2 * H, 2 * H), eta=tr.eta)}
+    got = verdicts(evaluate_microstructure(runs, layer_spacing=R0, n_layers=NSIDE, deviations=NO_DEVIATIONS))
+    assert got == {"G4_clusters": "miss"}
+
+
+def eta_run(t, intervals, rng, peak=120.0):
+    eta = 4.0 + 0.3 * np.sin(2 * np.pi * t) + rng.normal(0, 0.1, t.size)
+    for a, b in intervals:
+        sel = (t >= a) & (t < b)
+        eta[sel] = 25.0 * np.exp(rng.normal(0, 0.3, np.count_nonzero(sel)))
+        eta[np.flatnonzero(sel)[len(np.flatnonzero(sel)) // 2]] = peak
+    return eta
+
+
+@pytest.fixture(scope="module")
+def onset_inputs():
+    rng = np.random.default_rng(51)
+    t = np.arange(0.0, 500.0, 0.1)
+    runs = {12.0: (t, eta_run(t, [(330.0, 360.0), (420.0, 500.0)], rng)),
+            15.0: (t, eta_run(t, [(200.0, 500.0)], rng)),
+            20.0: (t, eta_run(t, [(120.0, 500.0)], rng)),
+            100.0: (t, eta_run(t, [(50.0, 500.0)], rng))}
+    t7 = np.arange(0.0, 600.0, 0.1)
+    o7 = {"ordered_start": (t7, eta_run(t7, [], rng)), "random_start": (t7, eta_run(t7, [(0.0, 150.0)], rng))}
+    tt = np.arange(270.0, 350.0, 0.1)
+    theta = -np.radians(np.clip(tt - 280.0, 0.0, None) * 90.0 / 50.0)
+    tr12 = Trajectory.from_arrays(tt, lattice(tt, theta), (H, H))
+    return runs, o7, tr12
+
+
+def test_onset_claims_pass(onset_inputs):
+    runs, o7, tr12 = onset_inputs
+    vs = evaluate_onset(runs, o7_runs=o7, trajectory_12=tr12, deviations=NO_DEVIATIONS)
+    got = verdicts(vs)
+    assert set(got) == {"O1_ordered_eta", "O2_disordered_eta_peak", "O3_onset_12", "O4_onset_100",
+                        "O5_onset_monotone", "O6_reorder_12", "O7_order_is_preferred_at_10",
+                        "O8_doublet_rotation"}
+    assert all(v == "pass" for v in got.values()), got
+    by_id = {v.claim_id: v for v in vs}
+    assert by_id["O3_onset_12"].value == pytest.approx(330.0, abs=0.3)
+    assert by_id["O8_doublet_rotation"].value == pytest.approx(50.0, abs=0.1)
+
+
+def test_onset_claims_miss_when_not_monotone_and_never_reordering(onset_inputs):
+    runs, o7, _ = onset_inputs
+    rng = np.random.default_rng(52)
+    t = runs[12.0][0]
+    bad = dict(runs)
+    bad[12.0] = (t, eta_run(t, [(100.0, 500.0)], rng))        # earlier than at 15 and 20, no return
+    bad_o7 = dict(o7)
+    bad_o7["ordered_start"] = (o7["ordered_start"][0], eta_run(o7["ordered_start"][0], [(500.0, 600.0)], rng))
+    got = verdicts(evaluate_onset(bad, o7_runs=bad_o7, deviations=NO_DEVIATIONS))
+    assert got["O3_onset_12"] == "miss"
+    assert got["O5_onset_monotone"] == "miss"
+    assert got["O6_reorder_12"] == "miss"
+    assert got["O7_order_is_preferred_at_10"] == "miss"
+
+
+def growth_series(sigma, rng, t_max=None, noise=0.1, dt=0.1):
+    t_break = math.log(1e10) / sigma
+    t = np.arange(0.0, t_max if t_max is not None else 1.5 * t_break, dt)
+    return t, np.minimum(1e-10 * np.exp(sigma * t), 1.0) * np.exp(rng.normal(0, noise, t.size))
+
+
+RATES = {12.0: 0.05, 15.0: 0.08, 20.0: 0.12, 30.0: 0.2, 100.0: 0.4}
+
+
+def test_doublet_claims_pass():
+    rng = np.random.default_rng(53)
+    dy = {g: growth_series(s, rng) for g, s in RATES.items()}
+    check = {30.0: (dy[30.0], growth_series(0.2, rng, t_max=75.0)),
+             100.0: (dy[100.0], growth_series(0.4, rng, t_max=40.0))}
+    vs = evaluate_doublets(dy, dt_check=check, deviations=NO_DEVIATIONS)
+    got = verdicts(vs)
+    assert got == {"D1_exponential_growth": "pass", "D2_rate_increasing": "pass",
+                   "D3_saturation": "pass", "D4_dt_independence": "pass"}
+    d1 = {v.claim_id: v for v in vs}["D1_exponential_growth"].value
+    for g, s in RATES.items():
+        assert abs(d1[g]["rate"] - s) < 3 * d1[g]["stderr"]
+
+
+def test_doublet_claims_miss():
+    rng = np.random.default_rng(54)
+    dy = {g: growth_series(s, rng) for g, s in zip(RATES, (0.4, 0.2, 0.12, 0.08, 0.05))}   # decreasing
+    dy[20.0] = (dy[20.0][0], np.clip(dy[20.0][1], None, 1e-2))                                # saturates at 0.01
+    check = {100.0: (dy[100.0], growth_series(0.06, rng, t_max=40.0))}                       # dt changes the rate
+    got = verdicts(evaluate_doublets(dy, dt_check=check, deviations=NO_DEVIATIONS))
+    assert got["D2_rate_increasing"] == "miss"
+    assert got["D3_saturation"] == "miss"
+    assert got["D4_dt_independence"] == "miss"
+
+
+def test_fourier_claims():
+    rng = np.random.default_rng(55)
+    t = np.arange(0.0, 400.0, 0.05)
+    flat = 0.1 * np.sin(2 * np.pi * t) + 0.02 * np.sin(4 * np.pi * t)
+    grow = sum(3e-3 * np.exp(0.03 * (t - 220.0)) * np.sin(2 * np.pi * f * t + k)
+               for k, f in enumerate((0.2, 0.8, 1.2, 1.8)))
+    y = flat + grow + rng.normal(0, 1e-4, t.size)
+    got = verdicts(evaluate_fourier(t, y, deviations=NO_DEVIATIONS))
+    assert got == {"F1_dominant_frequency": "pass", "F2_growing_peaks": "pass", "F3_harmonics_flat": "pass"}
+    got = verdicts(evaluate_fourier(t, flat + rng.normal(0, 1e-4, t.size), deviations=NO_DEVIATIONS))
+    assert got["F1_dominant_frequency"] == "pass"
+    assert got["F2_growing_peaks"] == "miss" and got["F3_harmonics_flat"] == "miss"
+
+
+def test_system_size_claims():
+    rng = np.random.default_rng(56)
+    assert critical_shear_rate({10.0: False, 15.0: False, 20.0: True, 30.0: True}) == 20.0
+    assert critical_shear_rate({10.0: False}) == INF
+    history = {(36, 1.0): True, (36, 5.0): False, (100, 1.0): True, (100, 5.0): False}
+    dy = {n: growth_series(0.12, rng) for n in (25, 36, 81, 100)}
+    vs = evaluate_system_size(eta_before_thickening={25: 4.1, 36: 3.9, 81: 4.2, 100: 4.0},
+                              eta_high_n36={20.0: 19.0, 50.0: 21.0},
+                              disorders_n36={10.0: False, 15.0: False, 20.0: True},
+                              history=history, delta_y=dy, deviations=NO_DEVIATIONS)
+    assert all(v.verdict == "pass" for v in vs), verdicts(vs)
+    assert len(vs) == 5
+    bad_history = dict(history)
+    bad_history[(100, 5.0)] = True
+    vs = evaluate_system_size(eta_before_thickening={25: 4.1, 36: 7.0}, history=bad_history,
+                              delta_y={25: (np.arange(100.0), np.ones(100) * 0.01 * np.exp(rng.normal(0, 0.1, 100)))},
+                              deviations=NO_DEVIATIONS)
+    assert verdicts(vs) == {"Z1_eta_ordered_all_N": "miss", "Z4_metastability": "miss", "Z5_doublets_all_N": "miss"}
