@@ -533,3 +533,49 @@ def test_sigterm_is_a_resumable_stop(tmp_path, scene_file, monkeypatch, capsys):
     monkeypatch.setattr(StandInEngine.Simulation, "step", original)
     assert run([scene_file, "--out", tmp_path / "cut", "--quiet", "--resume"]) == 0
     assert_same_run(tmp_path / "ref", tmp_path / "cut")
+
+
+@pytest.mark.slow
+def test_real_engine_sigkill_and_resume_equals_uninterrupted(tmp_path):
+    """``python -m sdrepro run`` killed with SIGKILL mid-run, then --resume (real engine)."""
+    f = tmp_path / "real.toml"
+    f.write_text(REAL.format(integrator="ab4").replace("duration = 0.3", "duration = 3.0")
+                 .replace("dt = 1e-2", "dt = 2e-3"))
+    assert run([f, "--out", tmp_path / "ref", "--quiet"]) == 0
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "sdrepro", "run", str(f), "--out", str(out), "--quiet"],
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline:
+            meta = out / "metadata.json"
+            if meta.exists() and json.loads(meta.read_text())["final_strain"] >= 0.5:
+                break
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(0.02)
+        else:
+            pytest.fail("no checkpoint at strain 0.5 within 300 s")
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == -signal.SIGKILL and not (out / "summary.json").exists()
+    assert run([f, "--out", out, "--quiet", "--resume"]) == 0
+    assert_same_run(tmp_path / "ref", out)
+
+
+#: Claim V3 of the paper (section 3.1, figure 3): eta "about 4" for ordered sliding
+#: layers at 1-10 1/s; acceptance band [3.0, 5.5] (shared/reference/paper_claims.toml).
+V3_BAND = (3.0, 5.5)
+
+
+@pytest.mark.slow
+def test_acceptance_ordered_n25_over_20_strain_units(tmp_path):
+    """Issue 5 acceptance: ``sdrepro run scenes/ordered-n25.toml --set duration=20``."""
+    out = tmp_path / "ordered"
+    assert run([ROOT / "scenes" / "ordered-n25.toml", "--out", out, "--quiet", "--set", "duration=20"]) == 0
+    s = json.loads((out / "summary.json").read_text())
+    assert V3_BAND[0] <= s["eta_mean"] <= V3_BAND[1], s
+    assert s["overlaps"] == 0 and s["complete"]
