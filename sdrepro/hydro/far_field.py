@@ -251,10 +251,18 @@ def mobility(
     delta = lees_edwards_offset(float(strain), hx, hy)
     _check_distinct(pos, hx, hy, delta)
     lam, r_cut, k_cut = ewald_parameters(hx, hy, tol, xi)
+    return _mobility_offset(pos, hx, hy, delta, zc, lam, r_cut, k_cut, scheme == "paper")
+
+
+def _mobility_offset(pos, hx, hy, delta, zc, lam, r_cut, k_cut, paper):
+    """M∞ for an explicit offset δ (any value: δ and δ ± h_x are one lattice).
+
+    Real-space sum, k_z-presummed reciprocal sum and self terms; symmetric by
+    construction (the βα blocks are the transposes of the αβ blocks).
+    """
     n = pos.shape[0]
     M = np.zeros((6 * n, 6 * n))
     c, p = _ewald.erfc_iterate_coefficients(lam)
-    paper = scheme == "paper"
     _ewald.real_space_sum(pos, hx, hy, delta, zc, lam, r_cut, c, p, paper,
                           PAPER_IMAGE_RANGE, M)
     kpar, weight = _wave_vectors(hx, hy, delta, k_cut)
@@ -265,7 +273,7 @@ def mobility(
     blk = _self_block(lam)
     for a in range(n):
         M[6 * a:6 * a + 6, 6 * a:6 * a + 6] += blk
-    return 0.5 * (M + M.T)
+    return M
 
 
 def resistance(
