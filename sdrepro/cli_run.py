@@ -292,6 +292,8 @@ def main_run(argv: list[str] | None = None) -> int:
     observers = build_observers(scene.observers)
     extra: dict = {}
     try:
+        if out.exists() and not out.is_dir():
+            raise SceneError("--out", f"{out} exists and is not a directory", "give a directory path")
         if args.resume:
             state, extra = sio.load_checkpoint(ckpt, scene, observers)
             extra["resumes"] = int(extra.get("resumes", 0)) + 1

@@ -234,6 +234,11 @@ def test_run_writes_all_outputs(tmp_path, scene_file, monkeypatch, capsys):
     h = t["box"][0]
     d = t["t"] * h
     assert np.allclose(t["offsets"], d - h * np.floor(d / h + 0.5), atol=1e-12)
+    from sdrepro.analysis.trajectory import Trajectory
+
+    tr = Trajectory.from_npz(out / "trajectory.npz")
+    assert tr.n_samples == 21 and tr.n_particles == 9
+    assert np.array_equal(tr.eta, cols["eta"]) and np.array_equal(tr.positions, t["positions"])
 
 
 def test_same_scene_gives_bitwise_identical_runs(tmp_path, scene_file, monkeypatch):
@@ -346,6 +351,8 @@ def test_malformed_scene_exits_2_naming_the_field(tmp_path, scene_file, monkeypa
     assert run([scene_file]) == 2  # --out missing
     assert "--out" in capsys.readouterr().err
     assert not out.exists()
+    assert run([scene_file, "--out", scene_file]) == 2  # a file, not a directory
+    assert "--out: " in capsys.readouterr().err
 
 
 def test_overlapping_initial_particles_exit_2(tmp_path, monkeypatch, capsys):
