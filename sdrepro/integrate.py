@@ -20,7 +20,7 @@ at a fixed step (1e-3 ordered, 7.8125e-6 disordered; paper section 3). Here:
   as-last reuse (3 new evaluations per accepted step) and two step controls:
 
   1. local error: max |x_3 - x_2| <= atol (positions, in radii);
-  2. gaps: a caller-supplied ``gap_ratio(x_old, x_new)`` = max over near pairs
+  2. gaps: a caller-supplied ``gap_ratio(x_old, x_new, dt)`` = max over near pairs
      of |h_new - h_old| / (gap_fraction * max(h_old, h_floor)) must be <= 1,
      i.e. no gap changes by more than a fraction of itself in one step; a
      caller-supplied ``gap_dt(x, v)`` caps the step *before* trying it, from
@@ -190,7 +190,7 @@ class BogackiShampine(Integrator):
             the uncapped proposal is kept for the next step.
         gap_dt: callable (x, v) -> largest step allowed by the approach rates
             (or None).
-        gap_ratio: callable (x_old, x_new) -> gap change / allowance (or None).
+        gap_ratio: callable (x_old, x_new, dt) -> gap change / allowance (or None).
         max_tries: give up (RuntimeError) after this many rejections (default 60).
     """
 
@@ -204,10 +204,12 @@ class BogackiShampine(Integrator):
             raise ValueError(f"need atol > 0 and 0 < dt_min <= dt_max; got atol={atol}, "
                              f"dt_min={dt_min}, dt_max={dt_max}")
         evals = 0
-        if f0 is not None:
+        if history.derivs:
+            # FSAL: f at the current point from the last step (preferred over f0 so that a
+            # run resumed from a checkpoint takes bitwise the same steps)
+            k1 = history.derivs[0]
+        elif f0 is not None:
             k1 = f0
-        elif history.derivs:
-            k1 = history.derivs[0]  # FSAL: f at the current point from the last step
         else:
             k1 = f(t, x)
             evals += 1
@@ -225,7 +227,7 @@ class BogackiShampine(Integrator):
             evals += 3
             x2 = x + h * (_BS_B2[0] * k1 + _BS_B2[1] * k2 + _BS_B2[2] * k3 + _BS_B2[3] * k4)
             err = float(np.max(np.abs(x3 - x2))) / atol if x.size else 0.0
-            gr = float(gap_ratio(x, x3)) if gap_ratio is not None else 0.0
+            gr = float(gap_ratio(x, x3, h)) if gap_ratio is not None else 0.0
             if not (math.isfinite(err) and math.isfinite(gr)):
                 err = gr = math.inf
             fac_err = 5.0 if err == 0 else 0.9 * err ** (-1.0 / 3.0)

@@ -123,7 +123,7 @@ def test_gap_controls_shorten_the_step():
     assert res.dt == pytest.approx(0.01)
     # a posteriori: reject while the "gap change" exceeds its allowance (ratio grows with dt)
     res = integ.step(rhs, 0.0, X0, 0.5, History(), atol=1.0, dt_max=0.5,
-                     gap_ratio=lambda a, b: float(np.abs(b - a).max()) / 0.05)
+                     gap_ratio=lambda a, b, dt: float(np.abs(b - a).max()) / 0.05)
     assert np.abs(res.x - X0).max() <= 0.05 and res.n_rejected >= 1
 
 

@@ -1,0 +1,647 @@
+"""The Stokesian Dynamics step: forces, resistance solve, stresslets, time integration.
+
+Dratler, Schowalter & Hoffman (1997), section 2. N spheres in the z = 0 plane of
+a sheared periodic cell (Lees–Edwards), force- and torque-free, moved by the
+velocities solving eq. (5), R_FU (U - U_inf) = F_p + R_FE : E_inf.
+
+Conventions (SD units: lengths a, time 1/gdot = strain, velocities gdot a,
+forces 6 pi eta a^2 gdot, torques/stresslets 6 pi eta a^3 gdot). Per particle
+the resistance matrix R (6N x 6N, ``sdrepro.hydro.resistance.assemble_resistance``)
+is ordered (U_x, U_y, Omega_z, E1, E2, E3) <-> (F_x, F_y, T_z, S1, S2, S3), with
+loads exerted *on the fluid* (REFERENCE.md section 1.2). The solve (REFERENCE.md
+section 5, "Solve, per time step"):
+
+* unknowns V_a = (U_x - y_a, U_y, Omega_z + 1/2) (velocities relative to
+  u_inf = (y, 0, 0), Omega_inf_z = -1/2), strain vector E_a = (0, 1/sqrt 2, 0);
+* R_VV V = R_VE E + F_p, by Cholesky (SPD checked; a failure raises
+  :class:`ResistanceError` with a diagnosis);
+* stresslets (eq. 8) S = -R_SV V + R_SE E, only when sampled;
+* eq. (7) viscosity (:mod:`sdrepro.rheology`), hydrodynamic and interparticle
+  parts apart.
+
+U_inf is evaluated at the particle's own y: positions are continuous during a
+step; after each step they are wrapped into the primary cell (Lees–Edwards,
+REFERENCE.md section 6) and every stored velocity of the integrator history is
+re-imaged with them (U_x <- U_x + (y_new - y_old), exact because U - U_inf is
+image invariant), so multistep histories survive boundary crossings.
+
+The far-field part (M_inf)^-1 is rebuilt every ``T_inv`` strain units (paper
+section 2) at an *anchor* configuration stored in :class:`SDState`; between
+rebuilds the same matrix is reused and only the pair terms follow the
+particles. Because the anchor is part of the state, a resumed run rebuilds the
+identical matrix and continues bitwise.
+
+Nothing a scene does not declare is computed: no M_inf without
+``scene.far_field``, no pair search for forces without an active force term,
+no stresslets between samples (:class:`EngineCache` counts each).
+
+The engine never prints or writes files: :class:`Simulation` reports through
+callbacks.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field, replace
+from typing import Callable, Iterable
+
+import numpy as np
+import scipy.linalg
+
+from sdrepro import rheology
+from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces
+from sdrepro.integrate import History, get_integrator
+
+SQRT2 = math.sqrt(2.0)
+
+#: gap [a] below which the adaptive gap control uses this floor instead of the gap itself
+GAP_FLOOR = 1.0e-6
+#: pairs closer than this centre distance [a] are watched by the adaptive gap control
+GAP_WATCH = 3.0
+#: the a-priori gap step (from the current approach rates) is this fraction of the allowance
+GAP_SAFETY = 0.7
+
+
+class ResistanceError(RuntimeError):
+    """The kinematic resistance block is not symmetric positive definite (diagnosis in the message)."""
+
+
+# ---------------------------------------------------------------------------
+# state
+# ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class SDState:
+    """Everything needed to continue a run bitwise (engine-io checkpoints it).
+
+    Attributes:
+        positions: (N, 2) centres [a], wrapped into the primary cell.
+        strain: accumulated strain gamma [-] (= time in SD units).
+        step: accepted integrator steps so far.
+        history: integrator memory (multistep derivatives / FSAL), velocities [gdot a].
+        dt: size of the last step [strain] (nan before the first).
+        dt_next: step to try next [strain] (the scene's dt at the start).
+        far_positions: (N, 2) anchor configuration of the cached (M_inf)^-1, or None.
+        far_strain: strain of that anchor, or None.
+        next_sample: index k of the next sampling strain k * sample_every.
+        next_checkpoint: index k of the next checkpoint strain k * checkpoint_every.
+        n_evals: right-hand-side evaluations (resistance solves) so far.
+        n_rejected: rejected adaptive tries so far.
+        n_forced: adaptive steps accepted at dt_min despite a failed control.
+        seed: the seed of the random initial configuration, if any.
+    """
+
+    positions: np.ndarray
+    strain: float = 0.0
+    step: int = 0
+    history: History = field(default_factory=History)
+    dt: float = math.nan
+    dt_next: float = math.nan
+    far_positions: np.ndarray | None = None
+    far_strain: float | None = None
+    next_sample: int = 0
+    next_checkpoint: int = 1
+    n_evals: int = 0
+    n_rejected: int = 0
+    n_forced: int = 0
+    seed: int | None = None
+
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Flat dict of numpy arrays (for ``np.savez``); :meth:`from_arrays` inverts it bitwise."""
+        out = {
+            "positions": np.array(self.positions, dtype=np.float64),
+            "strain": np.float64(self.strain),
+            "step": np.int64(self.step),
+            "history_dt": np.float64(self.history.dt),
+            "history": (np.stack(self.history.derivs) if self.history.derivs
+                        else np.zeros((0,) + np.shape(self.positions))),
+            "dt": np.float64(self.dt),
+            "dt_next": np.float64(self.dt_next),
+            "has_far": np.bool_(self.far_positions is not None),
+            "far_positions": (np.array(self.far_positions, dtype=np.float64) if self.far_positions is not None
+                              else np.zeros((0, 2))),
+            "far_strain": np.float64(self.far_strain if self.far_strain is not None else math.nan),
+            "next_sample": np.int64(self.next_sample),
+            "next_checkpoint": np.int64(self.next_checkpoint),
+            "n_evals": np.int64(self.n_evals),
+            "n_rejected": np.int64(self.n_rejected),
+            "n_forced": np.int64(self.n_forced),
+            "seed": np.int64(-1 if self.seed is None else self.seed),
+        }
+        return out
+
+    @classmethod
+    def from_arrays(cls, d) -> "SDState":
+        """Inverse of :meth:`to_arrays`."""
+        has_far = bool(d["has_far"])
+        seed = int(d["seed"])
+        hist = np.asarray(d["history"], dtype=np.float64)
+        return cls(
+            positions=np.array(d["positions"], dtype=np.float64),
+            strain=float(d["strain"]),
+            step=int(d["step"]),
+            history=History(float(d["history_dt"]), tuple(np.array(h) for h in hist)),
+            dt=float(d["dt"]),
+            dt_next=float(d["dt_next"]),
+            far_positions=np.array(d["far_positions"], dtype=np.float64) if has_far else None,
+            far_strain=float(d["far_strain"]) if has_far else None,
+            next_sample=int(d["next_sample"]),
+            next_checkpoint=int(d["next_checkpoint"]),
+            n_evals=int(d["n_evals"]),
+            n_rejected=int(d["n_rejected"]),
+            n_forced=int(d["n_forced"]),
+            seed=None if seed < 0 else seed,
+        )
+
+
+@dataclass(frozen=True)
+class Kinematics:
+    """Velocities (and, when sampled, stresslets and viscosity) of one configuration.
+
+    Attributes:
+        U: (N, 2) translational velocities [gdot a], absolute: U = V + (y, 0)
+            with y the particle's own coordinate.
+        omega: (N,) angular velocities about z [gdot] (-1/2 for a free sphere).
+        V: (N, 3) velocities relative to the imposed flow (U_x - y, U_y, Omega_z + 1/2).
+        forces: (N, 2) interparticle forces F_p [6 pi eta a^2 gdot].
+        virial: pair sum of eq. (7), sum_{a<b} F^{ab}_x (y_b - y_a).
+        stresslets: (N, 3) hydrodynamic stresslets S_h (S1, S2, S3) [6 pi eta a^3 gdot], or None.
+        eta, eta_hydro, eta_interparticle: eq. (7) (nan when stresslets were not computed).
+    """
+
+    U: np.ndarray
+    omega: np.ndarray
+    V: np.ndarray
+    forces: np.ndarray
+    virial: float
+    stresslets: np.ndarray | None = None
+    eta: float = math.nan
+    eta_hydro: float = math.nan
+    eta_interparticle: float = math.nan
+
+
+@dataclass
+class EngineCache:
+    """Reusable work between evaluations, with counters of what was computed.
+
+    Attributes:
+        r_inf: cached (M_inf)^-1 (6N x 6N) for the anchor (far_strain, far_key).
+        n_far_builds: (M_inf)^-1 builds.
+        n_assemblies: resistance assemblies.
+        n_force_evals: interparticle-force evaluations (pair searches).
+        n_stresslets: stresslet evaluations.
+    """
+
+    r_inf: np.ndarray | None = field(default=None, repr=False)
+    far_strain: float | None = None
+    far_key: bytes | None = field(default=None, repr=False)
+    n_far_builds: int = 0
+    n_assemblies: int = 0
+    n_force_evals: int = 0
+    n_stresslets: int = 0
+    force_params: PairForceParams | None = None
+
+
+# ---------------------------------------------------------------------------
+# scene -> physics
+# ---------------------------------------------------------------------------
+
+
+def force_params(scene) -> PairForceParams:
+    """The eq. (6) terms the scene declares (a term left out is off)."""
+    tau = gs = 0.0
+    gs = math.inf
+    if scene.electrostatic is not None and not math.isinf(scene.flow.gdot_star):
+        tau, gs = scene.electrostatic.tau, scene.flow.gdot_star
+    tau1, g1 = 0.0, 1.0
+    if scene.overlap_repulsion is not None:
+        tau1, g1 = scene.overlap_repulsion.tau1, scene.overlap_repulsion.gdot1_star
+    return PairForceParams(tau=float(tau), gdot_star=float(gs), tau1=float(tau1), gdot1_star=float(g1))
+
+
+def _far_field_resistance(scene, positions, strain):
+    """(M_inf)^-1 at the given configuration (``sdrepro.hydro.far_field.resistance``)."""
+    from sdrepro.hydro import far_field
+
+    box = scene.box
+    ff = scene.far_field
+    return far_field.resistance(np.asarray(positions, dtype=float), (box.hx, box.hy), strain=float(strain),
+                                z_cell=ff.z_cell_factor * box.hy, tol=ff.tol)
+
+
+def _assemble(scene, positions, strain, r_inf):
+    """Full 6N x 6N resistance (``sdrepro.hydro.resistance.assemble_resistance``)."""
+    from sdrepro.hydro.resistance import assemble_resistance
+
+    lub = scene.lubrication
+    return assemble_resistance(
+        positions, scene.box, strain,
+        far_field="ewald" if scene.far_field is not None else "none",
+        lubrication=lub.form if lub is not None else "none",
+        cutoff=lub.cutoff if lub is not None else 4.0,
+        r_inf=r_inf,
+    )
+
+
+def _index_sets(n):
+    base = 6 * np.arange(n)[:, None]
+    kin = (base + np.arange(3)).ravel()
+    strn = (base + np.arange(3, 6)).ravel()
+    return kin, strn
+
+
+def _diagnose(rvv, positions, box, strain, exc) -> str:
+    parts = [f"the kinematic resistance block R_VV ({rvv.shape[0]}x{rvv.shape[0]}) is not SPD ({exc})"]
+    if not np.all(np.isfinite(rvv)):
+        parts.append(f"{int(np.count_nonzero(~np.isfinite(rvv)))} entries are nan/inf")
+    else:
+        asym = float(np.max(np.abs(rvv - rvv.T)))
+        w = np.linalg.eigvalsh(0.5 * (rvv + rvv.T))
+        parts.append(f"smallest eigenvalue {w[0]:.3e}, largest {w[-1]:.3e}, max asymmetry {asym:.1e}")
+    n = len(positions)
+    if n > 1:
+        i, j = np.triu_indices(n, 1)
+        dr = box.minimum_image(positions[j] - positions[i], strain)
+        gaps = np.hypot(dr[:, 0], dr[:, 1]) - 2.0
+        k = int(np.argmin(gaps))
+        parts.append(f"minimum gap {gaps[k]:.3e} a between particles {i[k]} and {j[k]}")
+    parts.append("likely causes: overlapping particles (turn on overlap_repulsion or reduce dt), "
+                 "a far-field matrix refreshed too rarely (lower effects.far_field.t_inv), or a "
+                 "lubrication cutoff beyond the cell")
+    return "; ".join(parts) + f"; at strain {strain}"
+
+
+def _solve(scene, positions, strain, r_inf, fres: ForceResult, want_stresslets: bool):
+    """V (N,3) and, if asked, stresslets (N,3), from the resistance of one configuration."""
+    n = len(positions)
+    R = _assemble(scene, positions, strain, r_inf)
+    kin, strn = _index_sets(n)
+    rvv = R[np.ix_(kin, kin)]
+    # R_VE . E with E_a = (0, 1/sqrt2, 0): the E2 columns summed over particles
+    e2 = 6 * np.arange(n) + 4
+    rhs = R[np.ix_(kin, e2)].sum(axis=1) / SQRT2
+    fp = np.zeros((n, 3))
+    fp[:, :2] = fres.forces
+    rhs = rhs + fp.ravel()
+    try:
+        cf = scipy.linalg.cho_factor(rvv, lower=True, check_finite=False)
+        if not np.all(np.isfinite(cf[0])):
+            raise np.linalg.LinAlgError("non-finite Cholesky factor")
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise ResistanceError(_diagnose(rvv, positions, scene.box, strain, exc)) from None
+    v = scipy.linalg.cho_solve(cf, rhs, check_finite=False)
+    stress = None
+    if want_stresslets:
+        rsv = R[np.ix_(strn, kin)]
+        rse_e = R[np.ix_(strn, e2)].sum(axis=1) / SQRT2
+        stress = (-rsv @ v + rse_e).reshape(n, 3)
+    return v.reshape(n, 3), stress
+
+
+def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stresslets=False) -> Kinematics:
+    positions = np.asarray(positions, dtype=float)
+    n = len(positions)
+    params = cache.force_params if cache.force_params is not None else force_params(scene)
+    cache.force_params = params
+    if params.active:
+        fres = interparticle_forces(positions, scene.box, strain, params)
+        cache.n_force_evals += 1
+    else:
+        fres = ForceResult(np.zeros((n, 2)), 0.0, 0)
+    v, stress = _solve(scene, positions, strain, r_inf, fres, want_stresslets)
+    cache.n_assemblies += 1
+    U = v[:, :2].copy()
+    U[:, 0] += positions[:, 1]
+    omega = v[:, 2] - 0.5
+    if stress is None:
+        return Kinematics(U, omega, v, fres.forces, fres.virial)
+    cache.n_stresslets += 1
+    vis = rheology.viscosity(stress, fres.virial, scene.particles.phi_a, n)
+    return Kinematics(U, omega, v, fres.forces, fres.virial, stress, vis.eta, vis.eta_hydro,
+                      vis.eta_interparticle)
+
+
+def _r_inf_for(scene, state: SDState, cache: EngineCache):
+    """The cached (M_inf)^-1 for the state's anchor (built if the anchor changed); None without far field."""
+    if scene.far_field is None:
+        return None
+    if state.far_positions is None:
+        raise ValueError("state.far_positions: the scene has a far field but the state has no anchor; "
+                         "build states with initial_state() or Simulation")
+    key = np.ascontiguousarray(state.far_positions).tobytes()
+    if cache.r_inf is None or cache.far_strain != state.far_strain or cache.far_key != key:
+        cache.r_inf = _far_field_resistance(scene, state.far_positions, state.far_strain)
+        cache.far_strain, cache.far_key = state.far_strain, key
+        cache.n_far_builds += 1
+    return cache.r_inf
+
+
+def _with_anchor(scene, state: SDState) -> SDState:
+    """Move the far-field anchor to the current configuration if T_inv has elapsed (or none yet)."""
+    if scene.far_field is None:
+        return state
+    t_inv = scene.far_field.t_inv
+    if state.far_positions is None or state.strain - state.far_strain >= t_inv * (1 - 1e-9):
+        return replace(state, far_positions=np.array(state.positions, copy=True), far_strain=float(state.strain))
+    return state
+
+
+def velocities(scene, state: SDState, cache: EngineCache | None = None, stresslets: bool | None = None) -> Kinematics:
+    """Kinematics of ``state`` (velocities; stresslets and eq. (7) if asked).
+
+    Args:
+        scene: the :class:`sdrepro.scene.Scene`.
+        state: positions and strain (and the far-field anchor if the scene has a far field).
+        cache: reused between calls (far-field matrix, counters); a fresh one if None.
+        stresslets: compute stresslets and viscosity; default ``scene.stresslets``.
+    """
+    cache = EngineCache() if cache is None else cache
+    want = scene.stresslets if stresslets is None else bool(stresslets)
+    state = _with_anchor(scene, state)
+    r_inf = _r_inf_for(scene, state, cache)
+    return _evaluate(scene, state.positions, state.strain, cache, r_inf, want)
+
+
+# ---------------------------------------------------------------------------
+# initial configurations
+# ---------------------------------------------------------------------------
+
+
+def lattice_positions(n: int, h: float) -> np.ndarray:
+    """Square lattice of m x m = n sites, spacing h/m [a] (= R0 = (pi/phi_a)^1/2), offset by half a spacing."""
+    m = math.isqrt(n)
+    if m * m != n:
+        raise ValueError(f"particles.n: a square lattice needs a perfect square, got {n}")
+    s = h / m
+    g = (np.arange(m) + 0.5) * s
+    xx, yy = np.meshgrid(g, g, indexing="xy")
+    return np.column_stack([xx.ravel(), yy.ravel()])
+
+
+def random_positions(n: int, box, rng: np.random.Generator, min_gap: float = 1e-3,
+                     max_sweeps: int = 20000) -> np.ndarray:
+    """Random non-overlapping configuration: uniform random centres, then overlap relaxation.
+
+    Random sequential addition jams near phi_a = 0.55, below the paper's 0.74, so
+    centres are drawn uniformly and then relaxed (Jacobi sweeps of a harmonic
+    overlap repulsion): every pair closer than 2 + 5 ``min_gap`` is pushed apart
+    along its line of centres by a quarter of its deficit, until every gap is at
+    least ``min_gap`` [a]. (A half-deficit push oscillates once a sphere has many
+    contacts.) About 300 sweeps for N = 25 at phi_a = 0.74. Deterministic for a
+    given generator state.
+
+    Raises:
+        ValueError: if no configuration is found within ``max_sweeps`` sweeps.
+    """
+    from sdrepro.neighbors import pairs_within
+
+    x = np.column_stack([rng.uniform(0, box.hx, n), rng.uniform(0, box.hy, n)])
+    accept, target = 2.0 + min_gap, 2.0 + 5.0 * min_gap
+    for _ in range(max_sweeps):
+        i, j, dr = pairs_within(x, box, 0.0, target)
+        r = np.hypot(dr[:, 0], dr[:, 1])
+        if len(i) == 0 or r.min() >= accept:
+            return box.wrap(x, 0.0)
+        r = np.where(r == 0, 1e-12, r)
+        push = (0.25 * (target - r) / r)[:, None] * dr
+        disp = np.zeros_like(x)
+        np.add.at(disp, j, push)
+        np.add.at(disp, i, -push)
+        x = box.wrap(x + disp, 0.0)
+    raise ValueError(f"particles.phi_a: no non-overlapping random configuration of {n} spheres found "
+                     f"in {max_sweeps} sweeps; lower phi_a or use init = \"lattice\"")
+
+
+def initial_state(scene, rng: np.random.Generator | None = None) -> SDState:
+    """The state at strain 0 declared by ``scene.particles``.
+
+    "lattice": :func:`lattice_positions`; "random": :func:`random_positions` with
+    ``numpy.random.default_rng(seed)`` (or ``rng`` if given); "file"/"run": via
+    ``sdrepro.io`` (the positions file, or the final state of another run).
+    """
+    p = scene.particles
+    box = scene.box
+    seed = None
+    if p.init == "lattice":
+        x = lattice_positions(p.n, box.hx)
+    elif p.init == "random":
+        seed = p.seed
+        rng = np.random.default_rng(p.seed) if rng is None else rng
+        x = random_positions(p.n, box, rng)
+    elif p.init in ("file", "run"):
+        from sdrepro import io as sdio
+
+        x = (sdio.load_positions(p.path) if p.init == "file" else sdio.load_final_positions(p.path))
+        x = np.asarray(x, dtype=float)
+        if x.shape != (p.n, 2):
+            raise ValueError(f"particles.path: {p.path} holds positions of shape {x.shape}, "
+                             f"the scene declares n = {p.n}; fix particles.n or the file")
+        x = box.wrap(x, 0.0)
+    else:  # pragma: no cover - the scene validates init
+        raise ValueError(f"particles.init: unknown kind {p.init!r}")
+    state = SDState(positions=x, strain=0.0, dt_next=scene.integrator.dt, seed=seed)
+    return _with_anchor(scene, state)
+
+
+# ---------------------------------------------------------------------------
+# the run
+# ---------------------------------------------------------------------------
+
+
+def _near_pairs(scene, positions, strain):
+    from sdrepro.neighbors import pairs_within
+
+    cut = min(GAP_WATCH, 0.5 * min(scene.box.hx, scene.box.hy))
+    return pairs_within(positions, scene.box, strain, cut)
+
+
+@dataclass(frozen=True)
+class RunInfo:
+    """Progress report passed to ``progress_cb`` after every sample.
+
+    Attributes:
+        strain, step: where the run is.
+        until: the strain the run goes to.
+        wall_s: seconds since :meth:`Simulation.run` started.
+        eta: last sampled viscosity (nan if not sampled).
+        min_gap: minimum surface gap at the last sample [a].
+        dt: last step [strain].
+    """
+
+    strain: float
+    step: int
+    until: float
+    wall_s: float
+    eta: float
+    min_gap: float
+    dt: float
+
+
+class Simulation:
+    """A run of one scene: the only stateful object of the engine.
+
+    ``Simulation(scene, state).run(until_strain, observers, checkpoint_cb,
+    progress_cb)`` advances ``self.state`` to ``until_strain``; ``self.state`` is
+    always the last completed step (safe to checkpoint after Ctrl-C).
+    """
+
+    def __init__(self, scene, state: SDState | None = None):
+        self.scene = scene
+        self.state = initial_state(scene) if state is None else state
+        self.cache = EngineCache(force_params=force_params(scene))
+        self.integrator = get_integrator(scene.integrator.name)
+
+    # -- pieces -------------------------------------------------------------
+
+    def _rhs(self, state: SDState):
+        scene, cache = self.scene, self.cache
+        r_inf = _r_inf_for(scene, state, cache)
+
+        def f(t, x):
+            return _evaluate(scene, x, t, cache, r_inf, False).U
+
+        return f
+
+    def _controls(self, state: SDState, x0):
+        integ = self.scene.integrator
+        if not self.integrator.adaptive:
+            return {}
+        i, j, dr0 = _near_pairs(self.scene, x0, state.strain)
+        frac = integ.gap_fraction
+        r0 = np.hypot(dr0[:, 0], dr0[:, 1])
+        h0 = r0 - 2.0
+        allow = frac * np.maximum(h0, GAP_FLOOR)
+
+        def gap_dt(x, v):
+            if len(i) == 0:
+                return math.inf
+            dv = v[j] - v[i]
+            dv[:, 0] += dr0[:, 1] - (x[j, 1] - x[i, 1])  # velocity of the minimum image of j
+            rate = np.abs(np.einsum("ij,ij->i", dr0, dv) / r0)
+            moving = rate > 0
+            if not np.any(moving):
+                return math.inf
+            return GAP_SAFETY * float(np.min(allow[moving] / rate[moving]))
+
+        # x-shift per unit strain of the image of j used by the pair (Lees–Edwards: the image
+        # n cells up moves with u_inf + n h_y, so its offset grows by n h_y per unit strain)
+        image_shift = dr0[:, 1] - (x0[j, 1] - x0[i, 1])
+
+        def gap_ratio(xa, xb, dt):
+            if len(i) == 0:
+                return 0.0
+            dr = dr0 + (xb[j] - xb[i]) - (xa[j] - xa[i])
+            dr[:, 0] += image_shift * dt
+            h1 = np.hypot(dr[:, 0], dr[:, 1]) - 2.0
+            return float(np.max(np.abs(h1 - h0) / allow))
+
+        return dict(atol=integ.atol, dt_min=integ.dt_min, dt_max=integ.dt_max, gap_dt=gap_dt,
+                    gap_ratio=gap_ratio)
+
+    def step(self, dt_cap: float = math.inf, f0=None) -> SDState:
+        """Take one integrator step (no sampling); returns and stores the new state."""
+        scene = self.scene
+        state = _with_anchor(scene, self.state)
+        x0 = state.positions
+        f = self._rhs(state)
+        controls = self._controls(state, x0)
+        dt = state.dt_next if math.isfinite(state.dt_next) else scene.integrator.dt
+        if self.integrator.adaptive:
+            controls["dt_cap"] = dt_cap
+        elif dt_cap < dt * (1 - 1e-9):
+            dt = dt_cap  # a shortened step (AB restarts its history)
+        res = self.integrator.step(f, state.strain, x0, dt, state.history, f0=f0, **controls)
+        x_new = res.x
+        if not np.all(np.isfinite(x_new)):
+            raise FloatingPointError(f"non-finite positions after the step at strain {state.strain}")
+        wrapped = scene.box.wrap(x_new, res.t)
+        shift = wrapped[:, 1] - x_new[:, 1]
+        hist = res.history
+        if np.any(shift != 0.0):
+            add = np.zeros_like(x_new)
+            add[:, 0] = shift
+            hist = hist.shifted(add)
+        new = replace(state, positions=wrapped, strain=res.t, step=state.step + 1, history=hist,
+                      dt=res.dt, dt_next=res.dt_next if self.integrator.adaptive else scene.integrator.dt,
+                      n_evals=state.n_evals + res.n_evals, n_rejected=state.n_rejected + res.n_rejected,
+                      n_forced=state.n_forced + res.n_forced)
+        self.state = new
+        return new
+
+    def run(self, until_strain: float | None = None, observers: Iterable = (),
+            checkpoint_cb: Callable[[SDState], None] | None = None,
+            progress_cb: Callable[[RunInfo], None] | None = None) -> SDState:
+        """Advance to ``until_strain`` (default ``scene.duration``), sampling and checkpointing on the way.
+
+        Sampling strains are k * scene.sample_every (k = state.next_sample, ...):
+        at each, kinematics with stresslets (if ``scene.stresslets``) are computed
+        and every observer's ``sample(scene, state, kin)`` is called; the same
+        velocities start the next step (no extra solve). ``checkpoint_cb(state)``
+        is called at k * scene.checkpoint_every and at the end. Steps are
+        shortened to land exactly on these strains (the adaptive scheme caps its
+        step; AB4 restarts its history after a shortened step, so choose
+        sample_every as a multiple of dt).
+        """
+        scene = self.scene
+        until = _grid(float(scene.duration if until_strain is None else until_strain))
+        observers = list(observers)
+        se, ce = scene.sample_every, scene.checkpoint_every
+        t_start = time.perf_counter()
+        eta_last, gap_last = math.nan, math.nan
+        tol = 1e-9 * max(scene.integrator.dt, 1e-12)
+        last_ck = None
+        while True:
+            state = self.state
+            f0 = None
+            t_sample = _grid(state.next_sample * se)
+            if state.strain >= t_sample - tol and t_sample <= until + tol:
+                st = _with_anchor(scene, state)
+                self.state = st
+                kin = _evaluate(scene, st.positions, st.strain, self.cache, _r_inf_for(scene, st, self.cache),
+                                scene.stresslets)
+                for ob in observers:
+                    ob.sample(scene, st, kin)
+                f0 = kin.U
+                eta_last = kin.eta
+                gap_last = _min_gap(scene, st.positions, st.strain)
+                self.state = replace(st, next_sample=st.next_sample + 1)
+                if progress_cb is not None:
+                    progress_cb(RunInfo(st.strain, st.step, until, time.perf_counter() - t_start,
+                                        eta_last, gap_last, st.dt))
+            state = self.state
+            t_ck = _grid(state.next_checkpoint * ce)
+            if state.strain >= t_ck - tol:
+                self.state = state = replace(state, next_checkpoint=state.next_checkpoint + 1)
+                if checkpoint_cb is not None:
+                    checkpoint_cb(state)
+                    last_ck = state
+            if state.strain >= until - tol:
+                break
+            targets = [until, _grid(state.next_sample * se), _grid(state.next_checkpoint * ce)]
+            target = min(t for t in targets if t > state.strain + tol)
+            new = self.step(dt_cap=target - state.strain, f0=f0)
+            if abs(new.strain - target) <= tol:
+                self.state = replace(new, strain=float(target)) if new.strain != target else new
+        if checkpoint_cb is not None and last_ck is not self.state:
+            checkpoint_cb(self.state)
+        return self.state
+
+
+def _grid(strain: float) -> float:
+    """Canonical double of a scheduled strain (k * interval rounded to 12 decimals).
+
+    So that 3 * 0.05 and 0.15 are the same target, and a run resumed at 0.15 takes
+    bitwise the steps of an uninterrupted one.
+    """
+    return round(strain, 12)
+
+
+def _min_gap(scene, positions, strain) -> float:
+    n = len(positions)
+    if n < 2:
+        return math.inf
+    i, j, dr = _near_pairs(scene, positions, strain)
+    if len(i) == 0:
+        return GAP_WATCH - 2.0
+    return float(np.min(np.hypot(dr[:, 0], dr[:, 1])) - 2.0)

@@ -1,0 +1,295 @@
+"""Tests of sdrepro.engine: the resistance solve, the step, hard cases and physics checks (issue 5, items 3, 8, 9).
+
+Independent references used here:
+* isolated sphere in SD units: U = u_inf, Omega_z = -1/2, S_xy = 5/9, so eq. (7) gives
+  eta = 1 + (5/3) phi_a (REFERENCE.md sections 1.4 and 5);
+* Batchelor & Green (1972) relative velocity of two force- and torque-free spheres in a
+  straining flow, (U2 - U1).d = r (d.E.d)(1 - A(r)), with A(r) tabulated in REFERENCE.md
+  section 7(c) from H. Wilson's Lamb's-method scalars (copied below);
+* invariances: bitwise determinism, resume = uninterrupted, image invariance of U - u_inf.
+"""
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import sdrepro.engine as eng
+from sdrepro.engine import (
+    ResistanceError,
+    SDState,
+    Simulation,
+    initial_state,
+    random_positions,
+    velocities,
+)
+from sdrepro.observers import build_observers
+from sdrepro.scene import (
+    Electrostatic,
+    FarField,
+    Flow,
+    Integrator,
+    Lubrication,
+    OverlapRepulsion,
+    Particles,
+    Scene,
+)
+
+
+def make_scene(n=2, phi=0.02, init=None, seed=None, far=False, lub="lubrication", cutoff=2.1,
+               gdot_star=math.inf, elec=False, overlap=False, integ="adaptive", dt=1e-3, duration=1.0,
+               sample=0.1, stresslets=True, dt_max=0.05, atol=1e-6, **kw):
+    obs = ("viscosity", "gaps", "steps") if stresslets else ("gaps", "steps")
+    if init is None:  # pair tests overwrite the positions anyway
+        init, seed = ("lattice", None) if math.isqrt(n) ** 2 == n else ("random", 0)
+    return Scene(
+        name="test",
+        particles=Particles(n=n, phi_a=phi, init=init, seed=seed),
+        flow=Flow(gdot_star=gdot_star),
+        far_field=FarField(t_inv=kw.pop("t_inv", 0.1)) if far else None,
+        lubrication=Lubrication(form=lub, cutoff=cutoff) if lub else None,
+        electrostatic=Electrostatic() if elec else None,
+        overlap_repulsion=OverlapRepulsion() if overlap else None,
+        stresslets=stresslets,
+        integrator=Integrator(name=integ, dt=dt, dt_min=1e-10, dt_max=dt_max, atol=atol),
+        duration=duration, sample_every=sample, checkpoint_every=kw.pop("checkpoint", 10.0),
+        observers=obs, **kw,
+    )
+
+
+def pair_state(scene, gap, axis=(1.0, -1.0)):
+    """Two spheres at surface gap ``gap`` about the cell centre along ``axis``."""
+    h = scene.box.hx
+    c = np.array([h / 2, h / 2])
+    d = np.asarray(axis, float) / np.linalg.norm(axis)
+    x = np.array([c - d * (1 + gap / 2), c + d * (1 + gap / 2)])
+    return replace(initial_state(scene), positions=x)
+
+
+def run(scene, state=None, until=None):
+    sim = Simulation(scene, state)
+    obs = build_observers(scene.observers)
+    sim.run(until, observers=obs)
+    return sim, {o.name: o for o in obs}
+
+
+# ---------------------------------------------------------------------------
+# the solve
+# ---------------------------------------------------------------------------
+
+
+def test_isolated_sphere_without_far_field_is_exact():
+    sc = make_scene(n=1, phi=0.01)
+    st = replace(initial_state(sc), positions=np.array([[3.0, 7.5]]))
+    kin = velocities(sc, st)
+    np.testing.assert_allclose(kin.U, [[7.5, 0.0]], rtol=1e-14)  # moves with u_inf = (y, 0)
+    np.testing.assert_allclose(kin.omega, [-0.5], rtol=1e-14)  # Omega_inf_z = -1/2
+    np.testing.assert_allclose(kin.stresslets, [[0.0, 10 / 9 / math.sqrt(2), 0.0]], atol=1e-15)
+    assert kin.eta == pytest.approx(1 + 5 / 3 * 0.01, rel=1e-14)
+
+
+@pytest.mark.parametrize("phi", [0.02, 0.005])
+def test_dilute_limit_with_ewald_far_field(phi):
+    """REFERENCE.md section 5 dilute check: eta -> 1 + (5/3) phi_a for one sphere in a large cell."""
+    sc = make_scene(n=1, phi=phi, far=True, lub=None)
+    kin = velocities(sc, initial_state(sc))
+    excess = (kin.eta - 1) / (5 / 3 * phi)
+    # periodic images correct the single-sphere stresslet at O(phi^(3/2)) (point stresslets ~ 1/r^3)
+    assert abs(excess - 1) < 4 * phi ** 1.5 + 1e-9, excess
+    np.testing.assert_allclose(kin.omega, [-0.5], atol=1e-9)
+
+
+def test_dilute_excess_converges():
+    vals = []
+    for phi in (0.04, 0.01, 0.0025):
+        sc = make_scene(n=1, phi=phi, far=True, lub=None)
+        vals.append(abs((velocities(sc, initial_state(sc)).eta - 1) / (5 / 3 * phi) - 1))
+    assert vals[0] > vals[1] > vals[2]
+    assert vals[2] < 1e-3
+
+
+# Batchelor & Green A(r) from REFERENCE.md section 7(c) (Wilson 2013 Lamb's-method scalars,
+# Pecnut/stokesian-dynamics scalars_general_resistance.txt)
+BG_A = {2.5: 0.347646, 3.0: 0.186663, 4.0: 0.076287}
+
+
+@pytest.mark.parametrize("r", sorted(BG_A))
+def test_two_spheres_batchelor_green_approach_rate(r):
+    """Two free spheres (far field none, exact two-sphere resistance): radial relative velocity."""
+    ts = pytest.importorskip("sdrepro.hydro.two_sphere")
+    try:
+        ts.resistance_scalars(3.0, "exact")
+    except NotImplementedError:
+        pytest.xfail("two_sphere form='exact' not implemented yet (helper 'two-sphere')")
+    sc = make_scene(n=2, phi=0.01, lub="exact", cutoff=4.5)
+    st = pair_state(sc, r - 2.0, axis=(1.0, -1.0))
+    kin = velocities(sc, st)
+    dr = st.positions[1] - st.positions[0]
+    d = dr / r
+    radial = float(np.dot(kin.U[1] - kin.U[0], d))
+    dEd = d[0] * d[1]
+    assert radial == pytest.approx(r * dEd * (1 - BG_A[r]), rel=2e-5)
+
+
+def test_velocity_is_image_invariant():
+    """U - u_inf of a particle does not change when it is replaced by its Lees–Edwards image."""
+    sc = make_scene(n=2, phi=0.02, elec=True, gdot_star=6.575)
+    st = pair_state(sc, 0.05, axis=(1.0, 1.0))
+    st = replace(st, strain=0.37)
+    k0 = velocities(sc, st)
+    h = sc.box.hx
+    delta = sc.box.offset(0.37)
+    moved = st.positions.copy()
+    moved[1] += [delta, h]  # the image above
+    k1 = velocities(sc, replace(st, positions=moved))
+    np.testing.assert_allclose(k1.V, k0.V, rtol=1e-12, atol=1e-14)
+    assert k1.U[1, 0] - k0.U[1, 0] == pytest.approx(h)
+
+
+def test_not_spd_is_diagnosed(monkeypatch):
+    sc = make_scene(n=2, phi=0.02)
+    st = pair_state(sc, 0.1)
+
+    def bad(*a, **k):
+        return -np.eye(12)
+
+    monkeypatch.setattr(eng, "_assemble", bad)
+    with pytest.raises(ResistanceError, match="not SPD.*smallest eigenvalue.*minimum gap"):
+        velocities(sc, st)
+
+
+# ---------------------------------------------------------------------------
+# only what the scene declares is computed
+# ---------------------------------------------------------------------------
+
+
+def test_nothing_undeclared_is_computed(monkeypatch):
+    def boom(*a, **k):
+        raise AssertionError("computed although the scene does not declare it")
+
+    monkeypatch.setattr(eng, "_far_field_resistance", boom)  # no far field declared
+    monkeypatch.setattr(eng, "interparticle_forces", boom)  # no force term declared
+    sc = make_scene(n=2, phi=0.02, integ="ab4", dt=0.01, duration=0.3, sample=0.1)
+    sim, obs = run(sc, pair_state(sc, 0.05))
+    # stresslets only at the 4 sampling strains 0, 0.1, 0.2, 0.3
+    assert sim.cache.n_stresslets == 4 == len(obs["viscosity"])
+    # every sample solve is reused as the first stage of the next step, so the only
+    # solves beyond the integrator's evaluations are the samples themselves
+    assert sim.cache.n_assemblies == sim.state.n_evals + 4
+
+
+def test_hard_sphere_limit_has_no_electrostatics(monkeypatch):
+    sc = make_scene(n=2, phi=0.02, elec=True, gdot_star=math.inf)
+    assert not eng.force_params(sc).active
+
+
+def test_far_field_refreshed_every_t_inv(monkeypatch):
+    calls = []
+    real = eng._far_field_resistance
+
+    def counting(scene, positions, strain):
+        calls.append(strain)
+        return real(scene, positions, strain)
+
+    monkeypatch.setattr(eng, "_far_field_resistance", counting)
+    sc = make_scene(n=4, phi=0.3, far=True, lub="lubrication", cutoff=2.1, integ="ab4", dt=0.01,
+                    duration=0.35, sample=0.05, elec=True, gdot_star=6.575)
+    sim, _ = run(sc)
+    np.testing.assert_allclose(calls, [0.0, 0.1, 0.2, 0.3], atol=1e-12)
+    assert sim.cache.n_far_builds == 4
+
+
+# ---------------------------------------------------------------------------
+# state, determinism, resume
+# ---------------------------------------------------------------------------
+
+
+def test_state_round_trip_is_bitwise():
+    sc = make_scene(n=4, phi=0.3, far=True, integ="ab4", dt=0.01, duration=0.05, sample=0.05,
+                    elec=True, gdot_star=6.575)
+    sim, _ = run(sc)
+    st = sim.state
+    back = SDState.from_arrays(st.to_arrays())
+    assert np.array_equal(back.positions, st.positions)
+    assert back.strain == st.strain and back.step == st.step
+    assert len(back.history.derivs) == len(st.history.derivs) == 3
+    assert all(np.array_equal(a, b) for a, b in zip(back.history.derivs, st.history.derivs))
+    assert np.array_equal(back.far_positions, st.far_positions)
+
+
+@pytest.mark.parametrize("integ", ["ab4", "adaptive"])
+def test_resumed_equals_uninterrupted(integ):
+    sc = make_scene(n=4, phi=0.3, init="random", seed=3, far=True, integ=integ, dt=0.002,
+                    duration=0.3, sample=0.05, elec=True, gdot_star=6.575, checkpoint=0.1)
+    full, _ = run(sc)
+    part, _ = run(sc, until=0.15)
+    resumed = Simulation(sc, SDState.from_arrays(part.state.to_arrays()))
+    resumed.run(0.3)
+    assert np.array_equal(resumed.state.positions, full.state.positions)
+    assert resumed.state.step == full.state.step
+
+
+def test_same_seed_bitwise_identical_trajectories():
+    sc = make_scene(n=9, phi=0.6, init="random", seed=11, far=True, overlap=True, duration=0.2, sample=0.05)
+    a, oa = run(sc)
+    b, ob = run(sc)
+    assert np.array_equal(a.state.positions, b.state.positions)
+    assert np.array_equal(oa["viscosity"].series()["eta"], ob["viscosity"].series()["eta"])
+    c = initial_state(make_scene(n=9, phi=0.6, init="random", seed=12, far=True))
+    assert not np.array_equal(c.positions, initial_state(sc).positions)
+
+
+def test_random_start_dense_is_non_overlapping():
+    from sdrepro.box import LeesEdwardsBox
+
+    n, phi = 25, 0.74
+    h = math.sqrt(n * math.pi / phi)
+    x = random_positions(n, LeesEdwardsBox(h, h), np.random.default_rng(5))
+    i, j = np.triu_indices(n, 1)
+    d = LeesEdwardsBox(h, h).minimum_image(x[j] - x[i], 0.0)
+    assert np.hypot(d[:, 0], d[:, 1]).min() - 2 >= 1e-3 * (1 - 1e-9)
+    assert x.min() >= 0 and x.max() < h
+
+
+# ---------------------------------------------------------------------------
+# hard cases (issue 5 item 8)
+# ---------------------------------------------------------------------------
+
+
+def test_two_spheres_at_gap_1e9_with_overlap_repulsion():
+    """Approaching along the compressional axis at gap 1e-9: no overlap, no NaN, R stays SPD."""
+    sc = make_scene(n=2, phi=0.02, overlap=True, duration=4.0, sample=0.05)
+    sim, obs = run(sc, pair_state(sc, 1e-9, axis=(1.0, -1.0)))
+    gaps = obs["gaps"].series()["min_gap"]
+    eta = obs["viscosity"].series()["eta"]
+    assert np.all(np.isfinite(eta)) and np.all(np.isfinite(sim.state.positions))
+    assert gaps.min() > 0  # never overlaps
+    assert gaps[-1] > 0.05  # rotated onto the extensional axis and separating
+    assert sim.state.n_forced == 0
+
+
+def test_adaptive_matches_ab4_at_paper_dt_near_contact():
+    """Near contact with the overlap repulsion: adaptive vs AB4 at the paper's dt = 7.8125e-6 (section 3)."""
+    strain = 0.05
+    base = dict(n=2, phi=0.02, overlap=True, duration=strain, sample=strain, stresslets=False)
+    sc_ab4 = make_scene(integ="ab4", dt=7.8125e-6, **base)
+    sc_ad = make_scene(integ="adaptive", dt=1e-5, atol=1e-9, **base)
+    st = pair_state(sc_ab4, 1e-4, axis=(1.0, -1.0))
+    a, oa = run(sc_ab4, st)
+    b, ob = run(sc_ad, replace(st, dt_next=1e-5))
+    assert a.state.strain == pytest.approx(strain) and b.state.strain == pytest.approx(strain)
+    ga = np.hypot(*(a.state.positions[1] - a.state.positions[0])) - 2
+    gb = np.hypot(*(b.state.positions[1] - b.state.positions[0])) - 2
+    assert gb == pytest.approx(ga, rel=1e-3)
+    np.testing.assert_allclose(b.state.positions, a.state.positions, atol=1e-7)
+    assert b.state.n_evals < a.state.n_evals / 10
+
+
+def test_strong_electrostatics_stable_at_0p1_per_second():
+    """gdot = 0.1 1/s (gdot* = 0.06575: tau/gdot* = 725, stiff) with AB4 at dt = 1e-3 stays finite."""
+    sc = make_scene(n=9, phi=0.74, init="lattice", far=True, elec=True, gdot_star=0.6575 * 0.1,
+                    integ="ab4", dt=1e-3, duration=0.5, sample=0.1)
+    sim, obs = run(sc)
+    g = obs["gaps"].series()["min_gap"]
+    eta = obs["viscosity"].series()["eta"]
+    assert np.all(np.isfinite(eta)) and g.min() > 0
