@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from sdrepro.analysis.doublets import (SINGLE_PARTICLE_90_DEG_STRAIN, DoubletCriterion, delta_y_d,
-                                       doublet_members, find_doublets, rotation_strain, select_doublet,
+                                       doublet_members, find_doublets, particles_not_in_doublets, rotation_strain, select_doublet,
                                        track_pair)
 from sdrepro.analysis.trajectory import Trajectory
 
@@ -65,6 +65,7 @@ def test_rotating_pair_is_the_only_doublet(rotating):
     d = found[0]
     assert d.members == (UP, DOWN)
     assert doublet_members(found) == {UP, DOWN}
+    assert particles_not_in_doublets(tr.n_particles, found) == [k for k in range(25) if k not in (UP, DOWN)]
     assert d.rotation_rate == pytest.approx(-OMEGA_DEG, rel=1e-9)
 
 

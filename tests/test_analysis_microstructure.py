@@ -142,3 +142,19 @@ def test_bad_arguments():
         g_of_y(tr, y_max=H)
     with pytest.raises(ValueError, match="n_layers"):
         layer_order_parameter(tr, 0)
+
+
+def test_chunked_histogram_and_fraction_match_unchunked(monkeypatch):
+    import sdrepro.analysis.microstructure as micro
+
+    rng = np.random.default_rng(24)
+    t = np.arange(30.0)
+    tr = Trajectory.from_arrays(t, rng.uniform(0, H, (t.size, 25, 2)), (H, H))
+    dy = pair_dy(tr)
+    assert dy.size == t.size * 25 * 24 // 2
+    whole = (g_of_y(tr, bin_width=0.3).g, g_of_y(tr, bin_width=0.3, folded=False).g,
+             micro.layer_fraction(tr, R0))
+    monkeypatch.setattr(micro, "_CHUNK_VALUES", 1000)       # 3 samples (900 pairs) per chunk
+    np.testing.assert_allclose(g_of_y(tr, bin_width=0.3).g, whole[0], rtol=1e-12)
+    np.testing.assert_allclose(g_of_y(tr, bin_width=0.3, folded=False).g, whole[1], rtol=1e-12)
+    assert micro.layer_fraction(tr, R0) == whole[2] == between_layer_fraction(dy, R0)

@@ -18,7 +18,9 @@ Modules (each tested on synthetic trajectories in ``tests/test_analysis_*.py``):
 * :mod:`~sdrepro.analysis.fourier`: cross-stream spectra over the eq. (9)
   windows (F1-F3);
 * :mod:`~sdrepro.analysis.evaluate`: ``evaluate_<group>`` -> verdicts for the
-  claim groups microstructure, onset, doublets, fourier, system_size.
+  claim groups microstructure, onset, doublets, fourier, system_size;
+* :mod:`~sdrepro.analysis.plots`: configuration (3 x 3 cells, doublets
+  shaded), g(y) and eta(t) panels for the figure scripts.
 
 Units: lengths in radii a, time in strain units (time = strain), flow
 ``u = (y, 0, 0)``.

@@ -48,6 +48,7 @@ __all__ = [
     "delta_y_d",
     "rotation_strain",
     "doublet_members",
+    "particles_not_in_doublets",
 ]
 
 #: Strain for a 90-degree turn of a free sphere in u = (y, 0, 0): it rotates at
@@ -240,3 +241,9 @@ def rotation_strain(track: PairTrack, angle_deg: float = 90.0, start_deg: float 
 def doublet_members(doublets: list[PairTrack]) -> set[int]:
     """All particle indices belonging to any of the doublets (for shading)."""
     return {m for tr in doublets for m in tr.members}
+
+
+def particles_not_in_doublets(n_particles: int, doublets: list[PairTrack]) -> list[int]:
+    """Indices of particles in none of the doublets, ascending (figure 9 picks one of these)."""
+    members = doublet_members(doublets)
+    return [k for k in range(n_particles) if k not in members]

@@ -104,7 +104,7 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
     y_max = min(tr.hy for tr in trajectories.values()) / 2.0
     for key, tr in trajectories.items():
         idx = tr.index_range(*windows.get(key, (None, None)))
-        frac[key] = _micro.between_layer_fraction(_micro.pair_dy(tr, idx), layer_spacing)
+        frac[key] = _micro.layer_fraction(tr, layer_spacing, idx)
         gy[key] = _micro.g_of_y(tr, idx, bin_width=bin_width, y_max=y_max)
     out = []
     if 10.0 in frac:

@@ -5,7 +5,7 @@ Definitions (paper section 3.1, figures 4 and 5; claims G1-G4):
 * ``g(y)`` is "the normalized probability that a particle resides at the
   cross-stream position y_ref + y when another particle is known to reside at
   y_ref". Here: the histogram of the cross-stream separations
-  ``dy = y_j - y_i`` (periodic minimum image in y, all ordered pairs i != j,
+  ``dy = y_j - y_i`` (periodic minimum image in y, all pairs,
   all selected samples), normalised so that uniformly random positions give
   ``g = 1``: ``g(y) = hy * P(dy in bin) / bin width``. It is even in y; the
   folded form on ``0 <= y <= hy/2`` is returned by default.
@@ -42,6 +42,7 @@ __all__ = [
     "PairDistribution",
     "g_of_y",
     "between_layer_fraction",
+    "layer_fraction",
     "l1_distance",
     "layer_order_parameter",
     "OrderIntermittency",
@@ -58,23 +59,39 @@ COMPRESSIVE_AXIS_DEG = 135.0
 NEAR_CONTACT_GAP = 0.01
 
 
+#: Largest number of pair separations held in memory at once (chunking of samples).
+_CHUNK_VALUES = 2_000_000
+
+
+def _pair_dy_chunks(traj: Trajectory, indices=None):
+    """Yield 1-D arrays of ``dy = y_j - y_i`` (i < j, periodic minimum image in y) by sample chunks."""
+    idx = np.arange(traj.n_samples) if indices is None else np.asarray(indices)
+    i, j = np.triu_indices(traj.n_particles, 1)
+    if i.size == 0:
+        raise ValueError("traj: needs at least two particles for pair separations")
+    step = max(1, _CHUNK_VALUES // i.size)
+    for a in range(0, idx.size, step):
+        y = traj.positions[idx[a: a + step], :, 1]
+        dy = y[:, j] - y[:, i]
+        dy -= traj.hy * np.floor(dy / traj.hy + 0.5)
+        yield dy.reshape(-1)
+
+
 def pair_dy(traj: Trajectory, indices=None) -> np.ndarray:
-    """Cross-stream separations of all ordered pairs, minimum image in y [a].
+    """Cross-stream separations of all pairs, minimum image in y [a].
 
     Args:
         traj: the trajectory.
         indices: sample indices to use (default: all).
 
     Returns:
-        1-D array of ``dy`` in ``[-hy/2, hy/2)``, ``len(indices) * N * (N - 1)`` values.
+        1-D array of ``dy = y_j - y_i`` (i < j) in ``[-hy/2, hy/2)``,
+        ``len(indices) * N (N - 1) / 2`` values (g(y) is even, so the pairs
+        j < i add nothing but their sign). Memory grows with samples x N^2:
+        for long runs with N = 100 prefer :func:`g_of_y` and
+        :func:`layer_fraction`, which work in chunks.
     """
-    idx = np.arange(traj.n_samples) if indices is None else np.asarray(indices)
-    y = traj.positions[idx, :, 1]
-    dy = y[:, None, :] - y[:, :, None]
-    dy -= traj.hy * np.floor(dy / traj.hy + 0.5)
-    n = traj.n_particles
-    off = ~np.eye(n, dtype=bool)
-    return dy[:, off].reshape(-1)
+    return np.concatenate(list(_pair_dy_chunks(traj, indices)))
 
 
 @dataclass(frozen=True)
@@ -118,18 +135,25 @@ def g_of_y(traj: Trajectory, indices=None, bin_width: float = 0.05, folded: bool
     y_max = half if y_max is None else float(y_max)
     if not 0 < y_max <= half + 1e-12:
         raise ValueError(f"y_max: must lie in (0, hy/2 = {half}] [a], got {y_max}")
-    dy = pair_dy(traj, indices)
     nb = max(1, int(round(y_max / bin_width)))
     if folded:
         edges = np.linspace(0.0, y_max, nb + 1)
-        counts, _ = np.histogram(np.abs(dy), bins=edges)
-        # |dy| uniform on [0, hy/2] has density 2/hy
-        g = counts / (dy.size * np.diff(edges)) * (traj.hy / 2.0)
     else:
         edges = np.linspace(-y_max, y_max, 2 * nb + 1)
-        counts, _ = np.histogram(dy, bins=edges)
-        g = counts / (dy.size * np.diff(edges)) * traj.hy
-    return PairDistribution(edges, 0.5 * (edges[1:] + edges[:-1]), g, folded, int(dy.size))
+    counts = np.zeros(edges.size - 1)
+    n_pairs = 0
+    for dy in _pair_dy_chunks(traj, indices):
+        n_pairs += dy.size
+        if folded:
+            counts += np.histogram(np.abs(dy), bins=edges)[0]
+        else:   # each unordered pair stands for dy and -dy
+            counts += 0.5 * (np.histogram(dy, bins=edges)[0] + np.histogram(-dy, bins=edges)[0])
+    if folded:
+        # |dy| uniform on [0, hy/2] has density 2/hy
+        g = counts / (n_pairs * np.diff(edges)) * (traj.hy / 2.0)
+    else:
+        g = counts / (n_pairs * np.diff(edges)) * traj.hy
+    return PairDistribution(edges, 0.5 * (edges[1:] + edges[:-1]), g, folded, int(n_pairs))
 
 
 def between_layer_fraction(dy, layer_spacing: float, half_width: float = 0.5) -> float:
@@ -144,14 +168,28 @@ def between_layer_fraction(dy, layer_spacing: float, half_width: float = 0.5) ->
         The fraction of ``dy`` with ``|dy - k layer_spacing| > half_width`` for
         every integer k.
     """
+    dy = np.asarray(dy, dtype=np.float64)
+    if dy.size == 0:
+        raise ValueError("dy: no pair separations")
+    return float(_between_count(dy, layer_spacing, half_width) / dy.size)
+
+
+def _between_count(dy, layer_spacing: float, half_width: float) -> int:
     if not layer_spacing > 2 * half_width > 0:
         raise ValueError(f"layer_spacing, half_width: need layer_spacing > 2 half_width > 0, got "
                          f"{layer_spacing}, {half_width}")
-    dy = np.abs(np.asarray(dy, dtype=np.float64))
-    if dy.size == 0:
-        raise ValueError("dy: no pair separations")
+    dy = np.abs(dy)
     dist = np.abs(dy - layer_spacing * np.round(dy / layer_spacing))
-    return float(np.count_nonzero(dist > half_width) / dy.size)
+    return int(np.count_nonzero(dist > half_width))
+
+
+def layer_fraction(traj: Trajectory, layer_spacing: float, indices=None, half_width: float = 0.5) -> float:
+    """:func:`between_layer_fraction` of a trajectory's pairs, computed in chunks (claim G1)."""
+    between = total = 0
+    for dy in _pair_dy_chunks(traj, indices):
+        between += _between_count(dy, layer_spacing, half_width)
+        total += dy.size
+    return float(between / total)
 
 
 def l1_distance(a: PairDistribution, b: PairDistribution) -> float:
