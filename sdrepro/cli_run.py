@@ -63,7 +63,7 @@ def _err(prog: str, message: str) -> None:
 
 
 def checkpoint_strains(start: float, duration: float, every: float) -> list[float]:
-    """Segment end points after ``start``: multiples of ``every`` below ``duration``, then ``duration``.
+    """Segment ends after ``start``: multiples of ``every`` below ``duration``, then ``duration``.
 
     Computed as ``k * every`` (not by repeated addition) so an uninterrupted
     and a resumed run use the same floating-point strains.
@@ -100,7 +100,8 @@ def build_initial_state(scene: Scene):
     if positions.shape != (scene.particles.n, 2):
         raise SceneError("particles.n", f"the initial state has {positions.shape[0]} particles, "
                          f"the scene {scene.particles.n}", "make particles.n match the source")
-    check_no_overlap(positions, scene.box, float(state.strain), field_name=f"particles.init ({scene.particles.init})")
+    check_no_overlap(positions, scene.box, float(state.strain),
+                     field_name=f"particles.init ({scene.particles.init})")
     return state
 
 
@@ -117,7 +118,8 @@ class RunDriver:
         quiet: no progress bar.
     """
 
-    def __init__(self, scene: Scene, out: Path, state, observers, extra: dict | None = None, quiet=False):
+    def __init__(self, scene: Scene, out: Path, state, observers, extra: dict | None = None,
+                 quiet=False):
         self.scene = scene
         self.out = Path(out)
         self.state = state
@@ -145,8 +147,8 @@ class RunDriver:
 
     def save_checkpoint(self) -> None:
         self.extra["wall_s"] = self.wall_s()
-        sio.save_checkpoint(self.out / sio.OUTPUT_FILES["checkpoint"], scene=self.scene, state=self.state,
-                            observers=self.observers, extra=self.extra)
+        sio.save_checkpoint(self.out / sio.OUTPUT_FILES["checkpoint"], scene=self.scene,
+                            state=self.state, observers=self.observers, extra=self.extra)
 
     def write_outputs(self, *, complete: bool, error: str | None = None) -> dict | None:
         """Trajectory, time series and metadata; the summary too when ``complete``."""
@@ -158,7 +160,8 @@ class RunDriver:
         if "eta" in cols:
             arrays["eta"] = cols["eta"]
         h = self.scene.cell_size
-        offsets = (t * h + h / 2.0) % h - h / 2.0  # Lees-Edwards offset in [-h/2, h/2) (REFERENCE.md 6)
+        # Lees-Edwards offset of the layer at +h, in [-h/2, h/2) (REFERENCE.md section 6)
+        offsets = (t * h + h / 2.0) % h - h / 2.0
         sio.write_trajectory(self.out / sio.OUTPUT_FILES["trajectory"], t, arrays, (h, h), offsets)
         sio.write_timeseries_csv(self.out / sio.OUTPUT_FILES["timeseries"], cols)
         steps = int(getattr(self.state, "step", 0))
@@ -217,10 +220,10 @@ class RunDriver:
             post = {}
             info = args[0] if args else None
             eta, gap = self._latest("eta"), self._latest("min_gap")
-            if eta is None and isinstance(getattr(info, "eta", None), float) and math.isfinite(info.eta):
-                eta = info.eta
-            if gap is None and isinstance(getattr(info, "min_gap", None), float) and math.isfinite(info.min_gap):
-                gap = info.min_gap
+            if eta is None:
+                eta = _finite_or_none(getattr(info, "eta", None))
+            if gap is None:
+                gap = _finite_or_none(getattr(info, "min_gap", None))
             if eta is not None:
                 post["eta"] = f"{eta:.3g}"
             if gap is not None:
@@ -237,8 +240,8 @@ class RunDriver:
         if not self.quiet:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.scene.duration, initial=float(self.state.strain), unit="strain",
-                             desc=self.scene.name, dynamic_ncols=True,
+            self._bar = tqdm(total=self.scene.duration, initial=float(self.state.strain),
+                             unit="strain", desc=self.scene.name, dynamic_ncols=True,
                              bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:g} "
                                         "[{elapsed}<{remaining}{postfix}]")
         try:
@@ -293,19 +296,22 @@ def main_run(argv: list[str] | None = None) -> int:
     extra: dict = {}
     try:
         if out.exists() and not out.is_dir():
-            raise SceneError("--out", f"{out} exists and is not a directory", "give a directory path")
+            raise SceneError("--out", f"{out} exists and is not a directory",
+                             "give a directory path")
         if args.resume:
             state, extra = sio.load_checkpoint(ckpt, scene, observers)
             extra["resumes"] = int(extra.get("resumes", 0)) + 1
             if float(state.strain) > scene.duration * (1 + _STRAIN_EPS):
                 raise SceneError("duration", f"{scene.duration:g} is below the checkpoint's strain "
-                                 f"{float(state.strain):g}", "resume with a duration >= that strain")
+                                 f"{float(state.strain):g}",
+                                 "resume with a duration >= that strain")
         else:
             existing = [n for n in (sio.OUTPUT_FILES["checkpoint"], sio.OUTPUT_FILES["summary"])
                         if (out / n).exists()]
             if existing and not args.force:
                 raise SceneError("--out", f"{out} already holds a run ({', '.join(existing)})",
-                                 "add --resume to continue it, --force to overwrite it, or pick a new --out")
+                                 "add --resume to continue it, --force to overwrite it, "
+                                 "or pick a new --out")
             state = build_initial_state(scene)
     except (SceneError, sio.CheckpointError) as exc:
         _err(prog, str(exc))
@@ -320,20 +326,22 @@ def main_run(argv: list[str] | None = None) -> int:
         summary = driver.run()
     except KeyboardInterrupt:
         _safe_partial(driver, "interrupted (Ctrl-C)")
-        _err(prog, f"interrupted; the last checkpoint is at strain {float(driver.state.strain):.6g}; resume with: "
-                   f"sdrepro run {args.scene} --out {out} --resume" + "".join(f" --set {s}" for s in args.set))
+        again = " ".join(["sdrepro run", str(args.scene), "--out", str(out), "--resume"]
+                         + [f"--set {s}" for s in args.set])
+        at = float(driver.state.strain)
+        _err(prog, f"interrupted; the last checkpoint is at strain {at:.6g}; resume with: {again}")
         return EXIT_FAILED
     except Exception as exc:  # noqa: BLE001 - report any engine failure with exit code 1
         _safe_partial(driver, f"{type(exc).__name__}: {exc}")
-        _err(prog, f"the run failed at strain {float(driver.state.strain):.6g}: {type(exc).__name__}: {exc}; "
-                   f"the last checkpoint is in {out}")
+        _err(prog, f"the run failed at strain {float(driver.state.strain):.6g}: "
+                   f"{type(exc).__name__}: {exc}; the last checkpoint is in {out}")
         return EXIT_FAILED
     finally:
         _restore_sigterm(previous)
     if not args.quiet:
         print(f"{scene.name}: eta_mean = {summary['eta_mean']}, +- {summary['eta_std_error']}, "
-              f"min_gap = {summary['min_gap']}, steps = {summary['steps']}, wall = {summary['wall_s']:.1f} s "
-              f"-> {out}")
+              f"min_gap = {summary['min_gap']}, steps = {summary['steps']}, "
+              f"wall = {summary['wall_s']:.1f} s -> {out}")
     return EXIT_OK
 
 
@@ -353,6 +361,10 @@ def _restore_sigterm(previous) -> None:
         signal.signal(signal.SIGTERM, previous)
 
 
+def _finite_or_none(value):
+    return value if isinstance(value, float) and math.isfinite(value) else None
+
+
 def _safe_partial(driver: RunDriver, error: str) -> None:
     """Write the partial outputs of a stopped run (never the summary); ignore secondary failures."""
     try:
@@ -363,9 +375,11 @@ def _safe_partial(driver: RunDriver, error: str) -> None:
 
 
 def _validate_parser() -> argparse.ArgumentParser:
-    p = _ArgumentParser(prog="sdrepro validate", description="Check a scene (and its initial state) without running it.")
+    p = _ArgumentParser(prog="sdrepro validate",
+                        description="Check a scene (and its initial state) without running it.")
     p.add_argument("scene", help="scene TOML file")
-    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scene field")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scene field")
     return p
 
 
@@ -380,15 +394,17 @@ def describe(scene: Scene, min_gap: float) -> str:
     i = scene.integrator
     lines = [
         f"scene {scene.name!r}: OK",
-        f"  particles: N = {scene.particles.n}, phi_a = {scene.particles.phi_a}, init = {scene.particles.init}, "
+        f"  particles: N = {scene.particles.n}, phi_a = {scene.particles.phi_a}, "
+        f"init = {scene.particles.init}, "
         f"cell h = {scene.cell_size:.6g} a, initial min gap = {min_gap:.4g} a",
         f"  flow: {rate}gdot* = {f.gdot_star:.6g}",
         f"  effects: {', '.join(effects)}",
         f"  integrator: {i.name}, dt = {i.dt:g}"
         + (f" (fixed; {math.ceil(scene.duration / i.dt):d} steps)" if i.name != "adaptive"
            else f" in [{i.dt_min:g}, {i.dt_max:g}]"),
-        f"  duration {scene.duration:g}, T_e {scene.equilibration:g}, samples every {scene.sample_every:g}, "
-        f"checkpoints every {scene.checkpoint_every:g}; observers: {', '.join(scene.observers) or 'none'}",
+        f"  duration {scene.duration:g}, T_e {scene.equilibration:g}, "
+        f"samples every {scene.sample_every:g}, checkpoints every {scene.checkpoint_every:g}; "
+        f"observers: {', '.join(scene.observers) or 'none'}",
     ]
     return "\n".join(lines)
 

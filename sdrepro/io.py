@@ -179,7 +179,8 @@ def read_timeseries_csv(path: str | Path) -> dict[str, np.ndarray]:
     with open(path, newline="") as fh:
         rows = list(csv.reader(fh))
     names = rows[0]
-    data = np.array([[float(v) for v in r] for r in rows[1:]], dtype=np.float64).reshape(-1, len(names))
+    data = np.array([[float(v) for v in r] for r in rows[1:]], dtype=np.float64).reshape(-1,
+                                                                                         len(names))
     return {k: data[:, c] for c, k in enumerate(names)}
 
 
@@ -315,7 +316,8 @@ def decode_tree(data: Any, arrays: Mapping[str, np.ndarray]) -> Any:
     raise CheckpointError(f"checkpoint: unknown encoding {sorted(data)}")
 
 
-def save_checkpoint(path: str | Path, *, scene, state, observers: list, extra: Mapping | None = None) -> Path:
+def save_checkpoint(path: str | Path, *, scene, state, observers: list,
+                    extra: Mapping | None = None) -> Path:
     """Write a checkpoint atomically.
 
     Args:
@@ -358,7 +360,8 @@ def load_checkpoint(path: str | Path, scene, observers: list) -> tuple[Any, dict
     """
     path = Path(path)
     if not path.is_file():
-        raise CheckpointError(f"--resume: no checkpoint at {path}; run without --resume to start afresh")
+        raise CheckpointError(f"--resume: no checkpoint at {path}; "
+                              "run without --resume to start afresh")
     try:
         with np.load(path, allow_pickle=False) as z:
             arrays = {k: z[k] for k in z.files}
@@ -367,18 +370,21 @@ def load_checkpoint(path: str | Path, scene, observers: list) -> tuple[Any, dict
         raise CheckpointError(f"--resume: cannot read the checkpoint {path} ({exc}); "
                               "delete it and rerun without --resume") from None
     if header.get("version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"--resume: checkpoint {path} has layout version {header.get('version')}, "
+        raise CheckpointError(f"--resume: checkpoint {path} has layout version "
+                              f"{header.get('version')}, "
                               f"this sdrepro writes {CHECKPOINT_VERSION}; rerun without --resume")
     if header["scene_hash"] != scene.hash():
         diffs = _dict_diff(header["scene"], scene.to_dict())
         diffs = [d for d in diffs if d.split(":")[0] not in ("name", "duration", "equilibration")]
         raise CheckpointError(
             f"--resume: the checkpoint in {path.parent} is from a different scene (hash "
-            f"{header['scene_hash'][:12]} vs {scene.hash()[:12]}; differs in: {', '.join(diffs) or '?'}); "
+            f"{header['scene_hash'][:12]} vs {scene.hash()[:12]}; "
+            f"differs in: {', '.join(diffs) or '?'}); "
             "resume with the scene and --set options of the original run, or use a new --out")
     saved = header["observers"]
     if set(saved) != {o.name for o in observers}:
-        raise CheckpointError(f"--resume: checkpoint observers {sorted(saved)} differ from the scene's "
+        raise CheckpointError(f"--resume: checkpoint observers {sorted(saved)} differ from the "
+                              "scene's "
                               f"{sorted(o.name for o in observers)}; use a new --out")
     for obs in observers:
         obs.load_state_dict({k: arrays[key] for k, key in saved[obs.name].items()})
@@ -421,17 +427,20 @@ def load_positions(path: str | Path, n: int | None = None) -> np.ndarray:
 
     p = Path(path)
     if not p.is_file():
-        raise SceneError("particles.path", f"no such file {p}", "give an .npz with 'positions' or a text file")
+        raise SceneError("particles.path", f"no such file {p}",
+                         "give an .npz with 'positions' or a text file")
     if p.suffix == ".npz":
         with np.load(p, allow_pickle=False) as z:
             if "positions" not in z.files:
-                raise SceneError("particles.path", f"{p} has no 'positions' array", "save it as positions=...")
+                raise SceneError("particles.path", f"{p} has no 'positions' array",
+                                 "save it as positions=...")
             x = np.array(z["positions"], dtype=np.float64)
     else:
         try:
             x = np.loadtxt(p, dtype=np.float64, ndmin=2)
         except ValueError as exc:
-            raise SceneError("particles.path", f"cannot read {p} ({exc})", "write N rows of 'x y'") from None
+            raise SceneError("particles.path", f"cannot read {p} ({exc})",
+                             "write N rows of 'x y'") from None
     if x.ndim != 2 or x.shape[1] != 2:
         raise SceneError("particles.path", f"positions in {p} have shape {x.shape}", "need (N, 2)")
     _check_n(x, n, p)
@@ -481,7 +490,8 @@ def _check_n(x: np.ndarray, n: int | None, source) -> None:
     from sdrepro.scene import SceneError
 
     if not np.all(np.isfinite(x)):
-        raise SceneError("particles.path", f"{source} has non-finite positions", "give finite (x, y)")
+        raise SceneError("particles.path", f"{source} has non-finite positions",
+                         "give finite (x, y)")
     if n is not None and len(x) != n:
         raise SceneError("particles.n", f"is {n} but {source} holds {len(x)} particles",
                          f"set particles.n = {len(x)} (and the same phi_a as the source)")
@@ -517,7 +527,8 @@ def make_summary(strain: np.ndarray, columns: Mapping[str, np.ndarray], *, equil
     from sdrepro.observers import block_average_detail
 
     strain = np.asarray(strain, dtype=np.float64)
-    out: dict[str, Any] = {"samples": int(strain.size), "steps": int(steps), "wall_s": float(wall_s),
+    out: dict[str, Any] = {"samples": int(strain.size), "steps": int(steps),
+                           "wall_s": float(wall_s),
                            "equilibration": float(equilibration), "complete": bool(complete),
                            "final_strain": float(strain[-1]) if strain.size else 0.0}
     keep = strain >= equilibration - 1e-12
@@ -531,8 +542,11 @@ def make_summary(strain: np.ndarray, columns: Mapping[str, np.ndarray], *, equil
         for key in ("eta_hydro", "eta_interparticle"):
             if key in columns:
                 out[f"{key}_mean"] = float(np.mean(np.asarray(columns[key])[keep]))
-    out["min_gap"] = float(np.min(columns["min_gap"])) if "min_gap" in columns and len(columns["min_gap"]) else None
-    out["overlaps"] = int(np.max(columns["n_overlap"])) if "n_overlap" in columns and len(columns["n_overlap"]) else None
-    out["near_contacts_max"] = (int(np.max(columns["n_near_contact"]))
-                                if "n_near_contact" in columns and len(columns["n_near_contact"]) else None)
+    def extreme(key, fn, cast):
+        col = columns.get(key)
+        return cast(fn(col)) if col is not None and len(col) else None
+
+    out["min_gap"] = extreme("min_gap", np.min, float)
+    out["overlaps"] = extreme("n_overlap", np.max, int)
+    out["near_contacts_max"] = extreme("n_near_contact", np.max, int)
     return out

@@ -75,7 +75,8 @@ class Observer:
         values = self._measure(scene, state, kin)
         for key, buf in self._buffers.items():
             value = values[key]
-            buf.append(np.array(value, dtype=np.float64, copy=True) if key in self.arrays else float(value))
+            buf.append(np.array(value, dtype=np.float64,
+                                copy=True) if key in self.arrays else float(value))
 
     def _measure(self, scene, state, kin) -> dict:  # pragma: no cover - abstract
         raise NotImplementedError
@@ -139,7 +140,7 @@ class VelocitiesObserver(Observer):
 
     name = "velocities"
     columns = {}
-    arrays = {"velocities": "(T, N, 2) translational velocities [gdot a], as the engine defines them",
+    arrays = {"velocities": "(T, N, 2) translational velocities [gdot a] (engine's Kinematics.U)",
               "omega": "(T, N) angular velocities about z [gdot]"}
 
     def _measure(self, scene, state, kin):
@@ -263,7 +264,8 @@ def build_observers(names: Iterable[str]) -> list[Observer]:
     out: list[Observer] = [StrainObserver()]
     for name in names:
         if name not in OBSERVERS:
-            raise ValueError(f"observers: unknown observer {name!r}; choose from {', '.join(OBSERVERS)}")
+            raise ValueError(f"observers: unknown observer {name!r}; "
+                             f"choose from {', '.join(OBSERVERS)}")
         out.append(OBSERVERS[name]())
     return out
 
@@ -335,7 +337,8 @@ def block_average_detail(series, min_blocks: int = 16) -> BlockAverage:
     n = x.size
     mean = float(x.mean())
     if n == 1:
-        return BlockAverage(mean, math.nan, 1, False, np.array([1]), np.array([math.nan]), np.array([math.nan]))
+        return BlockAverage(mean, math.nan, 1, False, np.array([1]), np.array([math.nan]),
+                            np.array([math.nan]))
     sizes, ses, errs = [], [], []
     b = 1
     while n // b >= min_blocks or b == 1:

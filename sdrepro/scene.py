@@ -212,14 +212,17 @@ class Particles:
         _int(f"{p}.n", self.n, positive=True)
         phi = _float(f"{p}.phi_a", self.phi_a)
         if not 0.0 < phi <= parameters.PHI_A_MAX:
-            raise SceneError(f"{p}.phi_a", f"must be in (0, {parameters.PHI_A_MAX:.4f}], got {phi!r}",
-                             "0.9069 is hexagonal close packing of a monolayer; the paper uses 0.74")
+            raise SceneError(f"{p}.phi_a",
+                             f"must be in (0, {parameters.PHI_A_MAX:.4f}], got {phi!r}",
+                             "0.9069 is hexagonal close packing of a monolayer; "
+                             "the paper uses 0.74")
         object.__setattr__(self, "phi_a", phi)
         _choice(f"{p}.init", self.init, INIT_KINDS)
         if self.seed is not None:
             _int(f"{p}.seed", self.seed)
             if self.seed < 0:
-                raise SceneError(f"{p}.seed", f"must be >= 0, got {self.seed}", "give a non-negative integer")
+                raise SceneError(f"{p}.seed", f"must be >= 0, got {self.seed}",
+                                 "give a non-negative integer")
         if self.path is not None:
             _str(f"{p}.path", self.path)
         if self.init == "random" and self.seed is None:
@@ -231,7 +234,8 @@ class Particles:
         if self.init == "lattice":
             m = math.isqrt(self.n)
             if m * m != self.n:
-                raise SceneError(f"{p}.n", f"init = \"lattice\" needs a perfect square N, got {self.n}",
+                raise SceneError(f"{p}.n",
+                                 f"init = \"lattice\" needs a perfect square N, got {self.n}",
                                  f"use N = {m * m} or {(m + 1) ** 2}, or another init")
 
     @property
@@ -259,18 +263,21 @@ class Flow:
     def __post_init__(self):
         if self.shear_rate is None and self.gdot_star is None:
             raise SceneError("flow", "neither shear_rate nor gdot_star is given",
-                             "add shear_rate = 10.0 (1/s) or gdot_star = 6.575 (or \"inf\") to [flow]")
+                             "add shear_rate = 10.0 (1/s) or gdot_star = 6.575 "
+                             "(or \"inf\") to [flow]")
         if self.shear_rate is not None:
             rate = _float("flow.shear_rate", self.shear_rate)
             if not rate > 0:
                 raise SceneError("flow.shear_rate", f"must be > 0 [1/s], got {rate!r}",
-                                 "give a positive shear rate; the flow direction is fixed by u = (y, 0, 0)")
+                                 "give a positive shear rate; the flow direction is fixed "
+                                 "by u = (y, 0, 0)")
             object.__setattr__(self, "shear_rate", rate)
             resolved = parameters.paper_values().gdot_star_per_gdot * rate
             if self.gdot_star is not None:
                 given = _gdot_star("flow.gdot_star", self.gdot_star)
                 if not math.isclose(given, resolved, rel_tol=1e-12):
-                    raise SceneError("flow", f"shear_rate = {rate} 1/s gives gdot_star = {resolved}, "
+                    raise SceneError("flow",
+                                     f"shear_rate = {rate} 1/s gives gdot_star = {resolved}, "
                                      f"but gdot_star = {given} is also given",
                                      "give only one of shear_rate and gdot_star")
             object.__setattr__(self, "gdot_star", resolved)
@@ -306,7 +313,8 @@ class FarField:
         object.__setattr__(self, "t_inv", _float(f"{p}.t_inv", self.t_inv, positive=True))
         object.__setattr__(self, "tol", _float(f"{p}.tol", self.tol, positive=True))
         if self.tol >= 1e-2:
-            raise SceneError(f"{p}.tol", f"{self.tol} is too loose for an Ewald sum", "use e.g. 1e-10")
+            raise SceneError(f"{p}.tol", f"{self.tol} is too loose for an Ewald sum",
+                             "use e.g. 1e-10")
         object.__setattr__(self, "z_cell_factor",
                            _float(f"{p}.z_cell_factor", self.z_cell_factor, positive=True))
 
@@ -372,7 +380,8 @@ class OverlapRepulsion:
     def __post_init__(self):
         p = "effects.overlap_repulsion"
         object.__setattr__(self, "tau1", _float(f"{p}.tau1", self.tau1, positive=True))
-        object.__setattr__(self, "gdot1_star", _float(f"{p}.gdot1_star", self.gdot1_star, positive=True))
+        object.__setattr__(self, "gdot1_star", _float(f"{p}.gdot1_star", self.gdot1_star,
+                                                      positive=True))
 
 
 @dataclass(frozen=True)
@@ -405,14 +414,16 @@ class Integrator:
         object.__setattr__(self, "atol", _float(f"{p}.atol", self.atol, positive=True))
         _choice(f"{p}.name", self.name, INTEGRATOR_NAMES)
         for name in ("dt", "dt_min", "dt_max"):
-            object.__setattr__(self, name, _float(f"{p}.{name}", getattr(self, name), positive=True))
+            object.__setattr__(self, name, _float(f"{p}.{name}", getattr(self, name),
+                                                  positive=True))
         frac = _float(f"{p}.gap_fraction", self.gap_fraction)
         if not 0.0 < frac < 1.0:
             raise SceneError(f"{p}.gap_fraction", f"must be in (0, 1), got {frac}", "use e.g. 0.1")
         object.__setattr__(self, "gap_fraction", frac)
         if self.name == "adaptive":
             if self.dt_min > self.dt_max:
-                raise SceneError(f"{p}.dt_min", f"dt_min = {self.dt_min} exceeds dt_max = {self.dt_max}",
+                raise SceneError(f"{p}.dt_min",
+                                 f"dt_min = {self.dt_min} exceeds dt_max = {self.dt_max}",
                                  "make dt_min <= dt <= dt_max")
             if not self.dt_min <= self.dt <= self.dt_max:
                 raise SceneError(f"{p}.dt", f"initial dt = {self.dt} is outside [dt_min, dt_max] = "
@@ -465,53 +476,67 @@ class Scene:
         if not name.strip():
             raise SceneError("name", "is empty", 'give the scene a name, e.g. name = "ordered-n25"')
         for attr, cls in (("particles", Particles), ("flow", Flow), ("integrator", Integrator)):
+            got = type(getattr(self, attr)).__name__
             if not isinstance(getattr(self, attr), cls):
-                raise SceneError(attr, f"expected a {cls.__name__}, got {type(getattr(self, attr)).__name__}",
+                raise SceneError(attr, f"expected a {cls.__name__}, got {got}",
                                  f"pass sdrepro.scene.{cls.__name__}(...)")
         for attr, cls in (("far_field", FarField), ("lubrication", Lubrication),
-                          ("electrostatic", Electrostatic), ("overlap_repulsion", OverlapRepulsion)):
+                          ("electrostatic", Electrostatic), ("overlap_repulsion",
+                                                             OverlapRepulsion)):
             value = getattr(self, attr)
             if value is not None and not isinstance(value, cls):
                 raise SceneError(f"effects.{attr}", f"expected a {cls.__name__} or None, "
-                                 f"got {type(value).__name__}", f"pass sdrepro.scene.{cls.__name__}(...)")
+                                 f"got {type(value).__name__}",
+                                 f"pass sdrepro.scene.{cls.__name__}(...)")
         _bool("effects.stresslets", self.stresslets)
         for attr in ("duration", "sample_every", "checkpoint_every"):
             object.__setattr__(self, attr, _float(attr, getattr(self, attr), positive=True))
-        object.__setattr__(self, "equilibration", _float("equilibration", self.equilibration, nonnegative=True))
+        object.__setattr__(self, "equilibration", _float("equilibration", self.equilibration,
+                                                         nonnegative=True))
         if isinstance(self.observers, str) or not isinstance(self.observers, (tuple, list)):
             raise SceneError("observers", f"expected a list of names, got {self.observers!r}",
                              f"write e.g. observers = [\"positions\", \"viscosity\"]")
-        obs = tuple(_choice(f"observers[{k}]", o, OBSERVER_NAMES) for k, o in enumerate(self.observers))
+        obs = tuple(_choice(f"observers[{k}]", o, OBSERVER_NAMES) for k,
+                    o in enumerate(self.observers))
         if len(set(obs)) != len(obs):
-            raise SceneError("observers", f"a name is repeated in {list(obs)}", "list each observer once")
+            raise SceneError("observers", f"a name is repeated in {list(obs)}",
+                             "list each observer once")
         object.__setattr__(self, "observers", obs)
         if self.sample_every > self.duration:
-            raise SceneError("sample_every", f"{self.sample_every} exceeds duration = {self.duration}",
+            raise SceneError("sample_every",
+                             f"{self.sample_every} exceeds duration = {self.duration}",
                              "sample at least once per run: make sample_every <= duration")
         if self.integrator.dt > self.sample_every:
             raise SceneError("integrator.dt", f"dt = {self.integrator.dt} exceeds sample_every = "
                              f"{self.sample_every}", "make dt <= sample_every")
         if self.stresslets and "viscosity" not in obs:
-            raise SceneError("effects.stresslets", "stresslets are on but no \"viscosity\" observer "
-                             "samples them", "add \"viscosity\" to observers or set stresslets = false")
+            raise SceneError("effects.stresslets",
+                             "stresslets are on but no \"viscosity\" observer "
+                             "samples them",
+                             "add \"viscosity\" to observers or set stresslets = false")
         if "viscosity" in obs and not self.stresslets:
-            raise SceneError("effects.stresslets", "the \"viscosity\" observer needs stresslets (eq. 7-8)",
+            raise SceneError("effects.stresslets",
+                             "the \"viscosity\" observer needs stresslets (eq. 7-8)",
                              "set stresslets = true in [effects]")
         if self.far_field is None and self.lubrication is None:
-            raise SceneError("effects", "neither far_field nor lubrication is on: there is no hydrodynamics",
+            raise SceneError("effects",
+                             "neither far_field nor lubrication is on: there is no hydrodynamics",
                              "add [effects.lubrication] and/or [effects.far_field]")
         if self.lubrication is not None and self.lubrication.cutoff > 0.5 * self.cell_size:
             raise SceneError("effects.lubrication.cutoff",
-                             f"{self.lubrication.cutoff} exceeds half the cell, h/2 = {0.5 * self.cell_size:.4g}, "
+                             f"{self.lubrication.cutoff} exceeds half the cell, "
+                             f"h/2 = {0.5 * self.cell_size:.4g}, "
                              "so a pair's minimum image is not unique",
                              "lower the cutoff, or raise particles.n / lower particles.phi_a")
         if self.electrostatic is not None:
             given = self.electrostatic.gdot_star
             if given is not None and not math.isclose(given, self.flow.gdot_star, rel_tol=1e-12):
                 raise SceneError("effects.electrostatic.gdot_star",
-                                 f"{given} differs from the flow's gdot_star = {self.flow.gdot_star}",
+                                 f"{given} differs from the flow's gdot_star = "
+                                 f"{self.flow.gdot_star}",
                                  "leave it out; it is taken from [flow]")
-            object.__setattr__(self, "electrostatic", Electrostatic(self.electrostatic.tau, self.flow.gdot_star))
+            object.__setattr__(self, "electrostatic", Electrostatic(self.electrostatic.tau,
+                                                                    self.flow.gdot_star))
 
     # -- derived ------------------------------------------------------------
 
@@ -557,7 +582,8 @@ class Scene:
             effects["far_field"] = {"kind": f.kind, "t_inv": f.t_inv, "tol": f.tol,
                                     "z_cell_factor": f.z_cell_factor}
         if self.lubrication is not None:
-            effects["lubrication"] = {"form": self.lubrication.form, "cutoff": self.lubrication.cutoff}
+            effects["lubrication"] = {"form": self.lubrication.form,
+                                      "cutoff": self.lubrication.cutoff}
         if self.electrostatic is not None:
             effects["electrostatic"] = {"tau": self.electrostatic.tau}
         if self.overlap_repulsion is not None:
@@ -597,7 +623,8 @@ class Scene:
             raise SceneError("name", "is missing", 'add name = "..." at the top of the scene')
         for table in ("particles", "flow"):
             if table not in d:
-                raise SceneError(table, "table is missing", f"add a [{table}] table (see sdrepro/scene.py)")
+                raise SceneError(table, "table is missing",
+                                 f"add a [{table}] table (see sdrepro/scene.py)")
         particles = dict(d["particles"])
         if base_dir is not None and isinstance(particles.get("path"), str):
             path = Path(particles["path"]).expanduser()
@@ -618,7 +645,8 @@ class Scene:
         if not isinstance(observers, (list, tuple)):
             raise SceneError("observers", f"expected a list of names, got {observers!r}",
                              'write e.g. observers = ["positions", "viscosity"]')
-        top = {k: d[k] for k in ("duration", "equilibration", "sample_every", "checkpoint_every") if k in d}
+        top = {k: d[k] for k in ("duration", "equilibration", "sample_every",
+                                 "checkpoint_every") if k in d}
         return cls(
             name=name,
             particles=Particles(**particles),
@@ -732,7 +760,8 @@ def parse_overrides(items) -> dict:
     out = {}
     for item in items:
         if "=" not in item:
-            raise SceneError(f"--set {item}", "expected key=value", "write e.g. --set integrator.dt=5e-4")
+            raise SceneError(f"--set {item}", "expected key=value",
+                             "write e.g. --set integrator.dt=5e-4")
         key, raw = item.split("=", 1)
         key, raw = key.strip(), raw.strip()
         if not key:
@@ -759,7 +788,8 @@ def _apply_overrides(d: dict, overrides: Mapping[str, Any]) -> dict:
                     cur = cur.setdefault(q, {})
                 cur[part] = value
                 _check_keys(probe, _SCHEMA, "")
-                raise SceneError(dotted, "unknown key", "see sdrepro/scene.py for the layout")  # pragma: no cover
+                raise SceneError(dotted, "unknown key",
+                                 "see sdrepro/scene.py for the layout")  # pragma: no cover
             node_schema = node_schema[part]
         target = d
         for part in parts[:-1]:
@@ -772,7 +802,8 @@ def _apply_overrides(d: dict, overrides: Mapping[str, Any]) -> dict:
         # choosing one way of giving the flow strength replaces the other
         if parts[0] == "flow" and len(parts) == 2:
             other = {"shear_rate": "gdot_star", "gdot_star": "shear_rate"}.get(parts[1])
-            if other is not None and other not in {q.split(".")[-1] for q in overrides if q.startswith("flow.")}:
+            flow_keys = {q.split(".")[-1] for q in overrides if q.startswith("flow.")}
+            if other is not None and other not in flow_keys:
                 target.pop(other, None)
     return d
 
@@ -793,13 +824,16 @@ def load_scene(path: str | Path, overrides: Mapping[str, Any] | None = None) -> 
     try:
         text = path.read_text()
     except FileNotFoundError:
-        raise SceneError(str(path), "no such scene file", "check the path (scenes live in scenes/)") from None
+        raise SceneError(str(path), "no such scene file",
+                         "check the path (scenes live in scenes/)") from None
     except OSError as exc:
-        raise SceneError(str(path), f"cannot read the scene file ({exc})", "check the path and permissions") from None
+        raise SceneError(str(path), f"cannot read the scene file ({exc})",
+                         "check the path and permissions") from None
     try:
         d = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise SceneError(str(path), f"not valid TOML ({exc})", "fix the syntax at the line given") from None
+        raise SceneError(str(path), f"not valid TOML ({exc})",
+                         "fix the syntax at the line given") from None
     if overrides:
         d = _apply_overrides(d, overrides)
     return Scene.from_dict(d, base_dir=path.parent)
@@ -824,7 +858,8 @@ def check_no_overlap(positions, box, strain: float = 0.0, *, field_name: str = "
 
     x = np.asarray(positions, dtype=float)
     if x.ndim != 2 or x.shape[1] != 2 or not np.all(np.isfinite(x)):
-        raise SceneError(field_name, f"positions must be a finite (N, 2) array, got shape {x.shape}",
+        raise SceneError(field_name,
+                         f"positions must be a finite (N, 2) array, got shape {x.shape}",
                          "give one (x, y) row per particle")
     n = len(x)
     if n < 2:
@@ -835,5 +870,6 @@ def check_no_overlap(positions, box, strain: float = 0.0, *, field_name: str = "
     k = int(np.argmin(gap))
     if gap[k] < -tol:
         raise SceneError(field_name, f"particles {i[k]} and {j[k]} overlap (gap {gap[k]:.3g} a) "
-                         "in the initial configuration", "move them apart, lower phi_a, or use another seed")
+                         "in the initial configuration",
+                         "move them apart, lower phi_a, or use another seed")
     return float(gap[k])

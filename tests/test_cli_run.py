@@ -106,7 +106,8 @@ class StandInEngine:
             t = st.strain + dt
             x = self.scene.box.wrap(x, t)
             hist = (dt, u) if dt == self.scene.integrator.dt else ()
-            self.state = dataclasses.replace(st, positions=x, strain=t, step=st.step + 1, history=hist,
+            self.state = dataclasses.replace(st, positions=x, strain=t, step=st.step + 1,
+                                             history=hist,
                                              rng=rng, dt=dt)
 
         def run(self, until_strain, observers=(), checkpoint_cb=None, progress_cb=None):
@@ -114,7 +115,8 @@ class StandInEngine:
             tol = 1e-9 * dt0
             while True:
                 st = self.state
-                if st.strain >= st.next_sample * se - tol and st.next_sample * se <= until_strain + tol:
+                t_sample = st.next_sample * se
+                if st.strain >= t_sample - tol and t_sample <= until_strain + tol:
                     u, vir = self.velocities(st.positions, st.strain)
                     kin = StandInKin(u, -0.5 + 0 * u[:, 0], 0.1 * float(np.mean(u[:, 1] ** 2)), vir)
                     for ob in observers:
@@ -126,7 +128,8 @@ class StandInEngine:
                     return self.state
                 target = min(until_strain, st.next_sample * se)
                 dt = min(dt0, target - st.strain)
-                if StandInEngine.interrupt_at is not None and st.strain + dt > StandInEngine.interrupt_at:
+                stop = StandInEngine.interrupt_at
+                if stop is not None and st.strain + dt > stop:
                     StandInEngine.interrupt_at = None
                     raise KeyboardInterrupt
                 if StandInEngine.fail_at is not None and st.strain + dt > StandInEngine.fail_at:
@@ -225,10 +228,12 @@ def test_run_writes_all_outputs(tmp_path, scene_file, monkeypatch, capsys):
     assert np.allclose(cols["strain"], np.arange(21) * 0.05, atol=1e-12)
     assert {"eta", "eta_hydro", "eta_interparticle", "min_gap", "n_near_contact", "n_overlap",
             "dt_mean"} <= set(cols)
-    assert np.allclose(cols["eta"], 1 + cols["eta_hydro"] + cols["eta_interparticle"], rtol=0, atol=1e-15)
+    assert np.allclose(cols["eta"], 1 + cols["eta_hydro"] + cols["eta_interparticle"], rtol=0,
+                       atol=1e-15)
     t = outputs(out)["traj"]
     assert t["positions"].shape == (21, 9, 2) and t["velocities"].shape == (21, 9, 2)
-    assert t["omega"].shape == (21, 9) and t["t"].shape == (21,) and tuple(t["box"]) == pytest.approx(
+    assert t["omega"].shape == (21, 9) and t["t"].shape == (21,
+                                                            ) and tuple(t["box"]) == pytest.approx(
         (math.sqrt(9 * math.pi / 0.3),) * 2)
     # the trajectory is in the layout sdrepro.analysis reads (offsets agree with its own formula)
     h = t["box"][0]
@@ -251,7 +256,8 @@ def test_same_scene_gives_bitwise_identical_runs(tmp_path, scene_file, monkeypat
 def test_overrides_reach_the_run(tmp_path, scene_file, monkeypatch):
     install_stand_in(monkeypatch)
     out = tmp_path / "o"
-    assert run([scene_file, "--out", out, "--quiet", "--set", "duration=0.5", "--set", "integrator.dt=5e-3"]) == 0
+    assert run([scene_file, "--out", out, "--quiet", "--set", "duration=0.5", "--set",
+                "integrator.dt=5e-3"]) == 0
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["scene"]["duration"] == 0.5 and meta["steps"] == 100
 
@@ -259,7 +265,8 @@ def test_overrides_reach_the_run(tmp_path, scene_file, monkeypatch):
 # --- Ctrl-C, kill, resume -------------------------------------------------------------------
 
 
-def test_ctrl_c_leaves_a_checkpoint_and_resume_equals_uninterrupted(tmp_path, scene_file, monkeypatch, capsys):
+def test_ctrl_c_leaves_a_checkpoint_and_resume_equals_uninterrupted(tmp_path, scene_file,
+                                                                    monkeypatch, capsys):
     install_stand_in(monkeypatch)
     ref = tmp_path / "ref"
     assert run([scene_file, "--out", ref, "--quiet"]) == 0
@@ -289,7 +296,8 @@ def test_resume_can_extend_a_finished_run(tmp_path, scene_file, monkeypatch):
     install_stand_in(monkeypatch)
     assert run([scene_file, "--out", tmp_path / "ref", "--quiet", "--set", "duration=1.5"]) == 0
     assert run([scene_file, "--out", tmp_path / "ext", "--quiet"]) == 0
-    assert run([scene_file, "--out", tmp_path / "ext", "--quiet", "--resume", "--set", "duration=1.5"]) == 0
+    assert run([scene_file, "--out", tmp_path / "ext", "--quiet", "--resume", "--set",
+                "duration=1.5"]) == 0
     assert_same_run(tmp_path / "ref", tmp_path / "ext")
 
 
@@ -309,7 +317,8 @@ def test_killed_process_resumes_to_the_uninterrupted_result(tmp_path, scene_file
         from sdrepro import cli_run
         sys.exit(cli_run.main_run(sys.argv[1:]))
     """))
-    proc = subprocess.Popen([sys.executable, str(driver), str(scene_file), "--out", str(out), "--quiet"],
+    proc = subprocess.Popen([sys.executable, str(driver), str(scene_file), "--out", str(out),
+                             "--quiet"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
@@ -357,10 +366,12 @@ def test_malformed_scene_exits_2_naming_the_field(tmp_path, scene_file, monkeypa
 
 def test_overlapping_initial_particles_exit_2(tmp_path, monkeypatch, capsys):
     install_stand_in(monkeypatch)
-    pos = np.array([[1.0, 1.0], [2.5, 1.0], [5.0, 5.0], [7.0, 8.0]])  # first pair overlaps (r = 1.5)
+    pos = np.array([[1.0, 1.0], [2.5, 1.0], [5.0, 5.0], [7.0,
+                                                         8.0]])  # first pair overlaps (r = 1.5)
     np.savetxt(tmp_path / "pos.txt", pos)
     f = tmp_path / "s.toml"
-    f.write_text(SCENE.replace('n = 9', 'n = 4').replace('init = "lattice"', 'init = "file"\npath = "pos.txt"')
+    f.write_text(SCENE.replace('n = 9', 'n = 4').replace('init = "lattice"',
+                                                         'init = "file"\npath = "pos.txt"')
                  .replace("phi_a = 0.3", "phi_a = 0.15"))
     out = tmp_path / "o"
     assert run([f, "--out", out]) == 2
@@ -375,7 +386,8 @@ def test_resume_with_another_scene_is_refused(tmp_path, scene_file, monkeypatch,
     out = tmp_path / "o"
     assert run([scene_file, "--out", out, "--quiet"]) == 0
     before = {p.name: p.read_bytes() for p in out.iterdir()}
-    assert run([scene_file, "--out", out, "--quiet", "--resume", "--set", "integrator.dt=0.005"]) == 2
+    assert run([scene_file, "--out", out, "--quiet", "--resume", "--set",
+                "integrator.dt=0.005"]) == 2
     err = capsys.readouterr().err
     assert "different scene" in err and "integrator.dt" in err
     assert {p.name: p.read_bytes() for p in out.iterdir()} == before  # untouched
@@ -474,7 +486,8 @@ dt_max = 1e-2
 
 
 @pytest.mark.parametrize("integrator", ["ab4", "adaptive"])
-def test_real_engine_interrupted_and_resumed_equals_uninterrupted(tmp_path, monkeypatch, integrator, capsys):
+def test_real_engine_interrupted_and_resumed_equals_uninterrupted(tmp_path, monkeypatch, integrator,
+                                                                  capsys):
     from sdrepro import engine
 
     f = tmp_path / "real.toml"
@@ -509,7 +522,8 @@ def test_real_engine_validate_and_bad_initial_state(tmp_path, capsys):
     # a lattice scene with a positions file of the wrong size
     np.savetxt(tmp_path / "p.txt", np.array([[1.0, 1.0], [5.0, 5.0]]))
     g = tmp_path / "file.toml"
-    g.write_text(REAL.format(integrator="ab4").replace('init = "random"\nseed = 3', 'init = "file"\npath = "p.txt"'))
+    g.write_text(REAL.format(integrator="ab4").replace('init = "random"\nseed = 3',
+                                                       'init = "file"\npath = "p.txt"'))
     assert run([g, "--out", tmp_path / "o"]) == 2
     assert "particles." in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
@@ -550,7 +564,8 @@ def test_real_engine_sigkill_and_resume_equals_uninterrupted(tmp_path):
                  .replace("dt = 1e-2", "dt = 2e-3"))
     assert run([f, "--out", tmp_path / "ref", "--quiet"]) == 0
     out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "sdrepro", "run", str(f), "--out", str(out), "--quiet"],
+    proc = subprocess.Popen([sys.executable, "-m", "sdrepro", "run", str(f), "--out", str(out),
+                             "--quiet"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 300
@@ -582,7 +597,8 @@ V3_BAND = (3.0, 5.5)
 def test_acceptance_ordered_n25_over_20_strain_units(tmp_path):
     """Issue 5 acceptance: ``sdrepro run scenes/ordered-n25.toml --set duration=20``."""
     out = tmp_path / "ordered"
-    assert run([ROOT / "scenes" / "ordered-n25.toml", "--out", out, "--quiet", "--set", "duration=20"]) == 0
+    assert run([ROOT / "scenes" / "ordered-n25.toml", "--out", out, "--quiet", "--set",
+                "duration=20"]) == 0
     s = json.loads((out / "summary.json").read_text())
     assert V3_BAND[0] <= s["eta_mean"] <= V3_BAND[1], s
     assert s["overlaps"] == 0 and s["complete"]

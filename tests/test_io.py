@@ -136,7 +136,8 @@ def test_encode_refuses_what_it_cannot_restore():
 
 
 def test_checkpoint_round_trip_and_scene_check(tmp_path, monkeypatch):
-    monkeypatch.setattr(sio, "TRUSTED_MODULES", sio.TRUSTED_MODULES + (FakeState.__module__.split(".")[0],))
+    monkeypatch.setattr(sio, "TRUSTED_MODULES",
+                        sio.TRUSTED_MODULES + (FakeState.__module__.split(".")[0],))
     scene = small_scene()
     obs = build_observers(scene.observers)
     x = np.random.default_rng(0).uniform(0, 5, (9, 2))
@@ -147,14 +148,17 @@ def test_checkpoint_round_trip_and_scene_check(tmp_path, monkeypatch):
     path = tmp_path / "checkpoint.npz"
     sio.save_checkpoint(path, scene=scene, state=st, observers=obs, extra={"wall_s": 1.5})
     fresh = build_observers(scene.observers)
-    back, extra = sio.load_checkpoint(path, scene.replace(duration=9.0), fresh)  # longer run: accepted
+    back, extra = sio.load_checkpoint(path, scene.replace(duration=9.0),
+                                      fresh)  # longer run: accepted
     assert back.positions.tobytes() == x.tobytes() and back.strain == 0.3 and back.step == 30
     assert extra == {"wall_s": 1.5}
     for a, b in zip(obs, fresh):
         sa, sb = a.state_dict(), b.state_dict()
-        assert sa.keys() == sb.keys() and all(np.array_equal(sa[k], sb[k], equal_nan=True) for k in sa)
+        assert sa.keys() == sb.keys() and all(np.array_equal(sa[k], sb[k],
+                                                             equal_nan=True) for k in sa)
     other = scene.replace(integrator=scene.integrator.__class__(name="ab4", dt=0.005))
-    with pytest.raises(sio.CheckpointError, match=r"different scene .*integrator\.dt: 0\.01 -> 0\.005"):
+    with pytest.raises(sio.CheckpointError,
+                       match=r"different scene .*integrator\.dt: 0\.01 -> 0\.005"):
         sio.load_checkpoint(path, other, build_observers(other.observers))
     path.write_bytes(b"not a zip")
     with pytest.raises(sio.CheckpointError, match="cannot read the checkpoint"):
@@ -176,7 +180,8 @@ def test_load_positions_text_npz_and_run(tmp_path):
         sio.load_positions(tmp_path / "p.txt", n=3)
     with pytest.raises(SceneError, match=r"^particles\.path: no such file"):
         sio.load_positions(tmp_path / "q.txt")
-    sio.write_trajectory(tmp_path / "trajectory.npz", np.array([0.0, 0.5]), {"positions": np.stack([x * 0, x])},
+    sio.write_trajectory(tmp_path / "trajectory.npz", np.array([0.0, 0.5]),
+                         {"positions": np.stack([x * 0, x])},
                          (6.0, 6.0))
     assert np.array_equal(sio.load_final_positions(tmp_path, n=2), x)
     assert sio.load_final_strain(tmp_path) == 0.5
@@ -283,7 +288,8 @@ def test_summary_respects_equilibration():
             "n_near_contact": np.ones(11)}
     s = sio.make_summary(t, cols, equilibration=0.5, steps=110, wall_s=2.0, complete=True)
     assert s["eta_mean"] == 4.0 and s["eta_std_error"] == 0.0 and s["eta_samples"] == 6
-    assert s["eta_hydro_mean"] == 3.0 and s["min_gap"] == pytest.approx(-0.002) and s["overlaps"] == 3
+    assert s["eta_hydro_mean"] == 3.0 and s["overlaps"] == 3
+    assert s["min_gap"] == pytest.approx(-0.002)
     assert (s["steps"], s["wall_s"], s["complete"]) == (110, 2.0, True)
     s0 = sio.make_summary(t, {"strain": t}, equilibration=0.0, steps=1, wall_s=0.0, complete=False)
     assert s0["eta_mean"] is None and s0["min_gap"] is None

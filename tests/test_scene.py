@@ -114,7 +114,8 @@ def test_gdot_star_given_directly_and_infinite():
 
 
 def test_shear_rate_and_consistent_gdot_star_both_accepted_inconsistent_refused():
-    ok = Scene.from_dict(minimal(flow={"shear_rate": 2.0, "gdot_star": PAPER_GDOT_STAR_PER_GDOT * 2.0}))
+    ok = Scene.from_dict(minimal(flow={"shear_rate": 2.0,
+                                       "gdot_star": PAPER_GDOT_STAR_PER_GDOT * 2.0}))
     assert ok.flow.gdot_star == pytest.approx(1.315)
     with pytest.raises(SceneError, match=r"^flow: .*give only one"):
         Scene.from_dict(minimal(flow={"shear_rate": 2.0, "gdot_star": 5.0}))
@@ -138,7 +139,8 @@ def test_box_is_the_square_cell_of_n_spheres():
 
 
 def test_python_api_equals_toml():
-    s = Scene(name="t", particles=Particles(n=25, phi_a=0.74, init="lattice"), flow=Flow(shear_rate=10.0),
+    s = Scene(name="t", particles=Particles(n=25, phi_a=0.74, init="lattice"),
+              flow=Flow(shear_rate=10.0),
               lubrication=Lubrication(form="exact"), integrator=Integrator(name="ab4", dt=1e-3),
               duration=1.0, sample_every=0.1)
     assert s == Scene.from_dict(minimal())
@@ -166,7 +168,8 @@ def test_relative_particle_path_is_resolved_against_the_scene_file(tmp_path):
 def test_parse_overrides_types():
     got = parse_overrides(["duration=20", "integrator.dt=5e-4", "integrator.name=adaptive",
                            'name="x y"', "effects.stresslets=false", "observers=['gaps']"])
-    assert got == {"duration": 20, "integrator.dt": 5e-4, "integrator.name": "adaptive", "name": "x y",
+    assert got == {"duration": 20, "integrator.dt": 5e-4, "integrator.name": "adaptive",
+                   "name": "x y",
                    "effects.stresslets": False, "observers": ["gaps"]}
     assert isinstance(got["duration"], int)
 
@@ -177,7 +180,8 @@ def test_overrides_apply_and_are_type_checked():
     assert s.duration == 20.0 and s.integrator.dt == 5e-4
     with pytest.raises(SceneError, match=r"^integrator\.dt: expected a number"):
         load_scene(path, {"integrator.dt": "fast"})
-    with pytest.raises(SceneError, match=r"^integrator\.dtt: unknown key; did you mean 'integrator\.dt'"):
+    with pytest.raises(SceneError,
+                       match=r"^integrator\.dtt: unknown key; did you mean 'integrator\.dt'"):
         load_scene(path, {"integrator.dtt": 1e-3})
 
 
@@ -202,7 +206,8 @@ BAD = [
     # (dotted key or None, value, expected message start)
     ("particles.phi", 0.7, r"particles\.phi: unknown key; did you mean 'particles\.phi_a'"),
     ("duratoin", 2.0, r"duratoin: unknown key; did you mean 'duration'"),
-    ("effects.electrostatic.tau1", 5.0, r"effects\.electrostatic\.tau1: unknown key; did you mean 'effects\.overlap_repulsion\.tau1'"),
+    ("effects.electrostatic.tau1", 5.0,
+     r"effects\.electrostatic\.tau1: unknown key; did you mean 'effects\.overlap_repulsion\.tau1'"),
     ("effects.viscous_heating", {}, r"effects\.viscous_heating: unknown key"),
     ("particles.n", 25.0, r"particles\.n: expected an integer"),
     ("particles.n", "25", r"particles\.n: expected an integer"),
@@ -223,17 +228,22 @@ BAD = [
     ("integrator.dt", 0.5, r"integrator\.dt: dt = 0\.5 exceeds sample_every"),
     ("integrator.name", "ab5", r"integrator\.name: unknown value 'ab5'; did you mean 'ab4'"),
     ("integrator.name", "rk45", r"integrator\.name: unknown value"),
-    ("effects.lubrication.form", "exakt", r"effects\.lubrication\.form: unknown value 'exakt'; did you mean 'exact'"),
-    ("effects.lubrication.cutoff", 1.5, r"effects\.lubrication\.cutoff: must exceed the contact distance"),
-    ("effects.lubrication.cutoff", 6.0, r"effects\.lubrication\.cutoff: 6\.0 exceeds half the cell"),
+    ("effects.lubrication.form", "exakt",
+     r"effects\.lubrication\.form: unknown value 'exakt'; did you mean 'exact'"),
+    ("effects.lubrication.cutoff", 1.5,
+     r"effects\.lubrication\.cutoff: must exceed the contact distance"),
+    ("effects.lubrication.cutoff", 6.0,
+     r"effects\.lubrication\.cutoff: 6\.0 exceeds half the cell"),
     ("effects.far_field.kind", "pme", r"effects\.far_field\.kind: unknown value 'pme'"),
     ("effects.far_field.t_inv", 0.0, r"effects\.far_field\.t_inv: must be > 0"),
     ("effects.electrostatic.tau", 0.0, r"effects\.electrostatic\.tau: must be > 0"),
     ("effects.electrostatic.tau", -47.6, r"effects\.electrostatic\.tau: must be > 0"),
     ("effects.overlap_repulsion.tau1", -1.0, r"effects\.overlap_repulsion\.tau1: must be > 0"),
-    ("effects.overlap_repulsion.gdot1_star", 0.0, r"effects\.overlap_repulsion\.gdot1_star: must be > 0"),
+    ("effects.overlap_repulsion.gdot1_star", 0.0,
+     r"effects\.overlap_repulsion\.gdot1_star: must be > 0"),
     ("effects.stresslets", "yes", r"effects\.stresslets: expected true or false"),
-    ("effects.stresslets", True, r"effects\.stresslets: stresslets are on but no \"viscosity\" observer"),
+    ("effects.stresslets", True,
+     r"effects\.stresslets: stresslets are on but no \"viscosity\" observer"),
     ("observers", ["positions", "stress"], r"observers\[1\]: unknown value 'stress'"),
     ("observers", "positions", r"observers: expected a list"),
     ("observers", ["viscosity"], None),  # valid: stresslets follow the observer by default
@@ -270,7 +280,8 @@ def test_missing_pieces_are_named():
     with pytest.raises(SceneError, match=r"^effects: neither far_field nor lubrication"):
         Scene.from_dict(minimal(effects={}))
     with pytest.raises(SceneError, match=r"^effects\.stresslets: the \"viscosity\" observer needs"):
-        Scene.from_dict(minimal(observers=["viscosity"], effects={"lubrication": {}, "stresslets": False}))
+        Scene.from_dict(minimal(observers=["viscosity"], effects={"lubrication": {},
+                                                                  "stresslets": False}))
 
 
 def test_electrostatic_gdot_star_must_match_the_flow():
@@ -280,7 +291,8 @@ def test_electrostatic_gdot_star_must_match_the_flow():
 
 
 def test_adaptive_step_bounds():
-    d = nested(minimal(), "integrator", {"name": "adaptive", "dt": 1e-3, "dt_min": 1e-2, "dt_max": 1e-1})
+    d = nested(minimal(), "integrator", {"name": "adaptive", "dt": 1e-3, "dt_min": 1e-2,
+                                         "dt_max": 1e-1})
     with pytest.raises(SceneError, match=r"^integrator\.dt: initial dt"):
         Scene.from_dict(d)
 
@@ -304,7 +316,8 @@ def test_check_no_overlap_direct_and_across_the_periodic_boundary():
     ok = np.array([[3.0, 3.0], [5.5, 3.0]])
     assert check_no_overlap(ok, s.box) == pytest.approx(0.5, abs=1e-14)
     wrap = np.array([[0.5, 5.0], [h - 0.5, 5.0]])
-    with pytest.raises(SceneError, match=r"^particles\.init: particles 0 and 1 overlap \(gap -1 a\)"):
+    with pytest.raises(SceneError,
+                       match=r"^particles\.init: particles 0 and 1 overlap \(gap -1 a\)"):
         check_no_overlap(wrap, s.box)
     # across y = h with a Lees-Edwards offset: at strain 0.5 the image above is shifted by h/2
     top = np.array([[1.0, h - 0.5], [1.0 + 0.5 * h, 0.5]])
