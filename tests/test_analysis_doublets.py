@@ -76,6 +76,9 @@ def test_rotation_strain_and_delta_y(rotating):
     assert math.isnan(rotation_strain(d, angle_deg=200.0))
     t, dy = delta_y_d(tr, d)
     np.testing.assert_allclose(dy, R0 * np.abs(np.sin(theta)), atol=1e-9)
+    # the pair never separates, so a break distance changes nothing; a tiny one cuts at once
+    assert delta_y_d(tr, d, break_distance=3.0)[1].size == T.size
+    assert delta_y_d(tr, d, break_distance=1.0)[1].size == 1
     assert 40.0 > 10 * SINGLE_PARTICLE_90_DEG_STRAIN   # "far slower than single-particle rotation"
 
 

@@ -97,3 +97,19 @@ def test_window_not_covered():
         amplitude_spectrum(np.arange(0.0, 100.0, 0.1), np.zeros(1000), 80.0, 50.0)
     with pytest.raises(ValueError, match="same width"):
         window_spectra(np.arange(0.0, 100.0, 0.1), np.zeros(1000), [(0, 10), (0, 20)])
+
+
+def test_small_growing_peaks_beside_large_layer_passing_peak():
+    # growing components reach only ~3% of the f = 1 amplitude in the last
+    # window, above a white-noise background
+    rng = np.random.default_rng(42)
+    t = np.arange(0.0, 400.0, 0.1)
+    y = 1.0 * np.sin(2 * np.pi * t) + 0.2 * np.sin(4 * np.pi * t)
+    for k, f in enumerate(GROWING):
+        y = y + 0.045 * np.exp(0.03 * (t - 300.0)) * np.sin(2 * np.pi * f * t + k)
+    y = y + rng.normal(0, 2e-3, t.size)
+    sp = window_spectra(t, y, fourier_windows())
+    peaks = growing_peaks(sp)
+    matched = match_frequencies([p.f for p in peaks], GROWING, halfwidth=0.1)
+    assert all(v is not None for v in matched.values()), [p.f for p in peaks]
+    assert len(peaks) == 4

@@ -200,14 +200,16 @@ def select_doublet(doublets: list[PairTrack], rule: str = "most_rotated") -> Pai
 
 
 def delta_y_d(traj: Trajectory, doublet: PairTrack, t_start: float | None = None,
-              t_stop: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+              t_stop: float | None = None, break_distance: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``(t, Delta y_D(t))`` of a chosen doublet's pair over any time range.
 
     The pair identity (i, j) found in one window is followed over
     ``[t_start, t_stop]`` (default: the whole run), e.g. from t = 0 for the
-    growth fit of figure 8.
+    growth fit of figure 8. With ``break_distance`` [a] the series ends when
+    the pair first separates beyond it (after that Delta y_D no longer
+    describes a doublet; pass e.g. 3.0 before fitting the saturation).
     """
-    tr = track_pair(traj, doublet.i, doublet.j, traj.index_range(t_start, t_stop))
+    tr = track_pair(traj, doublet.i, doublet.j, traj.index_range(t_start, t_stop), break_distance)
     return tr.t, tr.delta_y
 
 

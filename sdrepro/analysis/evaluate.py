@@ -306,7 +306,7 @@ def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=N
     matched = _four.match_frequencies([p.f for p in peaks], targets, halfwidth)
     out.append(judge("F2_growing_peaks", {"found": [p.f for p in peaks], "matched": matched},
                      passed=all(v is not None for v in matched.values()), claims=claims, deviations=deviations,
-                     reason=f"growing maxima (last/first >= 2, >= 5% of the largest) within +-{halfwidth}"))
+                     reason=f"growing maxima (last/first >= 2, >= 5 x median and >= 1% of the largest) within +-{halfwidth}"))
     g1, g2 = _four.growth_at(sp, 1.0), _four.growth_at(sp, 2.0)
     grow_matched = [p.growth for p in peaks if any(v is not None and p.f == v for v in matched.values())]
     ok = bool(grow_matched) and max(g1, g2) < min(grow_matched)

@@ -18,9 +18,13 @@ Rules stated here:
 * Dominant frequency (F1): the largest amplitude at f > 0, refined by a
   parabola through the log-amplitudes of the peak bin and its neighbours.
 * Growing peaks (F2): local maxima of the last window's spectrum in
-  ``0 < f <= f_max`` whose amplitude is at least ``min_relative_amplitude``
-  of that spectrum's largest value, and whose amplitude ratio last/first
-  window at that frequency is at least ``min_growth`` (2).
+  ``0 < f <= f_max`` that stand out, i.e. whose amplitude is at least
+  ``background_factor`` (5) times the median amplitude of that spectrum in
+  ``0 < f <= f_max`` and at least ``min_relative_amplitude`` (1 %) of its
+  largest value, and whose amplitude ratio last/first window at that
+  frequency is at least ``min_growth`` (2). The background test keeps random
+  fluctuations of a small background out; the growth test removes the
+  Hann side lobes of the large f = 1 peak, which do not grow.
 * Flat harmonics (F3): the growth ratios at f = 1 and f = 2 (largest amplitude
   within one bin of each) are below the smallest growth ratio of the matched
   growing peaks.
@@ -174,12 +178,12 @@ def growth_at(spectra: Spectra, f0: float) -> float:
 
 
 def growing_peaks(spectra: Spectra, f_max: float = 2.0, min_growth: float = 2.0,
-                  min_relative_amplitude: float = 0.05) -> list[GrowingPeak]:
+                  min_relative_amplitude: float = 0.01, background_factor: float = 5.0) -> list[GrowingPeak]:
     """Maxima of the last window's spectrum that grow (module docstring rule)."""
     f, amp = spectra.f, spectra.amplitude
     last = amp[-1]
     idx = np.flatnonzero((f > 0) & (f <= f_max))
-    floor = min_relative_amplitude * last[idx].max()
+    floor = max(min_relative_amplitude * last[idx].max(), background_factor * float(np.median(last[idx])))
     out = []
     for k in idx:
         if k == 0 or k == f.size - 1:
