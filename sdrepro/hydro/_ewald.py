@@ -42,6 +42,7 @@ import math
 import numpy as np
 from numba import njit
 
+from sdrepro.box import minimum_image_nb
 from sdrepro.hydro.pair_blocks import pair_block_nb
 
 _SQ2 = math.sqrt(2.0)
@@ -281,10 +282,7 @@ def real_space_sum(pos, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg, M):
                                        lam, c, p, F, s, ones, blk, acc)
             else:
                 # minimum image first (REFERENCE.md §6), then all images in rc
-                ny = math.floor(ry / hy + 0.5)
-                ry -= ny * hy
-                rx -= ny * delta
-                rx -= math.floor(rx / hx + 0.5) * hx
+                rx, ry = minimum_image_nb(rx, ry, hx, hy, delta)
                 jmax = int(math.ceil(rc / hy)) + 1
                 kmax = int(math.floor(rc / zc))
                 rc2 = rc * rc

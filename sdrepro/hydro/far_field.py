@@ -31,7 +31,9 @@ import math
 
 import numpy as np
 import scipy.linalg
+import scipy.linalg.lapack
 
+from sdrepro.box import LeesEdwardsBox
 from sdrepro.hydro import _ewald
 
 __all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "SCHEMES"]
@@ -57,6 +59,8 @@ _SQPI = math.sqrt(math.pi)
 def lees_edwards_offset(strain: float, hx: float, hy: float) -> float:
     """Lees–Edwards offset δ = γ h_y wrapped into [−h_x/2, h_x/2) (REFERENCE.md §6).
 
+    Delegates to :meth:`sdrepro.box.LeesEdwardsBox.offset`.
+
     Args:
         strain: accumulated shear strain γ [-].
         hx, hy: cell lengths [a].
@@ -64,8 +68,7 @@ def lees_edwards_offset(strain: float, hx: float, hy: float) -> float:
     Returns:
         δ [a]; the lattice for δ and δ ± h_x is the same.
     """
-    d = (strain * hy + 0.5 * hx) % hx - 0.5 * hx
-    return float(d) if d < 0.5 * hx else float(d - hx)
+    return LeesEdwardsBox(hx, hy).offset(strain)
 
 
 def ewald_parameters(hx: float, hy: float, tol: float, xi: float | None) -> tuple[float, float, float]:
@@ -122,21 +125,17 @@ def _check_inputs(positions, cell, strain, z_cell, tol, xi, scheme):
     return pos, hx, hy, zc
 
 
-def _check_distinct(pos, hx, hy, delta):
+def _check_distinct(pos, box, strain):
     n = pos.shape[0]
     if n < 2:
         return
-    d = pos[:, None, :] - pos[None, :, :]
-    ny = np.round(d[..., 1] / hy)
-    dy = d[..., 1] - ny * hy
-    dx = d[..., 0] - ny * delta
-    dx -= np.round(dx / hx) * hx
-    r2 = dx * dx + dy * dy
-    r2[np.arange(n), np.arange(n)] = np.inf
-    k = np.unravel_index(np.argmin(r2), r2.shape)
+    i, j = np.triu_indices(n, 1)
+    d = box.minimum_image(pos[j] - pos[i], strain)
+    r2 = d[:, 0] ** 2 + d[:, 1] ** 2
+    k = int(np.argmin(r2))
     if r2[k] < 1e-20:
         raise ValueError(
-            f"positions {k[0]} and {k[1]} coincide (modulo the lattice); the far field "
+            f"positions {i[k]} and {j[k]} coincide (modulo the lattice); the far field "
             "needs distinct centres.")
 
 
@@ -235,7 +234,8 @@ def mobility(
             n1, n2 ∈ {−2…2} ("image domains that abut the computational
             domain, or abut those", paper §2) and n3 ∈ {−2…2} (z images at
             ±z_cell, ±2z_cell), sources at their given (not minimum-image)
-            positions, with the converged reciprocal sum at the same λ. The
+            positions wrapped into the cell [0, h_x) × [0, h_y), with the
+            converged reciprocal sum at the same λ. The
             paper does not state its λ, so this is one reading of its scheme.
 
     Returns:
@@ -248,9 +248,12 @@ def mobility(
             tol outside (0, 1e-2], coincident centres, unknown scheme.
     """
     pos, hx, hy, zc = _check_inputs(positions, cell, strain, z_cell, tol, xi, scheme)
-    delta = lees_edwards_offset(float(strain), hx, hy)
-    _check_distinct(pos, hx, hy, delta)
+    box = LeesEdwardsBox(hx, hy)
+    delta = box.offset(strain)
+    _check_distinct(pos, box, strain)
     lam, r_cut, k_cut = ewald_parameters(hx, hy, tol, xi)
+    if scheme == "paper":  # image cells are counted from the computational cell
+        pos = np.ascontiguousarray(box.wrap(pos, strain))
     return _mobility_offset(pos, hx, hy, delta, zc, lam, r_cut, k_cut, scheme == "paper")
 
 
@@ -299,11 +302,17 @@ def resistance(
             (e.g. strongly overlapping spheres).
     """
     M = mobility(positions, cell, strain, **kw)
-    try:
-        factor = scipy.linalg.cho_factor(M, lower=True, check_finite=True)
-    except np.linalg.LinAlgError as exc:
+    if not np.all(np.isfinite(M)):
+        raise ValueError("far-field mobility M∞ has non-finite entries; check positions.")
+    # LAPACK: Cholesky factor (potrf), then the inverse from it (potri)
+    chol, info = scipy.linalg.lapack.dpotrf(M, lower=True, clean=False)
+    if info != 0:
         raise ValueError(
-            "far-field mobility M∞ is not positive definite (overlapping spheres or too "
-            "loose a tol); check positions or lower tol.") from exc
-    R = scipy.linalg.cho_solve(factor, np.eye(M.shape[0]), check_finite=False)
-    return 0.5 * (R + R.T)
+            "far-field mobility M∞ is not positive definite (leading minor "
+            f"{info} of {M.shape[0]}): overlapping spheres, or too loose a tol; check "
+            "positions or lower tol.")
+    inv, info = scipy.linalg.lapack.dpotri(chol, lower=True)
+    if info != 0:
+        raise ValueError(f"inverting the Cholesky factor of M∞ failed (info = {info}).")
+    R = np.tril(inv) + np.tril(inv, -1).T
+    return R

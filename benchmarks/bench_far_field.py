@@ -1,0 +1,65 @@
+"""Speed of the Ewald far-field mobility M∞ and of the factorisation of R∞.
+
+pytest-benchmark; not collected by ``make test`` (run ``make bench``).
+Configuration: the paper's density, square lattice at φ_a = 0.74 (spacing
+(π/φ_a)^½ = 2.0606 a, N = 25 gives the paper's h = 10.30 a), perturbed by
+±0.2 a, Lees–Edwards strain 0.3, z_cell = 100 h (paper §2), tol = 1e-10.
+
+* build: :func:`sdrepro.hydro.far_field.mobility` (real-space sum,
+  k_z-presummed reciprocal sum, self terms), targets N = 25 ≤ 10 ms and
+  N = 100 ≤ 100 ms on the 2-core development machine;
+* Cholesky: ``scipy.linalg.cho_factor`` of R∞ = (M∞)⁻¹, 6N × 6N (the cost of
+  factorising R depends only on its size);
+* resistance: :func:`sdrepro.hydro.far_field.resistance` (build, Cholesky of
+  M∞, inverse).
+"""
+
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from sdrepro.hydro import far_field
+
+PHI_A = 0.74
+NS = [25, 100, 400]
+
+
+def _config(n):
+    side = int(round(math.sqrt(n)))
+    spacing = math.sqrt(math.pi / PHI_A)
+    g = (np.arange(side) + 0.5) * spacing
+    pos = np.array([[x, y] for x in g for y in g])
+    pos += np.random.default_rng(n).uniform(-0.2, 0.2, pos.shape)
+    return pos, (side * spacing, side * spacing)
+
+
+def _rounds(n):
+    return 20 if n <= 25 else (5 if n <= 100 else 2)
+
+
+@pytest.mark.parametrize("n", NS)
+def test_bench_build_mobility(benchmark, n):
+    pos, cell = _config(n)
+    far_field.mobility(pos, cell, 0.3)  # warm-up (numba compile / cache load)
+    M = benchmark.pedantic(far_field.mobility, args=(pos, cell, 0.3), rounds=_rounds(n),
+                           iterations=1, warmup_rounds=0)
+    assert M.shape == (6 * n, 6 * n)
+
+
+@pytest.mark.parametrize("n", NS)
+def test_bench_cholesky_of_resistance(benchmark, n):
+    pos, cell = _config(n)
+    R = far_field.resistance(pos, cell, 0.3)
+    benchmark.pedantic(scipy.linalg.cho_factor, args=(R,), kwargs={"lower": True},
+                       rounds=_rounds(n), iterations=1, warmup_rounds=1)
+
+
+@pytest.mark.parametrize("n", NS)
+def test_bench_resistance(benchmark, n):
+    pos, cell = _config(n)
+    far_field.resistance(pos, cell, 0.3)
+    R = benchmark.pedantic(far_field.resistance, args=(pos, cell, 0.3), rounds=_rounds(n),
+                           iterations=1, warmup_rounds=0)
+    assert R.shape == (6 * n, 6 * n)
