@@ -967,7 +967,7 @@ def sensitivity_table(models=None, tau: float | None = None, phi_a: float | None
             gc = critical_gdot_star(jac)
             row.update(status="ok", critical_gdot_star=gc, critical_shear_rate=gc / ratio,
                        pair_block=pair_block(jac))
-        except (NotImplementedError, ImportError) as exc:
+        except (NotImplementedError, ImportError, OSError) as exc:
             row.update(status=f"unavailable: {type(exc).__name__}: {exc}",
                        critical_gdot_star=float("nan"), critical_shear_rate=float("nan"))
         rows.append(row)

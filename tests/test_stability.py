@@ -271,6 +271,20 @@ def test_s5_exact_jacobian_matches_fourth_order_fd(layer, jac, g):
     assert max(diff.values()) <= 1e-8, diff
 
 
+@pytest.mark.parametrize("model", ["exact_minus_isolated", "exact_minus_r2binf"])
+def test_exact_readings_jacobian_matches_fd(model):
+    """The exact-function readings use Richardson scalar derivatives; still ≤ 1e-8 vs FD."""
+    try:
+        layer = st.SlidingLayer(lubrication=model)
+        jac = layer.jacobian()
+    except (NotImplementedError, OSError) as exc:  # pragma: no cover - until two_sphere ships it
+        pytest.xfail(f"two_sphere form='exact' unavailable: {exc}")
+    gs = PV.gdot_star_per_gdot * 40.0
+    diff = st.compare_jacobians(jac.at(gs), st.fd_jacobian(layer, gs, step=1e-4))
+    assert max(diff.values()) <= 1e-8, diff
+    assert st.sign_pattern_ok(st.modes(jac.at(PV.gdot_star_per_gdot * 100.0)).eigenvectors[:, 2])
+
+
 def test_exact_jacobian_away_from_the_base_state(layer):
     x = layer.base_state + np.array([0.01, 0.02, -0.01, -0.005])
     J = layer.jacobian(x).at(30.0)
@@ -332,8 +346,9 @@ def test_critical_rate_is_a_root_of_the_least_stable_eigenvalue(jac):
 @pytest.mark.reproduction
 @pytest.mark.xfail(strict=True, reason=(
     "documented deviation: the default near-field lubrication model gives a critical rate of "
-    "64.4 1/s (gdot* = 42.3) and the singular-terms reading 80.4 1/s, against the paper's ~40; "
-    "the paper's own tensors were never published (see the sensitivity table)"))
+    "64.4 1/s (gdot* = 42.3); the other readings give 80.4 (singular terms), 87.4 (exact - R2Binf) "
+    "and 67.7 1/s (exact - isolated), against the paper's ~40; the paper's own tensors were never "
+    "published (see the sensitivity table)"))
 def test_s3_critical_shear_rate_in_band(jac):
     gc = st.critical_gdot_star(jac) / PV.gdot_star_per_gdot
     assert S3_BAND[0] <= gc <= S3_BAND[1]
