@@ -16,7 +16,7 @@ import pytest
 from sdrepro.hydro import two_sphere as ts
 from sdrepro.hydro.two_sphere import MIN_GAP, SCALAR_NAMES, resistance_scalars, scalar_table
 
-FORMS = ["lubrication"]
+FORMS = ["exact", "lubrication"]
 
 
 # ---------------------------------------------------------------------------
