@@ -46,10 +46,11 @@ from dataclasses import dataclass, field, replace
 from typing import Callable, Iterable
 
 import numpy as np
-import scipy.linalg
+from numba import njit
+from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 
 from sdrepro import rheology
-from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces
+from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces
 from sdrepro.integrate import History, get_integrator
 
 SQRT2 = math.sqrt(2.0)
@@ -201,6 +202,7 @@ class EngineCache:
     n_force_evals: int = 0
     n_stresslets: int = 0
     force_params: PairForceParams | None = None
+    box: object = field(default=None, repr=False)
 
 
 # ---------------------------------------------------------------------------
@@ -230,25 +232,61 @@ def _far_field_resistance(scene, positions, strain):
                                 z_cell=ff.z_cell_factor * box.hy, tol=ff.tol)
 
 
-def _assemble(scene, positions, strain, r_inf):
-    """Full 6N x 6N resistance (``sdrepro.hydro.resistance.assemble_resistance``)."""
-    from sdrepro.hydro.resistance import assemble_resistance
+def _assemble(scene, positions, strain, r_inf, box=None):
+    """Full 6N x 6N resistance and its pair list (``sdrepro.hydro.resistance.build_resistance``).
+
+    Returns:
+        (R, (i, j, dr)): the matrix and the minimum-image pairs within the lubrication
+        cutoff (None without lubrication), reused for the interparticle forces.
+    """
+    from sdrepro.hydro.resistance import build_resistance
 
     lub = scene.lubrication
-    return assemble_resistance(
-        positions, scene.box, strain,
+    res = build_resistance(
+        positions, scene.box if box is None else box, strain,
         far_field="ewald" if scene.far_field is not None else "none",
         lubrication=lub.form if lub is not None else "none",
         cutoff=lub.cutoff if lub is not None else 4.0,
         r_inf=r_inf,
     )
+    pairs = (res.i, res.j, res.dr) if lub is not None and len(positions) > 1 else None
+    return res.matrix, pairs
 
 
-def _index_sets(n):
-    base = 6 * np.arange(n)[:, None]
-    kin = (base + np.arange(3)).ravel()
-    strn = (base + np.arange(3, 6)).ravel()
-    return kin, strn
+@njit(cache=True)
+def _kinematic_system(R, fp, rvv, rhs):
+    """R_VV (3N x 3N) and R_VE.E + F_p (3N) out of the 6N x 6N resistance R.
+
+    Per particle the rows/columns of R are (U_x, U_y, Omega_z, E1, E2, E3); E = (0, 1/sqrt2, 0)
+    for every particle, so R_VE.E is the sum of the E2 columns over 1/sqrt 2.
+    """
+    n = fp.shape[0]
+    s = 1.0 / math.sqrt(2.0)
+    for a in range(n):
+        for p in range(3):
+            row = 6 * a + p
+            acc = 0.0
+            for b in range(n):
+                acc += R[row, 6 * b + 4]
+                for q in range(3):
+                    rvv[3 * a + p, 3 * b + q] = R[row, 6 * b + q]
+            rhs[3 * a + p] = acc * s + fp[a, p]
+
+
+@njit(cache=True)
+def _stresslets_kernel(R, v, out):
+    """S = -R_SV.V + R_SE.E (eq. 8) per particle, (N, 3) in the (e1, e2, e3) basis."""
+    n = out.shape[0]
+    s = 1.0 / math.sqrt(2.0)
+    for a in range(n):
+        for p in range(3):
+            row = 6 * a + 3 + p
+            acc = 0.0
+            for b in range(n):
+                acc += s * R[row, 6 * b + 4]
+                for q in range(3):
+                    acc -= R[row, 6 * b + q] * v[3 * b + q]
+            out[a, p] = acc
 
 
 def _diagnose(rvv, positions, box, strain, exc) -> str:
@@ -272,45 +310,67 @@ def _diagnose(rvv, positions, box, strain, exc) -> str:
     return "; ".join(parts) + f"; at strain {strain}"
 
 
-def _solve(scene, positions, strain, r_inf, fres: ForceResult, want_stresslets: bool):
-    """V (N,3) and, if asked, stresslets (N,3), from the resistance of one configuration."""
-    n = len(positions)
-    R = _assemble(scene, positions, strain, r_inf)
-    kin, strn = _index_sets(n)
-    rvv = R[np.ix_(kin, kin)]
-    # R_VE . E with E_a = (0, 1/sqrt2, 0): the E2 columns summed over particles
-    e2 = 6 * np.arange(n) + 4
-    rhs = R[np.ix_(kin, e2)].sum(axis=1) / SQRT2
+def solve_kinematics(R: np.ndarray, forces: np.ndarray, want_stresslets: bool = False,
+                     positions=None, box=None, strain=0.0):
+    """Solve R_VV V = R_VE E + F_p by Cholesky; optionally S = -R_SV V + R_SE E.
+
+    Args:
+        R: (6N, 6N) resistance, per particle (U_x, U_y, Omega_z, E1, E2, E3), SD units.
+        forces: (N, 2) interparticle forces F_p [6 pi eta a^2 gdot] (torques are zero).
+        want_stresslets: also return the (N, 3) stresslets of eq. (8).
+        positions, box, strain: only for the diagnosis if R_VV is not SPD.
+
+    Returns:
+        (V (N, 3), S (N, 3) or None), V = (U_x - y, U_y, Omega_z + 1/2).
+
+    Raises:
+        ResistanceError: R_VV is not symmetric positive definite (with a diagnosis).
+    """
+    n = forces.shape[0]
     fp = np.zeros((n, 3))
-    fp[:, :2] = fres.forces
-    rhs = rhs + fp.ravel()
-    try:
-        cf = scipy.linalg.cho_factor(rvv, lower=True, check_finite=False)
-        if not np.all(np.isfinite(cf[0])):
-            raise np.linalg.LinAlgError("non-finite Cholesky factor")
-    except (np.linalg.LinAlgError, ValueError) as exc:
-        raise ResistanceError(_diagnose(rvv, positions, scene.box, strain, exc)) from None
-    v = scipy.linalg.cho_solve(cf, rhs, check_finite=False)
+    fp[:, :2] = forces
+    rvv = np.empty((3 * n, 3 * n), order="F")
+    rhs = np.empty(3 * n)
+    _kinematic_system(R, fp, rvv, rhs)
+    c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
+    if info != 0 or not np.isfinite(c[-1, -1]):
+        rvv = np.empty((3 * n, 3 * n))
+        _kinematic_system(R, fp, rvv, rhs)
+        exc = f"LAPACK dpotrf info = {info}" if info else "non-finite Cholesky factor"
+        if positions is None:
+            raise ResistanceError(f"the kinematic resistance block R_VV is not SPD ({exc})")
+        raise ResistanceError(_diagnose(rvv, positions, box, strain, exc))
+    v, info = _dpotrs(c, rhs, lower=1)
+    if info != 0 or not np.all(np.isfinite(v)):
+        raise ResistanceError(f"the kinematic solve gave non-finite velocities (dpotrs info = {info}) "
+                              f"at strain {strain}; check the forces and the resistance for nan/inf")
     stress = None
     if want_stresslets:
-        rsv = R[np.ix_(strn, kin)]
-        rse_e = R[np.ix_(strn, e2)].sum(axis=1) / SQRT2
-        stress = (-rsv @ v + rse_e).reshape(n, 3)
+        stress = np.empty((n, 3))
+        _stresslets_kernel(R, v, stress)
     return v.reshape(n, 3), stress
 
 
 def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stresslets=False) -> Kinematics:
     positions = np.asarray(positions, dtype=float)
     n = len(positions)
-    params = cache.force_params if cache.force_params is not None else force_params(scene)
-    cache.force_params = params
+    if cache.force_params is None:
+        cache.force_params = force_params(scene)
+    if cache.box is None:
+        cache.box = scene.box
+    params, box = cache.force_params, cache.box
+    R, pairs = _assemble(scene, positions, strain, r_inf, box)
+    cache.n_assemblies += 1
     if params.active:
-        fres = interparticle_forces(positions, scene.box, strain, params)
+        if pairs is not None and scene.lubrication.cutoff >= params.range_cutoff:
+            # the lubrication pair list covers the force range: no second pair search
+            fres = pair_forces(n, pairs[0], pairs[1], pairs[2], params)
+        else:
+            fres = interparticle_forces(positions, box, strain, params)
         cache.n_force_evals += 1
     else:
         fres = ForceResult(np.zeros((n, 2)), 0.0, 0)
-    v, stress = _solve(scene, positions, strain, r_inf, fres, want_stresslets)
-    cache.n_assemblies += 1
+    v, stress = solve_kinematics(R, fres.forces, want_stresslets, positions, box, strain)
     U = v[:, :2].copy()
     U[:, 0] += positions[:, 1]
     omega = v[:, 2] - 0.5
@@ -414,11 +474,15 @@ def random_positions(n: int, box, rng: np.random.Generator, min_gap: float = 1e-
 
 
 def initial_state(scene, rng: np.random.Generator | None = None) -> SDState:
-    """The state at strain 0 declared by ``scene.particles``.
+    """The initial state declared by ``scene.particles``.
 
     "lattice": :func:`lattice_positions`; "random": :func:`random_positions` with
-    ``numpy.random.default_rng(seed)`` (or ``rng`` if given); "file"/"run": via
-    ``sdrepro.io`` (the positions file, or the final state of another run).
+    ``numpy.random.default_rng(seed)`` (or ``rng`` if given); "file"/"run":
+    ``sdrepro.io.load_positions`` (a positions file, at strain 0) or
+    ``load_final_positions`` (the last sample of another run). Lattice, random and
+    file starts are at strain 0; a run continuation starts at the source's final
+    strain modulo the Lees–Edwards period h_x/h_y (= 1 for the square cell), so
+    its image lattice is the one it was saved with.
     """
     p = scene.particles
     box = scene.box
@@ -432,12 +496,27 @@ def initial_state(scene, rng: np.random.Generator | None = None) -> SDState:
     elif p.init in ("file", "run"):
         from sdrepro import io as sdio
 
-        x = (sdio.load_positions(p.path) if p.init == "file" else sdio.load_final_positions(p.path))
+        if p.init == "file":
+            x, saved_strain = sdio.load_positions(p.path, p.n), 0.0
+        else:
+            x, saved_strain = sdio.load_final_positions(p.path, p.n), sdio.load_final_strain(p.path)
         x = np.asarray(x, dtype=float)
         if x.shape != (p.n, 2):
             raise ValueError(f"particles.path: {p.path} holds positions of shape {x.shape}, "
                              f"the scene declares n = {p.n}; fix particles.n or the file")
-        x = box.wrap(x, 0.0)
+        # The Lees–Edwards lattice (offset delta = gamma h_y mod h_x) is periodic in strain
+        # with period h_x/h_y; starting at the saved strain modulo that period keeps the
+        # saved configuration's image lattice, with strain counted afresh from [0, h_x/h_y).
+        period = box.hx / box.hy
+        strain0 = _grid(float(saved_strain) % period)
+        if strain0 >= period:
+            strain0 = 0.0
+        x = box.wrap(x, strain0)
+        se, ce = scene.sample_every, scene.checkpoint_every
+        state = SDState(positions=x, strain=strain0, dt_next=scene.integrator.dt,
+                        next_sample=int(math.ceil(strain0 / se - 1e-9)),
+                        next_checkpoint=int(math.floor(strain0 / ce + 1e-9)) + 1)
+        return _with_anchor(scene, state)
     else:  # pragma: no cover - the scene validates init
         raise ValueError(f"particles.init: unknown kind {p.init!r}")
     state = SDState(positions=x, strain=0.0, dt_next=scene.integrator.dt, seed=seed)
@@ -449,11 +528,12 @@ def initial_state(scene, rng: np.random.Generator | None = None) -> SDState:
 # ---------------------------------------------------------------------------
 
 
-def _near_pairs(scene, positions, strain):
+def _near_pairs(scene, positions, strain, box=None):
     from sdrepro.neighbors import pairs_within
 
-    cut = min(GAP_WATCH, 0.5 * min(scene.box.hx, scene.box.hy))
-    return pairs_within(positions, scene.box, strain, cut)
+    box = scene.box if box is None else box
+    cut = min(GAP_WATCH, 0.5 * min(box.hx, box.hy))
+    return pairs_within(positions, box, strain, cut)
 
 
 @dataclass(frozen=True)
@@ -489,7 +569,7 @@ class Simulation:
     def __init__(self, scene, state: SDState | None = None):
         self.scene = scene
         self.state = initial_state(scene) if state is None else state
-        self.cache = EngineCache(force_params=force_params(scene))
+        self.cache = EngineCache(force_params=force_params(scene), box=scene.box)
         self.integrator = get_integrator(scene.integrator.name)
 
     # -- pieces -------------------------------------------------------------
@@ -507,7 +587,7 @@ class Simulation:
         integ = self.scene.integrator
         if not self.integrator.adaptive:
             return {}
-        i, j, dr0 = _near_pairs(self.scene, x0, state.strain)
+        i, j, dr0 = _near_pairs(self.scene, x0, state.strain, self.cache.box)
         frac = integ.gap_fraction
         r0 = np.hypot(dr0[:, 0], dr0[:, 1])
         h0 = r0 - 2.0
@@ -555,7 +635,7 @@ class Simulation:
         x_new = res.x
         if not np.all(np.isfinite(x_new)):
             raise FloatingPointError(f"non-finite positions after the step at strain {state.strain}")
-        wrapped = scene.box.wrap(x_new, res.t)
+        wrapped = self.cache.box.wrap(x_new, res.t)
         shift = wrapped[:, 1] - x_new[:, 1]
         hist = res.history
         if np.any(shift != 0.0):

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -82,6 +83,18 @@ class PairForceParams:
     def active(self) -> bool:
         """True when at least one term is non-zero."""
         return any(a > 0 for a in self.amplitudes)
+
+    @cached_property
+    def kernel_constants(self) -> tuple[float, float, float, float, float, float]:
+        """(tau, tau/gdot*, h cutoff, tau1, tau1/gdot1*, h1 cutoff) as passed to the kernels."""
+        a0, a1 = self.amplitudes
+        return (float(self.tau), a0, force_range(self.tau) if a0 > 0 else 0.0,
+                float(self.tau1), a1, force_range(self.tau1) if a1 > 0 else 0.0)
+
+    @cached_property
+    def range_cutoff(self) -> float:
+        """:meth:`cutoff`, computed once."""
+        return self.cutoff()
 
     def cutoff(self) -> float:
         """Centre distance [a] beyond which every active term is below REL_CUTOFF of its contact value."""
@@ -185,9 +198,7 @@ class ForceResult:
 def pair_forces(n: int, i: np.ndarray, j: np.ndarray, dr: np.ndarray, params: PairForceParams) -> ForceResult:
     """Eq. (6) summed over a given pair list (each unordered pair once, dr = x_j - x_i)."""
     forces = np.zeros((n, 2))
-    a0, a1 = params.amplitudes
-    h0 = force_range(params.tau) if a0 > 0 else 0.0
-    h1 = force_range(params.tau1) if a1 > 0 else 0.0
+    tau, a0, h0, tau1, a1, h1 = params.kernel_constants
     if (a0 == 0 and a1 == 0) or len(i) == 0:
         return ForceResult(forces, 0.0, int(len(i)))
     virial = pair_forces_kernel(
@@ -195,7 +206,7 @@ def pair_forces(n: int, i: np.ndarray, j: np.ndarray, dr: np.ndarray, params: Pa
         np.ascontiguousarray(i, dtype=np.int64),
         np.ascontiguousarray(j, dtype=np.int64),
         np.ascontiguousarray(dr, dtype=np.float64),
-        float(params.tau), a0, h0, float(params.tau1), a1, h1, forces,
+        tau, a0, h0, tau1, a1, h1, forces,
     )
     return ForceResult(forces, float(virial), int(len(i)))
 
@@ -218,5 +229,5 @@ def interparticle_forces(positions: np.ndarray, box, strain: float, params: Pair
         return ForceResult(np.zeros((n, 2)), 0.0, 0)
     from sdrepro.neighbors import pairs_within
 
-    i, j, dr = pairs_within(positions, box, strain, params.cutoff())
+    i, j, dr = pairs_within(positions, box, strain, params.range_cutoff)
     return pair_forces(n, i, j, dr, params)

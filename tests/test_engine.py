@@ -151,7 +151,7 @@ def test_not_spd_is_diagnosed(monkeypatch):
     st = pair_state(sc, 0.1)
 
     def bad(*a, **k):
-        return -np.eye(12)
+        return -np.eye(12), None
 
     monkeypatch.setattr(eng, "_assemble", bad)
     with pytest.raises(ResistanceError, match="not SPD.*smallest eigenvalue.*minimum gap"):
