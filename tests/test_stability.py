@@ -537,3 +537,29 @@ def test_without_in_layer_repulsion_the_layer_is_always_unstable():
     layer = st.SlidingLayer(include_in_layer_force=False)
     gc, status = st.critical_gdot_star(layer.jacobian(), return_status=True)
     assert math.isnan(gc) and status == "unstable_below_range"
+
+
+class _CutoffExact(_CutoffNearField):
+    """Exact two-sphere pair part (minus the isolated sphere), switched off beyond r = 3."""
+
+    def __init__(self):
+        self._inner = st.lubrication_provider("exact_minus_isolated")
+
+
+#: Batchelor & Green (1972) A(r) for equal spheres from Lamb's-method scalar tables
+#: (Wilson 2013, via Townsend's tables), as tabulated in the project's physics reference §7c.
+BATCHELOR_GREEN_A = {2.05: 0.841839, 2.5: 0.347646}
+
+
+@pytest.mark.parametrize("r", sorted(BATCHELOR_GREEN_A))
+def test_single_pair_with_exact_functions_matches_the_tabulated_batchelor_green_a(r):
+    try:
+        layer = st.SlidingLayer(phi_a=0.3, lubrication=_CutoffExact(), include_in_layer_force=False,
+                                include_adjacent_layers=False)
+        d = np.array([1.0, -1.0]) / math.sqrt(2.0)
+        u = layer.velocities(np.array([0.0, 0.0, r * d[0], r * d[1]]), 1.0)
+    except (NotImplementedError, OSError) as exc:  # pragma: no cover - until two_sphere ships it
+        pytest.xfail(f"two_sphere form='exact' unavailable: {exc}")
+    approach = (u[2:4] - u[0:2]) @ d
+    A = 1.0 - approach / (r * d[0] * d[1])
+    assert A == pytest.approx(BATCHELOR_GREEN_A[r], abs=2e-6)
