@@ -1,10 +1,13 @@
 """Ewald-summed FTS far-field mobility M∞ of a periodic, sheared monolayer.
 
-Paper §2 (Dratler, Schowalter & Hoffman 1997, text before eq. 5): the far
-field is "efficiently incorporated ... using an Ewald sum (see Brady et al.
-1988)"; the monolayer of N spheres in the z = 0 plane is replicated in the
-plane (Lees–Edwards sheared cell h_x × h_y) and "periodically replicated in
-the z-direction ... at z = ±z_cell and z = ±2z_cell, with z_cell = 100h_cell".
+Paper §2 (Dratler, Schowalter & Hoffman 1997, between eqs. 4 and 5): the far
+field is "efficiently incorporated into (4) using an Ewald sum (see Brady et
+al. 1988)"; the monolayer of N spheres in the z = 0 plane is replicated in
+the plane (Lees–Edwards sheared cell h_x × h_y) and "periodically replicated
+in the z-direction. These periodic images are located at z = ±z_cell and
+z = ±2z_cell, with z_cell = 100h_cell". Here the z periodicity is infinite
+(an Ewald sum over the 3D lattice); the paper's literal finite image set is
+the ``scheme="paper"`` option of :func:`mobility`.
 
 This module builds the grand mobility of that 3D lattice at FTS level with the
 RPY/Faxén operators of REFERENCE.md §4.1, Ewald split (Hasimoto/Beenakker) as
