@@ -293,3 +293,96 @@ def test_strong_electrostatics_stable_at_0p1_per_second():
     g = obs["gaps"].series()["min_gap"]
     eta = obs["viscosity"].series()["eta"]
     assert np.all(np.isfinite(eta)) and g.min() > 0
+
+
+def _dense_hard_sphere_scene(n, cutoff, duration):
+    from pathlib import Path
+
+    from sdrepro.scene import load_scene
+
+    path = Path(__file__).resolve().parents[1] / "scenes" / "hard-sphere-n25.toml"
+    return load_scene(path, {"particles.n": n, "duration": duration, "equilibration": 0.0,
+                             "sample_every": 0.01, "effects.lubrication.cutoff": cutoff})
+
+
+def _check_dense_run(sc):
+    sim, obs = run(sc)
+    g = obs["gaps"].series()
+    assert g["min_gap"].min() > -1e-6 and g["n_overlap"].max() == 0
+    assert np.all(np.isfinite(obs["viscosity"].series()["eta"]))
+    assert sim.state.n_forced == 0
+    assert sim.state.strain == pytest.approx(sc.duration)
+
+
+def test_random_dense_hard_spheres_no_overlap_small():
+    """phi_a = 0.74, gdot* = inf, overlap repulsion, Ewald + exact lubrication, 5 strain units.
+
+    N = 9 (cell 6.2 a, so the lubrication cutoff is 3 a, below half the cell);
+    the N = 25 run is the slow variant below.
+    """
+    _check_dense_run(_dense_hard_sphere_scene(9, 3.0, 5.0))
+
+
+@pytest.mark.slow
+def test_random_dense_hard_spheres_no_overlap_n25():
+    _check_dense_run(_dense_hard_sphere_scene(25, 4.0, 5.0))
+
+
+# ---------------------------------------------------------------------------
+# physics checks (issue 5 item 9)
+# ---------------------------------------------------------------------------
+
+V3_BAND = (3.0, 5.5)  # claim V3 acceptance band, reference_data/paper_claims (copied, not read)
+
+
+def _ordered(duration):
+    from pathlib import Path
+
+    from sdrepro.scene import load_scene
+
+    path = Path(__file__).resolve().parents[1] / "scenes" / "ordered-n25.toml"
+    sc = load_scene(path, {"duration": duration, "equilibration": 0.0})
+    sim, obs = run(sc)
+    pos = obs["positions"].stacked()["positions"]
+    h = sc.box.hy
+    dy = (pos[:, :, 1] - pos[0, :, 1] + h / 2) % h - h / 2
+    return sc, obs["viscosity"].series()["eta"], float(np.abs(dy).max())
+
+
+@pytest.fixture(scope="module")
+def ordered_quick():
+    # eta of the sliding square lattice is periodic in strain with period h_x/h_y = 1
+    # (the Lees–Edwards offset); 2 strain units are 2 whole periods, sampled every 0.1
+    return _ordered(2.0)
+
+
+@pytest.mark.reproduction
+def test_ordered_n25_keeps_layers_and_viscosity_in_v3_band(ordered_quick):
+    sc, eta, dy = ordered_quick
+    assert dy < 0.05  # layers slide without leaving their rows
+    mean = float(np.mean(eta[:-1]))  # 20 samples = 2 whole periods
+    assert V3_BAND[0] <= mean <= V3_BAND[1], mean
+    # periodic: the second period repeats the first
+    np.testing.assert_allclose(eta[10:20], eta[0:10], rtol=1e-3)
+
+
+@pytest.mark.reproduction
+@pytest.mark.slow
+def test_ordered_n25_20_strain_units():
+    sc, eta, dy = _ordered(20.0)
+    assert dy < 0.05
+    assert V3_BAND[0] <= float(np.mean(eta)) <= V3_BAND[1]
+
+
+@pytest.mark.reproduction
+def test_hard_sphere_random_start_is_more_viscous(ordered_quick):
+    from pathlib import Path
+
+    from sdrepro.scene import load_scene
+
+    path = Path(__file__).resolve().parents[1] / "scenes" / "hard-sphere-n25.toml"
+    sc = load_scene(path, {"duration": 1.0, "equilibration": 0.0, "sample_every": 0.1})
+    sim, obs = run(sc)
+    eta_hs = float(np.mean(obs["viscosity"].series()["eta"][1:]))
+    eta_ordered = float(np.mean(ordered_quick[1][:-1]))
+    assert eta_hs > 1.5 * eta_ordered, (eta_hs, eta_ordered)
