@@ -17,7 +17,6 @@ import numpy as np
 import pytest
 
 from sdrepro.box import LeesEdwardsBox
-from sdrepro.hydro import two_sphere
 from sdrepro.hydro.resistance import build_resistance, cholesky_factor
 
 PHI_A = 0.74
@@ -33,17 +32,9 @@ def _config(n):
     return pos, LeesEdwardsBox(side * spacing, side * spacing)
 
 
-def _form():
-    try:
-        two_sphere.scalar_table(np.array([3.0]), "exact")
-        return "exact"
-    except NotImplementedError:
-        pytest.skip("two_sphere form='exact' not available yet: assembly benchmark needs it")
-
-
 @pytest.mark.parametrize("n", NS)
 def test_bench_assembly(benchmark, n):
-    form = _form()
+    form = "exact"
     pos, box = _config(n)
     build_resistance(pos, box, 0.3, "none", form, 4.0)  # warm-up (numba compile)
     res = benchmark.pedantic(

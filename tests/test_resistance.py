@@ -28,22 +28,7 @@ from sdrepro.hydro.resistance import (
 )
 
 
-def _exact_available():
-    try:
-        two_sphere.scalar_table(np.array([3.0]), "exact")
-    except NotImplementedError:
-        return False
-    return True
-
-
-EXACT = _exact_available()
-needs_exact = pytest.mark.xfail(
-    not EXACT,
-    reason="two_sphere form='exact' has not landed yet (helper two-sphere)",
-    raises=NotImplementedError,
-    strict=True,
-)
-FORMS = [pytest.param("exact", marks=needs_exact), "lubrication"]
+FORMS = ["exact", "lubrication"]
 
 
 def far_mobility_pair_scalars(r):
@@ -86,7 +71,6 @@ def test_two_spheres_no_far_field_give_r2b(form, gap):
     np.testing.assert_allclose(R, ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref)))
 
 
-@needs_exact
 @pytest.mark.parametrize("gap", [1e-8, 0.01, 0.5, 1.9])
 def test_two_spheres_with_far_field_give_r2b(gap):
     """REFERENCE.md §5 "clean unit test": (M∞)⁻¹ + R2B − R2B∞ = R2B for two spheres."""
@@ -99,7 +83,6 @@ def test_two_spheres_with_far_field_give_r2b(gap):
     np.testing.assert_allclose(R, ref, rtol=1e-9, atol=1e-9 * np.max(np.abs(ref)))
 
 
-@needs_exact
 def test_spd_exact_all_gaps_and_orientations():
     box = LeesEdwardsBox(60.0, 60.0)
     for gap in np.logspace(-10, 1, 23):
@@ -337,7 +320,6 @@ def test_ewald_without_r_inf_builds_it_from_far_field_module():
     cholesky_factor(a)
 
 
-@needs_exact
 @pytest.mark.parametrize("strain", [0.0, 0.27])
 def test_ewald_exact_is_spd_on_dense_lattice(strain):
     """Full SD resistance ((M∞)⁻¹ + Σ(R2B − R2B∞)) at φ_a = 0.74, N = 16, perturbed lattice."""

@@ -48,21 +48,6 @@ TABLE_R2B_INF = {
 }  # fmt: skip
 
 
-def _exact_available():
-    try:
-        two_sphere.scalar_table(np.array([3.0]), "exact")
-    except NotImplementedError:
-        return False
-    return True
-
-
-EXACT = _exact_available()
-needs_exact = pytest.mark.xfail(
-    not EXACT,
-    reason="two_sphere form='exact' has not landed yet (helper two-sphere)",
-    raises=NotImplementedError,
-    strict=True,
-)
 
 
 @pytest.mark.parametrize("s", sorted(TABLE_R2B_INF), ids=lambda s: f"s={s}")
@@ -79,6 +64,20 @@ def test_jitted_even_sector_path_equals_3d_path():
     tab = r2b_inf_table(r)
     for k, name in enumerate(SCALAR_NAMES):
         np.testing.assert_allclose(tab[:, k], full[name], rtol=1e-12, atol=1e-13, err_msg=name)
+
+
+def test_inlined_even_mobility_layout_equals_pair_block_lift():
+    """two_body_far writes the θ = 0 mobility layout by hand; it must equal the shared lift."""
+    from sdrepro.hydro.pair_blocks import SD_UNIT_FACTORS, pair_resistance_blocks
+    from sdrepro.hydro.two_body_far import _even_mobility_xhat, _mobility_pair_sd
+
+    pair = np.empty(11)
+    _mobility_pair_sd(2.37, pair)
+    M = np.empty((12, 12))
+    _even_mobility_xhat(pair, M)
+    selfm = np.array([1.0, 1.0, 0.0, 0.75, 0.75, 0.0, 0.0, 0.0, 0.9, 0.9, 0.9])
+    b = pair_resistance_blocks(selfm, pair, np.array([1.0, 0.0]), SD_UNIT_FACTORS)
+    np.testing.assert_allclose(M, np.block([[b[0], b[1]], [b[2], b[3]]]), rtol=0, atol=1e-15)
 
 
 def test_array_and_scalar_forms_agree():
@@ -146,17 +145,25 @@ def test_d_scalar_kernel_rejects_bad_form():
         d_scalars_into(2.5, 3, np.empty(22))
 
 
-@needs_exact
+ISOLATED_ONE = ("XA11", "YA11", "XC11", "YC11", "XM11", "YM11", "ZM11")
+
+
 def test_d_scalars_decay_faster_than_functions():
-    """R2B − R2B∞ falls off faster than the 12 functions themselves (REFERENCE.md §5)."""
+    """R2B − R2B∞ falls off faster than the functions themselves (REFERENCE.md §5).
+
+    Exception: Z^M_11 − 1 ~ r⁻⁸ comes from multipoles beyond the FTS far field,
+    which R2B∞ does not contain, so there the correction is the whole function;
+    it must still not exceed it.
+    """
     r = np.array([4.0, 8.0])
     exact = two_sphere.scalar_table(r, "exact")
     d = d_scalar_table(r, "exact")
     for k, name in enumerate(SCALAR_NAMES):
-        f = exact[:, k] - (1.0 if name in ("XA11", "YA11", "XC11", "YC11", "XM11", "YM11", "ZM11") else 0.0)
-        if abs(f[1]) < 1e-12:
+        f = exact[:, k] - (1.0 if name in ISOLATED_ONE else 0.0)
+        if name == "ZM11":
+            assert np.all(np.abs(d[:, k]) <= np.abs(f)), name
             continue
         # ratio |d|/|f| shrinks by at least 2x when r doubles
-        assert abs(d[1, k]) / abs(f[1]) < 0.5 * abs(d[0, k]) / abs(f[0]) + 1e-12, name
+        assert abs(d[1, k]) / abs(f[1]) < 0.5 * abs(d[0, k]) / abs(f[0]), name
     # and the largest correction at r = 4 is small (about 2e-3 in X^A_11, REFERENCE.md §5)
     assert np.max(np.abs(d[0])) < 0.05

@@ -17,7 +17,10 @@ from sdrepro.hydro.two_sphere import MIN_GAP, scalars_into
 __all__ = ["d_scalars_into_nb"]
 
 
-@njit(cache=True)
+# cache=False on purpose: numba's on-disk cache is not invalidated when a jitted
+# callee in ANOTHER module changes (here two_sphere.scalars_into and its frozen
+# constant tables), so a cached copy could silently keep stale coefficients.
+@njit(cache=False)
 def d_scalars_into_nb(r, form_code, out):
     """``out[:] = R2B(r) − R2B∞(r)`` (22,), form_code 0 exact / 1 lubrication.
 

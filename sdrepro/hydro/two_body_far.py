@@ -27,9 +27,9 @@ Two independent evaluators are provided:
 * :func:`r2b_inf_scalars` (public): the full 3D 22 × 22 mobility (all 11 + 11
   components per pair, so X^C is defined), built from Cartesian tensors and
   inverted with NumPy; vectorised over ``r``.
-* :func:`r2b_inf_into` (``@njit``): the monolayer even sector (12 × 12, built
-  with the shared kernel :func:`sdrepro.hydro.pair_blocks.pair_block_nb`)
-  plus the 2 × 2 axial-rotation system for X^C. By parity (REFERENCE.md §3)
+* :func:`r2b_inf_into` (``@njit``): the monolayer even sector (12 × 12, the
+  θ = 0 layout of :func:`sdrepro.hydro.pair_blocks.pair_block_nb`, checked
+  against it in the tests) plus the 2 × 2 axial-rotation system for X^C. By parity (REFERENCE.md §3)
   the even-sector inverse equals the even part of the full inverse, so both
   agree to round-off; this is tested.
 
@@ -45,7 +45,7 @@ import math
 import numpy as np
 from numba import njit
 
-from sdrepro.hydro.pair_blocks import KK_TO_SD, SD_UNIT_FACTORS, pair_block_nb
+from sdrepro.hydro.pair_blocks import KK_TO_SD
 
 __all__ = [
     "SCALAR_NAMES",
@@ -300,11 +300,79 @@ def _extract2d(R, oi, oj, out, k0):
 
 
 @njit(cache=True)
+def _even_mobility_xhat(pair, M):
+    """Even-sector two-sphere far-field mobility (12 × 12, SD units) for d = x̂.
+
+    This is the layout that ``pair_blocks.pair_block_nb`` produces at θ = 0
+    (self blocks ``diag(1, 1, 3/4, 9/10, 9/10, 9/10)``; the test suite checks
+    the equality), written out here so that this cached kernel calls no jitted
+    function of another module: numba's on-disk cache is not invalidated when
+    such a callee changes.
+
+    Args:
+        pair: ``(11,)`` pair mobility scalars (SD), :data:`_LETTERS` order.
+        M: ``(12, 12)`` output, overwritten.
+    """
+    xa, ya, yb, yc, xg, yg, yh, xm, ym, zm = (
+        pair[0], pair[1], pair[2], pair[4], pair[5], pair[6], pair[7], pair[8], pair[9], pair[10]
+    )
+    M[:, :] = 0.0
+    diag = (1.0, 1.0, 0.75, 0.9, 0.9, 0.9)
+    for k in range(6):
+        M[k, k] = diag[k]
+        M[6 + k, 6 + k] = diag[k]
+    P = np.zeros((6, 6))
+    P[0, 0] = xa
+    P[1, 1] = ya
+    P[2, 1] = -yb  # Omega_z <- F_y
+    P[1, 2] = yb  # mirrored (odd, off-diagonal)
+    P[2, 2] = yc
+    P[3, 0] = xg / _SQ2
+    P[4, 1] = _SQ2 * yg
+    P[5, 0] = xg / _SQ6
+    P[0, 3] = -P[3, 0]
+    P[1, 4] = -P[4, 1]
+    P[0, 5] = -P[5, 0]
+    P[4, 2] = _SQ2 * yh
+    P[2, 4] = P[4, 2]
+    P[3, 3] = 0.75 * xm + 0.25 * zm
+    P[4, 4] = ym
+    P[5, 5] = 0.25 * xm + 0.75 * zm
+    P[3, 5] = (math.sqrt(3.0) / 4.0) * (xm - zm)
+    P[5, 3] = P[3, 5]
+    for a in range(6):
+        for b in range(6):
+            M[a, 6 + b] = P[a, b]
+            M[6 + b, a] = P[a, b]
+
+
+@njit(cache=True)
+def _invert_spd_nb(A):
+    """Inverse of a small symmetric positive-definite matrix (Gauss–Jordan, no pivoting)."""
+    n = A.shape[0]
+    W = A.copy()
+    inv = np.eye(n)
+    for k in range(n):
+        p = W[k, k]
+        for c in range(n):
+            W[k, c] /= p
+            inv[k, c] /= p
+        for r in range(n):
+            if r != k:
+                f = W[r, k]
+                if f != 0.0:
+                    for c in range(n):
+                        W[r, c] -= f * W[k, c]
+                        inv[r, c] -= f * inv[k, c]
+    return inv
+
+
+@njit(cache=True)
 def r2b_inf_into(r, out):
     """Jitted R2B∞ scalars (K&K normalisation) into ``out`` (22,), SCALAR_NAMES order.
 
-    Even-sector 12 × 12 inverse (shared pair kernel, SD mobility scalars) plus
-    the 2 × 2 axial-rotation inverse for X^C (self 3/4, pair x^c = 3/(4r³)).
+    Even-sector 12 × 12 inverse (:func:`_even_mobility_xhat`) plus the 2 × 2
+    axial-rotation inverse for X^C (self 3/4, pair x^c = 3/(4r³)).
 
     Args:
         r: centre distance [a], ``r > 0``.
@@ -312,17 +380,9 @@ def r2b_inf_into(r, out):
     """
     pair = np.empty(11)
     _mobility_pair_sd(r, pair)
-    self_s = np.array([1.0, 1.0, 0.0, 0.75, 0.75, 0.0, 0.0, 0.0, 0.9, 0.9, 0.9])
-    M = np.zeros((12, 12))
-    blk = np.empty((6, 6))
-    pair_block_nb(self_s, SD_UNIT_FACTORS, 1.0, 0.0, False, blk)
-    M[:6, :6] = blk
-    pair_block_nb(self_s, SD_UNIT_FACTORS, -1.0, 0.0, False, blk)
-    M[6:, 6:] = blk
-    pair_block_nb(pair, SD_UNIT_FACTORS, 1.0, 0.0, True, blk)
-    M[:6, 6:] = blk
-    M[6:, :6] = blk.T
-    R = np.linalg.inv(M)
+    M = np.empty((12, 12))
+    _even_mobility_xhat(pair, M)
+    R = _invert_spd_nb(M)
     _extract2d(R, 0, 0, out, 0)
     _extract2d(R, 0, 6, out, 1)
     a = 0.75
