@@ -2,12 +2,24 @@
 
 Independent references used here (none is the code's own output):
 
+* exact bispherical-coordinate series, implemented in this file:
+  Stimson & Jeffery (1926) for X^A_11 + X^A_12, Brenner (1961) for
+  X^A_11 - X^A_12, Jeffery's rotation series for X^C_11 +- X^C_12;
+* Wilson's Lamb's-method tables (H. Wilson 2013, J. Comput. Phys. 245, 302),
+  copied below from Townsend's scalars_general_resistance.txt (repository
+  Pecnut/stokesian-dynamics, MIT licence);
 * the general size-ratio coefficient polynomials of Jeffrey & Onishi (1984)
   and Jeffrey (1992) (as corrected by Townsend 2023, arXiv:1802.08226),
   implemented below with exact fractions and evaluated at lambda = 1;
+* Batchelor & Green's (1972) A(r) table and far-field series;
+* method-of-reflections far-field limits derived from the Rotne-Prager
+  far-field mobilities;
+* positive definiteness of the 22x22 grand resistance built here from the
+  tensor forms of Kim & Karrila section 11.3 / Jeffrey & Onishi (1.6);
 * floor / input-validation contracts stated in the module docstring.
 """
 
+import itertools
 from fractions import Fraction as F
 
 import numpy as np
@@ -136,3 +148,360 @@ def test_scalar_and_array_and_kernel_agree(form):
             assert isinstance(one[name], float)
             assert arr[name].shape == r.shape
             assert arr[name][idx] == one[name] == out[k]
+
+
+
+# ---------------------------------------------------------------------------
+# Exact bispherical series (equal spheres, r = 2 cosh(alpha)). Written in an
+# overflow-safe form: numerator and denominator divided by exp((2n+1) alpha).
+# ---------------------------------------------------------------------------
+def _bispherical_translation(r):
+    """(X^A_11 + X^A_12, X^A_11 - X^A_12): Stimson & Jeffery 1926, Brenner 1961."""
+    al = np.arccosh(r / 2.0)
+    n = np.arange(1, int(50.0 / al) + 60, dtype=np.float64)
+    b = (2 * n + 1) * al
+    x = np.exp(-b)
+    one_m_x2 = -np.expm1(-2 * b)
+    sh2 = np.sinh(al) ** 2
+    pref = (4.0 / 3.0) * np.sinh(al) * n * (n + 1) / ((2 * n - 1) * (2 * n + 3))
+    num = (1 - x) ** 2 - (2 * n + 1) ** 2 * sh2 * x
+    den = one_m_x2 + (2 * n + 1) * np.sinh(2 * al) * x
+    together = np.sum(pref * (1 - num / den))
+    num = (1 + x) ** 2 + (2 * n + 1) ** 2 * sh2 * x
+    den = one_m_x2 - (2 * n + 1) * np.sinh(2 * al) * x
+    apart = np.sum(pref * (num / den - 1))
+    return together, apart
+
+
+def _bispherical_rotation(r):
+    """(X^C_11 + X^C_12, X^C_11 - X^C_12): co- and counter-rotation (Jeffery 1915)."""
+    al = np.arccosh(r / 2.0)
+    n = np.arange(1, int(50.0 / al) + 60, dtype=np.float64)
+    ratio = (np.sinh(al) / np.sinh(n * al)) ** 3
+    return np.sum((-1.0) ** (n + 1) * ratio), np.sum(ratio)
+
+
+def test_bispherical_reference_reproduces_published_values():
+    """Guard the in-test series: REFERENCE.md 7a table (6 digits)."""
+    assert _bispherical_translation(3.0) == pytest.approx((0.698305, 2.038655), abs=1e-6)
+    assert _bispherical_translation(2.05)[1] == pytest.approx(12.71129, abs=1e-5)
+    assert _bispherical_rotation(2.5) == pytest.approx((0.942169, 1.071862), abs=1e-6)
+    assert _bispherical_rotation(2.0 + 1e-7)[1] == pytest.approx(1.2020569, abs=1e-5)
+
+
+BISPHERICAL_R = [2.0001, 2.001, 2.01, 2.05, 2.1, 2.5, 3.0, 4.0, 6.0]
+
+
+@pytest.mark.parametrize("r", BISPHERICAL_R)
+def test_exact_translation_along_line_of_centres_vs_bispherical(r):
+    d = resistance_scalars(r, "exact")
+    together, apart = _bispherical_translation(r)
+    assert d["XA11"] + d["XA12"] == pytest.approx(together, rel=1e-6)
+    assert d["XA11"] - d["XA12"] == pytest.approx(apart, rel=1e-6)
+
+
+@pytest.mark.parametrize("r", BISPHERICAL_R)
+def test_exact_rotation_about_line_of_centres_vs_bispherical(r):
+    d = resistance_scalars(r, "exact")
+    co, counter = _bispherical_rotation(r)
+    assert d["XC11"] + d["XC12"] == pytest.approx(co, rel=1e-6)
+    assert d["XC11"] - d["XC12"] == pytest.approx(counter, rel=1e-6)
+
+
+# ---------------------------------------------------------------------------
+# Wilson's Lamb's-method tables, K&K normalisation, lambda = 1 (REFERENCE.md
+# 7b). Source: Wilson 2013 via Townsend's scalars_general_resistance.txt
+# (Pecnut/stokesian-dynamics, MIT). Stored as printed strings so that the
+# tolerance can honour the printed precision.
+# ---------------------------------------------------------------------------
+_WILSON_COLUMNS = ("XA", "YA", "YB", "XC", "YC", "XG", "YG", "YH", "XM", "YM", "ZM")
+_WILSON = {
+    (2.05, "11"): "6.67965 1.50312 -0.54319 1.03623 1.34306 8.09107 0.250598 0.0131997 4.14806 1.25504 1.01627",
+    (2.05, "12"): "-6.03162 -0.774182 0.77305 -0.129598 0.131262 -8.36149 -0.287184 0.280554 3.28852 -0.0956319 -0.0591352",
+    (2.5, "11"): "1.72267 1.16486 -0.124149 1.00702 1.05274 0.784088 0.0457145 -0.00325291 1.25059 1.04541 1.00236",
+    (2.5, "12"): "-1.04975 -0.401079 0.297031 -0.0648468 0.0417154 -1.02308 -0.067786 0.0901033 0.376043 -0.0859622 -0.0205042",
+    (3.0, "11"): "1.36848 1.09210 -0.0567465 1.00196 1.01799 0.325938 0.0162044 -0.00156236 1.08535 1.01454 1.00052",
+    (3.0, "12"): "-0.670175 -0.297176 0.185388 -0.0371454 0.0216647 -0.530278 -0.0289983 0.0481558 0.182265 -0.0611897 -0.00822855",
+    (4.0, "11"): "1.16947 1.04330 -0.0203314 1.00030 1.00423 0.110028 0.00356419 -0.000331 1.02060 1.00254 1.00005",
+    (4.0, "12"): "-0.427212 -0.204477 0.0981523 -0.0156307 0.00845802 -0.255392 -0.0084855 0.0197006 0.0742488 -0.0313562 -0.00195305",
+}
+_WILSON_CASES = [
+    (s, lab + "", col + lab, text)
+    for (s, lab), row in _WILSON.items()
+    for col, text in zip(_WILSON_COLUMNS, row.split())
+]
+# Z^M near contact: the J&O/Jeffrey (1992, eqs. 73-76) series and Wilson's
+# Lamb's-method values drift apart as s' -> 2 (|diff| 5e-8 at 2.5, 4e-6 at 2.2,
+# 1e-5 at 2.1, 5.5e-5 at 2.05), while all 21 other functions agree to ~1e-7.
+# The series' large-m behaviour is consistent with the published Z^M
+# xi ln(1/xi) coefficient, so which side is off is not settled; see the report.
+_ZM_NOTE = ("Z^M_12 at s'=2.05: J&O series -0.0591900 vs Wilson -0.0591352 "
+            "(9e-4 relative); unresolved discrepancy, see module notes")
+
+
+def _wilson_param(case):
+    marks = ()
+    if case[2] == "ZM12" and case[0] == 2.05:
+        marks = (pytest.mark.xfail(strict=True, reason=_ZM_NOTE),)
+    return pytest.param(*case, marks=marks, id=f"{case[2]}@{case[0]}")
+
+
+@pytest.mark.parametrize("s, lab, name, text", [_wilson_param(c) for c in _WILSON_CASES])
+def test_exact_vs_wilson_lamb_tables(s, lab, name, text):
+    """<= 1e-4 relative, or half a unit of the last printed digit if larger."""
+    value = float(text)
+    decimals = len(text.split(".")[1]) if "." in text else 0
+    tol = max(1e-4 * abs(value), 0.5 * 10.0 ** (-decimals))
+    assert resistance_scalars(s, "exact")[name] == pytest.approx(value, abs=tol)
+
+
+# ---------------------------------------------------------------------------
+# Near-field forms vs exact.
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("xi", [1e-8, 1e-6, 1e-4, 1e-3, 3e-3])
+def test_lubrication_matches_exact_near_contact(xi):
+    """<= 1e-3 relative to max(|F|, 1) for xi <= 3e-3 (all 22 functions)."""
+    ex = resistance_scalars(2.0 + xi, "exact")
+    lu = resistance_scalars(2.0 + xi, "lubrication")
+    for name in SCALAR_NAMES:
+        assert abs(lu[name] - ex[name]) <= 1e-3 * max(abs(ex[name]), 1.0), name
+
+
+@pytest.mark.xfail(strict=True, reason=(
+    "at xi = 0.01 the neglected O(xi) term (coefficients up to ~0.36) gives errors "
+    "up to ~3e-3 (Y^B_11, relative to max(|F|,1)) and 9e-3 relative (Y^H_11); the "
+    "1e-3 claim holds for xi <= 3e-3 (test above)"))
+def test_lubrication_within_1e3_at_xi_001():
+    ex = resistance_scalars(2.01, "exact")
+    lu = resistance_scalars(2.01, "lubrication")
+    for name in SCALAR_NAMES:
+        assert abs(lu[name] - ex[name]) <= 1e-3 * max(abs(ex[name]), 1.0), name
+
+
+@pytest.mark.parametrize("xi", [1e-10, 1e-7, 1e-5, 1e-3, 1e-2])
+def test_lubrication_error_is_order_xi(xi):
+    """exact - lubrication = O(xi): the singular terms and F0 are consistent."""
+    r = 2.0 + xi
+    xi = r - 2.0
+    ex = scalar_table([r], "exact")[0]
+    lu = scalar_table([r], "lubrication")[0]
+    assert np.all(np.abs(ex - lu) <= 0.4 * xi)
+
+
+def test_lubrication_constants_of_rotation_are_zeta3():
+    """X^C: 7 zeta(3)/8 and -zeta(3)/8 (J&O 1984; Hurwitz zeta(3, 1/2) = 7 zeta(3))."""
+    from scipy.special import zeta
+
+    assert ts.LUBRICATION_CONSTANTS["XC11"] == pytest.approx(zeta(3.0, 0.5) / 8, rel=1e-13)
+    assert ts.LUBRICATION_CONSTANTS["XC12"] == pytest.approx(-zeta(3.0, 1.0) / 8, rel=1e-13)
+
+
+def test_lubrication_constant_xa_matches_high_precision_bispherical():
+    """REFERENCE.md 2: 50-digit bispherical limits 0.9953608 and -0.3502194."""
+    assert ts.LUBRICATION_CONSTANTS["XA11"] == pytest.approx(0.9953608, abs=1e-7)
+    assert ts.LUBRICATION_CONSTANTS["XA12"] == pytest.approx(-0.3502194, abs=1e-7)
+
+
+# ---------------------------------------------------------------------------
+# Batchelor & Green (1972) relative velocity function A(r).
+# ---------------------------------------------------------------------------
+def _batchelor_green_A(r):
+    d = resistance_scalars(r, "exact")
+    return 4.0 / (3.0 * r) * (d["XG11"] - d["XG12"]) / (d["XA11"] - d["XA12"])
+
+
+@pytest.mark.parametrize("r, A", [(2.05, 0.841839), (2.1, 0.732436), (2.5, 0.347646),
+                                  (3.0, 0.186663), (3.5, 0.114775), (4.0, 0.076287),
+                                  (4.5, 0.053478)])
+def test_batchelor_green_A_table(r, A):
+    assert _batchelor_green_A(r) == pytest.approx(A, abs=1.5e-6)
+
+
+def test_batchelor_green_A_is_one_at_contact():
+    assert _batchelor_green_A(2.0 + 1e-10) == pytest.approx(1.0, abs=1e-8)
+
+
+@pytest.mark.parametrize("r", [10.0, 20.0, 40.0])
+def test_batchelor_green_A_far_field_series(r):
+    series = 5 / r**3 - 8 / r**5 + 25 / r**6 - 35 / r**8 + 125 / r**9
+    assert abs(_batchelor_green_A(r) - series) <= 150.0 / r**10
+
+
+# ---------------------------------------------------------------------------
+# Large r: isolated-sphere limits and method-of-reflections leading terms.
+# With the far-field mobilities x^a_12 = 3/(2r) - 1/r^3, y^a_12 = 3/(4r) +
+# 1/(2r^3) (Rotne-Prager, REFERENCE.md 4.2), A-A reflections alone fix the
+# resistance to O(r^-3) (rotation and stresslet couple at O(r^-4)):
+# X^A_12 = -m - m^3 + ..., X^A_11 = 1 + m^2 + ..., with m = x^a_12 (same for Y).
+# K&K rotation mobility x^c_12 = 1/r^3, y^c_12 = -1/(2r^3): X^C_12 -> -1/r^3,
+# Y^C_12 -> +1/(2r^3).
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("r", [10.0, 20.0, 40.0, 80.0])
+def test_far_field_leading_terms(r):
+    d = resistance_scalars(r, "exact")
+    assert abs(d["XA12"] - (-3 / (2 * r) + 1 / r**3 - 27 / (8 * r**3))) <= 20 / r**5
+    assert abs(d["YA12"] - (-3 / (4 * r) - 1 / (2 * r**3) - 27 / (64 * r**3))) <= 20 / r**5
+    assert abs(d["XA11"] - (1 + 9 / (4 * r**2))) <= 10 / r**4
+    assert abs(d["YA11"] - (1 + 9 / (16 * r**2))) <= 10 / r**4
+    assert abs(d["XC12"] + 1 / r**3) <= 1 / r**6
+    assert abs(d["YC12"] - 1 / (2 * r**3)) <= 1 / r**5
+
+
+def test_isolated_sphere_limits_at_large_r():
+    d = resistance_scalars(1e4, "exact")
+    for name in SCALAR_NAMES:
+        isolated = 1.0 if (name[:2] in ("XA", "YA", "XC", "YC", "XM", "YM", "ZM")
+                           and name.endswith("11")) else 0.0
+        assert d[name] == pytest.approx(isolated, abs=2e-4), name
+    huge = resistance_scalars(1e200, "exact")
+    assert huge["XA11"] == 1.0 and abs(huge["XA12"]) < 1e-199
+
+
+# ---------------------------------------------------------------------------
+# Grand resistance of the pair (22 x 22) from the tensor forms, SD units.
+# ---------------------------------------------------------------------------
+_EPS = np.zeros((3, 3, 3))
+for _i, _j, _k in itertools.permutations(range(3)):
+    _EPS[_i, _j, _k] = np.linalg.det(np.eye(3)[[_i, _j, _k]])
+_E5 = np.zeros((5, 3, 3))
+_E5[0][0, 0], _E5[0][1, 1] = 1 / np.sqrt(2), -1 / np.sqrt(2)
+_E5[1][0, 1] = _E5[1][1, 0] = 1 / np.sqrt(2)
+_E5[2][0, 0] = _E5[2][1, 1] = 1 / np.sqrt(6)
+_E5[2][2, 2] = -2 / np.sqrt(6)
+_E5[3][0, 2] = _E5[3][2, 0] = 1 / np.sqrt(2)
+_E5[4][1, 2] = _E5[4][2, 1] = 1 / np.sqrt(2)
+
+
+def _blocks(sc, lab, d):
+    """A, B, C, G5, H5, M5 of one (alpha, beta) block in SD units (K&K x factors)."""
+    g = lambda n: sc[n + lab]  # noqa: E731
+    I = np.eye(3)
+    dd = np.outer(d, d)
+    A = g("XA") * dd + g("YA") * (I - dd)
+    B = g("YB") * np.einsum("ijk,k->ij", _EPS, d)
+    C = g("XC") * dd + g("YC") * (I - dd)
+    G = (g("XG") * np.einsum("ij,k->ijk", dd - I / 3, d)
+         + g("YG") * (np.einsum("i,jk->ijk", d, I) + np.einsum("j,ik->ijk", d, I)
+                      - 2 * np.einsum("i,j,k->ijk", d, d, d)))
+    H = g("YH") * (np.einsum("ikl,l,j->ijk", _EPS, d, d) + np.einsum("jkl,l,i->ijk", _EPS, d, d))
+    d0 = 1.5 * np.einsum("ij,kl->ijkl", dd - I / 3, dd - I / 3)
+    d1 = 0.5 * (np.einsum("i,jl,k->ijkl", d, I, d) + np.einsum("j,il,k->ijkl", d, I, d)
+                + np.einsum("i,jk,l->ijkl", d, I, d) + np.einsum("j,ik,l->ijkl", d, I, d)
+                - 4 * np.einsum("i,j,k,l->ijkl", d, d, d, d))
+    d2 = 0.5 * (np.einsum("ik,jl->ijkl", I, I) + np.einsum("jk,il->ijkl", I, I)
+                - np.einsum("ij,kl->ijkl", I, I) + np.einsum("ij,kl->ijkl", dd, I)
+                + np.einsum("ij,kl->ijkl", I, dd) - np.einsum("i,jl,k->ijkl", d, I, d)
+                - np.einsum("j,il,k->ijkl", d, I, d) - np.einsum("i,jk,l->ijkl", d, I, d)
+                - np.einsum("j,ik,l->ijkl", d, I, d) + np.einsum("i,j,k,l->ijkl", d, d, d, d))
+    M = g("XM") * d0 + g("YM") * d1 + g("ZM") * d2
+    G5 = np.einsum("aij,ijk->ak", _E5, G)
+    H5 = np.einsum("aij,ijk->ak", _E5, H)
+    M5 = np.einsum("aij,ijkl,bkl->ab", _E5, M, _E5)
+    return A, 2 / 3 * B, 4 / 3 * C, 2 / 3 * G5, 4 / 3 * H5, 10 / 9 * M5
+
+
+def _grand_resistance(sc, d):
+    """22x22: rows (F1, F2, T1, T2, S1, S2), columns (U1, U2, W1, W2, -E1, -E2)."""
+    R = np.zeros((22, 22))
+    u = lambda a: slice(3 * a, 3 * a + 3)  # noqa: E731
+    w = lambda a: slice(6 + 3 * a, 9 + 3 * a)  # noqa: E731
+    e = lambda a: slice(12 + 5 * a, 17 + 5 * a)  # noqa: E731
+    for a, b in itertools.product(range(2), repeat=2):
+        lab = "11" if a == b else "12"
+        dab = d if (a == 0) else -d  # equal-sphere rule: d from alpha to its partner
+        A, B, C, G, H, M = _blocks(sc, lab, dab)
+        R[u(a), u(b)] = A
+        R[w(a), u(b)] = B
+        R[w(a), w(b)] = C
+        R[e(a), u(b)] = G
+        R[e(a), w(b)] = H
+        R[e(a), e(b)] = M
+    # blocks F<-W, F<-E, T<-E are the transposes of T<-U, S<-U, S<-W
+    R[0:6, 6:12] = R[6:12, 0:6].T
+    R[0:6, 12:22] = R[12:22, 0:6].T
+    R[6:12, 12:22] = R[12:22, 6:12].T
+    return R
+
+
+def _orientations():
+    rng = np.random.default_rng(20261213)
+    ds = [np.array([1.0, 0.0, 0.0]), np.array([0.6, 0.8, 0.0]), np.array([0.0, 0.0, 1.0])]
+    for _ in range(3):
+        v = rng.normal(size=3)
+        ds.append(v / np.linalg.norm(v))
+    return ds
+
+
+def test_grand_resistance_single_sphere_limit():
+    R = _grand_resistance(resistance_scalars(1e6, "exact"), np.array([1.0, 0, 0]))
+    expected = np.diag([1.0] * 6 + [4 / 3] * 6 + [10 / 9] * 10)
+    np.testing.assert_allclose(R, expected, atol=5e-6)
+
+
+@pytest.mark.parametrize("xi", np.geomspace(1e-10, 10.0, 12).tolist() + [1e-12])
+def test_grand_resistance_symmetric_positive_definite(xi):
+    sc = resistance_scalars(2.0 + xi, "exact")
+    rng = np.random.default_rng(7)
+    for d in _orientations():
+        R = _grand_resistance(sc, d)
+        np.testing.assert_allclose(R, R.T, rtol=0, atol=1e-12 * np.abs(R).max())
+        np.linalg.cholesky(R)  # raises LinAlgError if not positive definite
+        assert np.linalg.eigvalsh(R).min() > 0.0
+        U = rng.normal(size=(8, 22))
+        assert np.all(np.einsum("ni,ij,nj->n", U, R, U) > 0.0)  # dissipation
+
+
+@pytest.mark.parametrize("r", [1.0, 1.99, 2.0])
+def test_overlap_grand_resistance_is_floored_and_positive_definite(r):
+    sc, n_floored = resistance_scalars(r, "exact", return_floored=True)
+    assert n_floored == 1
+    R = _grand_resistance(sc, np.array([0.6, 0.8, 0.0]))
+    assert np.all(np.isfinite(R))
+    np.linalg.cholesky(R)
+
+
+@pytest.mark.parametrize("xi", [1e-12, 1e-8, 1e-5, 1e-3])
+def test_lubrication_grand_resistance_positive_definite_near_contact(xi):
+    sc = resistance_scalars(2.0 + xi, "lubrication")
+    for d in _orientations()[:3]:
+        np.linalg.cholesky(_grand_resistance(sc, d))
+
+
+def test_squeeze_mode_dissipation_diverges_as_one_over_gap():
+    """Approaching spheres: U.R.U ~ 2 X^A_11 - 2 X^A_12 ~ 1/xi (J&O 3.17)."""
+    d = np.array([1.0, 0.0, 0.0])
+    U = np.zeros(22)
+    U[0:3], U[3:6] = d, -d
+    diss = [U @ _grand_resistance(resistance_scalars(2 + xi, "exact"), d) @ U * xi
+            for xi in (1e-8, 1e-10)]
+    assert diss == pytest.approx([1.0, 1.0], rel=1e-5)
+
+
+# ---------------------------------------------------------------------------
+# Internal consistency of the exact form's piecewise representation.
+# ---------------------------------------------------------------------------
+@pytest.mark.parametrize("xi_edge", [2.0**-4, 2.0**-3, 0.25, 0.5, 1.0, 2.0])
+def test_exact_form_is_continuous_across_representation_edges(xi_edge):
+    r = 2.0 + xi_edge
+    below = scalar_table([np.nextafter(r, 0.0)], "exact")[0]
+    at = scalar_table([r], "exact")[0]
+    np.testing.assert_allclose(below, at, rtol=1e-10, atol=1e-12)
+
+
+@pytest.mark.parametrize("r", [2.07, 2.2, 2.9, 3.7, 4.2, 9.0, 17.0])
+def test_exact_kernel_matches_direct_series(r):
+    """Chebyshev panels / far series vs the resummed J&O series summed directly."""
+    from sdrepro.hydro import _jeffrey_onishi as jo
+
+    coeffs = ts._TABLES["coeffs"]
+    got = scalar_table([r], "exact")[0]
+    for k, name in enumerate(SCALAR_NAMES):
+        parity = 0 if np.all(coeffs[k, 1::2] == 0.0) else 1
+        ref = jo.resummed_series(coeffs[k], parity, ts.SINGULAR_COEFFICIENTS[name], 2.0 / r)
+        assert got[k] == pytest.approx(float(ref), rel=1e-11, abs=1e-13), name
+
+
+def test_table_metadata_documents_generation():
+    meta = ts.TABLE_METADATA
+    assert meta["M"] >= 400 and meta["generator"].startswith("tools/")
+    assert {"date_utc", "stats", "fit_window"} <= set(meta)
