@@ -51,6 +51,7 @@ from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 
 from sdrepro import rheology
 from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces
+from sdrepro.hydro.pair_blocks import pair_block_nb
 from sdrepro.integrate import History, get_integrator
 
 SQRT2 = math.sqrt(2.0)
@@ -293,7 +294,7 @@ def _diagnose(rvv, positions, box, strain, exc) -> str:
     parts = [f"the kinematic resistance block R_VV ({rvv.shape[0]}x{rvv.shape[0]}) is not SPD ({exc})"]
     if not np.all(np.isfinite(rvv)):
         parts.append(f"{int(np.count_nonzero(~np.isfinite(rvv)))} entries are nan/inf")
-    else:
+    elif rvv.shape[0] <= 1500:  # a dense eigen-decomposition costs seconds beyond this
         asym = float(np.max(np.abs(rvv - rvv.T)))
         w = np.linalg.eigvalsh(0.5 * (rvv + rvv.T))
         parts.append(f"smallest eigenvalue {w[0]:.3e}, largest {w[-1]:.3e}, max asymmetry {asym:.1e}")
@@ -351,6 +352,173 @@ def solve_kinematics(R: np.ndarray, forces: np.ndarray, want_stresslets: bool = 
     return v.reshape(n, 3), stress
 
 
+# ---------------------------------------------------------------------------
+# sparse path (no far field): R = R_iso + sum over pairs, as
+# sdrepro.hydro.resistance.build_resistance(far_field="none") builds it densely
+# ---------------------------------------------------------------------------
+
+#: scenes without a far field use the sparse solve from this many particles on
+SPARSE_MIN_N = 64
+
+_ISO_KIN = np.array([1.0, 1.0, 4.0 / 3.0])  # isolated sphere, REFERENCE.md section 1.4
+_ISO_SE = 10.0 / 9.0
+
+
+@njit(cache=True)
+def _sparse_kinematic_nb(n, ii, jj, dr, t11, t12, factors, fp, rows, cols, vals, rhs):
+    """COO triplets of R_VV and rhs = R_VE.E + F_p for R = R_iso + sum_pairs (4 blocks each).
+
+    Blocks per pair (i, j), d = unit(x_j - x_i): (i,i) += B(s11, d), (j,j) += B(s11, -d),
+    (i,j) += B(s12, d), (j,i) += B(s12, d)^T (``pair_blocks.add_pair_blocks_nb``).
+    """
+    s = 1.0 / math.sqrt(2.0)
+    blk = np.empty((6, 6))
+    k = 0
+    for a in range(n):
+        for p in range(3):
+            rows[k] = 3 * a + p
+            cols[k] = 3 * a + p
+            vals[k] = _ISO_KIN[p]
+            k += 1
+            rhs[3 * a + p] = fp[a, p]
+    for m in range(ii.shape[0]):
+        i = ii[m]
+        j = jj[m]
+        r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
+        dx = dr[m, 0] / r
+        dy = dr[m, 1] / r
+        for blkno in range(3):
+            if blkno == 0:
+                pair_block_nb(t11[m], factors, dx, dy, False, blk)
+                a0, b0 = i, i
+            elif blkno == 1:
+                pair_block_nb(t11[m], factors, -dx, -dy, False, blk)
+                a0, b0 = j, j
+            else:
+                pair_block_nb(t12[m], factors, dx, dy, True, blk)
+                a0, b0 = i, j
+            for p in range(3):
+                rhs[3 * a0 + p] += s * blk[p, 4]
+                for q in range(3):
+                    rows[k] = 3 * a0 + p
+                    cols[k] = 3 * b0 + q
+                    vals[k] = blk[p, q]
+                    k += 1
+            if blkno == 2:  # the transpose block (j, i)
+                for p in range(3):
+                    rhs[3 * j + p] += s * blk[4, p]
+                    for q in range(3):
+                        rows[k] = 3 * j + p
+                        cols[k] = 3 * i + q
+                        vals[k] = blk[q, p]
+                        k += 1
+    return k
+
+
+@njit(cache=True)
+def _sparse_stresslets_nb(n, ii, jj, dr, t11, t12, factors, v, out):
+    """S = -R_SV.V + R_SE.E (eq. 8) for R = R_iso + sum_pairs; v is (3N,)."""
+    s = 1.0 / math.sqrt(2.0)
+    blk = np.empty((6, 6))
+    for a in range(n):
+        out[a, 0] = 0.0
+        out[a, 1] = _ISO_SE * s
+        out[a, 2] = 0.0
+    for m in range(ii.shape[0]):
+        i = ii[m]
+        j = jj[m]
+        r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
+        dx = dr[m, 0] / r
+        dy = dr[m, 1] / r
+        pair_block_nb(t11[m], factors, dx, dy, False, blk)
+        for p in range(3):
+            acc = s * blk[3 + p, 4]
+            for q in range(3):
+                acc -= blk[3 + p, q] * v[3 * i + q]
+            out[i, p] += acc
+        pair_block_nb(t11[m], factors, -dx, -dy, False, blk)
+        for p in range(3):
+            acc = s * blk[3 + p, 4]
+            for q in range(3):
+                acc -= blk[3 + p, q] * v[3 * j + q]
+            out[j, p] += acc
+        pair_block_nb(t12[m], factors, dx, dy, True, blk)
+        for p in range(3):
+            acc_i = s * blk[3 + p, 4]
+            acc_j = s * blk[4, 3 + p]
+            for q in range(3):
+                acc_i -= blk[3 + p, q] * v[3 * j + q]
+                acc_j -= blk[q, 3 + p] * v[3 * i + q]
+            out[i, p] += acc_i
+            out[j, p] += acc_j
+
+
+def _sparse_tables(scene, positions, strain, box):
+    """Pairs and their scalar tables (11 and 12 functions, isolated values removed from the 11s)."""
+    from sdrepro.hydro import two_sphere
+    from sdrepro.hydro.pair_blocks import ISOLATED_SCALARS11
+    from sdrepro.neighbors import pairs_within
+
+    lub = scene.lubrication
+    i, j, dr = pairs_within(positions, box, strain, lub.cutoff)
+    if len(i) == 0:
+        z = np.zeros((0, 11))
+        return i, j, dr, z, z
+    r = np.hypot(dr[:, 0], dr[:, 1])
+    table = two_sphere.scalar_table(r, lub.form)
+    t11 = np.ascontiguousarray(table[:, 0::2]) - ISOLATED_SCALARS11[None, :]
+    t12 = np.ascontiguousarray(table[:, 1::2])
+    return i, j, dr, t11, t12
+
+
+def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stresslets=False, tables=None):
+    """The solve of :func:`solve_kinematics` for a scene without far field, in sparse form.
+
+    R = R_iso + sum over pairs within the lubrication cutoff of the two-sphere terms,
+    the matrix ``build_resistance(far_field="none")`` builds densely (tested equal).
+    R_VV (3N x 3N, ~9(1 + 2 z) non-zeros a row for z neighbours) is factorised by
+    SuperLU in symmetric mode (minimum degree on A^T + A, no pivoting); by
+    Sylvester's law of inertia a positive-definite R_VV has all pivots > 0, which is
+    the SPD check.
+
+    Returns:
+        (V (N, 3), S (N, 3) or None, (i, j, dr) pairs).
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from sdrepro.hydro.pair_blocks import KK_TO_SD
+
+    n = len(positions)
+    i, j, dr, t11, t12 = _sparse_tables(scene, positions, strain, box) if tables is None else tables
+    fp = np.zeros((n, 3))
+    fp[:, :2] = forces
+    nnz = 3 * n + 36 * len(i)
+    rows = np.empty(nnz, np.int64)
+    cols = np.empty(nnz, np.int64)
+    vals = np.empty(nnz)
+    rhs = np.empty(3 * n)
+    _sparse_kinematic_nb(n, i, j, dr, t11, t12, KK_TO_SD, fp, rows, cols, vals, rhs)
+    A = sp.csc_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
+    try:
+        lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                  options={"SymmetricMode": True})
+    except RuntimeError as exc:  # exactly singular
+        raise ResistanceError(_diagnose(A.toarray(), positions, box, strain, exc)) from None
+    piv = lu.U.diagonal()
+    if not (np.array_equal(lu.perm_r, lu.perm_c) and np.all(piv > 0) and np.all(np.isfinite(piv))):
+        raise ResistanceError(_diagnose(A.toarray(), positions, box, strain,
+                                        f"{int(np.count_nonzero(~(piv > 0)))} non-positive pivots"))
+    v = lu.solve(rhs)
+    if not np.all(np.isfinite(v)):
+        raise ResistanceError(f"the sparse kinematic solve gave non-finite velocities at strain {strain}")
+    stress = None
+    if want_stresslets:
+        stress = np.empty((n, 3))
+        _sparse_stresslets_nb(n, i, j, dr, t11, t12, KK_TO_SD, v, stress)
+    return v.reshape(n, 3), stress, (i, j, dr)
+
+
 def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stresslets=False) -> Kinematics:
     positions = np.asarray(positions, dtype=float)
     n = len(positions)
@@ -359,7 +527,12 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
     if cache.box is None:
         cache.box = scene.box
     params, box = cache.force_params, cache.box
-    R, pairs = _assemble(scene, positions, strain, r_inf, box)
+    sparse = scene.far_field is None and scene.lubrication is not None and n >= SPARSE_MIN_N
+    if sparse:
+        tables = _sparse_tables(scene, positions, strain, box)
+        R, pairs = None, tables[:3]
+    else:
+        R, pairs = _assemble(scene, positions, strain, r_inf, box)
     cache.n_assemblies += 1
     if params.active:
         if pairs is not None and scene.lubrication.cutoff >= params.range_cutoff:
@@ -370,7 +543,11 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
         cache.n_force_evals += 1
     else:
         fres = ForceResult(np.zeros((n, 2)), 0.0, 0)
-    v, stress = solve_kinematics(R, fres.forces, want_stresslets, positions, box, strain)
+    if sparse:
+        v, stress, _ = solve_kinematics_sparse(scene, positions, strain, fres.forces, box, want_stresslets,
+                                               tables)
+    else:
+        v, stress = solve_kinematics(R, fres.forces, want_stresslets, positions, box, strain)
     U = v[:, :2].copy()
     U[:, 0] += positions[:, 1]
     omega = v[:, 2] - 0.5

@@ -386,3 +386,32 @@ def test_hard_sphere_random_start_is_more_viscous(ordered_quick):
     eta_hs = float(np.mean(obs["viscosity"].series()["eta"][1:]))
     eta_ordered = float(np.mean(ordered_quick[1][:-1]))
     assert eta_hs > 1.5 * eta_ordered, (eta_hs, eta_ordered)
+
+
+@pytest.mark.parametrize("form,cutoff", [("lubrication", 2.1), ("exact", 2.3)])
+def test_sparse_solve_equals_dense(form, cutoff):
+    """The sparse no-far-field solve uses the matrix build_resistance(far_field='none') builds."""
+    from sdrepro.engine import _assemble, solve_kinematics, solve_kinematics_sparse
+
+    sc = make_scene(n=36, phi=0.3, init="random", seed=4, lub=form, cutoff=cutoff, overlap=True)
+    st = initial_state(sc)
+    f = np.random.default_rng(1).normal(size=(36, 2))
+    R, _ = _assemble(sc, st.positions, 0.0, None)
+    v1, s1 = solve_kinematics(R, f, True)
+    v2, s2, (i, j, dr) = solve_kinematics_sparse(sc, st.positions, 0.0, f, sc.box, True)
+    assert len(i) > 10  # the configuration really has lubricated pairs
+    np.testing.assert_allclose(v2, v1, rtol=1e-10, atol=1e-12)
+    np.testing.assert_allclose(s2, s1, rtol=1e-10, atol=1e-12)
+
+
+def test_sparse_solve_detects_indefinite_matrix():
+    """A negative pivot (Sylvester's law of inertia) is reported, not silently solved."""
+    from sdrepro.engine import solve_kinematics_sparse
+
+    sc = make_scene(n=36, phi=0.3, init="random", seed=4, lub="lubrication", cutoff=2.1)
+    st = initial_state(sc)
+    tables = eng._sparse_tables(sc, st.positions, 0.0, sc.box)
+    i, j, dr, t11, t12 = tables
+    bad = (i, j, dr, t11 - 50.0, t12)  # drives the diagonal negative
+    with pytest.raises(ResistanceError, match="non-positive pivots"):
+        solve_kinematics_sparse(sc, st.positions, 0.0, np.zeros((36, 2)), sc.box, tables=bad)
