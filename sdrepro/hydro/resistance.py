@@ -54,7 +54,11 @@ far_field         lubrication      R
   approximation: two spheres alone are *not* exactly R2B in this mode). The
   in-plane coefficient matrices of ``g1`` and ``g2`` are positive
   semi-definite and both weights are ``≥ 0`` for ``ξ < ξc``, so this mode
-  keeps R positive definite for every configuration.
+  keeps R positive definite for every configuration. It is an approximation
+  whose size depends on the cutoff: at ``ξ = 0.06`` the X^A_11 pair term is
+  1.78 (cutoff 2.1), 4.55 (cutoff 3) and 4.83 (cutoff 4) against the exact
+  SD correction ``(R2B − R2B∞)`` = 3.69; Y^A_11: 0.085 / 0.47 / 0.58 vs 0.137.
+  Use ``"exact"`` for quantitative work.
 
 **Positive definiteness warning** (``far_field="none"`` with ``"exact"`` or
 ``"lubrication"``): pairwise-additive resistances over-count the drag
