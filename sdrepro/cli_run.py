@@ -10,11 +10,15 @@ checkpoint is left in DIR); 2 bad input (the message names the field and the
 fix; no output that looks complete is left behind).
 
 The run advances in segments that end at the checkpoint strains
-``k * checkpoint_every`` (and at ``duration``); after each segment the full
+``k * checkpoint_every`` (and at the end strain); after each segment the full
 engine state and the observer buffers are saved atomically to
 ``DIR/checkpoint.npz`` and the partial trajectory / time series are
 rewritten. ``summary.json`` is written only when the run reaches its
-duration. A resumed run (``--resume``) starts from the checkpoint and goes
+duration. The run covers ``duration`` strain units from the strain of its
+initial state (0, except for a continuation of another run, which the engine
+starts at that run's final strain modulo the Lees-Edwards period), and T_e
+(``equilibration``) counts from there too. A resumed run (``--resume``) starts
+from the checkpoint and goes
 through the same segments as an uninterrupted one, so it gives the same
 result bitwise. Ctrl-C (or SIGTERM) stops the run and leaves the last
 checkpoint (at worst the one written at the start) for ``--resume``; a
@@ -127,6 +131,9 @@ class RunDriver:
         self.extra = dict(extra or {})
         self.extra.setdefault("wall_s", 0.0)
         self.extra.setdefault("started", _dt.datetime.now(_dt.timezone.utc).isoformat())
+        self.extra.setdefault("start_strain", float(state.strain))
+        #: the strain at which the run ends: initial strain + duration
+        self.end_strain = float(self.extra["start_strain"]) + scene.duration
         self.extra.setdefault("resumes", 0)
         self.quiet = quiet
         self._t0 = time.perf_counter()
@@ -188,8 +195,11 @@ class RunDriver:
         sio.write_json(self.out / sio.OUTPUT_FILES["metadata"], meta)
         if not complete:
             return None
-        summary = sio.make_summary(t, cols, equilibration=self.scene.equilibration, steps=steps,
-                                   wall_s=self.wall_s(), complete=True)
+        start = float(self.extra["start_strain"])
+        summary = sio.make_summary(t, cols, equilibration=start + self.scene.equilibration,
+                                   steps=steps, wall_s=self.wall_s(), complete=True)
+        summary["equilibration"] = self.scene.equilibration
+        summary["start_strain"] = start
         summary["scene"] = self.scene.name
         sio.write_json(self.out / sio.OUTPUT_FILES["summary"], summary)
         return summary
@@ -213,7 +223,7 @@ class RunDriver:
             strain = float(strain)
         except (TypeError, ValueError):
             return
-        self._bar.n = min(strain, self.scene.duration)
+        self._bar.n = min(strain, self.end_strain)
         now = time.perf_counter()
         if now - self._last_postfix > 0.5:
             self._last_postfix = now
@@ -234,20 +244,20 @@ class RunDriver:
     # -- the run ---------------------------------------------------------------
 
     def run(self) -> dict:
-        """Run to ``scene.duration``; returns the summary dict."""
+        """Run to ``start_strain + scene.duration``; returns the summary dict."""
         engine = _engine_module()
         self.out.mkdir(parents=True, exist_ok=True)
         if not self.quiet:
             from tqdm import tqdm
 
-            self._bar = tqdm(total=self.scene.duration, initial=float(self.state.strain),
+            self._bar = tqdm(total=self.end_strain, initial=float(self.state.strain),
                              unit="strain", desc=self.scene.name, dynamic_ncols=True,
                              bar_format="{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:g} "
                                         "[{elapsed}<{remaining}{postfix}]")
         try:
             self.save_checkpoint()  # a resumable point exists from the very start
             sim = engine.Simulation(self.scene, self.state)
-            for target in checkpoint_strains(float(self.state.strain), self.scene.duration,
+            for target in checkpoint_strains(float(self.state.strain), self.end_strain,
                                              self.scene.checkpoint_every):
                 sim.run(until_strain=target, observers=self.observers, checkpoint_cb=None,
                         progress_cb=self._progress)
@@ -301,10 +311,10 @@ def main_run(argv: list[str] | None = None) -> int:
         if args.resume:
             state, extra = sio.load_checkpoint(ckpt, scene, observers)
             extra["resumes"] = int(extra.get("resumes", 0)) + 1
-            if float(state.strain) > scene.duration * (1 + _STRAIN_EPS):
-                raise SceneError("duration", f"{scene.duration:g} is below the checkpoint's strain "
-                                 f"{float(state.strain):g}",
-                                 "resume with a duration >= that strain")
+            done = float(state.strain) - float(extra.get("start_strain", 0.0))
+            if done > scene.duration * (1 + _STRAIN_EPS):
+                raise SceneError("duration", f"{scene.duration:g} is below the strain already run, "
+                                 f"{done:g}", "resume with a duration >= that strain")
         else:
             existing = [n for n in (sio.OUTPUT_FILES["checkpoint"], sio.OUTPUT_FILES["summary"])
                         if (out / n).exists()]

@@ -534,7 +534,7 @@ def test_resume_below_the_checkpoint_strain_is_refused(tmp_path, scene_file, mon
     out = tmp_path / "o"
     assert run([scene_file, "--out", out, "--quiet"]) == 0
     assert run([scene_file, "--out", out, "--quiet", "--resume", "--set", "duration=0.5"]) == 2
-    assert "duration: 0.5 is below the checkpoint's strain 1" in capsys.readouterr().err
+    assert "duration: 0.5 is below the strain already run, 1" in capsys.readouterr().err
 
 
 def test_sigterm_is_a_resumable_stop(tmp_path, scene_file, monkeypatch, capsys):
@@ -602,3 +602,37 @@ def test_acceptance_ordered_n25_over_20_strain_units(tmp_path):
     s = json.loads((out / "summary.json").read_text())
     assert V3_BAND[0] <= s["eta_mean"] <= V3_BAND[1], s
     assert s["overlaps"] == 0 and s["complete"]
+
+
+def test_real_engine_continuation_of_a_run_covers_duration_from_its_start(tmp_path, monkeypatch):
+    """init = "run": the new run starts at the source's final strain (mod the LE period)."""
+    from sdrepro import engine
+
+    src = tmp_path / "src.toml"
+    src.write_text(REAL.format(integrator="ab4").replace("duration = 0.3", "duration = 0.35"))
+    assert run([src, "--out", tmp_path / "src", "--quiet"]) == 0
+    cont = tmp_path / "cont.toml"
+    cont.write_text(REAL.format(integrator="ab4").replace(
+        'init = "random"\nseed = 3', f'init = "run"\npath = "{tmp_path / "src"}"')
+        .replace("duration = 0.3", "duration = 0.2"))
+    assert run([cont, "--out", tmp_path / "c1", "--quiet"]) == 0
+    s = json.loads((tmp_path / "c1" / "summary.json").read_text())
+    assert s["start_strain"] == pytest.approx(0.35) and s["final_strain"] == pytest.approx(0.55)
+    t = sio.read_timeseries_csv(tmp_path / "c1" / "timeseries.csv")["strain"]
+    assert np.allclose(t, 0.35 + 0.05 * np.arange(5), atol=1e-9)
+    first = outputs(tmp_path / "c1")["traj"]["positions"][0]
+    assert np.array_equal(outputs(tmp_path / "src")["traj"]["positions"][-1], first)
+    # interrupted and resumed continuation = uninterrupted continuation
+    original = engine.Simulation.step
+    fired = []
+
+    def step(self, *a, **k):
+        if not fired and self.state.strain > 0.47:
+            fired.append(1)
+            raise KeyboardInterrupt
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(engine.Simulation, "step", step)
+    assert run([cont, "--out", tmp_path / "c2", "--quiet"]) == 1 and fired
+    assert run([cont, "--out", tmp_path / "c2", "--quiet", "--resume"]) == 0
+    assert_same_run(tmp_path / "c1", tmp_path / "c2")
