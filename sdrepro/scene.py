@@ -446,10 +446,13 @@ class Scene:
         stresslets: compute stresslets (eq. 8) at the sampling strains; true
             exactly when the "viscosity" observer is declared.
         integrator: time integrator and step.
-        duration: strain at which the run ends [strain], > 0.
+        duration: length of the run [strain], > 0, counted from the strain of
+            the initial state (0, or a continued run's final strain modulo the
+            Lees-Edwards period).
         equilibration: strain T_e before which samples are left out of the
             summary averages [strain], >= 0 (paper section 2: the time average
-            of eta is taken over T_e <= t <= T_s). A run shorter than T_e has
+            of eta is taken over T_e <= t <= T_s), counted like ``duration``
+            from the initial strain. A run shorter than T_e has
             no summary average (``eta_mean`` None; the CLI warns).
         sample_every: sampling interval of the observers [strain], > 0.
         checkpoint_every: interval between checkpoints [strain], > 0.
