@@ -18,21 +18,54 @@ its partner, the off-diagonal block uses the "12" functions.
 Two forms are provided:
 
 ``form="exact"``
-    Exact at every separation: the Jeffrey & Onishi (1984) / Jeffrey (1992)
-    twin-multipole power series in t = 2/r, with the singular part
-    (1/xi, ln(1/xi), xi ln(1/xi)) resummed analytically (Townsend 2023,
-    arXiv:1802.08226, eqs. 14-15) and an asymptotic tail for the remaining
-    slowly converging coefficients. The coefficients are precomputed by
-    ``tools/generate_two_sphere_tables.py`` and stored in
-    ``sdrepro/data/two_sphere_tables.npz``.
+    Exact at every separation, from the Jeffrey & Onishi (1984) / Jeffrey
+    (1992) twin-multipole power series in t = 2/r (recurrences as collected
+    and corrected by Townsend 2023, arXiv:1802.08226), computed to M = 600
+    terms by ``tools/generate_two_sphere_tables.py`` and stored in
+    ``sdrepro/data/two_sphere_tables.npz`` (metadata in ``TABLE_METADATA``).
+    The singular part (1/xi, ln(1/xi), xi ln(1/xi)) is summed in closed form
+    (Townsend 2023, eqs. 14-15). Representation at run time:
+
+    * r >= 4: the power series itself (80 terms, t <= 1/2), which is also the
+      far-field expansion to any r;
+    * 2^-4 <= xi < 2: singular part + Chebyshev fit (24 terms) of the smooth
+      remainder on dyadic panels [2^(e-1), 2^e);
+    * xi < 2^-4: singular part + the near-contact expansion
+      F0 + sum_{k=1..5} (b_k xi^k + c_k xi^k ln(1/xi)) of the remainder,
+      least-squares fitted to the series on 0.035 <= xi <= 0.25. (After the
+      singular subtraction the series coefficients still decay only like
+      m^-3 and oscillate, so the truncated series itself fails below
+      xi ~ 0.03; the oscillating part contributes only ~exp(-c/xi) to the
+      function, so the regular expansion is the right model there.)
+
+    Measured accuracy (tests): vs the exact bispherical series of Stimson &
+    Jeffery, Brenner and Jeffery (X^A_11 +- X^A_12, X^C_11 +- X^C_12) <= 1e-9
+    relative for 2.0001 <= r <= 6; vs Wilson's Lamb's-method tables
+    (s' = 2.05-4) <= 4e-6 relative for 21 functions; near-contact constants
+    stable to ~1e-8 (Y^M_12: 3e-7). Cost: ~1 us per :func:`scalars_into`.
 
 ``form="lubrication"``
     The near-field asymptotic forms
     ``g1/xi + g2 ln(1/xi) + F0 + g3 xi ln(1/xi)`` of Jeffrey & Onishi (1984)
     eqs. 3.17, 4.15-4.16, 5.x, 7.x and Jeffrey (1992), with the singular
     coefficients as exact fractions (the general size-ratio polynomials at
-    lambda = 1) and the constants F0 from the converged series. Valid for
-    xi <~ 0.01 only (relative error ~1e-3 at xi = 0.01, O(xi)).
+    lambda = 1, ``SINGULAR_COEFFICIENTS``) and the constants F0 from the
+    converged series (``LUBRICATION_CONSTANTS``). The error is O(xi)
+    (|exact - lubrication| <= 0.4 xi for all 22 functions): <= 1e-3 of
+    max(|F|, 1) for xi <= 3e-3, up to ~3e-3 at xi = 0.01 (Y^B_11).
+
+Notes found while building the exact form:
+
+* Y^M_12: the series is inconsistent with the published xi ln(1/xi)
+  coefficient 333/2500 (Jeffrey 1992 eq. 64b, lambda = 1); its large-m
+  behaviour requires 0.12725(5) (e.g. 318/2500). The exact form fits this
+  coefficient freely; the lubrication form keeps the published fraction (a
+  difference of 0.006 xi ln(1/xi), below its O(xi) error). The 21 other
+  published coefficients agree with the series to <= 2e-5.
+* Z^M: the series and Wilson's Lamb's-method values agree at s' >= 3 to
+  1e-11 but drift apart towards contact (|difference| 5e-8 at s' = 2.5,
+  4e-6 at 2.2, 5.5e-5 at 2.05); all other functions agree to ~1e-7 there.
+  Unresolved; the effect on the monolayer M blocks is <= 1e-4.
 
 Gap floor: a centre distance ``r < 2 + MIN_GAP`` (touching or overlapping
 spheres) is evaluated at ``r = 2 + MIN_GAP``; such evaluations are counted
@@ -59,6 +92,7 @@ __all__ = [
     "FORM_CODES",
     "SINGULAR_COEFFICIENTS",
     "LUBRICATION_CONSTANTS",
+    "TABLE_METADATA",
     "resistance_scalars",
     "scalar_table",
     "scalars_into",
@@ -92,7 +126,7 @@ _DATA_FILE = Path(__file__).resolve().parent.parent / "data" / "two_sphere_table
 #: freeze the tables into their (cached) machine code, and numba's cache is
 #: keyed on this source file only; pinning the hash here makes a regenerated
 #: table force a source change, hence a recompilation.
-_DATA_SHA256 = "65e71c087510ad1a56177f120978e1868610333f24f4c7fb26b784e725006cc9"
+_DATA_SHA256 = "a441d97e2f7fd2047cb1faf385231c557a295c4ac5d306c4e79e32e4cded7066"
 
 
 def _load_tables():
