@@ -44,6 +44,16 @@ def test_short_spike_is_not_an_onset():
     assert res.reorder is None
 
 
+def test_early_onset_found_with_default_reference():
+    # disorder after 8 strain units (as in a 100 s^-1 run from a perturbed lattice)
+    rng = np.random.default_rng(14)
+    t = np.arange(0, 60, DT)
+    eta = eta_series(t, [(8.0, 60.0)], rng)
+    res = detect_onset(t, eta)
+    assert abs(res.onset - 8.0) <= 2 * DT
+    assert abs(detect_onset(t, eta, eta_ordered=4.0).onset - 8.0) <= 2 * DT
+
+
 def test_no_onset_in_ordered_run():
     rng = np.random.default_rng(12)
     t = np.arange(0, 200, DT)

@@ -148,6 +148,7 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
                    o7_eta_ordered: float | None = None, trajectory_12: Trajectory | None = None,
                    doublet_window: tuple[float, float] = (-60.0, 20.0),
                    criterion: _onset.OnsetCriterion = _onset.OnsetCriterion(),
+                   eta_ordered: Mapping[float, float] | None = None,
                    claims=None, deviations=None) -> list[Verdict]:
     """Claims O1-O8.
 
@@ -155,15 +156,22 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
         eta_runs: shear rate (12, 15, 20, 100) -> ``(t, eta)`` of the runs
             started from the ordered 10 s^-1 configuration.
         o7_runs: ``{"ordered_start": (t, eta), "random_start": (t, eta)}`` at 10 s^-1.
-        o7_eta_ordered: ordered eta at 10 s^-1 for O7 (default: the ordered
-            mean of the ordered-start run's first 20 strain units).
+        o7_eta_ordered: ordered eta at 10 s^-1 for O7 (default: the median
+            eta of the ordered-start run's first ``criterion.reference_duration``
+            strain units).
         trajectory_12: the 12 s^-1 trajectory for O8.
         doublet_window: O8 looks for doublets in ``[onset + a, onset + b]``
             (paper: doublets visible at 315, onset ~330, disorder by 344.6).
         criterion: the onset rule.
+        eta_ordered: shear rate -> ordered reference eta_0 for the onset rule
+            (e.g. the time-averaged eta of the 10 s^-1 run every start was taken
+            from); default: the median of each run's first
+            ``criterion.reference_duration`` strain units.
     """
     claims = _claims(claims)
-    res = {g: _onset.detect_onset(t, e, criterion) for g, (t, e) in eta_runs.items()}
+    eta_ordered = eta_ordered or {}
+    res = {g: _onset.detect_onset(t, e, criterion, eta_ordered=eta_ordered.get(g))
+           for g, (t, e) in eta_runs.items()}
     out = []
     if res:
         o1 = {g: _onset.ordered_mean_before(eta_runs[g][0], eta_runs[g][1], r.onset)

@@ -5,8 +5,11 @@ about a mean value of approximately 4"; when disordered it "can attain values
 in excess of 100". The onset time is read from eta by this stated rule:
 
 1. The ordered reference ``eta_0`` is the median of eta over the first
-   ``reference_duration`` strain units of the run (the run starts ordered,
-   from a 10 s^-1 configuration), unless given.
+   ``reference_duration`` (5) strain units of the run (the run starts
+   ordered, from a 10 s^-1 configuration; five layer-passing periods of the
+   ordered eta oscillation), unless given. Prefer passing the time-averaged
+   eta of the ordered run the start was taken from: a run that disorders
+   within the reference window otherwise gets a disordered reference.
 2. Disordered periods are found by :func:`sdrepro.analysis.timeseries.two_state_periods`
    on eta with hysteresis: enter "disordered" when ``eta > high_factor * eta_0``
    (default 2, i.e. ~8 for eta_0 ~ 4: well above the ordered oscillation),
@@ -53,7 +56,7 @@ class OnsetCriterion:
     high_factor: float = 2.0
     low_factor: float = 1.5
     min_duration: float = 5.0
-    reference_duration: float = 20.0
+    reference_duration: float = 5.0
 
     def __post_init__(self):
         if not 1.0 < self.low_factor <= self.high_factor:
