@@ -231,12 +231,11 @@ _WILSON_CASES = [
     for col, text in zip(_WILSON_COLUMNS, row.split())
 ]
 # Z^M near contact: the J&O/Jeffrey (1992, eqs. 73-76) series and Wilson's
-# Lamb's-method values drift apart as s' -> 2 (|diff| 5e-8 at 2.5, 4e-6 at 2.2,
-# 1e-5 at 2.1, 5.5e-5 at 2.05), while all 21 other functions agree to ~1e-7.
-# The series' large-m behaviour is consistent with the published Z^M
-# xi ln(1/xi) coefficient, so which side is off is not settled; see the report.
+# Lamb's-method values drift apart as s' -> 2 (|diff| 5e-8 at 2.5, 5e-6 at
+# 2.2, 1e-5 at 2.1, 5.5e-5 at 2.05), growing like t^36 (a truncated series?),
+# while all 21 other functions agree to ~1e-7. Not settled; see module notes.
 _ZM_NOTE = ("Z^M_12 at s'=2.05: J&O series -0.0591900 vs Wilson -0.0591352 "
-            "(9e-4 relative); unresolved discrepancy, see module notes")
+            "(9e-4 relative); likely truncation of the tabulated Z^M, not settled")
 
 
 def _wilson_param(case):

@@ -62,10 +62,14 @@ Notes found while building the exact form:
   coefficient freely; the lubrication form keeps the published fraction (a
   difference of 0.006 xi ln(1/xi), below its O(xi) error). The 21 other
   published coefficients agree with the series to <= 2e-5.
-* Z^M: the series and Wilson's Lamb's-method values agree at s' >= 3 to
-  1e-11 but drift apart towards contact (|difference| 5e-8 at s' = 2.5,
-  4e-6 at 2.2, 5.5e-5 at 2.05); all other functions agree to ~1e-7 there.
-  Unresolved; the effect on the monolayer M blocks is <= 1e-4.
+* Z^M: the series and Wilson's Lamb's-method values agree at s' >= 2.7 to
+  ~3e-9 but drift apart towards contact (|difference| 5e-8 at s' = 2.5,
+  5e-6 at 2.2, 5.5e-5 at 2.05); all other functions agree to ~1e-7 there.
+  From s' = 2.7 to 2.2 the difference grows like t^36, as a series truncated
+  near order 36 would, and the float64 coefficients agree with a 50-digit
+  re-run of the recurrence to 2e-13, so a truncation of the tabulated Z^M
+  is the likely cause; not settled. The effect on the monolayer M blocks is
+  <= 1e-4.
 
 Gap floor: a centre distance ``r < 2 + MIN_GAP`` (touching or overlapping
 spheres) is evaluated at ``r = 2 + MIN_GAP``; such evaluations are counted
