@@ -504,3 +504,83 @@ def test_table_metadata_documents_generation():
     meta = ts.TABLE_METADATA
     assert meta["M"] >= 400 and meta["generator"].startswith("tools/")
     assert {"date_utc", "stats", "fit_window"} <= set(meta)
+
+
+# ---------------------------------------------------------------------------
+# Cross-implementation: the generator's scaled, flat-layout recurrences vs a
+# direct memoised transcription in exact rationals (low orders).
+# ---------------------------------------------------------------------------
+def _direct_series(kind, n0, order):
+    """sum_q P_{n0, m-q, q} 2^-m (or Q for kind 'YB') for m <= order, exact."""
+    from functools import lru_cache
+    from math import comb
+
+    @lru_cache(None)
+    def P(n, p, q):
+        if p < 0 or q < 0:
+            return F(0)
+        if p == 0 and q == 0:
+            return F(int(n == (2 if kind == "ZM" else 1)))
+        o = F(0)
+        if kind == "XA":
+            for s in range(1, q + 1):
+                o += comb(n + s, n) * (
+                    F(n * (2 * n + 1) * (2 * n * s - n - s + 2), 2 * (n + 1) * (2 * s - 1) * (n + s))
+                    * P(s, q - s, p - n + 1)
+                    - F(n * (2 * n - 1), 2 * (n + 1)) * P(s, q - s, p - n - 1)
+                    - F(n * (4 * n * n - 1), 2 * (n + 1) * (2 * s + 1)) * V(s, q - s - 2, p - n + 1))
+        elif kind == "YB":
+            for s in range(1, q + 1):
+                o += comb(n + s, n + 1) * (
+                    F(2 * n + 1, 2 * (n + 1))
+                    * F(3 * (n + s) - (n * s + 1) * (2 * n * s - s - n + 2), s * (n + s) * (2 * s - 1))
+                    * P(s, q - s, p - n + 1)
+                    + F(n * (2 * n - 1), 2 * (n + 1)) * P(s, q - s, p - n - 1)
+                    + F(n * (4 * n * n - 1), 2 * (n + 1) * (2 * s + 1)) * V(s, q - s - 2, p - n + 1)
+                    - F(2 * (4 * n * n - 1), 3 * (n + 1)) * Q(s, q - s - 1, p - n + 1))
+        else:  # ZM
+            for s in range(2, q + 1):
+                o += comb(n + s, n + 2) * (
+                    -F(2 * (2 * n + 1) * (2 * n - 1), n + 1) * Q(s, q - s - 1, p - n + 1)
+                    + F(n * (2 * n + 1) * (2 * n - 1), 2 * (n + 1) * (2 * s + 1)) * V(s, q - s - 2, p - n + 1)
+                    + F(2 * n + 1, n + 1)
+                    * F(n * s * (n + s - 2 * n * s - 2) - 4 * (2 * n * s - 4 * s - 4 * n + 2),
+                        2 * s * (n + s) * (2 * s - 1))
+                    * P(s, q - s, p - n + 1)
+                    + F(n * (2 * n - 1), 2 * (n + 1)) * P(s, q - s, p - n - 1))
+        return o
+
+    @lru_cache(None)
+    def V(n, p, q):
+        if p < 0 or q < 0:
+            return F(0)
+        if p == 0 and q == 0:
+            return P(n, 0, 0)
+        smin = 2 if kind == "ZM" else 1
+        k = 0 if kind == "XA" else (1 if kind == "YB" else 2)
+        acc = sum((comb(n + s, n + k) * P(s, q - s, p - n - 1) for s in range(smin, q + 1)), F(0))
+        sign = -1 if kind == "XA" else 1
+        return P(n, p, q) + sign * F(2 * n, (n + 1) * (2 * n + 3)) * acc
+
+    @lru_cache(None)
+    def Q(n, p, q):
+        if p < 0 or q < 0 or (p == 0 and q == 0):
+            return F(0)
+        smin, k, c = (2, 2, F(2)) if kind == "ZM" else (1, 1, F(3, 2))
+        return sum((comb(n + s, n + k) * (F(s, n + 1) * Q(s, q - s - 1, p - n)
+                                          - c / (n * s * (n + 1)) * P(s, q - s, p - n))
+                    for s in range(smin, q + 1)), F(0))
+
+    X = Q if kind == "YB" else P
+    return [sum((X(n0, m - q, q) for q in range(m + 1)), F(0)) / 2**m for m in range(order + 1)]
+
+
+def test_generator_recurrences_match_exact_rational_transcription():
+    from sdrepro.hydro import _jeffrey_onishi as jo
+
+    order = 10
+    got = jo.series_coefficients(order)
+    for ftype, kind, n0, pref in (("XA", "XA", 1, 1), ("XG", "XA", 2, F(3, 4)),
+                                  ("YB", "YB", 1, 2), ("ZM", "ZM", 2, 1)):
+        exact = [float(pref * c) for c in _direct_series(kind, n0, order)]
+        np.testing.assert_allclose(got[ftype], exact, rtol=1e-13, atol=1e-16, err_msg=ftype)
