@@ -7,7 +7,7 @@ STAMP   := $(VENV)/.installed
 FIDELITY ?= standard
 
 .PHONY: install test test-nojit test-all bench stability stability-map figure3 figure4 figure5 \
-        figure14 figure6 figure7 figure8 figure9 figure15 report clean
+        figure14 figure6 figure7 figure8 figure9 figure15 report clean clean-cache two-sphere-tables
 
 install: $(STAMP)
 
@@ -43,5 +43,17 @@ stability-map: install
 figure3: install
 	$(VPY) reproductions/figure3.py --fidelity $(FIDELITY)
 
-clean:
+## Regenerate the Jeffrey-Onishi coefficient tables shipped in sdrepro/data/ (~10 min, 1.5 GB).
+two-sphere-tables: install
+	$(VPY) tools/generate_two_sphere_tables.py --M 600
+
+## Gather every verdict table under results/ into results/REPORT.md.
+report: install
+	$(VPY) -c "from sdrepro.validation import collect_report, atomic_write_text; atomic_write_text('results/REPORT.md', collect_report('results')); print(open('results/REPORT.md').read())"
+
+## Remove numba's on-disk cache (needed after editing a jitted kernel that others call).
+clean-cache:
+	find sdrepro -name '*.nbi' -delete -o -name '*.nbc' -delete
+
+clean: clean-cache
 	rm -rf results .pytest_cache .benchmarks

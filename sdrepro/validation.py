@@ -151,8 +151,9 @@ def judge(
         value: the measured value (a number for banded claims; anything
             JSON-serialisable for qualitative ones).
         passed: for claims without a band, whether the claim's rule (its
-            ``kind``) holds. Must be None for banded numeric claims, whose
-            verdict comes from the band alone.
+            ``kind``) holds. Leave it None for a banded claim measured once
+            (the band decides); for a banded claim measured at several points
+            (``value`` a mapping or list) use :func:`judge_all_in_band`.
         reason: how the value was obtained / why it passed or failed.
         claims, deviations: preloaded tables (default: read reference_data/).
 
@@ -181,6 +182,24 @@ def judge(
         note = deviations[claim_id].get("reason", "")
         return Verdict(claim_id, value, claim.band, "deviation", "; ".join(x for x in (reason, note) if x))
     return Verdict(claim_id, value, claim.band, "miss", reason)
+
+
+def judge_all_in_band(claim_id: str, values: dict, *, reason: str = "", claims=None, deviations=None) -> Verdict:
+    """Verdict on a banded claim that must hold at every point of ``values``.
+
+    ``values`` maps a label (e.g. a shear rate) to the measured number; the
+    claim passes when every number lies in the claim's band.
+    """
+    claims = load_claims() if claims is None else claims
+    if claim_id not in claims:
+        raise KeyError(f"unknown claim id {claim_id!r}; see reference_data/claims.toml")
+    band = claims[claim_id].band
+    if band is None:
+        raise ValueError(f"claim {claim_id} has no band; use judge(..., passed=...)")
+    if not values:
+        raise ValueError(f"claim {claim_id}: no values to judge")
+    ok = all(in_band(float(v), band) for v in values.values())
+    return judge(claim_id, dict(values), passed=ok, reason=reason, claims=claims, deviations=deviations)
 
 
 class VerdictTable:

@@ -3,7 +3,7 @@ import json
 
 import pytest
 
-from sdrepro.validation import VerdictTable, judge, load_claims, collect_report
+from sdrepro.validation import VerdictTable, collect_report, judge, judge_all_in_band, load_claims
 
 CLAIMS = load_claims()
 
@@ -63,3 +63,12 @@ def test_table_layout_and_report(tmp_path):
     assert data["verdicts"]["R0"]["verdict"] == "miss"
     report = collect_report(tmp_path)
     assert "| demo | R0 |" in report and "miss" in report
+
+
+def test_judge_all_in_band():
+    ok = judge_all_in_band("O1_ordered_eta", {12: 4.0, 15: 4.2}, claims=CLAIMS, deviations={})
+    assert ok.verdict == "pass"
+    bad = judge_all_in_band("O1_ordered_eta", {12: 4.0, 15: 7.0}, claims=CLAIMS, deviations={})
+    assert bad.verdict == "miss"
+    with pytest.raises(ValueError, match="no band"):
+        judge_all_in_band("S2_modes", {1: 1.0}, claims=CLAIMS, deviations={})
