@@ -198,6 +198,7 @@ class EngineCache:
     r_inf: np.ndarray | None = field(default=None, repr=False)
     far_strain: float | None = None
     far_key: bytes | None = field(default=None, repr=False)
+    far_obj: object = field(default=None, repr=False)
     n_far_builds: int = 0
     n_assemblies: int = 0
     n_force_evals: int = 0
@@ -566,7 +567,10 @@ def _r_inf_for(scene, state: SDState, cache: EngineCache):
     if state.far_positions is None:
         raise ValueError("state.far_positions: the scene has a far field but the state has no anchor; "
                          "build states with initial_state() or Simulation")
+    if cache.r_inf is not None and cache.far_obj is state.far_positions and cache.far_strain == state.far_strain:
+        return cache.r_inf  # same anchor object: no comparison needed
     key = np.ascontiguousarray(state.far_positions).tobytes()
+    cache.far_obj = state.far_positions
     if cache.r_inf is None or cache.far_strain != state.far_strain or cache.far_key != key:
         cache.r_inf = _far_field_resistance(scene, state.far_positions, state.far_strain)
         cache.far_strain, cache.far_key = state.far_strain, key

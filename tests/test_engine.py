@@ -9,6 +9,7 @@ Independent references used here:
 * invariances: bitwise determinism, resume = uninterrupted, image invariance of U - u_inf.
 """
 import math
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -34,6 +35,11 @@ from sdrepro.scene import (
     Particles,
     Scene,
 )
+
+
+#: heavy runs: thousands of Ewald/two-sphere evaluations, minutes in pure Python
+jit_only = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"),
+                              reason="jit-only: ~450 s with NUMBA_DISABLE_JIT=1 (pure-Python kernels)")
 
 
 def make_scene(n=2, phi=0.02, init=None, seed=None, far=False, lub="lubrication", cutoff=2.1,
@@ -314,6 +320,7 @@ def _check_dense_run(sc):
     assert sim.state.strain == pytest.approx(sc.duration)
 
 
+@jit_only
 def test_random_dense_hard_spheres_no_overlap_small():
     """phi_a = 0.74, gdot* = inf, overlap repulsion, Ewald + exact lubrication, 5 strain units.
 
@@ -324,6 +331,7 @@ def test_random_dense_hard_spheres_no_overlap_small():
 
 
 @pytest.mark.slow
+@jit_only
 def test_random_dense_hard_spheres_no_overlap_n25():
     _check_dense_run(_dense_hard_sphere_scene(25, 4.0, 5.0))
 

@@ -1,0 +1,141 @@
+"""Benchmarks of one engine time step (issue 5 item 10), beside the bare factorisation (the floor).
+
+* Full SD (the paper's ordered scene: Ewald far field cached between T_inv refreshes,
+  exact lubrication, electrostatics, AB4): N = 25, 36, 100. Floor: LAPACK dpotrf of the
+  same 6N x 6N resistance (``floor6N``) and of the 3N x 3N kinematic block the step
+  actually factorises (``floor3N``); ``ratio`` = step / floor6N.
+* Lubrication only (no far field: sparse solve): N = 100, 400, 1000 at phi_a = 0.3 with
+  the near-field forms (cutoff 2.1), overlap repulsion on. Floor: SuperLU of the same
+  3N x 3N sparse kinematic block.
+* Memory: peak resident memory of a short N = 100 full-SD run (one Ewald build and 20
+  steps) in a fresh interpreter; target <= 300 MB.
+
+Run with ``make bench``; ``extra_info`` of each benchmark holds the floor (us) and ratio.
+On a shared 2-core machine set OPENBLAS_NUM_THREADS=1 (BLAS threads on small matrices
+cost more than they save).
+"""
+import json
+import math
+import os
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+from scipy.linalg.lapack import dpotrf
+
+from sdrepro.engine import Simulation, _assemble, _r_inf_for, _sparse_kinematic_nb, _sparse_tables
+from sdrepro.scene import (
+    Electrostatic,
+    FarField,
+    Flow,
+    Integrator,
+    Lubrication,
+    OverlapRepulsion,
+    Particles,
+    Scene,
+)
+
+
+def _best_us(fn, number=20, repeat=7):
+    fn()
+    best = math.inf
+    for _ in range(repeat):
+        t = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - t) / number)
+    return best * 1e6
+
+
+def full_scene(n):
+    return Scene(
+        name=f"bench-full-{n}",
+        particles=Particles(n=n, phi_a=0.74, init="lattice"),
+        flow=Flow(shear_rate=10.0),
+        far_field=FarField(t_inv=1e6),  # built once: the cached far field of a step between refreshes
+        lubrication=Lubrication(form="exact", cutoff=4.0),
+        electrostatic=Electrostatic(),
+        integrator=Integrator(name="ab4", dt=1e-3),
+        duration=1.0, sample_every=0.1,
+    )
+
+
+def lub_scene(n):
+    return Scene(
+        name=f"bench-lub-{n}",
+        particles=Particles(n=n, phi_a=0.3, init="random", seed=1),
+        flow=Flow(gdot_star=math.inf),
+        lubrication=Lubrication(form="lubrication", cutoff=2.1),
+        overlap_repulsion=OverlapRepulsion(),
+        integrator=Integrator(name="ab4", dt=1e-4),
+        duration=1.0, sample_every=0.1,
+    )
+
+
+@pytest.mark.parametrize("n", [25, 36, 100])
+def test_step_full_sd(benchmark, n):
+    sim = Simulation(full_scene(n))
+    for _ in range(4):  # past the RK4 start-up: AB4 steps, one solve each
+        sim.step()
+    st = sim.state
+    R, _ = _assemble(sim.scene, st.positions, st.strain, _r_inf_for(sim.scene, st, sim.cache), sim.cache.box)
+    kin = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
+    rvv = np.asfortranarray(R[np.ix_(kin, kin)])
+    floor6 = _best_us(lambda: dpotrf(R, lower=1, clean=0))
+    floor3 = _best_us(lambda: dpotrf(rvv, lower=1, clean=0))
+    benchmark.pedantic(sim.step, rounds=30 if n > 50 else 100, iterations=1, warmup_rounds=3)
+    step_us = benchmark.stats.stats.min * 1e6
+    benchmark.extra_info.update(floor6N_us=floor6, floor3N_us=floor3, step_us=step_us,
+                                ratio_to_floor6N=step_us / floor6, ratio_to_floor3N=step_us / floor3)
+
+
+@pytest.mark.parametrize("n", [100, 400, 1000])
+def test_step_lubrication_only(benchmark, n):
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import splu
+
+    from sdrepro.hydro.pair_blocks import KK_TO_SD
+
+    sim = Simulation(lub_scene(n))
+    for _ in range(4):
+        sim.step()
+    st = sim.state
+    i, j, dr, t11, t12 = _sparse_tables(sim.scene, st.positions, st.strain, sim.cache.box)
+    nnz = 3 * n + 36 * len(i)
+    rows, cols, vals = np.empty(nnz, np.int64), np.empty(nnz, np.int64), np.empty(nnz)
+    _sparse_kinematic_nb(n, i, j, dr, t11, t12, KK_TO_SD, np.zeros((n, 3)), rows, cols, vals, np.empty(3 * n))
+    A = sp.csc_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
+    floor = _best_us(lambda: splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                  options={"SymmetricMode": True}), number=5)
+    benchmark.pedantic(sim.step, rounds=20, iterations=1, warmup_rounds=2)
+    step_us = benchmark.stats.stats.min * 1e6
+    benchmark.extra_info.update(floor_splu_us=floor, step_us=step_us, ratio_to_floor=step_us / floor,
+                                pairs=int(len(i)))
+
+
+_MEMORY_SCRIPT = r"""
+import json, resource, sys
+sys.path.insert(0, {bench!r})
+from bench_engine import full_scene
+from sdrepro.engine import Simulation
+from sdrepro.observers import build_observers
+sc = full_scene(100)
+sim = Simulation(sc)
+obs = build_observers(("positions", "velocities", "gaps", "steps"))
+sim.run(0.02, observers=obs)
+print(json.dumps({{"maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}}))
+"""
+
+
+def test_peak_memory_full_n100(benchmark):
+    script = _MEMORY_SCRIPT.format(bench=os.path.dirname(os.path.abspath(__file__)))
+
+    def run():
+        out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)
+        return json.loads(out.stdout.strip().splitlines()[-1])["maxrss_mb"]
+
+    peak = benchmark.pedantic(run, rounds=1, iterations=1)
+    benchmark.extra_info["peak_rss_mb"] = peak
+    assert peak <= 300.0, f"peak memory {peak:.0f} MB exceeds the 300 MB target"
