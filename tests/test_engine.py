@@ -423,3 +423,41 @@ def test_sparse_solve_detects_indefinite_matrix():
     bad = (i, j, dr, t11 - 50.0, t12)  # drives the diagonal negative
     with pytest.raises(ResistanceError, match="non-positive pivots"):
         solve_kinematics_sparse(sc, st.positions, 0.0, np.zeros((36, 2)), sc.box, tables=bad)
+
+
+@pytest.mark.parametrize("integ,order,dts", [("ab4", 4, (0.08, 0.04, 0.02)), ("adaptive", 3, (0.08, 0.04, 0.02))])
+def test_order_of_accuracy_two_spheres_passing_in_shear(integ, order, dts):
+    """Two spheres (exact two-sphere hydrodynamics, electrostatics) passing each other in shear.
+
+    Reference: scipy's DOP853 at rtol = atol = 1e-12 on the same velocity field (independent
+    integrator). The adaptive scheme is pinned to a fixed step (dt_min = dt_max = dt) so
+    its Bogacki–Shampine order shows.
+    """
+    from scipy.integrate import solve_ivp
+
+    # cutoff 6 a keeps the pair inside the lubrication cutoff throughout (r <= 5.2 a):
+    # crossing the cutoff makes the velocity field discontinuous, hence first order
+    T = 4.0
+    base = make_scene(n=2, phi=0.01, lub="exact", cutoff=6.0, elec=True, gdot_star=6.575,
+                      integ=integ, dt=dts[0], duration=T, sample=T, stresslets=False, dt_max=dts[0])
+    h = base.box.hx
+    x0 = np.array([[h / 2 - 2.5, h / 2 + 0.6], [h / 2 + 2.5, h / 2 - 0.6]])
+    st0 = replace(initial_state(base), positions=x0)
+    cache = eng.EngineCache()
+
+    def f(t, y):
+        return velocities(base, replace(st0, positions=y.reshape(2, 2), strain=t), cache).U.ravel()
+
+    ref = solve_ivp(f, (0, T), x0.ravel(), method="DOP853", rtol=1e-12, atol=1e-12).y[:, -1].reshape(2, 2)
+    assert ref[0, 0] > x0[0, 0] + 1.0  # they really pass (upper one moves right)
+    errs = []
+    for dt in dts:
+        sc = make_scene(n=2, phi=0.01, lub="exact", cutoff=6.0, elec=True, gdot_star=6.575, integ=integ,
+                        dt=dt, duration=T, sample=T, stresslets=False, dt_max=dt)
+        sc = sc.replace(integrator=Integrator(name=integ, dt=dt, dt_min=dt, dt_max=dt, atol=1.0))
+        sim, _ = run(sc, replace(st0, dt_next=dt))
+        d = sim.state.positions - ref
+        d = sc.box.minimum_image(d, T)  # positions are wrapped; compare modulo the lattice
+        errs.append(float(np.abs(d).max()))
+    measured = math.log2(errs[-2] / errs[-1])
+    assert measured == pytest.approx(order, abs=0.4), errs
