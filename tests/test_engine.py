@@ -292,13 +292,20 @@ def test_adaptive_matches_ab4_at_paper_dt_near_contact():
 
 
 def test_strong_electrostatics_stable_at_0p1_per_second():
-    """gdot = 0.1 1/s (gdot* = 0.06575: tau/gdot* = 725, stiff) with AB4 at dt = 1e-3 stays finite."""
-    sc = make_scene(n=9, phi=0.74, init="lattice", far=True, elec=True, gdot_star=0.6575 * 0.1,
-                    integ="ab4", dt=1e-3, duration=0.5, sample=0.1)
+    """gdot = 0.1 1/s: gdot* = 0.06575, tau/gdot* = 725 (stiff), random start as the paper's 0.1 1/s run.
+
+    The adaptive scheme keeps the explicit steps inside their stability region (AB4 at
+    dt = 1e-3 is not: near contact the relaxation rate tau F 4h of a lubricated pair
+    reaches ~500, beyond AB4's stability limit ~0.3/dt).
+    """
+    sc = make_scene(n=9, phi=0.74, init="random", seed=2, far=True, lub="exact", cutoff=3.0, elec=True,
+                    gdot_star=0.6575 * 0.1, integ="adaptive", dt=1e-4, dt_max=1e-2, duration=2.0,
+                    sample=0.02)
     sim, obs = run(sc)
     g = obs["gaps"].series()["min_gap"]
     eta = obs["viscosity"].series()["eta"]
     assert np.all(np.isfinite(eta)) and g.min() > 0
+    assert sim.state.n_forced == 0 and sim.state.strain == pytest.approx(2.0)
 
 
 def _dense_hard_sphere_scene(n, cutoff, duration):
