@@ -139,3 +139,18 @@ def test_peak_memory_full_n100(benchmark):
     peak = benchmark.pedantic(run, rounds=1, iterations=1)
     benchmark.extra_info["peak_rss_mb"] = peak
     assert peak <= 300.0, f"peak memory {peak:.0f} MB exceeds the 300 MB target"
+
+
+@pytest.mark.parametrize("n", [25, 100])
+def test_far_field_refresh(benchmark, n):
+    """Cost of one (M_inf)^-1 rebuild (every T_inv = 0.1 strain = 100 AB4 steps at dt = 1e-3)."""
+    from sdrepro.engine import _far_field_resistance
+
+    sc = full_scene(n)
+    sim = Simulation(sc)
+    st = sim.state
+    benchmark.pedantic(lambda: _far_field_resistance(sc, st.positions, st.strain), rounds=3, iterations=1,
+                       warmup_rounds=1)
+    build_us = benchmark.stats.stats.min * 1e6
+    steps = round(0.1 / 1e-3)
+    benchmark.extra_info.update(build_us=build_us, amortised_per_step_us=build_us / steps)
