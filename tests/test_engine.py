@@ -184,9 +184,14 @@ def test_nothing_undeclared_is_computed(monkeypatch):
     assert sim.cache.n_assemblies == sim.state.n_evals + 4
 
 
-def test_hard_sphere_limit_has_no_electrostatics(monkeypatch):
-    sc = make_scene(n=2, phi=0.02, elec=True, gdot_star=math.inf)
-    assert not eng.force_params(sc).active
+def test_force_terms_follow_the_scene():
+    # gdot* = inf: the electrostatic term vanishes (paper section 3, hard spheres)
+    assert not eng.force_params(make_scene(n=2, phi=0.02, elec=True, gdot_star=math.inf)).active
+    # overlap repulsion off: its amplitude is zero, so the kernel never evaluates it
+    p = eng.force_params(make_scene(n=2, phi=0.02, elec=True, gdot_star=6.575))
+    assert p.amplitudes == (pytest.approx(47.656 / 6.575), 0.0)
+    p = eng.force_params(make_scene(n=2, phi=0.02, overlap=True))
+    assert p.amplitudes == (0.0, 1e6)
 
 
 def test_far_field_refreshed_every_t_inv(monkeypatch):
@@ -262,9 +267,10 @@ def test_random_start_dense_is_non_overlapping():
 # ---------------------------------------------------------------------------
 
 
-def test_two_spheres_at_gap_1e9_with_overlap_repulsion():
+@pytest.mark.parametrize("form,cutoff", [("lubrication", 2.1), ("exact", 4.0)])
+def test_two_spheres_at_gap_1e9_with_overlap_repulsion(form, cutoff):
     """Approaching along the compressional axis at gap 1e-9: no overlap, no NaN, R stays SPD."""
-    sc = make_scene(n=2, phi=0.02, overlap=True, duration=4.0, sample=0.05)
+    sc = make_scene(n=2, phi=0.02, overlap=True, duration=4.0, sample=0.05, lub=form, cutoff=cutoff)
     sim, obs = run(sc, pair_state(sc, 1e-9, axis=(1.0, -1.0)))
     gaps = obs["gaps"].series()["min_gap"]
     eta = obs["viscosity"].series()["eta"]
