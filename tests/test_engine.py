@@ -388,6 +388,7 @@ def test_ordered_n25_keeps_layers_and_viscosity_in_v3_band(ordered_quick):
 
 
 @pytest.mark.reproduction
+@pytest.mark.slow  # ~15 s with OPENBLAS_NUM_THREADS=1, ~60 s with BLAS threads on 2 busy cores
 def test_ordered_n25_20_strain_units():
     sc, eta, dy = _ordered(20.0)
     assert dy < 0.05
