@@ -1,0 +1,345 @@
+"""Reproduce paper figure 3: time-averaged relative viscosity vs shear rate, N = 25 (claims V1-V8).
+
+The sequential protocol of paper section 3.1: a random start at 0.1 s^-1,
+each next rate started from the final configuration of the previous one
+(rates 0.1, 0.2, 0.5, 1, 2, 5, 10, 12, 15, 20, 30, 50, 100, 200 s^-1), plus
+gdot* = inf (non-Brownian hard spheres) from its own random start. Overlap
+repulsion (tau1 = 1e6, gdot1* = 1) is on above 10 s^-1 and at inf, and such
+runs last T_s = 150, the others T_s = 500 (the rule of :mod:`sdrepro.runs`,
+decided before each run from its shear rate). Numerics follow
+``--fidelity`` (:data:`sdrepro.runs.FIDELITY`).
+
+Per run: T_e is where the running average of eta stops varying by more than
+2 % of its final value (:func:`sdrepro.analysis.timeseries.equilibration_time`,
+``method="running_average"``; the paper: "the time at which the running
+average of eta ceases to vary significantly"), eta-bar the average over
+T_e <= t <= T_s with the sub-average (block) standard error (Allen &
+Tildesley 1987; :func:`sdrepro.analysis.timeseries.time_average`). Whether a
+run *disorders* (claim V4) is measured from the layer order parameter psi
+(:func:`sdrepro.analysis.microstructure.order_intermittency`, 5 layers for
+N = 25): a run disorders when psi falls below 0.6 for at least 5 strain
+units anywhere in T_e <= t <= T_s.
+
+Outputs (``--out``, default ``results/figure3``): ``figure3.png`` (log-log
+eta-bar vs gdot with error bars, the hard-sphere 95 % interval as two dashed
+lines, the paper's stated values as markers), ``figure3.csv`` (one row per
+rate), ``verdicts.json`` (claims V1-V8, wall times and fidelity in ``meta``),
+and the runs under ``runs/`` (reused when unchanged; an interrupted script
+resumes where it stopped: rerun the same command).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sdrepro import runs as rs
+from sdrepro.analysis import microstructure as micro
+from sdrepro.analysis.evaluate import critical_shear_rate
+from sdrepro.analysis.timeseries import equilibration_time, time_average
+from sdrepro.io import git_revision
+from sdrepro.validation import VerdictTable, atomic_write_text, judge, judge_all_in_band, load_claims
+
+INF = math.inf
+#: Rates of the quick level [1/s]: enough for every claim V1-V8 (two points
+#: of the thinning branch, the plateau, both sides of the transition, the
+#: high plateau) at a fraction of the cost.
+QUICK_RATES = (0.1, 0.5, 1.0, 5.0, 10.0, 12.0, 15.0, 20.0, 100.0)
+#: Seeds of the two random starts (0.1 s^-1 and gdot* = inf).
+SEED_SEQUENTIAL = 1997
+SEED_HARD_SPHERE = 1998
+#: Rule for "the run disorders" (module docstring).
+PSI_DISORDERED = 0.6
+PSI_ORDERED = 0.8
+MIN_DISORDERED_STRAIN = 5.0
+#: Relative band of the running-average T_e rule.
+TE_REL_TOL = 0.02
+
+
+def rates_for(fidelity: str) -> tuple[float, ...]:
+    """The sequential rates of a fidelity level [1/s]."""
+    return QUICK_RATES if rs.FIDELITY[fidelity].quick else rs.PAPER_RATES
+
+
+def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: bool = True,
+                 durations: tuple[float | None, float | None] = (None, None),
+                 disordered=None, seed: int = SEED_SEQUENTIAL, hs_seed: int = SEED_HARD_SPHERE,
+                 first_init: str = "random", first_path: str | None = None,
+                 progress: bool = True, label_prefix: str = "gdot", log=print) -> dict:
+    """Run (or reuse) the sequential protocol; returns {rate: RunResult} (inf for hard spheres).
+
+    Args:
+        out: the figure's output folder; runs go to ``out/runs/<label>``.
+        fidelity: a :data:`sdrepro.runs.FIDELITY` key.
+        rates: increasing shear rates [1/s]; the first starts from
+            ``first_init`` ("random" with ``seed``, or "run" from ``first_path``),
+            each next one from the previous run's final configuration.
+        n: number of particles.
+        hard_spheres: also run gdot* = inf from a random start (``hs_seed``).
+        durations: (ordered, disordered) T_s overrides [strain]; None: the level's.
+        disordered: optional callable rate -> bool replacing
+            :func:`sdrepro.runs.is_disordered_rate` (figure 14's N = 36).
+        progress: tqdm bars of ``sdrepro run``.
+        label_prefix: run directory labels ``<prefix>_<rate>``.
+        log: where one line per run goes.
+    """
+    is_dis = rs.is_disordered_rate if disordered is None else disordered
+    results = {}
+    prev = None
+    todo = list(rates) + ([INF] if hard_spheres else [])
+    for k, rate in enumerate(todo):
+        dis = bool(is_dis(rate)) if rate != INF else True
+        duration = durations[1] if dis else durations[0]
+        label = rs.rate_label(rate, label_prefix)
+        if rate == INF:
+            kw = dict(init="random", seed=hs_seed)
+        elif prev is None:
+            kw = dict(init=first_init, seed=seed if first_init == "random" else None,
+                      path=first_path)
+        else:
+            kw = dict(init="run", path=f"../{prev}")
+        d = rs.paper_scene(rate, fidelity, n=n, name=f"figure-n{n}-{label}", disordered=dis,
+                           duration=duration, **kw)
+        run_dir = out / "runs" / label
+        t0 = time.perf_counter()
+        res = rs.ensure_run(d, run_dir, progress=progress)
+        log(f"[{k + 1}/{len(todo)}] {label}: {res.action} in {time.perf_counter() - t0:.1f} s "
+            f"(run wall {res.wall_s:.1f} s), eta_mean(summary) = {res.summary.get('eta_mean')}")
+        results[rate] = res
+        if rate != INF:
+            prev = label
+    return results
+
+
+def analyse(res, n: int = 25) -> dict:
+    """Per-run numbers: T_e, eta-bar with its error, max eta, disorder (module docstring)."""
+    t, eta = res.eta
+    eq = equilibration_time(t, eta, method="running_average", rel_tol=TE_REL_TOL)
+    ta = time_average(t, eta, t_e=eq.t_e)
+    traj = res.trajectory
+    n_layers = math.isqrt(n)
+    tr_rel = traj.t - res.start_strain
+    sel = np.flatnonzero(tr_rel >= eq.t_e - 1e-9)
+    inter = micro.order_intermittency(traj, n_layers, psi_ordered=PSI_ORDERED,
+                                      psi_disordered=PSI_DISORDERED,
+                                      min_duration=MIN_DISORDERED_STRAIN)
+    t_e_abs = res.start_strain + eq.t_e
+    disordered = any(b - a >= MIN_DISORDERED_STRAIN - 1e-9 and b > t_e_abs
+                     for a, b in inter.disordered)
+    r0 = res.scene.cell_size / n_layers
+    frac = micro.layer_fraction(traj, r0, sel)
+    k = int(np.argmax(eta))
+    return {
+        "eta_mean": ta.mean, "eta_err": ta.std_error, "t_e": eq.t_e, "t_e_found": eq.equilibrated,
+        "t_s": float(t[-1]), "n_avg": ta.n_samples, "eta_max": float(eta[k]),
+        "t_eta_max": float(t[k]), "psi_mean": float(np.mean(inter.psi[sel])),
+        "between_layer_fraction": frac, "disordered": bool(disordered),
+        "min_gap": res.summary.get("min_gap"), "overlaps": res.summary.get("overlaps"),
+        "steps": res.metadata.get("steps"), "wall_s": res.wall_s, "action": res.action,
+    }
+
+
+def verdicts(rows: dict, meta: dict) -> VerdictTable:
+    """Claims V1-V8 from ``rows`` = {rate: analyse(...)}; claims without their rates are listed
+    in ``meta["not_evaluated"]``."""
+    claims = load_claims()
+    table = VerdictTable("figure3", meta=meta)
+    eta = {g: r["eta_mean"] for g, r in rows.items()}
+    missing = []
+
+    def have(*gs):
+        return all(g in eta for g in gs)
+
+    if have(0.1):
+        table.add(judge("V1_eta_0p1", eta[0.1], claims=claims, reason="eta-bar at 0.1 s^-1"))
+    else:
+        missing.append("V1_eta_0p1")
+    if have(1.0):
+        table.add(judge("V2_eta_1", eta[1.0], claims=claims, reason="eta-bar at 1 s^-1"))
+    else:
+        missing.append("V2_eta_1")
+    plateau = {g: v for g, v in eta.items() if 1.0 <= g <= 10.0}
+    if plateau:
+        table.add(judge_all_in_band("V3_eta_plateau", plateau, claims=claims,
+                                    reason="every rate in [1, 10] s^-1"))
+    else:
+        missing.append("V3_eta_plateau")
+    dis = {g: r["disordered"] for g, r in rows.items() if g != INF}
+    if dis:
+        table.add(judge("V4_critical_shear_rate_N25", critical_shear_rate(dis), claims=claims,
+                        reason="lowest rate whose run disorders (psi < 0.6 for >= 5 strain after "
+                               "T_e); disordered: "
+                               + ", ".join(f"{g:g}" for g, d in sorted(dis.items()) if d)))
+    if have(10.0, 20.0):
+        table.add(judge("V5_thickening_ratio", eta[20.0] / eta[10.0], claims=claims,
+                        reason="eta-bar(20) / eta-bar(10)"))
+    else:
+        missing.append("V5_thickening_ratio")
+    high = {g: v for g, v in eta.items() if 20.0 <= g <= 200.0}
+    if high:
+        table.add(judge_all_in_band("V6_eta_high", high, claims=claims,
+                                    reason="every rate in [20, 200] s^-1"))
+    else:
+        missing.append("V6_eta_high")
+    if INF in eta and high:
+        table.add(judge("V7_eta_hard_sphere", eta[INF] / float(np.mean(list(high.values()))),
+                        claims=claims, reason="eta-bar(inf) / mean eta-bar over 20..200 s^-1"))
+    else:
+        missing.append("V7_eta_hard_sphere")
+    thin = [(g, v) for g, v in sorted(eta.items()) if 0.1 <= g <= 1.0]
+    if len(thin) >= 2:
+        vals = [v for _, v in thin]
+        ok = all(b < a for a, b in zip(vals, vals[1:]))
+        table.add(judge("V8_shear_thinning", {f"{g:g}": v for g, v in thin}, passed=ok,
+                        claims=claims, reason="eta-bar strictly decreasing over 0.1..1 s^-1"))
+    else:
+        missing.append("V8_shear_thinning")
+    table.meta["not_evaluated"] = missing
+    return table
+
+
+CSV_COLUMNS = ("gdot", "eta_mean", "eta_err", "t_e", "t_s", "n_avg", "eta_max", "t_eta_max",
+               "psi_mean", "between_layer_fraction", "disordered", "min_gap", "overlaps",
+               "steps", "wall_s", "action")
+
+
+def write_csv(path: Path, rows: dict) -> None:
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(CSV_COLUMNS)
+    for g, r in rows.items():
+        w.writerow([f"{g:g}"] + [r[c] for c in CSV_COLUMNS[1:]])
+    atomic_write_text(path, buf.getvalue())
+
+
+def paper_markers() -> list[tuple[float, float, str]]:
+    """(gdot, eta) of the paper's stated values (claims V1, V2, V3, V6 of claims.toml)."""
+    c = load_claims()
+    out = [(c["V1_eta_0p1"].extra["gdot"], c["V1_eta_0p1"].paper, "V1"),
+           (c["V2_eta_1"].extra["gdot"], c["V2_eta_1"].paper, "V2")]
+    for g in (2.0, 5.0, 10.0):
+        out.append((g, c["V3_eta_plateau"].paper, "V3"))
+    for g in (20.0, 30.0, 50.0, 100.0, 200.0):
+        out.append((g, c["V6_eta_high"].paper, "V6"))
+    return out
+
+
+def plot(path: Path, rows: dict, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    g = np.array([k for k in rows if k != INF])
+    m = np.array([rows[k]["eta_mean"] for k in g])
+    e = np.array([rows[k]["eta_err"] for k in g])
+    e = np.where(np.isfinite(e), e, 0.0)
+    ax.errorbar(g, m, yerr=e, fmt="s", mfc="none", color="k", capsize=2, label="sdrepro")
+    if INF in rows:
+        hs, err = rows[INF]["eta_mean"], rows[INF]["eta_err"]
+        err = err if math.isfinite(err) else 0.0
+        for y in (hs - 1.96 * err, hs + 1.96 * err):
+            ax.axhline(y, color="k", linestyle="--", linewidth=0.8)
+        ax.plot([], [], "k--", linewidth=0.8, label=r"$\dot\gamma^*=\infty$ (95% interval)")
+    pm = paper_markers()
+    ax.plot([p[0] for p in pm], [p[1] for p in pm], "r+", markersize=9, label="paper (stated)")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel(r"$\dot\gamma$ [s$^{-1}$]")
+    ax.set_ylabel(r"$\bar\eta$")
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+
+
+def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
+    p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
+    p.add_argument("--out", default="results/figure3", help="output folder")
+    p.add_argument("--rates", default=None,
+                   help="comma-separated sequential rates [1/s] (default: the level's)")
+    p.add_argument("--no-hard-spheres", action="store_true", help="skip gdot* = inf")
+    p.add_argument("--duration-ordered", type=float, default=None,
+                   help="T_s of ordered runs [strain] (default: the level's)")
+    p.add_argument("--duration-disordered", type=float, default=None,
+                   help="T_s of disordered runs [strain] (default: the level's)")
+    p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    return p
+
+
+def parse_rates(text: str | None, fidelity: str) -> tuple[float, ...]:
+    if text is None:
+        return rates_for(fidelity)
+    try:
+        rates = tuple(float(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise ValueError(f"--rates: expected comma-separated numbers, got {text!r}") from None
+    if not rates or any(not (r > 0 and math.isfinite(r)) for r in rates) or \
+            list(rates) != sorted(set(rates)):
+        raise ValueError(f"--rates: need increasing positive finite rates, got {text!r}")
+    return rates
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        rates = parse_rates(args.rates, args.fidelity)
+    except ValueError as exc:
+        print(f"figure3.py: error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    t0 = time.perf_counter()
+    try:
+        results = run_protocol(out, args.fidelity, rates, hard_spheres=not args.no_hard_spheres,
+                               durations=(args.duration_ordered, args.duration_disordered),
+                               progress=not args.quiet)
+    except rs.RunFailed as exc:
+        print(f"figure3.py: {exc}\nfigure3.py: rerun the same command to resume.", file=sys.stderr)
+        return 1
+    rows = {g: analyse(r) for g, r in results.items()}
+    fid = rs.FIDELITY[args.fidelity]
+    meta = {
+        "fidelity": args.fidelity,
+        "rates": list(rates) + ([INF] if not args.no_hard_spheres else []),
+        "durations": {"ordered": args.duration_ordered or fid.duration_ordered,
+                      "disordered": args.duration_disordered or fid.duration_disordered},
+        "wall_s_runs": {f"{g:g}": r["wall_s"] for g, r in rows.items()},
+        "wall_s_total_runs": float(sum(r["wall_s"] for r in rows.values())),
+        "wall_s_this_invocation": time.perf_counter() - t0,
+        "git_revision": git_revision(),
+        "rule_disordered_setup": "overlap repulsion and disordered numerics for gdot > 10 1/s "
+                                 "and inf (sdrepro.runs.is_disordered_rate)",
+        "rule_disorders": f"psi < {PSI_DISORDERED} for >= {MIN_DISORDERED_STRAIN} strain "
+                          "after T_e (5 layers)",
+        "rule_t_e": f"running average within {TE_REL_TOL:.0%} of its final value",
+    }
+    table = verdicts(rows, meta)
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / "figure3.csv", rows)
+    if not args.no_plot:
+        plot(out / "figure3.png", rows, f"figure 3, N = 25, fidelity {args.fidelity}")
+    table.write_json(out / "verdicts.json")
+    for g, r in rows.items():
+        print(f"  gdot = {g:>6g}: eta-bar = {r['eta_mean']:.4g} +- {r['eta_err']:.2g} "
+              f"(T_e = {r['t_e']:.3g}, T_s = {r['t_s']:.3g}), disordered = {r['disordered']}, "
+              f"wall {r['wall_s']:.0f} s")
+    print(table.format())
+    if table.meta["not_evaluated"]:
+        print(f"  not evaluated (rates not run): {', '.join(table.meta['not_evaluated'])}")
+    print(f"outputs in {out}/ (runs wall time {meta['wall_s_total_runs']:.0f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
