@@ -5,6 +5,11 @@ VENV    := .venv
 VPY     := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
 FIDELITY ?= standard
+# One BLAS thread: the matrices are small (6N <= 600) and on a busy 2-core machine a
+# threaded 150x150 Cholesky takes 1-2 ms instead of 70 us. Override on the command line.
+OPENBLAS_NUM_THREADS ?= 1
+OMP_NUM_THREADS ?= 1
+export OPENBLAS_NUM_THREADS OMP_NUM_THREADS
 
 .PHONY: install test test-nojit test-all bench stability stability-map figure3 figure4 figure5 \
         figure14 figure6 figure7 figure8 figure9 figure15 report clean clean-cache two-sphere-tables

@@ -7,7 +7,14 @@ Exit codes: 0 success, 1 a claim or run failed, 2 bad input (names the field).
 from __future__ import annotations
 
 import importlib
+import os
 import sys
+
+# One BLAS thread unless the user says otherwise: SD matrices here are small
+# (6N <= 600) and threaded BLAS is several times slower for them on few cores.
+# Must happen before numpy is imported by the command's module.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 #: command -> (module, function, one-line help)
 COMMANDS = {
