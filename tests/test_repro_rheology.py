@@ -89,7 +89,7 @@ class StubKin:
 
 
 class StubEngine:
-    """Moves particles with the shear plus a smooth position-dependent wobble."""
+    """Moves particles affinely with the shear; eta depends on strain and positions."""
 
     calls = 0  # Simulation.run calls (counts computation)
 
@@ -106,7 +106,7 @@ class StubEngine:
         xx, yy = np.meshgrid(g, g)
         x = np.column_stack([xx.ravel(), yy.ravel()])
         if scene.particles.init == "random":
-            x = x + 0.004 * rng.standard_normal(x.shape)
+            x[:, 0] += 0.02 * rng.standard_normal(n)  # rows stay rows: no overlap under shear
         return StubState(positions=x)
 
     class Simulation:
@@ -122,7 +122,7 @@ class StubEngine:
                 t_sample = st.next_sample * se
                 if st.strain >= t_sample - tol and t_sample <= until_strain + tol:
                     u = np.column_stack([st.positions[:, 1], 0.01 * np.sin(st.positions[:, 0])])
-                    eta = 4.0 + 0.1 * math.sin(st.strain) + 0.01 * float(np.mean(u[:, 1]))
+                    eta = 4.0 + 0.1 * math.sin(st.strain) + 0.01 * float(np.mean(np.cos(st.positions[:, 0])))
                     kin = StubKin(u, np.full(len(u), -0.5), eta - 1.0, 0.0)
                     for ob in observers:
                         ob.sample(self.scene, st, kin)
@@ -133,7 +133,6 @@ class StubEngine:
                 dt = target - st.strain
                 x = st.positions.copy()
                 x[:, 0] += dt * x[:, 1]
-                x[:, 1] += 1e-3 * dt * np.sin(x[:, 0])
                 x = self.scene.box.wrap(x, target)
                 self.state = dataclasses.replace(st, positions=x, strain=float(target),
                                                  step=st.step + 1, dt=dt)
@@ -445,3 +444,27 @@ def test_sequential_protocol_on_three_rates_resumes_and_reuses(tmp_path, monkeyp
     again = fig3.run_protocol(tmp_path, fid, rates, **kw)
     assert [r.action for r in again.values()] == ["reused"] * 3
     assert json.loads((res[0.1].run_dir / "runstore.json").read_text())["complete"]
+
+
+def test_figure_scripts_write_their_outputs_and_share_runs(tmp_path, stub, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    fig3, fig4, fig5 = load_script("figure3"), load_script("figure4"), load_script("figure5")
+    f3 = tmp_path / "f3"
+    assert fig3.main(["--fidelity", "quick", "--out", str(f3), "--quiet"]) == 0
+    v3 = json.loads((f3 / "verdicts.json").read_text())
+    assert {k[:2] for k in v3["verdicts"]} == {f"V{i}" for i in range(1, 9)}
+    assert v3["meta"]["fidelity"] == "quick" and "wall_s_runs" in v3["meta"]
+    assert (f3 / "figure3.png").stat().st_size > 0
+    with open(f3 / "figure3.csv") as fh:
+        assert len(fh.read().splitlines()) == 1 + len(fig3.QUICK_RATES) + 1
+    calls = stub.calls
+    assert fig4.main(["--fidelity", "quick", "--runs-from", str(f3), "--out",
+                      str(tmp_path / "f4"), "--quiet"]) == 0
+    assert fig5.main(["--fidelity", "quick", "--runs-from", str(f3), "--out",
+                      str(tmp_path / "f5"), "--quiet"]) == 0
+    assert stub.calls == calls  # figures 4 and 5 reused figure 3's runs
+    v4 = json.loads((tmp_path / "f4" / "verdicts.json").read_text())["verdicts"]
+    v5 = json.loads((tmp_path / "f5" / "verdicts.json").read_text())["verdicts"]
+    assert set(v4) == {"G1_layers_at_10", "G2_disordered_at_15", "G3_intermittent_at_12"}
+    assert set(v5) == {"G4_clusters"}
+    assert (tmp_path / "f4" / "figure4.png").is_file() and (tmp_path / "f5" / "figure5.png").is_file()

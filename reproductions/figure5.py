@@ -1,0 +1,112 @@
+"""Reproduce paper figure 5: configurations at 10 s^-1 (t = T_s) and at the eta maximum at 15 s^-1 (G4).
+
+Uses figure 3's runs through the run store (as figure 4 does). Panel (a): the
+last sample of the 10 s^-1 run (the paper: t = 500 = T_s); panel (b): the
+sample of the largest instantaneous eta of the 15 s^-1 run (the paper:
+t = 89.1). Both with the cell replicated 3 x 3 (the paper: "the
+computational domain has been replicated 9 times"), flow left to right
+(:func:`sdrepro.analysis.plots.plot_configuration`).
+
+Claim G4 (clusters aligned with the compressive axis at the eta maximum at
+15 s^-1): the orientation histogram of near-contact pairs (surface gap
+< 0.01 a) over the samples within 1 strain unit of that maximum,
+:func:`sdrepro.analysis.evaluate.evaluate_microstructure`. The compressive
+axis of u = (y, 0, 0) is at 135 degrees from +x.
+
+Outputs (``--out``, default ``results/figure5``): ``figure5.png`` (two
+configurations and the orientation histogram), ``figure5.csv`` (histogram),
+``verdicts.json``.
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import figure4  # noqa: E402  (run discovery shared with figure 4)
+
+from sdrepro import runs as rs  # noqa: E402
+from sdrepro.analysis import microstructure as micro  # noqa: E402
+from sdrepro.analysis.evaluate import evaluate_microstructure  # noqa: E402
+from sdrepro.analysis.plots import plot_configuration  # noqa: E402
+from sdrepro.io import git_revision  # noqa: E402
+from sdrepro.validation import VerdictTable, atomic_write_text  # noqa: E402
+
+G4_HALF_WINDOW = 1.0  # [strain] around the eta maximum
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="figure5.py", description=__doc__.splitlines()[0])
+    p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
+    p.add_argument("--out", default="results/figure5")
+    p.add_argument("--runs-from", default=None, help="figure 3's output folder (its runs/)")
+    p.add_argument("--quiet", action="store_true")
+    args = p.parse_args(argv)
+    t0 = time.perf_counter()
+    runs_from = Path(args.runs_from) if args.runs_from else figure4.default_runs_dir(args.fidelity)
+    try:
+        res = figure4.figure3_runs(args.fidelity, runs_from, 15.0, progress=not args.quiet)
+    except rs.RunFailed as exc:
+        print(f"figure5.py: {exc}\nfigure5.py: rerun the same command to resume.", file=sys.stderr)
+        return 1
+    tr10, tr15 = res[10.0].trajectory, res[15.0].trajectory
+    r0 = res[10.0].scene.cell_size / 5.0
+    verdict_list = [v for v in evaluate_microstructure({15.0: tr15}, layer_spacing=r0, n_layers=5,
+                                                       g4_half_window=G4_HALF_WINDOW)
+                    if v.claim_id.startswith("G4")]
+    k = int(np.argmax(tr15.eta))
+    idx = tr15.index_range(tr15.t[k] - G4_HALF_WINDOW, tr15.t[k] + G4_HALF_WINDOW)
+    ori = micro.orientation_histogram(micro.near_contact_angles(tr15, idx))
+    t_a = float(tr10.t[-1] - res[10.0].start_strain)
+    t_b = float(tr15.t[k] - res[15.0].start_strain)
+    meta = {"fidelity": args.fidelity, "runs_from": str(runs_from), "t_a": t_a, "t_b": t_b,
+            "eta_max_15": float(tr15.eta[k]),
+            "wall_s_runs": {"10": res[10.0].wall_s, "15": res[15.0].wall_s},
+            "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision()}
+    table = VerdictTable("figure5", verdict_list, meta=meta)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    buf = io.StringIO()
+    w = csv.writer(buf)
+    w.writerow(["angle_lo_deg", "angle_hi_deg", "near_contact_pairs"])
+    for a, b, c in zip(ori.edges[:-1], ori.edges[1:], ori.counts):
+        w.writerow([f"{a:g}", f"{b:g}", int(c)])
+    atomic_write_text(out / "figure5.csv", buf.getvalue())
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(11, 4.2))
+    ax_a, ax_b, ax_h = fig.add_subplot(1, 3, 1), fig.add_subplot(1, 3, 2), fig.add_subplot(1, 3, 3)
+    plot_configuration(ax_a, tr10.positions[-1], (tr10.hx, tr10.hy), float(tr10.offsets[-1]),
+                       title=rf"(a) $\dot\gamma$ = 10 s$^{{-1}}$, t = {t_a:.4g}")
+    plot_configuration(ax_b, tr15.positions[k], (tr15.hx, tr15.hy), float(tr15.offsets[k]),
+                       title=rf"(b) $\dot\gamma$ = 15 s$^{{-1}}$, t = {t_b:.4g} (max $\eta$)")
+    ax_h.bar(0.5 * (ori.edges[1:] + ori.edges[:-1]), ori.counts, width=np.diff(ori.edges),
+             edgecolor="k", color="0.8")
+    ax_h.axvline(micro.COMPRESSIVE_AXIS_DEG, color="r", linestyle="--", linewidth=0.8,
+                 label="compressive axis")
+    ax_h.set_xlabel("near-contact pair angle [deg]")
+    ax_h.set_ylabel("pairs")
+    ax_h.set_title(f"(c) 15 s$^{{-1}}$, |t - t_max| <= {G4_HALF_WINDOW:g}", fontsize=9)
+    ax_h.legend(fontsize=8)
+    fig.suptitle(f"figure 5, N = 25, fidelity {args.fidelity}", fontsize=9)
+    fig.tight_layout()
+    fig.savefig(out / "figure5.png", dpi=150)
+    plt.close(fig)
+    table.write_json(out / "verdicts.json")
+    print(table.format())
+    print(f"outputs in {out}/")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
