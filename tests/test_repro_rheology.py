@@ -468,3 +468,23 @@ def test_figure_scripts_write_their_outputs_and_share_runs(tmp_path, stub, monke
     assert set(v4) == {"G1_layers_at_10", "G2_disordered_at_15", "G3_intermittent_at_12"}
     assert set(v5) == {"G4_clusters"}
     assert (tmp_path / "f4" / "figure4.png").is_file() and (tmp_path / "f5" / "figure5.png").is_file()
+
+
+def test_figure14_runs_the_history_test_and_judges_z1_to_z4(tmp_path, stub, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    fig14 = load_script("figure14")
+    assert fig14.main(["--fidelity", "quick", "--out", str(tmp_path / "f14"), "--sizes",
+                       "36,100", "--quiet"]) == 0
+    v = json.loads((tmp_path / "f14" / "verdicts.json").read_text())
+    assert set(v["verdicts"]) == {"Z1_eta_ordered_all_N", "Z2_eta_high_N36", "Z3_critical_N36",
+                                  "Z4_metastability"}
+    z4 = v["verdicts"]["Z4_metastability"]["value"]
+    assert set(z4) == {"N=36,from=1", "N=36,from=5", "N=100,from=1", "N=100,from=5"}
+    src = json.loads((tmp_path / "f14" / "runs" / "n100_from1_gdot_10" / "metadata.json")
+                     .read_text())["scene"]["particles"]
+    assert src["init"] == "run" and src["path"].endswith("n100_gdot_1")
+    # N = 36 has no overlap repulsion below 20 1/s (figure 14 caption)
+    s15 = json.loads((tmp_path / "f14" / "runs" / "n36_gdot_15" / "metadata.json").read_text())
+    assert "overlap_repulsion" not in s15["scene"]["effects"]
+    s20 = json.loads((tmp_path / "f14" / "runs" / "n36_gdot_20" / "metadata.json").read_text())
+    assert "overlap_repulsion" in s20["scene"]["effects"]
