@@ -1,0 +1,245 @@
+"""Shared run plumbing for the onset-of-disorder reproductions (figures 6-10, 15-16).
+
+Paper section 3.2 protocol: an ordered sliding-layer configuration obtained at
+10 s^-1 is sheared at a supercritical rate (12, 15, 20, 30, 100 s^-1) with the
+overlap repulsion on; the onset, the doublets, Delta y_D(t) and the
+cross-stream spectra are all read from those runs, so figures 6, 7, 8 and 9-10
+share them (one run directory per protocol run under ``--runs``).
+
+Runs go through the shared run store :mod:`sdrepro.runs` (``ensure_run``:
+reuse a complete run, resume an interrupted or shorter one, else start), with
+the scenes of :func:`sdrepro.runs.paper_scene` (one directory per protocol
+run under ``--runs``, default ``results/onset_runs``).
+
+Times: every supercritical run starts at the final strain of its parent run;
+the analyses use ``t - t_start`` (strain since the rate was switched on), the
+quantity the paper plots on its time axes (figures 6, 8, 9, 16).
+
+Fidelity levels (``--fidelity``, :data:`sdrepro.runs.FIDELITY`: the
+integrators; the durations are this module's):
+
+* ``paper``: the paper's durations and integrator (AB4, dt = 7.8125e-6 for the
+  supercritical runs, section 3.2) -- about 100 times the cost of ``standard``;
+* ``standard``: the paper's durations with the adaptive integrator;
+* ``quick``: the same protocol with shortened runs (minutes to an hour on 2
+  cores): onsets later than the run length are reported as "not reached".
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from sdrepro import runs as store
+from sdrepro.analysis import Trajectory
+
+REPO = Path(__file__).resolve().parents[1]
+DEFAULT_RUNS = REPO / "results" / "onset_runs"
+FIDELITIES = store.FIDELITY_NAMES
+
+#: Strain units of each supercritical run (section 3.2, figures 6 and 8: onsets
+#: ~330 at 12 s^-1 down to ~50 at 100 s^-1; the time axes of figure 6 reach
+#: 500, 400, 300 and 150). quick: a fraction of that.
+DURATIONS = {
+    "paper": {12.0: 500.0, 15.0: 400.0, 20.0: 300.0, 30.0: 200.0, 100.0: 150.0},
+    "standard": {12.0: 500.0, 15.0: 400.0, 20.0: 300.0, 30.0: 200.0, 100.0: 150.0},
+    "quick": {12.0: 100.0, 15.0: 30.0, 20.0: 60.0, 30.0: 40.0, 100.0: 80.0},
+}
+#: Length of the ordered 10 s^-1 (or 15 s^-1) start [strain]. paper: T_s = 500
+#: of the paper's ordered runs (section 3). The lattice start relaxes to the
+#: sliding layers within ~2 units and the state is then periodic in strain
+#: (eta at strains 10 and 20 of the N = 25, 10 s^-1 run agree to 1e-15), so a
+#: shorter run reaches the same final state: standard 50, quick 20.
+ORDERED_DURATION = {"paper": 500.0, "standard": 50.0, "quick": 20.0}
+
+#: D4 (section 3.2): dt = 1e-3 AB4, no overlap repulsion, 75 (30 s^-1) and 40
+#: (100 s^-1) strain units; quick: 40 and 40 (the quick 30 s^-1 run is 40 long).
+D4_DURATIONS = {"paper": {30.0: 75.0, 100.0: 40.0}, "standard": {30.0: 75.0, 100.0: 40.0},
+                "quick": {30.0: 40.0, 100.0: 40.0}}
+
+#: Onset reference: the ordered eta is averaged after the lattice transient
+#: (T_e = 2 of scenes/ordered-n25.toml) [strain].
+ORDERED_TE = 2.0
+
+#: Figure 3's 10 s^-1 run (repro-rheology's store), used as the ordered start
+#: at paper/standard fidelity when it is complete.
+FIGURE3_RUN = REPO / "results" / "figure3" / "runs" / store.rate_label(10.0)
+
+
+@dataclass(frozen=True)
+class RunData:
+    """One finished run: trajectory with time measured from its start.
+
+    Attributes:
+        name: run directory name.
+        path: run directory.
+        traj: :class:`Trajectory` with ``t`` = strain since the run started.
+        t_start: absolute strain of the first sample.
+        wall_s: engine wall time of the run [s] (from its summary; 0 if reused
+            runs did not record it).
+        reused: whether the run was already complete.
+    """
+
+    name: str
+    path: Path
+    traj: Trajectory
+    t_start: float
+    wall_s: float
+    reused: bool
+
+
+def _data(res: store.RunResult) -> RunData:
+    with np.load(res.run_dir / "trajectory.npz") as d:
+        t = np.asarray(d["t"], dtype=float)
+        traj = Trajectory.from_arrays(t - t[0], d["positions"], d["box"], d["offsets"],
+                                      d["velocities"] if "velocities" in d.files else None,
+                                      d["eta"] if "eta" in d.files else None)
+    return RunData(res.run_dir.name, res.run_dir, traj, float(t[0]), res.wall_s,
+                   res.action == "reused")
+
+
+def ensure(runs: Path, name: str, scene: dict, quiet: bool = True) -> RunData:
+    """:func:`sdrepro.runs.ensure_run` of ``scene`` in ``runs/name``."""
+    return _data(store.ensure_run(scene, Path(runs) / name, progress=not quiet))
+
+
+def ordered_start(runs: Path, fidelity: str, rate: float = 10.0, n: int = 25,
+                  quiet: bool = True) -> RunData:
+    """The ordered start at ``rate`` (5, 10 or 15 s^-1) for N particles.
+
+    N = 25 at 10 s^-1, paper/standard fidelity: figure 3's run
+    (:data:`FIGURE3_RUN`) when it is complete and this store has no start of
+    its own yet; otherwise a lattice start of :func:`sdrepro.runs.paper_scene`
+    (no overlap repulsion) run for :data:`ORDERED_DURATION`.
+    """
+    name = f"n{n}_{store.rate_label(rate)}_ordered_{fidelity}"
+    scene = store.paper_scene(rate, fidelity, n=n, init="lattice", disordered=False,
+                              duration=ORDERED_DURATION[fidelity], name=name)
+    own = Path(runs) / name
+    if (n == 25 and rate == 10.0 and fidelity != "quick" and store.plan_run(scene, own) == "start"
+            and (FIGURE3_RUN / "summary.json").is_file()):
+        return _data(store.load_run(FIGURE3_RUN))
+    return ensure(runs, name, scene, quiet)
+
+
+def supercritical(runs: Path, fidelity: str, rate: float, start: RunData, n: int = 25,
+                  duration: float | None = None, quiet: bool = True) -> RunData:
+    """Shear ``start``'s final state at ``rate`` [1/s] with the overlap repulsion on."""
+    name = f"n{n}_{store.rate_label(rate)}_from_{start.name}"
+    scene = store.paper_scene(rate, fidelity, n=n, init="run", path=str(start.path.resolve()),
+                              disordered=True, name=name,
+                              duration=DURATIONS[fidelity][rate] if duration is None else duration)
+    return ensure(runs, name, scene, quiet)
+
+
+def d4_check(runs: Path, fidelity: str, rate: float, start: RunData, quiet: bool = True) -> RunData:
+    """D4 rerun: AB4 dt = 1e-3, no overlap repulsion, ``D4_DURATIONS[fidelity][rate]`` strain."""
+    n = start.traj.n_particles
+    name = f"n{n}_{store.rate_label(rate)}_d4_from_{start.name}"
+    scene = store.paper_scene(rate, fidelity, n=n, init="run", path=str(start.path.resolve()),
+                              disordered=False, name=name, duration=D4_DURATIONS[fidelity][rate])
+    scene["integrator"] = {"name": "ab4", "dt": 1e-3}
+    return ensure(runs, name, scene, quiet)
+
+
+def ordered_eta(run: RunData, skip: float = ORDERED_TE) -> float:
+    """Mean eta of an ordered run after its start transient (onset reference eta_0)."""
+    t, eta = run.traj.t, run.traj.eta
+    return float(np.mean(eta[t >= min(skip, t[-1] / 2)]))
+
+
+class Clock:
+    """Wall time of a script (reported in ``verdicts.json`` meta)."""
+
+    def __init__(self):
+        self.t0 = time.perf_counter()
+
+    @property
+    def seconds(self) -> float:
+        return time.perf_counter() - self.t0
+
+
+def finite_or_none(x):
+    """JSON-friendly number (None for nan/inf/None)."""
+    if x is None:
+        return None
+    x = float(x)
+    return x if math.isfinite(x) else None
+
+
+def write_csv(path: Path, header: list[str], rows) -> None:
+    """Small CSV writer (numbers with 10 significant digits)."""
+    def fmt(v):
+        if v is None:
+            return ""
+        if isinstance(v, (float, np.floating)):
+            return f"{float(v):.10g}"
+        return str(v)
+    lines = [",".join(header)] + [",".join(fmt(v) for v in r) for r in rows]
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text("\n".join(lines) + "\n")
+
+
+def base_parser(description: str, figure: str):
+    """argparse with ``--fidelity``, ``--runs``, ``--out``, ``--verbose``."""
+    import argparse
+
+    p = argparse.ArgumentParser(description=description)
+    p.add_argument("--fidelity", choices=FIDELITIES, default="standard")
+    p.add_argument("--runs", default=str(DEFAULT_RUNS),
+                   help="run store shared by figures 6-10, 15-16")
+    p.add_argument("--out", default=str(REPO / "results" / figure), help="output folder")
+    p.add_argument("--verbose", action="store_true", help="engine progress bars")
+    return p
+
+
+#: Doublets are searched in [onset + a, onset + b] (the window of
+#: :func:`sdrepro.analysis.evaluate.evaluate_onset`: figure 7 shows doublets
+#: from t = 315, onset ~330, full disorder by 344.6).
+DOUBLET_WINDOW = (-60.0, 20.0)
+
+
+def onset_of(run: RunData, eta0: float):
+    """Onset [strain since the start] by the :mod:`sdrepro.analysis.onset` rule, or None."""
+    from sdrepro.analysis import onset as _onset
+
+    res = _onset.detect_onset(run.traj.t, run.traj.eta, _onset.OnsetCriterion(), eta_ordered=eta0)
+    return res.onset
+
+
+def choose_doublet(traj: Trajectory, onset):
+    """The doublet whose Delta y_D is followed (figures 8 and 16) and how it was chosen.
+
+    Rule: with an onset, the most rotated doublet of
+    :func:`sdrepro.analysis.doublets.find_doublets` in ``onset + DOUBLET_WINDOW``
+    (``"doublet"``). Without an onset in the run, or no doublet found there,
+    the in-layer neighbour pair (distance < 2.5, |dy| < 1 at t = 0) with the
+    largest final |dy| (``"pre-onset pair"``): in the linear regime every
+    pair's Delta y follows the same unstable mode, so its growth rate is the
+    one a later doublet would show.
+
+    Returns:
+        ``(PairTrack over the whole run, how, doublets_found)``.
+    """
+    from sdrepro.analysis import doublets as _doub
+    from sdrepro.analysis.trajectory import pair_separations
+
+    found = []
+    if onset is not None:
+        lo = max(0.0, onset + DOUBLET_WINDOW[0])
+        hi = min(float(traj.t[-1]), onset + DOUBLET_WINDOW[1])
+        found = _doub.find_doublets(traj, lo, hi)
+    if found:
+        best = _doub.select_doublet(found)
+        return _doub.track_pair(traj, best.i, best.j), "doublet", found
+    ii, jj, dr = pair_separations(traj.positions[0], traj.offsets[0], traj.hx, traj.hy)
+    r = np.hypot(dr[:, 0], dr[:, 1])
+    cand = np.flatnonzero((r < 2.5) & (np.abs(dr[:, 1]) < 1.0))
+    if cand.size == 0:
+        raise ValueError("traj: no in-layer neighbour pair (distance < 2.5 a, |dy| < 1 a) at t = 0")
+    tracks = [_doub.track_pair(traj, int(ii[c]), int(jj[c])) for c in cand]
+    best = max(tracks, key=lambda tr: tr.delta_y[-1])
+    return best, "pre-onset pair", found

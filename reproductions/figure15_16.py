@@ -1,0 +1,122 @@
+"""Reproduce paper section 3.4, figures 15-16: doublets, N = 25-100, 20 s^-1 (``make figure15``).
+
+Protocol (section 3.4): ordered configurations from 10 s^-1 (N = 25, 81) and
+15 s^-1 (N = 36, 100) -- lattice starts of :func:`sdrepro.runs.paper_scene` (no overlap
+repulsion) -- are sheared at 20 s^-1 with the overlap repulsion on.
+Figure 15: the configuration at the end of the growth window (or the last
+sample), doublet members shaded. Figure 16: Delta y_D(t) of the pair chosen by
+:func:`_onset_common.choose_doublet`. Claim Z5
+(:func:`sdrepro.analysis.evaluate.evaluate_system_size`): exponential growth
+(R^2 >= 0.95 over >= 1 decade) for every N, initial Delta y_D reported (the
+paper: ~1e-10 for N = 25, 81 and ~1e-2 for N = 36, 100). The paper could not
+afford supercritical runs at N = 81, 100; this script runs them (costly:
+``--sizes`` selects a subset).
+
+Writes ``figure15.png``, ``figure16.png``, ``figure16.csv`` (N, t, Delta y_D),
+``figure15.csv`` (N, particle, x, y, in_doublet) and ``verdicts.json`` under
+``results/figure15``.
+"""
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import numpy as np  # noqa: E402
+
+import _onset_common as oc  # noqa: E402
+from sdrepro.analysis import doublets as _doub  # noqa: E402
+from sdrepro.analysis import growth as _grow  # noqa: E402
+from sdrepro.analysis.evaluate import evaluate_system_size  # noqa: E402
+from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noqa: E402
+
+RATE = 20.0
+#: Shear rate of the ordered start for each N (section 3.4).
+START_RATE = {25: 10.0, 36: 15.0, 81: 10.0, 100: 15.0}
+#: Length of the 20 s^-1 runs [strain] (figure 16's axis reaches ~300).
+DURATION = {"paper": 300.0, "standard": 300.0, "quick": 40.0}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = oc.base_parser(__doc__.splitlines()[0], "figure15")
+    p.add_argument("--sizes", default="25,36,81,100", help="comma-separated N (perfect squares)")
+    p.add_argument("--no-plot", action="store_true")
+    args = p.parse_args(argv)
+    sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
+    bad = [n for n in sizes if n not in START_RATE]
+    if bad:
+        p.error(f"--sizes: {bad} not among {sorted(START_RATE)}; pick from those")
+    clock = oc.Clock()
+    out, runs_dir, quiet = Path(args.out), Path(args.runs), not args.verbose
+    out.mkdir(parents=True, exist_ok=True)
+    series, info, snap = {}, {}, {}
+    for n in sizes:
+        start = oc.ordered_start(runs_dir, args.fidelity, rate=START_RATE[n], n=n, quiet=quiet)
+        eta0 = oc.ordered_eta(start)
+        run = oc.supercritical(runs_dir, args.fidelity, RATE, start, n=n,
+                               duration=DURATION[args.fidelity], quiet=quiet)
+        onset = oc.onset_of(run, eta0)
+        track, how, found = oc.choose_doublet(run.traj, onset)
+        series[n] = (track.t, track.delta_y)
+        try:
+            f = _grow.growth_window(track.t, track.delta_y)
+            t_show = f.t_stop
+        except ValueError:
+            f, t_show = None, float(run.traj.t[-1])
+        k = int(np.argmin(np.abs(run.traj.t - t_show)))
+        shaded = sorted(_doub.doublet_members(found)) if found else list(track.members)
+        snap[n] = (run.traj, k, shaded)
+        info[n] = {"start": start.name, "start_rate": START_RATE[n], "eta0": eta0, "run": run.name,
+                   "onset": onset, "pair": list(track.members), "how": how,
+                   "doublets_found": len(found), "initial_delta_y": float(track.delta_y[0]),
+                   "engine_wall_s": start.wall_s + run.wall_s,
+                   "fitted_rate": None if f is None else f.rate}
+    claims, deviations = load_claims(), load_deviations()
+    verdicts = evaluate_system_size(delta_y=series, claims=claims, deviations=deviations)
+    oc.write_csv(out / "figure16.csv", ["N", "t", "delta_y_d"],
+                 [(n, t, y) for n in sizes for t, y in zip(*series[n])])
+    oc.write_csv(out / "figure15.csv", ["N", "t", "particle", "x", "y", "in_doublet"],
+                 [(n, float(tr.t[k]), q, float(tr.positions[k, q, 0]), float(tr.positions[k, q, 1]),
+                   int(q in sh)) for n, (tr, k, sh) in snap.items() for q in range(tr.n_particles)])
+    if not args.no_plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        from sdrepro.analysis.plots import plot_configuration
+
+        fig, axes = plt.subplots(1, len(sizes), figsize=(3.6 * len(sizes), 3.8), squeeze=False)
+        for ax, n in zip(axes[0], sizes):
+            tr, k, sh = snap[n]
+            plot_configuration(ax, tr.positions[k], (tr.hx, tr.hy), float(tr.offsets[k]), shaded=sh,
+                               replicate=1, title=f"N = {n}, t = {tr.t[k]:.1f}")
+        fig.suptitle(f"Figure 15: 20 1/s, doublet members shaded (fidelity {args.fidelity})",
+                     fontsize=9)
+        fig.tight_layout()
+        fig.savefig(out / "figure15.png", dpi=110)
+        plt.close(fig)
+        fig, ax = plt.subplots(figsize=(6.4, 4.6))
+        for n in sizes:
+            t, y = series[n]
+            ax.semilogy(t, np.maximum(y, 1e-300), lw=0.8,
+                        label=f"N = {n} (from {START_RATE[n]:g} 1/s)")
+        ax.set_xlabel("t")
+        ax.set_ylabel(r"$\Delta y_D$")
+        ax.set_title(f"Figure 16: Delta y_D at 20 1/s (fidelity {args.fidelity})", fontsize=9)
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(out / "figure16.png", dpi=120)
+        plt.close(fig)
+    meta = {"fidelity": args.fidelity, "wall_s": clock.seconds, "sizes": sizes,
+            "per_size": {str(n): info[n] for n in sizes}}
+    table = VerdictTable("figure15_16", verdicts, meta=meta)
+    table.write_json(out / "verdicts.json")
+    print(table.format())
+    print(f"wall {clock.seconds:.1f} s; outputs in {out}/")
+    return 1 if table.misses else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

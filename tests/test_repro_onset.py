@@ -1,0 +1,154 @@
+"""Quick reproduction cases for the onset of disorder (paper section 3.2; issue 7 item 8).
+
+Short real-engine runs (N = 25, the paper's system):
+
+* a lattice perturbed in y by 1e-4 a (seeded) sheared at 100 s^-1 with the
+  overlap repulsion on (``scenes/paper-n25-12.toml``) for 30 strain units:
+  (a) Delta y_D of an in-layer pair grows exponentially with a positive
+  fitted rate over the linear stage, of the order of the stability
+  analysis's eigenvalue (0.156 at 100 s^-1, figure 12: same order of
+  magnitude, claim S6's reading); (b) once the perturbation has grown to O(1)
+  the doublet rule of :mod:`sdrepro.analysis.doublets` (upstream member
+  above, clockwise mean rotation) finds at least one doublet, and an
+  oscillating, unperturbed sliding layer has none;
+* the ordered lattice at 10 s^-1 (``scenes/ordered-n25.toml``) for 12 strain
+  units: adjacent layers pass each other once per strain unit (relative
+  velocity gdot R0 over an in-layer period R0), so the Fourier pipeline
+  (Hann window, 10 samples per unit) must find f = 1 (claim F1's value).
+
+The runs are made once per module (fixtures). Under NUMBA_DISABLE_JIT the
+engine is far too slow for these runs: skipped there, with the reason. Two
+synthetic cases check the scripts' own rules (pair choice, window placement).
+"""
+from __future__ import annotations
+
+import math
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sdrepro.analysis import Trajectory
+from sdrepro.analysis import doublets as doub
+from sdrepro.analysis import fourier as four
+from sdrepro.analysis import growth as grow
+from sdrepro.analysis.trajectory import pair_separations
+from sdrepro.cli_run import build_initial_state, main_run
+from sdrepro.scene import load_scene
+
+REPO = Path(__file__).resolve().parents[1]
+SUPERCRITICAL = REPO / "scenes" / "paper-n25-12.toml"
+ORDERED = REPO / "scenes" / "ordered-n25.toml"
+
+#: Least stable eigenvalue of the section 3.3 layer model at 100 s^-1 with
+#: the near-field lubrication (results of ``make stability``, figure 12):
+#: sigma_r = 0.1563 [gdot]. S6 asks for the same order of magnitude.
+SIGMA_STABILITY_100 = 0.1563
+
+pytestmark = pytest.mark.reproduction
+needs_jit = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1",
+                               reason="real-engine runs of 10-30 strain units need the numba kernels")
+
+sys.path.insert(0, str(REPO / "reproductions"))
+import _onset_common as oc  # noqa: E402
+import figure9_10  # noqa: E402
+
+
+def _run(tmp: Path, scene: Path, sets: dict) -> Trajectory:
+    args = [str(scene), "--out", str(tmp), "--quiet", "--force"]
+    for k, v in sets.items():
+        args += ["--set", f"{k}={v}"]
+    assert main_run(args) == 0
+    with np.load(tmp / "trajectory.npz") as d:
+        return Trajectory.from_arrays(d["t"] - d["t"][0], d["positions"], d["box"], d["offsets"],
+                                      eta=d["eta"])
+
+
+@pytest.fixture(scope="module")
+def perturbed_100(tmp_path_factory) -> Trajectory:
+    tmp = tmp_path_factory.mktemp("p100")
+    lattice = build_initial_state(load_scene(SUPERCRITICAL))
+    x = np.array(lattice.positions, dtype=float)
+    rng = np.random.default_rng(7)
+    x[:, 1] += 1e-4 * rng.standard_normal(x.shape[0])
+    np.savez(tmp / "start.npz", positions=x)
+    return _run(tmp / "run", SUPERCRITICAL, {"flow.shear_rate": 100.0, "duration": 30.0,
+                                             "particles.init": "file",
+                                             "particles.path": tmp / "start.npz",
+                                             "checkpoint_every": 30.0})
+
+
+@pytest.fixture(scope="module")
+def ordered_10(tmp_path_factory) -> Trajectory:
+    return _run(tmp_path_factory.mktemp("o10"), ORDERED, {"duration": 12.0, "equilibration": 0.0,
+                                                          "checkpoint_every": 12.0})
+
+
+def _in_layer_tracks(traj: Trajectory):
+    ii, jj, dr = pair_separations(traj.positions[0], traj.offsets[0], traj.hx, traj.hy)
+    r = np.hypot(dr[:, 0], dr[:, 1])
+    cand = np.flatnonzero((r < 2.5) & (np.abs(dr[:, 1]) < 1.0))
+    return [doub.track_pair(traj, int(ii[c]), int(jj[c])) for c in cand]
+
+
+@needs_jit
+def test_delta_y_grows_exponentially_at_100(perturbed_100):
+    tracks = _in_layer_tracks(perturbed_100)
+    assert len(tracks) == 50            # 25 particles, two in-layer neighbours each
+    best = max(tracks, key=lambda tr: tr.delta_y[np.searchsorted(tr.t, 12.0)])
+    # linear stage: from the perturbation (1e-4) until Delta y ~ 0.1
+    fit = grow.growth_window(best.t, best.delta_y, y_stop=0.1)
+    assert fit.rate > 0.0
+    assert fit.r2 >= 0.9
+    assert fit.decades >= 0.5
+    assert SIGMA_STABILITY_100 / 10 <= fit.rate <= 10 * SIGMA_STABILITY_100
+
+
+@needs_jit
+def test_doublets_form_after_growth_at_100(perturbed_100):
+    found = doub.find_doublets(perturbed_100, 10.0, 30.0)
+    assert found, "no doublet in 10 <= t <= 30 after the perturbation has grown"
+    best = doub.select_doublet(found)
+    assert best.net_rotation_deg >= 10.0
+    assert np.mean(best.separation[:, 1]) < 0.0     # upstream member above
+    assert best.rotation_rate < 0.0                  # clockwise on average
+
+
+@needs_jit
+def test_sliding_layers_have_no_doublets_and_pass_once_per_strain(ordered_10):
+    assert doub.find_doublets(ordered_10, 2.0, 12.0) == []
+    t, y = four.cross_stream_trajectory(ordered_10, 0)
+    f, amp = four.amplitude_spectrum(t, y, 2.0, 10.0)
+    assert math.isclose(four.dominant_frequency(f, amp, f_max=2.0), 1.0, abs_tol=0.05)
+    # the oscillation is small: the layers stay ordered
+    assert np.max(np.abs(y - y.mean())) < 0.5
+
+
+def _synthetic(pairs_dy):
+    """Two layers of 4 particles (spacing 2.2, layers 5 apart) in an 8.8 x 10 cell;
+    ``pairs_dy(t)`` moves particle 1 in y, so the pair (0, 1) opens."""
+    t = np.arange(0.0, 20.0, 0.1)
+    base = np.array([[1.1 + 2.2 * k, 2.5 + 5.0 * m] for m in range(2) for k in range(4)])
+    pos = np.repeat(base[None], t.size, axis=0)
+    pos[:, 1, 1] += pairs_dy(t)
+    return Trajectory.from_arrays(t, pos, (8.8, 10.0), offsets=np.zeros(t.size))
+
+
+def test_choose_doublet_without_onset_takes_the_pair_that_opened():
+    traj = _synthetic(lambda t: -1e-6 * np.exp(0.5 * t))
+    track, how, found = oc.choose_doublet(traj, None)
+    assert how == "pre-onset pair" and found == []
+    assert set(track.members) == {0, 1}
+    fit = grow.growth_window(track.t, track.delta_y)
+    assert math.isclose(fit.rate, 0.5, rel_tol=1e-6)
+
+
+def test_fourier_windows_follow_the_onset_or_the_run_end():
+    w, _ = figure9_10.windows_for(500.0, 330.0)
+    assert w == [(220.0 + 10 * i, 270.0 + 10 * i) for i in range(5)]       # eq. (9)
+    w, _ = figure9_10.windows_for(500.0, 400.0)
+    assert w[0] == (290.0, 340.0)                                         # shifted by 70
+    w, note = figure9_10.windows_for(100.0, None)
+    assert w[-1][1] == 100.0 and w[0] == (10.0, 60.0) and "no usable onset" in note
