@@ -262,6 +262,63 @@ def plot(path: Path, rows: dict, title: str) -> None:
     plt.close(fig)
 
 
+#: The accuracy-vs-cost comparison (issue 6 item 3): rates [1/s], start, duration
+#: [strain], T_e [strain] and sampling [strain]. The paper's disordered step
+#: (7.8125e-6, ~1.3e5 AB4 steps per strain unit) makes its fidelity
+#: affordable here only over a short stretch, so both levels run the same
+#: short runs from the same start and their eta(t) are compared sample by sample.
+COMPARE_CASES = {
+    10.0: dict(init="lattice", duration=10.0, t_e=2.0, sample_every=0.1),
+    15.0: dict(init="random", duration=0.25, t_e=0.0, sample_every=0.01),
+    20.0: dict(init="random", duration=0.25, t_e=0.0, sample_every=0.01),
+    INF: dict(init="random", duration=0.25, t_e=0.0, sample_every=0.01),
+}
+
+
+def accuracy_vs_cost(out: Path, cases=None, progress=True, log=print) -> dict:
+    """eta-bar of ``paper`` vs ``standard`` on the same short runs, with wall times.
+
+    Each case runs both levels from the same initial state (lattice, or the
+    random start of seed ``SEED_HARD_SPHERE``) for the case's duration;
+    reported: eta-bar over t >= T_e for each level, their relative
+    difference, the largest sample-wise |eta_standard - eta_paper| / eta-bar_paper,
+    steps and wall times. Written to ``out/accuracy_cost.json``.
+    """
+    cases = COMPARE_CASES if cases is None else cases
+    rows = {}
+    for rate, c in cases.items():
+        row = {"init": c["init"], "duration": c["duration"], "t_e": c["t_e"]}
+        series = {}
+        for level in ("standard", "paper"):
+            d = rs.paper_scene(rate, level, init=c["init"],
+                               seed=SEED_HARD_SPHERE if c["init"] == "random" else None,
+                               duration=c["duration"], equilibration=c["t_e"],
+                               name=f"compare-{level}-{rs.rate_label(rate)}")
+            d["sample_every"] = c["sample_every"]
+            d["checkpoint_every"] = max(c["duration"] / 5.0, c["sample_every"])
+            res = rs.ensure_run(d, out / "accuracy_cost" / level / rs.rate_label(rate),
+                                progress=progress)
+            t, eta = res.eta
+            sel = t >= c["t_e"] - 1e-9
+            series[level] = eta
+            row[level] = {"eta_mean": float(np.mean(eta[sel])), "steps": res.metadata.get("steps"),
+                          "wall_s": res.wall_s, "action": res.action,
+                          "min_gap": res.summary.get("min_gap")}
+            log(f"  compare {level:8s} gdot = {rate:g}: eta-bar = {row[level]['eta_mean']:.5g}, "
+                f"{row[level]['steps']} steps, {res.wall_s:.0f} s")
+        ref = row["paper"]["eta_mean"]
+        row["rel_diff_eta_mean"] = (row["standard"]["eta_mean"] - ref) / ref
+        row["max_rel_sample_diff"] = float(np.max(np.abs(series["standard"] - series["paper"]))
+                                           / abs(ref))
+        row["speedup"] = row["paper"]["wall_s"] / max(row["standard"]["wall_s"], 1e-9)
+        rows[f"{rate:g}"] = row
+    out.mkdir(parents=True, exist_ok=True)
+    import json
+
+    atomic_write_text(out / "accuracy_cost.json", json.dumps(rows, indent=2) + "\n")
+    return rows
+
+
 def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
@@ -275,6 +332,9 @@ def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
                    help="T_s of disordered runs [strain] (default: the level's)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG")
+    p.add_argument("--accuracy-cost", action="store_true",
+                   help="only the paper-vs-standard comparison (COMPARE_CASES) -> "
+                        "OUT/accuracy_cost.json")
     return p
 
 
@@ -300,6 +360,19 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out)
     t0 = time.perf_counter()
+    if args.accuracy_cost:
+        try:
+            rows = accuracy_vs_cost(out, progress=not args.quiet)
+        except rs.RunFailed as exc:
+            print(f"figure3.py: {exc}\nfigure3.py: rerun the same command to resume.",
+                  file=sys.stderr)
+            return 1
+        for g, r in rows.items():
+            print(f"  gdot = {g:>4s}: eta-bar paper {r['paper']['eta_mean']:.5g} "
+                  f"({r['paper']['wall_s']:.0f} s), standard {r['standard']['eta_mean']:.5g} "
+                  f"({r['standard']['wall_s']:.0f} s), rel. diff {r['rel_diff_eta_mean']:+.2e}, "
+                  f"max sample diff {r['max_rel_sample_diff']:.2e}")
+        return 0
     try:
         results = run_protocol(out, args.fidelity, rates, hard_spheres=not args.no_hard_spheres,
                                durations=(args.duration_ordered, args.duration_disordered),

@@ -446,8 +446,15 @@ def test_sequential_protocol_on_three_rates_resumes_and_reuses(tmp_path, monkeyp
     assert json.loads((res[0.1].run_dir / "runstore.json").read_text())["complete"]
 
 
+def short_quick(monkeypatch):
+    """The quick level with 2 / 1 strain runs (script plumbing only)."""
+    monkeypatch.setitem(rs.FIDELITY, "quick", dataclasses.replace(
+        rs.FIDELITY["quick"], duration_ordered=2.0, duration_disordered=1.0, checkpoint_every=1.0))
+
+
 def test_figure_scripts_write_their_outputs_and_share_runs(tmp_path, stub, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
+    short_quick(monkeypatch)
     fig3, fig4, fig5 = load_script("figure3"), load_script("figure4"), load_script("figure5")
     f3 = tmp_path / "f3"
     assert fig3.main(["--fidelity", "quick", "--out", str(f3), "--quiet"]) == 0
@@ -472,6 +479,7 @@ def test_figure_scripts_write_their_outputs_and_share_runs(tmp_path, stub, monke
 
 def test_figure14_runs_the_history_test_and_judges_z1_to_z4(tmp_path, stub, monkeypatch):
     monkeypatch.chdir(tmp_path)
+    short_quick(monkeypatch)
     fig14 = load_script("figure14")
     assert fig14.main(["--fidelity", "quick", "--out", str(tmp_path / "f14"), "--sizes",
                        "36,100", "--quiet"]) == 0
