@@ -32,6 +32,14 @@ history runs as above. Outputs (``--out``, default ``results/figure14``):
 """
 from __future__ import annotations
 
+import os
+
+# One BLAS thread unless the user says otherwise (as `sdrepro` and the Makefile do): the
+# matrices are small (6N <= 600) and threaded BLAS is ~5x slower for them on 2 busy cores.
+# Must happen before numpy is imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 import csv
 import io

@@ -29,6 +29,14 @@ resumes where it stopped: rerun the same command).
 """
 from __future__ import annotations
 
+import os
+
+# One BLAS thread unless the user says otherwise (as `sdrepro` and the Makefile do): the
+# matrices are small (6N <= 600) and threaded BLAS is ~5x slower for them on 2 busy cores.
+# Must happen before numpy is imported.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
 import argparse
 import csv
 import io
@@ -267,12 +275,33 @@ def plot(path: Path, rows: dict, title: str) -> None:
 #: (7.8125e-6, ~1.3e5 AB4 steps per strain unit) makes its fidelity
 #: affordable here only over a short stretch, so both levels run the same
 #: short runs from the same start and their eta(t) are compared sample by sample.
+#: "perturbed": the square lattice with seeded random displacements of
+#: PERTURBATION [a] (a perfect lattice slides affinely, which any integrator
+#: follows exactly, so it would test nothing); "random": the random start of
+#: seed SEED_HARD_SPHERE.
+PERTURBATION = 0.02
 COMPARE_CASES = {
-    10.0: dict(init="lattice", duration=10.0, t_e=2.0, sample_every=0.1),
-    15.0: dict(init="random", duration=0.25, t_e=0.0, sample_every=0.01),
-    20.0: dict(init="random", duration=0.25, t_e=0.0, sample_every=0.01),
-    INF: dict(init="random", duration=0.25, t_e=0.0, sample_every=0.01),
+    10.0: dict(init="perturbed", duration=10.0, t_e=2.0, sample_every=0.1),
+    15.0: dict(init="random", duration=1.0, t_e=0.0, sample_every=0.01),
+    20.0: dict(init="random", duration=1.0, t_e=0.0, sample_every=0.01),
+    INF: dict(init="random", duration=1.0, t_e=0.0, sample_every=0.01),
 }
+
+
+def perturbed_lattice(folder: Path, n: int = 25, phi_a: float = 0.74) -> Path:
+    """The N = 25 square lattice with seeded displacements of PERTURBATION [a], as an .npz."""
+    from sdrepro.io import write_npz
+    from sdrepro.parameters import cell_size
+
+    m = math.isqrt(n)
+    h = cell_size(n, phi_a)
+    g = (np.arange(m) + 0.5) * (h / m)
+    xx, yy = np.meshgrid(g, g)
+    x = np.column_stack([xx.ravel(), yy.ravel()])
+    rng = np.random.default_rng(SEED_SEQUENTIAL)
+    x = x + PERTURBATION * rng.uniform(-1.0, 1.0, x.shape)
+    folder.mkdir(parents=True, exist_ok=True)
+    return write_npz(folder / "perturbed_lattice_n25.npz", {"positions": x}).resolve()
 
 
 def accuracy_vs_cost(out: Path, cases=None, progress=True, log=print) -> dict:
@@ -289,11 +318,14 @@ def accuracy_vs_cost(out: Path, cases=None, progress=True, log=print) -> dict:
     for rate, c in cases.items():
         row = {"init": c["init"], "duration": c["duration"], "t_e": c["t_e"]}
         series = {}
+        kw = {"init": c["init"]}
+        if c["init"] == "random":
+            kw["seed"] = SEED_HARD_SPHERE
+        elif c["init"] == "perturbed":
+            kw = {"init": "file", "path": str(perturbed_lattice(out / "accuracy_cost"))}
         for level in ("standard", "paper"):
-            d = rs.paper_scene(rate, level, init=c["init"],
-                               seed=SEED_HARD_SPHERE if c["init"] == "random" else None,
-                               duration=c["duration"], equilibration=c["t_e"],
-                               name=f"compare-{level}-{rs.rate_label(rate)}")
+            d = rs.paper_scene(rate, level, duration=c["duration"], equilibration=c["t_e"],
+                               name=f"compare-{level}-{rs.rate_label(rate)}", **kw)
             d["sample_every"] = c["sample_every"]
             d["checkpoint_every"] = max(c["duration"] / 5.0, c["sample_every"])
             res = rs.ensure_run(d, out / "accuracy_cost" / level / rs.rate_label(rate),
