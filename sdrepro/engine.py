@@ -244,6 +244,9 @@ def _assemble(scene, positions, strain, r_inf, box=None):
     from sdrepro.hydro.resistance import build_resistance
 
     lub = scene.lubrication
+    if (r_inf is not None and scene.far_field is not None and lub is not None and lub.form == "exact"
+            and len(positions) > 1):
+        return _assemble_ewald_exact(positions, scene.box if box is None else box, strain, r_inf, lub.cutoff)
     res = build_resistance(
         positions, scene.box if box is None else box, strain,
         far_field="ewald" if scene.far_field is not None else "none",
@@ -253,6 +256,30 @@ def _assemble(scene, positions, strain, r_inf, box=None):
     )
     pairs = (res.i, res.j, res.dr) if lub is not None and len(positions) > 1 else None
     return res.matrix, pairs
+
+
+def _assemble_ewald_exact(positions, box, strain, r_inf, cutoff):
+    """The hot path of :func:`_assemble`: (M_inf)^-1 + sum over pairs of (R2B_exact - R2B_inf).
+
+    The same matrix as ``build_resistance(far_field="ewald", lubrication="exact")``
+    (tested equal), without its argument checks (the engine's r_inf is the checked
+    cached far field) and with R2B_inf subtracted in place from the Chebyshev
+    interpolant (``two_body_far.r2b_inf_cheb_subtract_nb``).
+    """
+    from sdrepro.hydro import two_sphere
+    from sdrepro.hydro.pair_blocks import KK_TO_SD, add_pair_list_nb
+    from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_subtract_nb
+    from sdrepro.neighbors import pairs_within
+
+    i, j, dr = pairs_within(positions, box, strain, cutoff)
+    R = r_inf.copy()
+    if len(i):
+        r = np.sqrt(dr[:, 0] * dr[:, 0] + dr[:, 1] * dr[:, 1])
+        table = two_sphere.scalar_table(r, "exact")
+        r2b_inf_cheb_subtract_nb(r, 2.0 + two_sphere.MIN_GAP, CHEB_EDGES, CHEB_COEFFS, table)
+        add_pair_list_nb(R, i, j, dr, np.ascontiguousarray(table[:, 0::2]),
+                         np.ascontiguousarray(table[:, 1::2]), KK_TO_SD)
+    return R, (i, j, dr)
 
 
 @njit(cache=True)
@@ -560,6 +587,135 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
                       vis.eta_interparticle)
 
 
+class _WSolver:
+    """(I - gh J)^-1 for the Rosenbrock W-method, J = P R_VV^-1 P^T J_F (resistance frozen).
+
+    P picks the translational velocities out of (U_x, U_y, Omega_z); J_F (2N x 2N) is the
+    symmetric Jacobian of the interparticle forces. With w solving
+    (R_VV - gh P^T J_F P) w = P^T J_F rhs, the solution is k = rhs + gh P w (exact algebra:
+    substitute and use R_VV w - ... = 0). The modified matrix is symmetric; it is factorised
+    by Cholesky, or by LU when it is not positive definite (the tangential part
+    (f/r)(I - n n^T) of J_F is positive), once per distinct gh.
+    """
+
+    def __init__(self, rvv, jac_f):
+        self.rvv = rvv
+        self.jf = jac_f
+        n = jac_f.shape[0] // 2
+        kin = (3 * np.arange(n)[:, None] + np.arange(2)[None, :]).ravel()
+        self.kin = kin
+        self.j3 = np.zeros_like(rvv)
+        self.j3[np.ix_(kin, kin)] = jac_f
+        self.active = bool(np.any(jac_f != 0.0))
+        self._gh = None
+        self._fac = None
+        self.n_lu = 0
+
+    def _factor(self, gh):
+        if gh == self._gh:
+            return self._fac
+        from scipy.linalg import lu_factor
+
+        m = np.asfortranarray(self.rvv - gh * self.j3)
+        c, info = _dpotrf(m, lower=1, clean=0, overwrite_a=0)
+        if info == 0 and np.isfinite(c[-1, -1]):
+            fac = ("chol", c)
+        else:
+            fac = ("lu", lu_factor(m, check_finite=True))
+            self.n_lu += 1
+        self._gh, self._fac = gh, fac
+        return fac
+
+    def __call__(self, gh, rhs):
+        if not self.active or gh == 0.0:
+            return rhs
+        from scipy.linalg import lu_solve
+
+        kind, fac = self._factor(gh)
+        b = np.zeros(self.rvv.shape[0])
+        b[self.kin] = self.jf @ rhs.ravel()
+        if kind == "chol":
+            w, info = _dpotrs(fac, b, lower=1)
+        else:
+            w = lu_solve(fac, b)
+        if not np.all(np.isfinite(w)):
+            raise ResistanceError("the Rosenbrock stage solve gave non-finite values; "
+                                  "check the forces and the resistance for nan/inf")
+        return rhs + gh * w[self.kin].reshape(rhs.shape)
+
+
+def _w_system(scene, positions, strain, cache: EngineCache, r_inf):
+    """f(t, x), the W-method solver and df/dt at fixed x, from one assembly (``"rosenbrock"``).
+
+    Returns:
+        (U (N, 2), solve, ft (N, 2) or None): the velocities of :func:`_evaluate`;
+        ``solve(gh, rhs)`` = (I - gh J)^-1 rhs (:class:`_WSolver`); ``ft`` = P R_VV^-1 P^T dF/dt,
+        the explicit time dependence of f through the Lees–Edwards image offset (pairs across
+        the y boundary), with the resistance frozen.
+    """
+    from sdrepro.forces import pair_force_jacobian_kernel, pair_force_shift_rate_kernel
+    from sdrepro.neighbors import pairs_within
+
+    positions = np.asarray(positions, dtype=float)
+    n = len(positions)
+    if cache.force_params is None:
+        cache.force_params = force_params(scene)
+    if cache.box is None:
+        cache.box = scene.box
+    params, box = cache.force_params, cache.box
+    sparse = scene.far_field is None and scene.lubrication is not None and n >= SPARSE_MIN_N
+    if sparse:  # dense W-solve on the sparse scene's matrix (correct; cost O(N^3))
+        from sdrepro.hydro.resistance import build_resistance
+
+        lub = scene.lubrication
+        res = build_resistance(positions, box, strain, far_field="none", lubrication=lub.form,
+                               cutoff=lub.cutoff)
+        R, pairs = res.matrix, (res.i, res.j, res.dr)
+    else:
+        R, pairs = _assemble(scene, positions, strain, r_inf, box)
+    cache.n_assemblies += 1
+    fp = np.zeros((n, 3))
+    jf = np.zeros((2 * n, 2 * n))
+    dfdt = None
+    if params.active:
+        if pairs is not None and scene.lubrication.cutoff >= params.range_cutoff:
+            fi, fj, fdr = pairs
+        else:
+            fi, fj, fdr = pairs_within(positions, box, strain, params.range_cutoff)
+        fres = pair_forces(n, fi, fj, fdr, params)
+        cache.n_force_evals += 1
+        fp[:, :2] = fres.forces
+        if len(fi):
+            fi = np.ascontiguousarray(fi, dtype=np.int64)
+            fj = np.ascontiguousarray(fj, dtype=np.int64)
+            fdr = np.ascontiguousarray(fdr, dtype=np.float64)
+            consts = params.kernel_constants
+            pair_force_jacobian_kernel(n, fi, fj, fdr, *consts, jf)
+            shift = fdr[:, 1] - (positions[fj, 1] - positions[fi, 1])  # image x-shift per strain
+            if np.any(shift != 0.0):
+                dfdt = np.empty((n, 2))
+                pair_force_shift_rate_kernel(n, fi, fj, fdr, shift, *consts, dfdt)
+    rvv = np.empty((3 * n, 3 * n), order="F")
+    rhs = np.empty(3 * n)
+    _kinematic_system(R, fp, rvv, rhs)
+    c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=0)
+    if info != 0 or not np.isfinite(c[-1, -1]):
+        raise ResistanceError(_diagnose(np.array(rvv), positions, box, strain,
+                                        f"LAPACK dpotrf info = {info}"))
+    v, info = _dpotrs(c, rhs, lower=1)
+    if info != 0 or not np.all(np.isfinite(v)):
+        raise ResistanceError(f"the kinematic solve gave non-finite velocities at strain {strain}")
+    v = v.reshape(n, 3)
+    U = v[:, :2].copy()
+    U[:, 0] += positions[:, 1]
+    ft = None
+    if dfdt is not None:
+        b = np.zeros((n, 3))
+        b[:, :2] = dfdt
+        ft = _dpotrs(c, b.ravel(), lower=1)[0].reshape(n, 3)[:, :2].copy()
+    return U, _WSolver(np.array(rvv), jf), ft
+
+
 def _r_inf_for(scene, state: SDState, cache: EngineCache):
     """The cached (M_inf)^-1 for the state's anchor (built if the anchor changed); None without far field."""
     if scene.far_field is None:
@@ -747,11 +903,12 @@ class Simulation:
     always the last completed step (safe to checkpoint after Ctrl-C).
     """
 
-    def __init__(self, scene, state: SDState | None = None):
+    def __init__(self, scene, state: SDState | None = None, integrator: str | None = None):
+        """``integrator`` overrides ``scene.integrator.name`` (same controls), e.g. "rosenbrock"."""
         self.scene = scene
         self.state = initial_state(scene) if state is None else state
         self.cache = EngineCache(force_params=force_params(scene), box=scene.box)
-        self.integrator = get_integrator(scene.integrator.name)
+        self.integrator = get_integrator(scene.integrator.name if integrator is None else integrator)
 
     # -- pieces -------------------------------------------------------------
 
@@ -797,8 +954,13 @@ class Simulation:
             h1 = np.hypot(dr[:, 0], dr[:, 1]) - 2.0
             return float(np.max(np.abs(h1 - h0) / allow))
 
-        return dict(atol=integ.atol, dt_min=integ.dt_min, dt_max=integ.dt_max, gap_dt=gap_dt,
-                    gap_ratio=gap_ratio)
+        out = dict(atol=integ.atol, dt_min=integ.dt_min, dt_max=integ.dt_max, gap_dt=gap_dt,
+                   gap_ratio=gap_ratio)
+        if self.integrator.name == "rosenbrock":
+            scene, cache = self.scene, self.cache
+            r_inf = _r_inf_for(scene, state, cache)
+            out["jac_f"] = lambda t, x: _w_system(scene, x, t, cache, r_inf)
+        return out
 
     def step(self, dt_cap: float = math.inf, f0=None) -> SDState:
         """Take one integrator step (no sampling); returns and stores the new state."""

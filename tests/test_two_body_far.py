@@ -16,11 +16,14 @@ import pytest
 
 from sdrepro.hydro import two_sphere
 from sdrepro.hydro.two_body_far import (
+    CHEB_ACCURACY,
+    CHEB_EDGES,
     SCALAR_NAMES,
     d_scalar_table,
     d_scalars_into,
     mobility_scalars_sd,
     r2b_inf_scalars,
+    r2b_inf_cheb_table,
     r2b_inf_table,
 )
 
@@ -124,11 +127,12 @@ def test_d_scalar_kernel_equals_table_difference():
     r = np.array([2.0 + 1e-6, 2.004, 2.008])
     table = d_scalar_table(r, "lubrication")
     ref = two_sphere.scalar_table(r, "lubrication") - r2b_inf_table(r)
-    np.testing.assert_allclose(table, ref, rtol=1e-14, atol=1e-14)
+    # R2B∞ comes from the Chebyshev interpolant there: equal to its documented accuracy
+    np.testing.assert_allclose(table, ref, rtol=1e-14, atol=CHEB_ACCURACY)
     out = np.empty(22)
     for k, rv in enumerate(r):
         assert d_scalars_into(rv, 1, out) == 0
-        np.testing.assert_allclose(out, ref[k], rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(out, ref[k], rtol=1e-13, atol=CHEB_ACCURACY)
 
 
 def test_d_scalar_kernel_floors_overlap():
@@ -138,6 +142,34 @@ def test_d_scalar_kernel_floors_overlap():
     ref = ref - r2b_inf_table(np.array([2.0 + two_sphere.MIN_GAP]))[0]
     assert np.all(np.isfinite(out))
     np.testing.assert_allclose(out, ref, rtol=1e-12)
+
+
+def test_chebyshev_interpolant_matches_3d_inverse():
+    """The fast R2B∞ (piecewise Chebyshev) vs the independent full 3D 22 × 22 inverse.
+
+    Dense sampling of every panel (incl. the edges and the contact region down to
+    gaps of 1e-12, where R2B∞ stays finite) plus points outside the table, where the
+    direct inverse is used.
+    """
+    inside = np.concatenate([
+        np.linspace(CHEB_EDGES[0], CHEB_EDGES[-1], 1401),
+        CHEB_EDGES,
+        2.0 + np.geomspace(1e-12, 0.1, 25),
+    ])  # fmt: skip
+    outside = np.array([1.5, 16.5, 40.0])
+    r = np.concatenate([inside, outside])
+    full = r2b_inf_scalars(r)
+    ref = np.column_stack([full[name] for name in SCALAR_NAMES])
+    got = r2b_inf_cheb_table(r)
+    err = np.abs(got - ref)
+    assert np.max(err) <= CHEB_ACCURACY, (np.max(err), r[np.argmax(np.max(err, axis=1))])
+    # relative to each scalar's own size where it is not near a zero crossing
+    big = np.abs(ref) > 1e-3
+    assert np.max(err[big] / np.abs(ref[big])) <= 1e-10
+    # continuity at the interior panel edges (both sides within round-off)
+    e = CHEB_EDGES[1:-1]
+    lo, hi = r2b_inf_cheb_table(e * (1 - 1e-15)), r2b_inf_cheb_table(e)
+    np.testing.assert_allclose(lo, hi, rtol=0, atol=CHEB_ACCURACY)
 
 
 def test_d_scalar_kernel_rejects_bad_form():

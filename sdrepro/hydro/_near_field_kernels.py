@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from sdrepro.hydro.two_body_far import r2b_inf_into
+from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_into
 from sdrepro.hydro.two_sphere import MIN_GAP, scalars_into
 
 __all__ = ["d_scalars_into_nb"]
@@ -24,13 +24,14 @@ __all__ = ["d_scalars_into_nb"]
 def d_scalars_into_nb(r, form_code, out):
     """``out[:] = R2B(r) − R2B∞(r)`` (22,), form_code 0 exact / 1 lubrication.
 
-    R2B∞ is evaluated at the same (floored) distance as R2B. Returns 1 if the
+    R2B∞ (Chebyshev interpolant, ``two_body_far.r2b_inf_cheb_into``) is evaluated
+    at the same (floored) distance as R2B. Returns 1 if the
     gap was floored at ``two_sphere.MIN_GAP``, else 0.
     """
     inf = np.empty(22)
     floored = scalars_into(r, form_code, out)
     r_eff = r if floored == 0 else 2.0 + MIN_GAP
-    r2b_inf_into(r_eff, inf)
+    r2b_inf_cheb_into(r_eff, CHEB_EDGES, CHEB_COEFFS, inf)
     for k in range(22):
         out[k] -= inf[k]
     return floored

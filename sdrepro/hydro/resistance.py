@@ -85,7 +85,7 @@ from scipy.linalg import lapack
 
 from sdrepro.box import LeesEdwardsBox
 from sdrepro.hydro.pair_blocks import ISOLATED_SCALARS11, KK_TO_SD, add_pair_list_nb
-from sdrepro.hydro.two_body_far import r2b_inf_table
+from sdrepro.hydro.two_body_far import r2b_inf_cheb_table
 from sdrepro.neighbors import pairs_within
 
 __all__ = [
@@ -264,7 +264,7 @@ def build_resistance(
             table, n_floored = ts.scalar_table(r, lubrication, return_floored=True)
             table = np.array(table, dtype=np.float64)
             if far_field == "ewald":
-                table -= r2b_inf_table(np.maximum(r, 2.0 + ts.MIN_GAP))
+                table -= r2b_inf_cheb_table(np.maximum(r, 2.0 + ts.MIN_GAP))
             else:
                 table[:, 0::2] -= ISOLATED_SCALARS11[None, :]
         add_pair_list_nb(

@@ -33,9 +33,20 @@ Two independent evaluators are provided:
   the even-sector inverse equals the even part of the full inverse, so both
   agree to round-off; this is tested.
 
-:func:`d_scalars_into` (``@njit``) returns the SD near-field correction
-``R2B − R2B∞`` scalars by direct evaluation (two-sphere kernel minus
-:func:`r2b_inf_into`), for use inside other jitted code.
+:func:`r2b_inf_cheb_table` / :func:`r2b_inf_cheb_into` (``@njit``) evaluate
+the same 22 functions from a piecewise Chebyshev interpolant
+(:data:`CHEB_COEFFS` on the panels :data:`CHEB_EDGES` of ``r``, degree
+:data:`CHEB_DEGREE` − 1 per panel), fitted at import time to the direct
+even-sector inverse at the Chebyshev points of the first kind. R2B∞ is analytic
+for ``r ≥ 2`` (entries of the mobility are polynomials in ``1/r`` and its
+inverse has no pole there), so the interpolant converges geometrically; the
+measured error against the direct 3D route (tests) is below
+:data:`CHEB_ACCURACY` absolute over ``[2, 16]``, all 22 scalars being of
+order ≤ 2. Outside ``[CHEB_EDGES[0], CHEB_EDGES[-1]]`` they fall back to the
+direct inverse. About 0.1 µs per pair against ~0.9 µs for the 12 × 12 inverse.
+The assembly (:mod:`sdrepro.hydro.resistance`) and the SD near-field correction
+``R2B − R2B∞`` (:func:`d_scalars_into`, :func:`d_scalar_table`) use the
+interpolant; the direct routes stay as the reference.
 """
 
 from __future__ import annotations
@@ -53,6 +64,12 @@ __all__ = [
     "r2b_inf_scalars",
     "r2b_inf_into",
     "r2b_inf_table",
+    "r2b_inf_cheb_into",
+    "r2b_inf_cheb_table",
+    "r2b_inf_cheb_subtract_nb",
+    "CHEB_EDGES",
+    "CHEB_COEFFS",
+    "CHEB_ACCURACY",
     "d_scalars_into",
     "d_scalar_table",
 ]
@@ -413,12 +430,193 @@ def r2b_inf_table(r: np.ndarray) -> np.ndarray:
     return out
 
 
+# ----------------------------------------------------------------------------
+# Piecewise Chebyshev interpolant of R2B∞ (fast path)
+# ----------------------------------------------------------------------------
+#: Panel edges in r [a]: graded towards contact, where R2B∞ varies fastest.
+CHEB_EDGES = np.array(
+    [2.0, 2.1, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 4.5, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 16.0]
+)
+#: Chebyshev points (first kind) per panel = number of coefficients per panel.
+CHEB_DEGREE = 16
+#: Documented bound on the absolute error of the interpolant vs the direct inverse (tested).
+CHEB_ACCURACY = 1.0e-12
+
+
+def _direct_even_table_numpy(r: np.ndarray) -> np.ndarray:
+    """Direct even-sector R2B∞ (K&K, (P, 22)) with NumPy's batched inverse.
+
+    Same construction as :func:`r2b_inf_into`; NumPy's LAPACK inverse keeps the
+    import-time fit cheap also when numba's JIT is disabled.
+    """
+    P = r.shape[0]
+    M = np.empty((P, 12, 12))
+    pair = np.empty(11)
+    for n in range(P):
+        _mobility_pair_sd(float(r[n]), pair)
+        _even_mobility_xhat(pair, M[n])
+    Rinv = np.linalg.inv(M)
+    out = np.empty((P, 22))
+    for n in range(P):
+        R = 0.5 * (Rinv[n] + Rinv[n].T)
+        _extract2d(R, 0, 0, out[n], 0)
+        _extract2d(R, 0, 6, out[n], 1)
+        a = 0.75
+        b = 0.75 / float(r[n]) ** 3
+        det = a * a - b * b
+        out[n, 6] = (a / det) * 0.75
+        out[n, 7] = (-b / det) * 0.75
+    return out
+
+
+def _fit_chebyshev(edges: np.ndarray, K: int) -> np.ndarray:
+    """Chebyshev coefficients (n_panels, K, 22) interpolating R2B∞ at the first-kind points."""
+    k = np.arange(K)
+    theta = np.pi * (k + 0.5) / K
+    t = np.cos(theta)
+    a, b = edges[:-1], edges[1:]
+    r = (0.5 * (a + b))[:, None] + (0.5 * (b - a))[:, None] * t[None, :]
+    f = _direct_even_table_numpy(r.ravel()).reshape(len(a), K, 22)
+    T = np.cos(np.outer(k, theta))  # T_j(t_m), (K, K)
+    coef = (2.0 / K) * np.einsum("jm,pmc->pjc", T, f)
+    coef[:, 0, :] *= 0.5
+    return np.ascontiguousarray(coef)
+
+
+#: Chebyshev coefficients, (len(CHEB_EDGES) − 1, CHEB_DEGREE, 22), K&K, SCALAR_NAMES order.
+CHEB_COEFFS = _fit_chebyshev(CHEB_EDGES, CHEB_DEGREE)
+
+
+@njit(cache=True)
+def r2b_inf_cheb_into(r, edges, coef, out):
+    """R2B∞ scalars (K&K, SCALAR_NAMES order) from the Chebyshev interpolant into ``out`` (22,).
+
+    Args:
+        r: centre distance [a], ``r > 0``; outside ``[edges[0], edges[-1]]`` the
+            direct inverse :func:`r2b_inf_into` is used.
+        edges: panel edges (:data:`CHEB_EDGES`).
+        coef: coefficients (:data:`CHEB_COEFFS`).
+        out: ``(22,)`` float64, overwritten.
+    """
+    npan = edges.shape[0] - 1
+    if r < edges[0] or r > edges[npan]:
+        r2b_inf_into(r, out)
+        return
+    lo = 0
+    hi = npan
+    while hi - lo > 1:  # edges[lo] <= r < edges[hi]
+        mid = (lo + hi) // 2
+        if r >= edges[mid]:
+            lo = mid
+        else:
+            hi = mid
+    a = edges[lo]
+    b = edges[lo + 1]
+    t = (2.0 * r - a - b) / (b - a)
+    t2 = 2.0 * t
+    K = coef.shape[1]
+    nc = coef.shape[2]
+    # Clenshaw recurrence for all columns at once: out <- b1 (b_k), b2 (b_{k+1})
+    b2 = np.zeros(nc)
+    for c in range(nc):
+        out[c] = coef[lo, K - 1, c]
+    for j in range(K - 2, 0, -1):
+        for c in range(nc):
+            b0 = t2 * out[c] - b2[c] + coef[lo, j, c]
+            b2[c] = out[c]
+            out[c] = b0
+    for c in range(nc):
+        out[c] = t * out[c] - b2[c] + coef[lo, 0, c]
+
+
+@njit(cache=True)
+def _cheb_table_nb(r, edges, coef, out):
+    """``out[n, :]`` = R2B∞(r[n]) from the interpolant; Clenshaw vectorised over the 22 columns."""
+    npan = edges.shape[0] - 1
+    K = coef.shape[1]
+    nc = coef.shape[2]
+    b1 = np.empty(nc)
+    b2 = np.empty(nc)
+    row = np.empty(nc)
+    for n in range(r.shape[0]):
+        rv = r[n]
+        if rv < edges[0] or rv > edges[npan]:
+            r2b_inf_into(rv, row)
+            for c in range(nc):
+                out[n, c] = row[c]
+            continue
+        lo = 0
+        hi = npan
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if rv >= edges[mid]:
+                lo = mid
+            else:
+                hi = mid
+        a = edges[lo]
+        b = edges[lo + 1]
+        t = (2.0 * rv - a - b) / (b - a)
+        t2 = 2.0 * t
+        cf = coef[lo]
+        for c in range(nc):
+            b1[c] = cf[K - 1, c]
+            b2[c] = 0.0
+        for j in range(K - 2, 0, -1):
+            for c in range(nc):
+                b0 = t2 * b1[c] - b2[c] + cf[j, c]
+                b2[c] = b1[c]
+                b1[c] = b0
+        for c in range(nc):
+            out[n, c] = t * b1[c] - b2[c] + cf[0, c]
+
+
+@njit(cache=True)
+def r2b_inf_cheb_subtract_nb(r, r_floor, edges, coef, table):
+    """``table[n, :] −= R2B∞(max(r[n], r_floor))`` from the interpolant, in place.
+
+    Turns a two-sphere table (K&K, SCALAR_NAMES order) into the SD near-field
+    correction ``R2B − R2B∞`` with R2B∞ taken at the same floored distance as
+    the two-sphere kernel (``r_floor = 2 + two_sphere.MIN_GAP``).
+
+    Args:
+        r: ``(P,)`` centre distances [a].
+        r_floor: distance floor [a].
+        edges, coef: :data:`CHEB_EDGES`, :data:`CHEB_COEFFS`.
+        table: ``(P, 22)`` float64, updated in place.
+    """
+    P = r.shape[0]
+    reff = np.empty(P)
+    for n in range(P):
+        reff[n] = r[n] if r[n] > r_floor else r_floor
+    inf = np.empty((P, 22))
+    _cheb_table_nb(reff, edges, coef, inf)
+    for n in range(P):
+        for c in range(22):
+            table[n, c] -= inf[n, c]
+
+
+def r2b_inf_cheb_table(r: np.ndarray) -> np.ndarray:
+    """R2B∞ scalars as a ``(len(r), 22)`` table from the Chebyshev interpolant (fast path).
+
+    Agrees with :func:`r2b_inf_scalars` to :data:`CHEB_ACCURACY` (absolute) for
+    ``2 ≤ r ≤ 16``; elsewhere it is the direct inverse.
+
+    Args:
+        r: 1-D array of centre distances [a], all ``> 0``.
+    """
+    arr, _ = _check_r(r)
+    out = np.empty((arr.size, 22))
+    _cheb_table_nb(np.ascontiguousarray(arr), CHEB_EDGES, CHEB_COEFFS, out)
+    return out
+
+
 def d_scalars_into(r: float, form_code: int, out: np.ndarray) -> int:
     """Near-field correction scalars ``R2B − R2B∞`` (K&K) into ``out`` (22,).
 
     Direct evaluation: ``sdrepro.hydro.two_sphere.scalars_into`` (form_code 0 =
-    exact, 1 = lubrication) minus :func:`r2b_inf_into`, so its accuracy is
-    that of the two-sphere kernel (R2B∞ is exact to round-off). Jitted callers
+    exact, 1 = lubrication) minus R2B∞ from the Chebyshev interpolant
+    (:func:`r2b_inf_cheb_into`, error ≤ :data:`CHEB_ACCURACY`), so its accuracy
+    is that of the two-sphere kernel. Jitted callers
     import the ``@njit`` kernel itself,
     ``sdrepro.hydro._near_field_kernels.d_scalars_into_nb`` (kept in its own
     module so that importing this one does not require the two-sphere module).
@@ -457,4 +655,4 @@ def d_scalar_table(r: np.ndarray, form: str = "exact") -> np.ndarray:
 
     arr, _ = _check_r(r)
     r_eff = np.maximum(arr, 2.0 + MIN_GAP)
-    return np.asarray(scalar_table(r_eff, form), dtype=np.float64) - r2b_inf_table(r_eff)
+    return np.asarray(scalar_table(r_eff, form), dtype=np.float64) - r2b_inf_cheb_table(r_eff)
