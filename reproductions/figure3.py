@@ -6,8 +6,11 @@ each next rate started from the final configuration of the previous one
 gdot* = inf (non-Brownian hard spheres) from its own random start. Overlap
 repulsion (tau1 = 1e6, gdot1* = 1) is on above 10 s^-1 and at inf, and such
 runs last T_s = 150, the others T_s = 500 (the rule of :mod:`sdrepro.runs`,
-decided before each run from its shear rate). Numerics follow
-``--fidelity`` (:data:`sdrepro.runs.FIDELITY`).
+decided before each run from its shear rate); a run set up as disordered
+that has not disordered by T_s = 150 (measured by the rule below) is
+extended to T_s = 500 ("T_s = 500 while ordered and 150 when disordered",
+issue 6; hard spheres are not extended). Numerics follow ``--fidelity``
+(:data:`sdrepro.runs.FIDELITY`).
 
 Per run: T_e is where the running average of eta stops varying by more than
 2 % of its final value (:func:`sdrepro.analysis.timeseries.equilibration_time`,
@@ -79,7 +82,8 @@ def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: 
                  durations: tuple[float | None, float | None] = (None, None),
                  disordered=None, seed: int = SEED_SEQUENTIAL, hs_seed: int = SEED_HARD_SPHERE,
                  first_init: str = "random", first_path: str | None = None,
-                 progress: bool = True, label_prefix: str = "gdot", log=print) -> dict:
+                 progress: bool = True, label_prefix: str = "gdot", log=print,
+                 extend_ordered: bool = True) -> dict:
     """Run (or reuse) the sequential protocol; returns {rate: RunResult} (inf for hard spheres).
 
     Args:
@@ -96,6 +100,11 @@ def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: 
         progress: tqdm bars of ``sdrepro run``.
         label_prefix: run directory labels ``<prefix>_<rate>``.
         log: where one line per run goes.
+        extend_ordered: a run set up as disordered (repulsion on, T_s = 150)
+            that has not disordered by its end (rule of :func:`analyse`) is
+            extended to the ordered T_s (500): "T_s = 500 while ordered and
+            150 when disordered" (issue 6; paper section 3 opening paragraph).
+            Hard spheres are never extended.
     """
     is_dis = rs.is_disordered_rate if disordered is None else disordered
     results = {}
@@ -103,6 +112,7 @@ def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: 
     todo = list(rates) + ([INF] if hard_spheres else [])
     for k, rate in enumerate(todo):
         dis = bool(is_dis(rate)) if rate != INF else True
+        extend = extend_ordered and rate != INF
         duration = durations[1] if dis else durations[0]
         label = rs.rate_label(rate, label_prefix)
         if rate == INF:
@@ -116,13 +126,32 @@ def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: 
                            duration=duration, **kw)
         run_dir = out / "runs" / label
         t0 = time.perf_counter()
-        res = rs.ensure_run(d, run_dir, progress=progress)
+        res = _ensure_with_extension(d, run_dir, dis and extend, n,
+                                     rs._get_fidelity(fidelity).duration_ordered
+                                     if durations[0] is None else durations[0], progress)
         log(f"[{k + 1}/{len(todo)}] {label}: {res.action} in {time.perf_counter() - t0:.1f} s "
             f"(run wall {res.wall_s:.1f} s), eta_mean(summary) = {res.summary.get('eta_mean')}")
         results[rate] = res
         if rate != INF:
             prev = label
     return results
+
+
+def _ensure_with_extension(d: dict, run_dir: Path, extend: bool, n: int, t_ordered: float,
+                           progress: bool):
+    """ensure_run, and for a disordered-regime run still ordered at its end, extend it to T_s
+    of an ordered run (issue 6: "T_s = 500 while ordered and 150 when disordered")."""
+    if not extend or t_ordered <= d["duration"]:
+        return rs.ensure_run(d, run_dir, progress=progress)
+    longer = dict(d, duration=float(t_ordered))
+    stored = rs.stored_duration(run_dir)
+    if stored is not None and stored > d["duration"] * (1 + 1e-12) and \
+            rs.plan_run(longer, run_dir) in ("reuse", "resume"):  # extended before
+        return rs.ensure_run(longer, run_dir, progress=progress)
+    res = rs.ensure_run(d, run_dir, progress=progress)
+    if analyse(res, n)["disordered"]:
+        return res
+    return rs.ensure_run(longer, run_dir, progress=progress)
 
 
 def analyse(res, n: int = 25) -> dict:

@@ -80,6 +80,7 @@ __all__ = [
     "scene_to_toml",
     "plan_run",
     "ensure_run",
+    "stored_duration",
     "load_run",
 ]
 
@@ -414,7 +415,8 @@ def _plan(d: dict, run_dir: Path):
                              "run the source first (ensure_run on it)")
     store = _read_json(run_dir / STORE_FILE)
     meta = _read_json(run_dir / sio.OUTPUT_FILES["metadata"])
-    complete = (run_dir / sio.OUTPUT_FILES["summary"]).is_file()
+    complete = ((run_dir / sio.OUTPUT_FILES["summary"]).is_file() and store is not None
+                and bool(store.get("complete")))
     has_ckpt = (run_dir / sio.OUTPUT_FILES["checkpoint"]).is_file()
     same = (store is not None and meta is not None and store.get("scene_hash") == want.hash()
             and meta.get("scene_hash") == want.hash() and store.get("upstream") == upstream)
@@ -467,6 +469,8 @@ def ensure_run(scene, run_dir, *, progress: bool = True) -> RunResult:
             argv.append("--quiet")
         if action == "start":
             (run_dir / STORE_FILE).unlink(missing_ok=True)
+        else:  # an extension in progress is not a complete run, even if interrupted
+            (run_dir / sio.OUTPUT_FILES["summary"]).unlink(missing_ok=True)
         sio.write_json(run_dir / STORE_FILE, {"scene_hash": want.hash(), "upstream": upstream,
                                               "duration": want.duration,
                                               "equilibration": want.equilibration,
@@ -483,6 +487,16 @@ def ensure_run(scene, run_dir, *, progress: bool = True) -> RunResult:
     result = load_run(run_dir)
     result.action = {"reuse": "reused", "resume": "resumed", "start": "started"}[action]
     return result
+
+
+def stored_duration(run_dir) -> float | None:
+    """The duration [strain] the store last asked of the run in ``run_dir`` (None: no run).
+
+    Lets a script that extends runs (figure 3's "T_s = 500 while ordered")
+    pick the extended duration again on a rerun, complete or interrupted.
+    """
+    store = _read_json(Path(run_dir) / STORE_FILE)
+    return None if store is None else float(store.get("duration"))
 
 
 def load_run(run_dir) -> RunResult:

@@ -496,3 +496,35 @@ def test_figure14_runs_the_history_test_and_judges_z1_to_z4(tmp_path, stub, monk
     assert "overlap_repulsion" not in s15["scene"]["effects"]
     s20 = json.loads((tmp_path / "f14" / "runs" / "n36_gdot_20" / "metadata.json").read_text())
     assert "overlap_repulsion" in s20["scene"]["effects"]
+
+
+def test_a_disordered_setup_that_stays_ordered_is_extended_and_then_reused(tmp_path, stub,
+                                                                          monkeypatch):
+    fig3 = load_script("figure3")
+    kw = dict(hard_spheres=False, durations=(3.0, 1.0), progress=False, log=lambda s: None)
+    res = fig3.run_protocol(tmp_path, "quick", (12.0,), **kw)[12.0]
+    # the stand-in never disorders: the 1-strain disordered run became a 3-strain one
+    assert res.scene.overlap_repulsion is not None
+    assert res.eta[0][-1] == pytest.approx(3.0) and res.metadata["resumes"] == 1
+    calls = stub.calls
+    again = fig3.run_protocol(tmp_path, "quick", (12.0,), **kw)[12.0]
+    assert again.action == "reused" and stub.calls == calls
+    # interrupted during an extension: the next call resumes it, not restarts it
+    kw4 = dict(kw, durations=(4.0, 1.0))
+    real = cli_run.RunDriver.save_checkpoint
+    count = {"n": 0}
+
+    def flaky(self):
+        real(self)
+        count["n"] += 1
+        if count["n"] == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", flaky)
+    with pytest.raises(rs.RunFailed):
+        fig3.run_protocol(tmp_path, "quick", (12.0,), **kw4)
+    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", real)
+    assert not (res.run_dir / "summary.json").exists()
+    done = fig3.run_protocol(tmp_path, "quick", (12.0,), **kw4)[12.0]
+    assert done.action == "resumed" and done.eta[0][-1] == pytest.approx(4.0)
+    assert done.metadata["resumes"] == 3
