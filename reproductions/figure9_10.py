@@ -21,6 +21,7 @@ Writes ``figure9.png``, ``figure10.png``, ``figure9.csv`` (t, y),
 """
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -32,7 +33,7 @@ import _onset_common as oc  # noqa: E402
 from sdrepro.analysis import doublets as _doub  # noqa: E402
 from sdrepro.analysis import fourier as _four  # noqa: E402
 from sdrepro.analysis.evaluate import evaluate_fourier  # noqa: E402
-from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noqa: E402
+from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations  # noqa: E402
 
 RATE = 12.0
 #: End of the last eq. (9) window (260 + 50) [strain].
@@ -73,8 +74,18 @@ def main(argv: list[str] | None = None) -> int:
     onset = oc.onset_of(run, eta0)
     particle, t, y, windows, note, found = analyse(run.traj, onset)
     claims, deviations = load_claims(), load_deviations()
+    try:
+        sp = _four.window_spectra(t, y, windows)
+    except ValueError as exc:  # run shorter than the five windows (90 strain units)
+        table = VerdictTable("figure9_10", [
+            judge(cid, math.nan, claims=claims, deviations=deviations, passed=False,
+                  reason=f"run of {t[-1]:.1f} strain units does not cover the windows: {exc}")
+            for cid in ("F1_dominant_frequency", "F2_growing_peaks", "F3_harmonics_flat")],
+            meta={"fidelity": args.fidelity, "wall_s": clock.seconds, "run": run.name})
+        table.write_json(out / "verdicts.json")
+        print(table.format())
+        return 1
     verdicts = evaluate_fourier(t, y, windows=windows, claims=claims, deviations=deviations)
-    sp = _four.window_spectra(t, y, windows)
     oc.write_csv(out / "figure9.csv", ["t", "y_minus_mean"], zip(t, y))
     oc.write_csv(out / "figure10.csv", ["f"] + [f"amp_{a:g}_{b:g}" for a, b in windows],
                  [(f, *sp.amplitude[:, k]) for k, f in enumerate(sp.f)])

@@ -3,7 +3,7 @@
 Short real-engine runs (N = 25, the paper's system):
 
 * a lattice perturbed in y by 1e-4 a (seeded) sheared at 100 s^-1 with the
-  overlap repulsion on (``scenes/paper-n25-12.toml``) for 30 strain units:
+  overlap repulsion on (``scenes/paper-n25-12.toml``) for 22 strain units:
   (a) Delta y_D of an in-layer pair grows exponentially with a positive
   fitted rate over the linear stage, of the order of the stability
   analysis's eigenvalue (0.156 at 100 s^-1, figure 12: same order of
@@ -11,10 +11,14 @@ Short real-engine runs (N = 25, the paper's system):
   the doublet rule of :mod:`sdrepro.analysis.doublets` (upstream member
   above, clockwise mean rotation) finds at least one doublet, and an
   oscillating, unperturbed sliding layer has none;
-* the ordered lattice at 10 s^-1 (``scenes/ordered-n25.toml``) for 12 strain
-  units: adjacent layers pass each other once per strain unit (relative
-  velocity gdot R0 over an in-layer period R0), so the Fourier pipeline
-  (Hann window, 10 samples per unit) must find f = 1 (claim F1's value).
+* the lattice sheared at 12 s^-1 (``scenes/paper-n25-12.toml``, the figure-9
+  rate) for 12 strain units, sliding layers: adjacent layers pass each other
+  once per strain unit (relative velocity gdot R0 over an in-layer period
+  R0), so the Fourier pipeline (mean motion removed, Hann window, 10 samples
+  per unit) must find f = 1 (claim F1's value) for particle 0 (the one the
+  figure-9 script picks when there is no doublet) and for most particles.
+  The middle layer (particles 10-14, at the mean y) is the exception: by the
+  up-down symmetry of the five layers its y response at f = 1 cancels.
 
 The runs are made once per module (fixtures). Under NUMBA_DISABLE_JIT the
 engine is far too slow for these runs: skipped there, with the reason. Two
@@ -40,7 +44,6 @@ from sdrepro.scene import load_scene
 
 REPO = Path(__file__).resolve().parents[1]
 SUPERCRITICAL = REPO / "scenes" / "paper-n25-12.toml"
-ORDERED = REPO / "scenes" / "ordered-n25.toml"
 
 #: Least stable eigenvalue of the section 3.3 layer model at 100 s^-1 with
 #: the near-field lubrication (results of ``make stability``, figure 12):
@@ -49,7 +52,7 @@ SIGMA_STABILITY_100 = 0.1563
 
 pytestmark = pytest.mark.reproduction
 needs_jit = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1",
-                               reason="real-engine runs of 10-30 strain units need the numba kernels")
+                               reason="real-engine runs of 12-22 strain units need the numba kernels")
 
 sys.path.insert(0, str(REPO / "reproductions"))
 import _onset_common as oc  # noqa: E402
@@ -74,16 +77,16 @@ def perturbed_100(tmp_path_factory) -> Trajectory:
     rng = np.random.default_rng(7)
     x[:, 1] += 1e-4 * rng.standard_normal(x.shape[0])
     np.savez(tmp / "start.npz", positions=x)
-    return _run(tmp / "run", SUPERCRITICAL, {"flow.shear_rate": 100.0, "duration": 30.0,
+    return _run(tmp / "run", SUPERCRITICAL, {"flow.shear_rate": 100.0, "duration": 22.0,
                                              "particles.init": "file",
                                              "particles.path": tmp / "start.npz",
-                                             "checkpoint_every": 30.0})
+                                             "checkpoint_every": 22.0})
 
 
 @pytest.fixture(scope="module")
-def ordered_10(tmp_path_factory) -> Trajectory:
-    return _run(tmp_path_factory.mktemp("o10"), ORDERED, {"duration": 12.0, "equilibration": 0.0,
-                                                          "checkpoint_every": 12.0})
+def sliding_12(tmp_path_factory) -> Trajectory:
+    return _run(tmp_path_factory.mktemp("s12"), SUPERCRITICAL, {"duration": 12.0,
+                                                                "checkpoint_every": 12.0})
 
 
 def _in_layer_tracks(traj: Trajectory):
@@ -96,20 +99,22 @@ def _in_layer_tracks(traj: Trajectory):
 @needs_jit
 def test_delta_y_grows_exponentially_at_100(perturbed_100):
     tracks = _in_layer_tracks(perturbed_100)
-    assert len(tracks) == 50            # 25 particles, two in-layer neighbours each
-    best = max(tracks, key=lambda tr: tr.delta_y[np.searchsorted(tr.t, 12.0)])
-    # linear stage: from the perturbation (1e-4) until Delta y ~ 0.1
-    fit = grow.growth_window(best.t, best.delta_y, y_stop=0.1)
+    assert len(tracks) == 25            # 5 layers of 5: each particle has 2 in-layer neighbours
+    best = max(tracks, key=lambda tr: tr.delta_y[np.searchsorted(tr.t, 8.0)])
+    # linear stage: from the perturbation (1e-4) until Delta y first exceeds 0.1
+    stop = float(best.t[np.flatnonzero(best.delta_y > 0.1)[0]])
+    assert stop > 5.0
+    fit = grow.fit_exponential(best.t, best.delta_y, 0.0, stop)
     assert fit.rate > 0.0
-    assert fit.r2 >= 0.9
-    assert fit.decades >= 0.5
+    assert fit.r2 >= 0.8                # the layer-passing oscillation rides on the growth
+    assert fit.decades >= 1.5
     assert SIGMA_STABILITY_100 / 10 <= fit.rate <= 10 * SIGMA_STABILITY_100
 
 
 @needs_jit
 def test_doublets_form_after_growth_at_100(perturbed_100):
-    found = doub.find_doublets(perturbed_100, 10.0, 30.0)
-    assert found, "no doublet in 10 <= t <= 30 after the perturbation has grown"
+    found = doub.find_doublets(perturbed_100, 8.0, 22.0)
+    assert found, "no doublet in 8 <= t <= 22 after the perturbation has grown"
     best = doub.select_doublet(found)
     assert best.net_rotation_deg >= 10.0
     assert np.mean(best.separation[:, 1]) < 0.0     # upstream member above
@@ -117,13 +122,17 @@ def test_doublets_form_after_growth_at_100(perturbed_100):
 
 
 @needs_jit
-def test_sliding_layers_have_no_doublets_and_pass_once_per_strain(ordered_10):
-    assert doub.find_doublets(ordered_10, 2.0, 12.0) == []
-    t, y = four.cross_stream_trajectory(ordered_10, 0)
-    f, amp = four.amplitude_spectrum(t, y, 2.0, 10.0)
-    assert math.isclose(four.dominant_frequency(f, amp, f_max=2.0), 1.0, abs_tol=0.05)
-    # the oscillation is small: the layers stay ordered
-    assert np.max(np.abs(y - y.mean())) < 0.5
+def test_sliding_layers_have_no_doublets_and_pass_once_per_strain(sliding_12):
+    assert doub.find_doublets(sliding_12, 2.0, 12.0) == []
+    dominant = []
+    for p in range(sliding_12.n_particles):
+        t, y = four.cross_stream_trajectory(sliding_12, p)
+        assert np.ptp(y[t >= 2.0]) < 0.5    # the layers stay ordered
+        f, amp = four.amplitude_spectrum(t, y, 2.0, 10.0)
+        dominant.append(four.dominant_frequency(f, amp, f_max=2.0))
+    near_one = [math.isclose(v, 1.0, abs_tol=0.05) for v in dominant]
+    assert near_one[0], dominant
+    assert sum(near_one) >= 15, dominant
 
 
 def _synthetic(pairs_dy):
