@@ -34,8 +34,9 @@ from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noq
 RATE = 20.0
 #: Shear rate of the ordered start for each N (section 3.4).
 START_RATE = {25: 10.0, 36: 15.0, 81: 10.0, 100: 15.0}
-#: Length of the 20 s^-1 runs [strain] (figure 16's axis reaches ~300).
-DURATION = {"paper": 300.0, "standard": 300.0, "quick": 40.0}
+#: Length of the 20 s^-1 runs [strain] (figure 16's axis reaches ~300); the
+#: N = 25 run is figure 8's 20 s^-1 run (same length at every fidelity).
+DURATION = {fid: d[RATE] for fid, d in oc.DURATIONS.items()}
 
 
 def main(argv: list[str] | None = None) -> int:

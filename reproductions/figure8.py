@@ -64,9 +64,17 @@ def stability_rates(rates) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s_at, curve, s_curve
 
 
+#: Shortest growth window for the rates compared with the stability analysis
+#: (S6, growth_rates.csv) [samples]: 5 strain units at 10 samples per unit,
+#: five layer-passing periods of the Delta y_D oscillation. Shorter windows of
+#: R^2 >= 0.95 occur in round-off-level noise (Delta y_D ~ 1e-13) of runs that
+#: do not grow.
+MIN_FIT_POINTS = 51
+
+
 def fit_or_none(t, y):
     try:
-        return _grow.growth_window(t, y)
+        return _grow.growth_window(t, y, min_points=MIN_FIT_POINTS)
     except ValueError:
         return None
 
