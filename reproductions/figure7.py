@@ -3,10 +3,11 @@
 The paper shows the 12 s^-1 run at t = 300, 315, 342 and 344.6 with the
 doublets shaded (onset ~330, figure 6a). We show the same instants relative to
 our onset: ``onset + (-30, -15, +12, +14.6)`` (clipped to the run). Doublets
-are found by :func:`sdrepro.analysis.doublets.find_doublets` in
-``[onset - 60, onset + 20]`` and shaded black in every panel; the most rotated
-one is drawn grey-filled in the paper, here its members are listed in the
-title. Claim O8: strain for that doublet to turn 90 degrees clockwise
+are found by :func:`sdrepro.analysis.doublets.find_doublets`; those present in
+``[onset - 15, onset + 5]`` are shaded black in every panel. Claim O8 uses the
+most rotated doublet of ``[onset - 60, onset + 20]`` (the window of
+:func:`sdrepro.analysis.evaluate.evaluate_onset`; members in the meta): the
+strain it takes to turn 90 degrees clockwise
 (:func:`sdrepro.analysis.doublets.rotation_strain`, from 10 to 100 degrees).
 
 When the 12 s^-1 run has no onset within its length (``quick`` fidelity, or
@@ -36,6 +37,9 @@ from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations
 PAPER_INSTANTS = (300.0, 315.0, 342.0, 344.6)
 PAPER_ONSET_12 = 330.0
 RATES = (12.0, 15.0, 20.0, 100.0)
+#: Doublets shaded in the figure: found in [onset - 15, onset + 5] (paper: the
+#: doublets of figure 7 are visible at t = 315, 15 before the onset).
+SHADE_WINDOW = (-15.0, 5.0)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -69,7 +73,11 @@ def main(argv: list[str] | None = None) -> int:
     lo = max(0.0, onset + oc.DOUBLET_WINDOW[0])
     hi = min(float(traj.t[-1]), onset + oc.DOUBLET_WINDOW[1])
     found = _doub.find_doublets(traj, lo, hi)
-    shaded = sorted(_doub.doublet_members(found))
+    # shading: the doublets present just around the onset (the paper's
+    # figure 7 shades those visible at 315 and later, onset ~330)
+    near = _doub.find_doublets(traj, max(0.0, onset + SHADE_WINDOW[0]),
+                               min(float(traj.t[-1]), onset + SHADE_WINDOW[1]))
+    shaded = sorted(_doub.doublet_members(near))
     s90 = math.nan
     best = None
     if found:
@@ -84,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     where = f"{rate:g} 1/s" + ("" if rate == 12.0 else " (12 1/s has no onset in its run)")
     reason = (f"{where}: doublet {None if best is None else best.members} of {len(found)} found in "
               f"[{lo:.1f}, {hi:.1f}], strain from 10 to 100 deg clockwise; a free sphere needs "
-              f"{_doub.SINGLE_PARTICLE_90_DEG_STRAIN:.3g}")
+              f"{_doub.SINGLE_PARTICLE_90_DEG_STRAIN:.3g}; rotation strain")
     table.add(judge("O8_doublet_rotation", s90 if rate == 12.0 else math.nan, claims=claims,
                     deviations=deviations, reason=reason if rate == 12.0 else
                     f"not measured at 12 1/s; at {reason} = {s90:.3g}"))
