@@ -52,6 +52,7 @@ from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 from sdrepro import rheology
 from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces
 from sdrepro.hydro.pair_blocks import pair_block_nb
+from sdrepro import integrate as _integrate_mod
 from sdrepro.integrate import History, get_integrator
 
 SQRT2 = math.sqrt(2.0)
@@ -957,6 +958,19 @@ class Simulation:
         out = dict(atol=integ.atol, dt_min=integ.dt_min, dt_max=integ.dt_max, gap_dt=gap_dt,
                    gap_ratio=gap_ratio)
         if self.integrator.name == "rosenbrock":
+            def gap_err(xa, xb, dt):
+                if len(i) == 0:
+                    return 0.0
+                base = dr0 - (x0[j] - x0[i])
+                base[:, 0] += image_shift * dt
+                da = base + (xa[j] - xa[i])
+                db = base + (xb[j] - xb[i])
+                ha = np.hypot(da[:, 0], da[:, 1])
+                hb = np.hypot(db[:, 0], db[:, 1])
+                return float(np.max(np.abs(ha - hb) / np.maximum(h0, GAP_FLOOR)))
+
+            out["gap_err"] = gap_err
+            out["gap_rtol"] = _integrate_mod.ROS2_GAP_RTOL  # read at call time (tunable)
             scene, cache = self.scene, self.cache
             r_inf = _r_inf_for(scene, state, cache)
             out["jac_f"] = lambda t, x: _w_system(scene, x, t, cache, r_inf)

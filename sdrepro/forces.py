@@ -179,6 +179,132 @@ def pair_forces_kernel(n, pi, pj, dr, tau, amp0, h0, tau1, amp1, h1, forces):
     return virial
 
 
+@njit(cache=True)
+def force_magnitude_derivative(h, tau, amp0, h0, tau1, amp1, h1):
+    """d/dh of :func:`force_magnitude` [6 pi eta a gdot]; <= 0 (the repulsion weakens with the gap).
+
+    d/dh [amp e^{-tau h}/(1 + e^{-tau h})] = -amp tau s (1 - s) with s the logistic factor.
+    A term beyond its cutoff contributes 0, as in :func:`force_magnitude`.
+    """
+    d = 0.0
+    if amp0 > 0.0 and h < h0:
+        s = _logistic(tau * h)
+        d -= amp0 * tau * s * (1.0 - s)
+    if amp1 > 0.0 and h < h1:
+        s = _logistic(tau1 * h)
+        d -= amp1 * tau1 * s * (1.0 - s)
+    return d
+
+
+@njit(cache=True)
+def pair_force_jacobian_kernel(n, pi, pj, dr, tau, amp0, h0, tau1, amp1, h1, jac):
+    """Dense Jacobian dF/dx (2N x 2N) of the eq. (6) forces over a pair list.
+
+    Rows/columns are ordered (x_0, y_0, x_1, y_1, ...). For a pair with unit vector
+    n = (x_i - x_j)/r, force magnitude f(h) and derivative f'(h), the force on i is
+    F_i = f n and its 2 x 2 stiffness block is K = f' n n^T + (f/r)(I - n n^T):
+    dF_i/dx_i = dF_j/dx_j = K, dF_i/dx_j = dF_j/dx_i = -K. K is symmetric, so the
+    Jacobian is symmetric (conservative central forces).
+
+    Args:
+        n: number of particles.
+        pi, pj, dr: pair list as for :func:`pair_forces_kernel` (dr = x_j - x_i [a]).
+        tau, amp0, h0, tau1, amp1, h1: :attr:`PairForceParams.kernel_constants`.
+        jac: (2N, 2N) output, overwritten [6 pi eta a gdot].
+    """
+    for a in range(2 * n):
+        for b in range(2 * n):
+            jac[a, b] = 0.0
+    for m in range(pi.shape[0]):
+        dx = dr[m, 0]
+        dy = dr[m, 1]
+        r = math.sqrt(dx * dx + dy * dy)
+        h = r - 2.0
+        f = force_magnitude(h, tau, amp0, h0, tau1, amp1, h1)
+        if f == 0.0:
+            continue
+        fp = force_magnitude_derivative(h, tau, amp0, h0, tau1, amp1, h1)
+        nx = -dx / r
+        ny = -dy / r
+        t = f / r
+        kxx = fp * nx * nx + t * (1.0 - nx * nx)
+        kyy = fp * ny * ny + t * (1.0 - ny * ny)
+        kxy = (fp - t) * nx * ny
+        i2 = 2 * pi[m]
+        j2 = 2 * pj[m]
+        for q in range(4):
+            a = i2 if q == 0 or q == 2 else j2
+            b = i2 if q == 0 or q == 3 else j2
+            sgn = 1.0 if q < 2 else -1.0
+            jac[a, b] += sgn * kxx
+            jac[a + 1, b + 1] += sgn * kyy
+            jac[a, b + 1] += sgn * kxy
+            jac[a + 1, b] += sgn * kxy
+
+
+@njit(cache=True)
+def pair_force_shift_rate_kernel(n, pi, pj, dr, shift, tau, amp0, h0, tau1, amp1, h1, out):
+    """dF/dt at fixed positions when pair m's separation grows by ``shift[m]`` (x only) per unit time.
+
+    Lees–Edwards: the image of j used by a pair across the y boundary moves in x by
+    ``shift = n_y h_y`` per unit strain (0 for pairs inside the cell), so
+    dF_i/dt = -K (shift, 0) and dF_j/dt = +K (shift, 0) with K the pair's stiffness
+    block (:func:`pair_force_jacobian_kernel`). ``out`` (n, 2) is overwritten.
+    """
+    for k in range(n):
+        out[k, 0] = 0.0
+        out[k, 1] = 0.0
+    for m in range(pi.shape[0]):
+        s = shift[m]
+        if s == 0.0:
+            continue
+        dx = dr[m, 0]
+        dy = dr[m, 1]
+        r = math.sqrt(dx * dx + dy * dy)
+        h = r - 2.0
+        f = force_magnitude(h, tau, amp0, h0, tau1, amp1, h1)
+        if f == 0.0:
+            continue
+        fp = force_magnitude_derivative(h, tau, amp0, h0, tau1, amp1, h1)
+        nx = -dx / r
+        ny = -dy / r
+        t = f / r
+        kxx = fp * nx * nx + t * (1.0 - nx * nx)
+        kxy = (fp - t) * nx * ny
+        i = pi[m]
+        j = pj[m]
+        out[i, 0] -= kxx * s
+        out[i, 1] -= kxy * s
+        out[j, 0] += kxx * s
+        out[j, 1] += kxy * s
+
+
+def pair_force_jacobian(n: int, i: np.ndarray, j: np.ndarray, dr: np.ndarray,
+                        params: PairForceParams) -> np.ndarray:
+    """Dense (2N, 2N) Jacobian dF/dx of eq. (6) over a pair list (see :func:`pair_force_jacobian_kernel`).
+
+    Args:
+        n: number of particles.
+        i, j: pair indices (each unordered pair once), dr: (M, 2) separations x_j - x_i [a].
+        params: the two terms of eq. (6).
+
+    Returns:
+        Symmetric (2N, 2N) array [6 pi eta a gdot]; zero when no term is active.
+    """
+    jac = np.zeros((2 * n, 2 * n))
+    tau, a0, h0, tau1, a1, h1 = params.kernel_constants
+    if (a0 == 0 and a1 == 0) or len(i) == 0:
+        return jac
+    pair_force_jacobian_kernel(
+        n,
+        np.ascontiguousarray(i, dtype=np.int64),
+        np.ascontiguousarray(j, dtype=np.int64),
+        np.ascontiguousarray(dr, dtype=np.float64),
+        tau, a0, h0, tau1, a1, h1, jac,
+    )
+    return jac
+
+
 @dataclass(frozen=True)
 class ForceResult:
     """Interparticle forces of one configuration.

@@ -34,6 +34,30 @@ at a fixed step (1e-3 ordered, 7.8125e-6 disordered; paper section 3). Here:
   dt = 7.8125e-6 with the overlap repulsion (the error control also keeps the
   explicit step inside its stability region).
 
+* ``"rosenbrock"`` — the linearly implicit, L-stable, second-order two-stage
+  Rosenbrock W-method ROS2 (Verwer, Spee, Blom & Hundsdorfer 1999, SIAM J. Sci.
+  Comput. 20, 1456, eq. 2.3 with γ = 1 + 1/√2), adaptive, for the stiff gap
+  dynamics of the overlap repulsion (paper eq. 6, τ1 = 1e6):
+
+      W k1 = f(t_n, x_n),  W k2 = f(t_n + h, x_n + h k1) − 2 k1,
+      x_{n+1} = x_n + (3/2) h k1 + (1/2) h k2,   W = I − γ h J.
+
+  It is second order for *any* matrix J (the W-method property, Verwer et al.
+  §2), so J need only capture the stiffness: the engine passes J = dV/dx with
+  the resistance frozen at x_n and only the interparticle-force Jacobian
+  differentiated (``sdrepro.forces.pair_force_jacobian``), and solves
+  ``(R_VV − γ h J_F) w = ...`` (see ``sdrepro.engine``). With the exact
+  Jacobian it is L-stable. Error estimate: the embedded first-order solution
+  x_n + h k1 (Verwer et al. §2.2), err = max |x_{n+1} − x_n − h k1| / atol,
+  and the same difference for every near gap relative to that gap over
+  ``gap_rtol`` (a near-contact gap of ~1e-5 a is below any useful atol); step factor 0.9 err^(−1/2) in [0.2, 5]; the same gap controls as
+  ``"adaptive"`` (``gap_ratio`` after the step, ``gap_dt`` before it from the
+  linearly implicit velocity k1), meant with a looser ``gap_fraction`` since
+  stability no longer limits the step. No history: the state (positions,
+  strain, proposed step) holds everything, so a resumed run is bitwise the
+  uninterrupted one. Two right-hand-side evaluations (one with the Jacobian)
+  per try.
+
 All integrators are pure: state in, state out (:class:`History` is immutable;
 arrays are never modified in place), so a run can be checkpointed and resumed
 bitwise.
@@ -253,12 +277,136 @@ class BogackiShampine(Integrator):
         return StepResult(x3, t + h, h, dt_next, History(h, (k4,)), evals, rejected, forced)
 
 
+#: ROS2 parameter γ = 1 + 1/√2 (Verwer et al. 1999): L-stable, second order.
+ROS2_GAMMA = 1.0 + 1.0 / math.sqrt(2.0)
+#: largest growth of the step from one accepted ROS2 step to the next
+ROS2_MAX_GROWTH = 2.0
+#: default tolerance on the embedded error of each near gap relative to that gap (``gap_err``)
+ROS2_GAP_RTOL = 0.1
+
+
+def dense_jac_f(f: RHS, jac: Callable[[float, np.ndarray], np.ndarray], ft=None):
+    """``jac_f`` for :class:`Rosenbrock2` from a right-hand side and a dense Jacobian.
+
+    Args:
+        f: f(t, x) -> dx/dt (any shape; flattened internally).
+        jac: jac(t, x) -> (x.size, x.size) matrix J ≈ ∂f/∂x (any J keeps order 2).
+        ft: optional ft(t, x) -> ∂f/∂t (same shape as x); None for autonomous f.
+
+    Returns:
+        ``jac_f(t, x) -> (f(t, x), solve, ∂f/∂t or None)`` with ``solve(gh, rhs)`` =
+        (I − gh J)⁻¹ rhs.
+    """
+    def jac_f(t, x):
+        fx = f(t, x)
+        J = np.asarray(jac(t, x), dtype=float)
+
+        def solve(gh, rhs):
+            W = np.eye(J.shape[0]) - gh * J
+            return np.linalg.solve(W, np.ravel(rhs)).reshape(np.shape(rhs))
+
+        return fx, solve, (None if ft is None else np.asarray(ft(t, x), dtype=float))
+
+    return jac_f
+
+
+class Rosenbrock2(Integrator):
+    """Adaptive ROS2 Rosenbrock W-method (order 2, L-stable); see the module docstring.
+
+    Controls (keyword arguments of :meth:`step`):
+        jac_f: callable (t, x) -> (f(t, x), solve, ft) with solve(gh, rhs) =
+            (I − gh J)⁻¹ rhs for the frozen J of this step and ft = ∂f/∂t at
+            fixed x (or None for an autonomous f); :func:`dense_jac_f` builds
+            one from a dense Jacobian. Without it J = 0 and ft = 0 (the scheme
+            is then explicit, Heun's method). Non-autonomous stages (Verwer et
+            al. 1999): W k1 = f_n + γ h ft, W k2 = f(t+h, x+h k1) − 2 k1 − γ h ft.
+        atol, dt_min, dt_max, dt_cap, gap_dt, gap_ratio, max_tries: as for
+            :class:`BogackiShampine`.
+        gap_err: callable (x_a, x_b, h) -> max over near pairs of |h_a − h_b| /
+            max(h_old, h_floor) between two candidate states at t + h (or None);
+            the embedded error of every near gap relative to the gap itself must
+            stay below ``gap_rtol`` (default :data:`ROS2_GAP_RTOL`). Near contact the
+            gap (~1e-5 a for hard spheres) is below any useful absolute tolerance,
+            and the lubrication stresses go as 1/gap, so the gap needs a relative
+            control.
+
+    ``f0`` and ``history`` are not used: every step evaluates f(t_n, x_n) with
+    its Jacobian, so the result depends only on (t, x, dt).
+    """
+
+    name = "rosenbrock"
+    order = 2
+    adaptive = True
+
+    def step(self, f, t, x, dt, history, f0=None, *, jac_f=None, atol=1e-6, dt_min=1e-12,
+             dt_max=math.inf, dt_cap=math.inf, gap_dt=None, gap_ratio=None, gap_err=None,
+             gap_rtol=ROS2_GAP_RTOL, max_tries=60, **unused):
+        if not (atol > 0 and dt_min > 0 and dt_max >= dt_min):
+            raise ValueError(f"need atol > 0 and 0 < dt_min <= dt_max; got atol={atol}, "
+                             f"dt_min={dt_min}, dt_max={dt_max}")
+        g = ROS2_GAMMA
+        if jac_f is None:
+            fx, solve, ft = f(t, x), (lambda gh, rhs: rhs), None
+        else:
+            fx, solve, ft = jac_f(t, x)
+        evals = 1
+        proposal = min(max(dt, dt_min), dt_max)
+        rejected = 0
+        forced = 0
+        first = True
+        while True:
+            h = min(proposal, dt_cap)
+            k1 = solve(g * h, fx if ft is None else fx + (g * h) * ft)
+            if first and gap_dt is not None:
+                cap = max(gap_dt(x, k1), dt_min)
+                if cap < h:  # the a-priori gap bound from the implicit velocity
+                    proposal = cap
+                    h = min(proposal, dt_cap)
+                    k1 = solve(g * h, fx if ft is None else fx + (g * h) * ft)
+            first = False
+            f2 = f(t + h, x + h * k1)
+            evals += 1
+            r2 = f2 - 2.0 * k1
+            k2 = solve(g * h, r2 if ft is None else r2 - (g * h) * ft)
+            x_new = x + (1.5 * h) * k1 + (0.5 * h) * k2
+            x_low = x + h * k1
+            err = float(np.max(np.abs(x_new - x_low))) / atol if x.size else 0.0
+            if gap_err is not None:
+                err = max(err, float(gap_err(x_new, x_low, h)) / gap_rtol)
+            gr = float(gap_ratio(x, x_new, h)) if gap_ratio is not None else 0.0
+            if not (math.isfinite(err) and math.isfinite(gr)):
+                err = gr = math.inf
+            fac_err = 5.0 if err == 0 else 0.9 * err ** -0.5
+            fac_gap = 5.0 if gr == 0 else 0.9 / gr
+            fac = min(5.0, fac_err, fac_gap)
+            if err <= 1.0 and gr <= 1.0:
+                break
+            if h <= dt_min * (1 + 1e-12):
+                if not math.isfinite(err):
+                    raise FloatingPointError(
+                        f"rosenbrock step at dt_min = {dt_min} gives a non-finite state at t = {t}; "
+                        "lower integrator.dt_min or check the forces")
+                forced = 1
+                break
+            rejected += 1
+            if rejected > max_tries:
+                raise RuntimeError(f"rosenbrock step rejected {rejected} times at t = {t} (dt = {h}); "
+                                   "raise integrator.dt_min or the tolerance")
+            proposal = max(h * max(0.1, min(0.5, fac)), dt_min)
+        if rejected:  # no growth right after a rejection (Hairer & Wanner 1996, IV.8)
+            fac = min(fac, 1.0)
+        dt_next = proposal if h < proposal else h * max(0.2, min(ROS2_MAX_GROWTH, fac))
+        dt_next = min(max(dt_next, dt_min), dt_max)
+        return StepResult(x_new, t + h, h, dt_next, History(), evals, rejected, forced)
+
+
 #: Integrators by scene name (``scene.integrator.name``).
 INTEGRATORS: dict[str, Integrator] = {
     "ab4": AdamsBashforth(4),
     "ab2": AdamsBashforth(2),
     "euler": Euler(),
     "adaptive": BogackiShampine(),
+    "rosenbrock": Rosenbrock2(),
 }
 
 
