@@ -79,7 +79,8 @@ def plan(fidelity: str) -> dict:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="figure14.py", description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
-    p.add_argument("--out", default="results/figure14")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/figure14[-<fidelity>])")
     p.add_argument("--runs-from", default=None, help="figure 3's output folder (N = 25 runs)")
     p.add_argument("--sizes", default="25,36,81,100", help="comma-separated N to include")
     p.add_argument("--quiet", action="store_true")
@@ -88,12 +89,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sizes = tuple(int(x) for x in args.sizes.split(","))
     except ValueError:
-        print(f"figure14.py: error: --sizes: expected integers, got {args.sizes!r}", file=sys.stderr)
+        print(f"figure14.py: error: --sizes: expected integers, got {args.sizes!r}",
+              file=sys.stderr)
         return 2
     if not set(sizes) <= set(SIZES):
         print(f"figure14.py: error: --sizes: choose from {SIZES}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    out = Path(args.out) if args.out else figure3.default_out("figure14", args.fidelity)
     runs_from = Path(args.runs_from) if args.runs_from else figure4.default_runs_dir(args.fidelity)
     progress = not args.quiet
     results: dict[int, dict] = {}
@@ -119,7 +121,8 @@ def main(argv: list[str] | None = None) -> int:
                 if 5.0 in results[n]:
                     history[(n, 5.0)] = results[n][10.0]
     except rs.RunFailed as exc:
-        print(f"figure14.py: {exc}\nfigure14.py: rerun the same command to resume.", file=sys.stderr)
+        print(f"figure14.py: {exc}\nfigure14.py: rerun the same command to resume.",
+              file=sys.stderr)
         return 1
     rows = {n: {g: figure3.analyse(r, n=n) for g, r in res.items()} for n, res in results.items()}
     hist_rows = {k: figure3.analyse(r, n=k[0]) for k, r in history.items()}
@@ -139,7 +142,8 @@ def main(argv: list[str] | None = None) -> int:
                                                  default=None) for n, rr in rows.items()},
             "wall_s_runs": {f"N={n},gdot={g:g}": r["wall_s"] for n, rr in rows.items()
                             for g, r in rr.items()},
-            "wall_s_history": {f"N={k[0]},from={k[1]:g}": r["wall_s"] for k, r in hist_rows.items()},
+            "wall_s_history": {f"N={k[0]},from={k[1]:g}": r["wall_s"]
+                               for k, r in hist_rows.items()},
             "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision()}
     table = VerdictTable("figure14", verdict_list, meta=meta)
     out.mkdir(parents=True, exist_ok=True)

@@ -23,7 +23,8 @@ run *disorders* (claim V4) is measured from the layer order parameter psi
 N = 25): a run disorders when psi falls below 0.6 for at least 5 strain
 units anywhere in T_e <= t <= T_s.
 
-Outputs (``--out``, default ``results/figure3``): ``figure3.png`` (log-log
+Outputs (``--out``, default ``results/figure3``, or ``results/figure3-<fidelity>``
+for the paper and quick levels): ``figure3.png`` (log-log
 eta-bar vs gdot with error bars, the hard-sphere 95 % interval as two dashed
 lines, the paper's stated values as markers), ``figure3.csv`` (one row per
 rate), ``verdicts.json`` (claims V1-V8, wall times and fidelity in ``meta``),
@@ -55,7 +56,8 @@ from sdrepro.analysis import microstructure as micro
 from sdrepro.analysis.evaluate import critical_shear_rate
 from sdrepro.analysis.timeseries import equilibration_time, time_average
 from sdrepro.io import git_revision
-from sdrepro.validation import VerdictTable, atomic_write_text, judge, judge_all_in_band, load_claims
+from sdrepro.validation import (VerdictTable, atomic_write_text, judge, judge_all_in_band,
+                                load_claims)
 
 INF = math.inf
 #: Rates of the quick level [1/s]: enough for every claim V1-V8 (two points
@@ -71,6 +73,13 @@ PSI_ORDERED = 0.8
 MIN_DISORDERED_STRAIN = 5.0
 #: Relative band of the running-average T_e rule.
 TE_REL_TOL = 0.02
+
+
+def default_out(figure: str, fidelity: str) -> Path:
+    """Default output folder of a figure script: ``results/<figure>`` for the standard
+    level (what ``make <figure>`` makes), ``results/<figure>-<fidelity>`` otherwise, so
+    the levels' runs never replace each other."""
+    return Path("results") / (figure if fidelity == "standard" else f"{figure}-{fidelity}")
 
 
 def rates_for(fidelity: str) -> tuple[float, ...]:
@@ -383,7 +392,9 @@ def accuracy_vs_cost(out: Path, cases=None, progress=True, log=print) -> dict:
 def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
-    p.add_argument("--out", default="results/figure3", help="output folder")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/figure3 for standard, "
+                        "results/figure3-<fidelity> otherwise)")
     p.add_argument("--rates", default=None,
                    help="comma-separated sequential rates [1/s] (default: the level's)")
     p.add_argument("--no-hard-spheres", action="store_true", help="skip gdot* = inf")
@@ -419,7 +430,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"figure3.py: error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out)
+    out = Path(args.out) if args.out else default_out("figure3", args.fidelity)
     t0 = time.perf_counter()
     if args.accuracy_cost:
         try:

@@ -54,8 +54,8 @@ BIN_WIDTH = 0.05  # [a]
 
 
 def default_runs_dir(fidelity: str) -> Path:
-    """figure 3's output folder for a fidelity (its ``--out`` default in the Makefile)."""
-    return Path("results/figure3") if fidelity == "standard" else Path(f"results/figure3-{fidelity}")
+    """figure 3's output folder for a fidelity (its ``--out`` default)."""
+    return figure3.default_out("figure3", fidelity)
 
 
 def figure3_runs(fidelity: str, runs_from: Path, upto: float, *, progress=True,
@@ -78,7 +78,8 @@ def windows_of(results: dict) -> dict:
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="figure4.py", description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
-    p.add_argument("--out", default="results/figure4")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/figure4[-<fidelity>])")
     p.add_argument("--runs-from", default=None, help="figure 3's output folder (its runs/)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
@@ -103,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     y_max = min(tr.hy for tr in trajs.values()) / 2.0
     gy = {g: micro.g_of_y(trajs[g], trajs[g].index_range(*wins[g]), bin_width=BIN_WIDTH,
                           y_max=y_max) for g in PANEL_RATES}
-    out = Path(args.out)
+    out = Path(args.out) if args.out else figure3.default_out("figure4", args.fidelity)
     out.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
     w = csv.writer(buf)
@@ -121,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     fig, axes = plt.subplots(2, 2, figsize=(7, 5.5), sharex=True)
     for ax, g, tag in zip(axes.ravel(), PANEL_RATES, "abcd"):
         name = r"\infty" if g == INF else f"{g:g}"
-        plot_g_of_y(ax, gy[g], title=rf"({tag}) $\dot\gamma = {name}$" + (" s$^{-1}$" if g != INF else ""))
+        unit = " s$^{-1}$" if g != INF else ""
+        plot_g_of_y(ax, gy[g], title=rf"({tag}) $\dot\gamma = {name}$" + unit)
     fig.suptitle(f"figure 4, N = 25, fidelity {args.fidelity}", fontsize=9)
     fig.tight_layout()
     fig.savefig(out / "figure4.png", dpi=150)

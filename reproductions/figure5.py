@@ -1,4 +1,4 @@
-"""Reproduce paper figure 5: configurations at 10 s^-1 (t = T_s) and at the eta maximum at 15 s^-1 (G4).
+"""Reproduce paper figure 5: configurations at 10 s^-1 (t = T_s) and at max eta at 15 s^-1 (G4).
 
 Uses figure 3's runs through the run store (as figure 4 does). Panel (a): the
 last sample of the 10 s^-1 run (the paper: t = 500 = T_s); panel (b): the
@@ -53,7 +53,8 @@ G4_HALF_WINDOW = 1.0  # [strain] around the eta maximum
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="figure5.py", description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
-    p.add_argument("--out", default="results/figure5")
+    p.add_argument("--out", default=None,
+                   help="output folder (default results/figure5[-<fidelity>])")
     p.add_argument("--runs-from", default=None, help="figure 3's output folder (its runs/)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
@@ -79,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
             "wall_s_runs": {"10": res[10.0].wall_s, "15": res[15.0].wall_s},
             "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision()}
     table = VerdictTable("figure5", verdict_list, meta=meta)
-    out = Path(args.out)
+    out = Path(args.out) if args.out else figure4.figure3.default_out("figure5", args.fidelity)
     out.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
     w = csv.writer(buf)

@@ -183,7 +183,8 @@ def is_disordered_rate(shear_rate: float) -> bool:
 
 
 def rate_label(shear_rate: float, prefix: str = "gdot") -> str:
-    """A directory-safe label of a shear rate: 0.1 -> "gdot_0p1", 12 -> "gdot_12", inf -> "gdot_inf"."""
+    """A directory-safe label of a rate: 0.1 -> "gdot_0p1", 12 -> "gdot_12", inf -> "gdot_inf".
+    """
     if shear_rate == math.inf:
         return f"{prefix}_inf"
     text = f"{shear_rate:g}".replace(".", "p").replace("-", "m").replace("+", "")
@@ -341,7 +342,8 @@ class RunResult:
     def timeseries(self) -> dict[str, np.ndarray]:
         """Columns of ``timeseries.csv`` (``strain``, ``eta``, ``min_gap``, ...)."""
         if "ts" not in self._cache:
-            self._cache["ts"] = sio.read_timeseries_csv(self.run_dir / sio.OUTPUT_FILES["timeseries"])
+            path = self.run_dir / sio.OUTPUT_FILES["timeseries"]
+            self._cache["ts"] = sio.read_timeseries_csv(path)
         return self._cache["ts"]
 
     @property
@@ -370,7 +372,7 @@ class RunResult:
 
     @property
     def eta(self) -> tuple[np.ndarray, np.ndarray]:
-        """(t, eta): sampling strains counted from the run's start [strain], instantaneous eta [-]."""
+        """(t, eta): strains counted from the run's start [strain], instantaneous eta [-]."""
         ts = self.timeseries
         return ts["strain"] - self.start_strain, ts["eta"]
 
@@ -411,7 +413,8 @@ def _plan(d: dict, run_dir: Path):
     if want.particles.init == "run":
         upstream = _fingerprint(Path(want.particles.path))
         if upstream is None:
-            raise SceneError("particles.path", f"the source run {want.particles.path} is not complete",
+            raise SceneError("particles.path",
+                             f"the source run {want.particles.path} is not complete",
                              "run the source first (ensure_run on it)")
     store = _read_json(run_dir / STORE_FILE)
     meta = _read_json(run_dir / sio.OUTPUT_FILES["metadata"])

@@ -122,7 +122,8 @@ class StubEngine:
                 t_sample = st.next_sample * se
                 if st.strain >= t_sample - tol and t_sample <= until_strain + tol:
                     u = np.column_stack([st.positions[:, 1], 0.01 * np.sin(st.positions[:, 0])])
-                    eta = 4.0 + 0.1 * math.sin(st.strain) + 0.01 * float(np.mean(np.cos(st.positions[:, 0])))
+                    wobble = float(np.mean(np.cos(st.positions[:, 0])))
+                    eta = 4.0 + 0.1 * math.sin(st.strain) + 0.01 * wobble
                     kin = StubKin(u, np.full(len(u), -0.5), eta - 1.0, 0.0)
                     for ob in observers:
                         ob.sample(self.scene, st, kin)
@@ -187,7 +188,8 @@ def test_disordered_rule_follows_section_3_1():
     hs = Scene.from_dict(rs.paper_scene(math.inf, "standard", init="random", seed=3))
     assert hs.flow.hard_spheres and hs.electrostatic is None and hs.overlap_repulsion is not None
     # the rule can be overridden (figure 14's N = 36 at 12 and 15 1/s)
-    assert "overlap_repulsion" not in rs.paper_scene(15.0, "paper", n=36, disordered=False)["effects"]
+    n36 = rs.paper_scene(15.0, "paper", n=36, disordered=False)
+    assert "overlap_repulsion" not in n36["effects"]
 
 
 def test_paper_scene_physics_and_bad_input():
@@ -474,7 +476,8 @@ def test_figure_scripts_write_their_outputs_and_share_runs(tmp_path, stub, monke
     v5 = json.loads((tmp_path / "f5" / "verdicts.json").read_text())["verdicts"]
     assert set(v4) == {"G1_layers_at_10", "G2_disordered_at_15", "G3_intermittent_at_12"}
     assert set(v5) == {"G4_clusters"}
-    assert (tmp_path / "f4" / "figure4.png").is_file() and (tmp_path / "f5" / "figure5.png").is_file()
+    assert (tmp_path / "f4" / "figure4.png").is_file()
+    assert (tmp_path / "f5" / "figure5.png").is_file()
 
 
 def test_figure14_runs_the_history_test_and_judges_z1_to_z4(tmp_path, stub, monkeypatch):
