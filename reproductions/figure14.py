@@ -25,9 +25,13 @@ layers). Claims: Z1 eta-bar at the highest rate whose run stays ordered, for
 every N; Z2 eta-bar at >= 20 1/s, N = 36; Z3 the lowest disordering rate,
 N = 36; Z4 the history test.
 
-``--fidelity quick``: N = 36 on 1, 5, 10, 15, 20 1/s from a lattice start at
-1 1/s; N = 81 and 100 on 5 and 10 1/s from a lattice start, short runs; the
-history runs as above. Outputs (``--out``, default ``results/figure14``):
+``--fidelity quick``: N = 36 on 0.1, 1, 5, 10, 15, 20 1/s from a random start
+at 0.1 1/s; N = 81 on 5, 10 and N = 100 on 1, 5, 10 1/s from a lattice start,
+short runs; the history runs as above. A perfect square lattice slides
+affinely (an exact steady state: every run from it gives the same eta at
+every rate and never disorders), so the quick N = 81 / 100 runs check Z1's
+plumbing and the ordered eta only, and their Z4 history runs cannot show the
+paper's history effect. Outputs (``--out``, default ``results/figure14``):
 ``figure14.png``, ``figure14.csv``, ``verdicts.json``.
 """
 from __future__ import annotations
@@ -69,7 +73,7 @@ SEEDS = {36: 3601, 81: 8101, 100: 10001}
 def plan(fidelity: str) -> dict:
     """{N: (rates, first_init)} for N = 36, 81, 100 at a fidelity level."""
     if rs.FIDELITY[fidelity].quick:
-        return {36: ((1.0, 5.0, 10.0, 15.0, 20.0), "lattice"), 81: ((5.0, 10.0), "lattice"),
+        return {36: ((0.1, 1.0, 5.0, 10.0, 15.0, 20.0), "random"), 81: ((5.0, 10.0), "lattice"),
                 100: ((1.0, 5.0, 10.0), "lattice")}
     full = rs.PAPER_RATES
     return {36: (full, "random"), 81: (tuple(g for g in full if g <= 10.0), "random"),
