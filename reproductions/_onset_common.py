@@ -243,3 +243,31 @@ def choose_doublet(traj: Trajectory, onset):
     tracks = [_doub.track_pair(traj, int(ii[c]), int(jj[c])) for c in cand]
     best = max(tracks, key=lambda tr: tr.delta_y[-1])
     return best, "pre-onset pair", found
+
+
+#: Shortest exponential-growth window [samples]: 5 strain units at 10 samples
+#: per unit, i.e. five layer-passing periods of the Delta y_D oscillation.
+#: With the default of :func:`sdrepro.analysis.growth.growth_window` (5
+#: samples, 0.4 strain) round-off-level noise (Delta y_D ~ 1e-13 in runs that
+#: do not grow) yields windows with R^2 >= 0.95 and > 1 decade, e.g. the quick
+#: 20 s^-1 run: 4.0-4.7, "rate" 4.8. D1, D2, Z5 and S6 are judged with this
+#: floor.
+MIN_FIT_POINTS = 51
+
+
+def fit_growth(t, y, r2_min: float = 0.95):
+    """:func:`sdrepro.analysis.growth.growth_window` with :data:`MIN_FIT_POINTS`; None if none."""
+    from sdrepro.analysis import growth as _grow
+
+    try:
+        return _grow.growth_window(t, y, r2_min=r2_min, min_points=MIN_FIT_POINTS)
+    except ValueError:
+        return None
+
+
+def fit_summary(fit) -> dict | None:
+    """JSON-friendly view of an :class:`~sdrepro.analysis.growth.ExponentialFit`."""
+    if fit is None:
+        return None
+    return {"rate": fit.rate, "stderr": fit.stderr, "r2": fit.r2, "window": [fit.t_start, fit.t_stop],
+            "decades": fit.decades}

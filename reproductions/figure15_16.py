@@ -5,8 +5,9 @@ Protocol (section 3.4): ordered configurations from 10 s^-1 (N = 25, 81) and
 repulsion) -- are sheared at 20 s^-1 with the overlap repulsion on.
 Figure 15: the configuration at the end of the growth window (or the last
 sample), doublet members shaded. Figure 16: Delta y_D(t) of the pair chosen by
-:func:`_onset_common.choose_doublet`. Claim Z5
-(:func:`sdrepro.analysis.evaluate.evaluate_system_size`): exponential growth
+:func:`_onset_common.choose_doublet`. Claim Z5 (the rule of
+:func:`sdrepro.analysis.evaluate.evaluate_system_size`, with the 5-strain
+window floor :data:`_onset_common.MIN_FIT_POINTS`): exponential growth
 (R^2 >= 0.95 over >= 1 decade) for every N, initial Delta y_D reported (the
 paper: ~1e-10 for N = 25, 81 and ~1e-2 for N = 36, 100). The paper could not
 afford supercritical runs at N = 81, 100; this script runs them (costly:
@@ -27,9 +28,8 @@ import numpy as np  # noqa: E402
 
 import _onset_common as oc  # noqa: E402
 from sdrepro.analysis import doublets as _doub  # noqa: E402
-from sdrepro.analysis import growth as _grow  # noqa: E402
-from sdrepro.analysis.evaluate import evaluate_system_size  # noqa: E402
-from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noqa: E402
+from sdrepro.analysis.evaluate import MIN_GROWTH_DECADES  # noqa: E402
+from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations  # noqa: E402
 
 RATE = 20.0
 #: Shear rate of the ordered start for each N (section 3.4).
@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
     clock = oc.Clock()
     out, runs_dir, quiet = Path(args.out), Path(args.runs), not args.verbose
     out.mkdir(parents=True, exist_ok=True)
-    series, info, snap = {}, {}, {}
+    series, info, snap, fits = {}, {}, {}, {}
     for n in sizes:
         start = oc.ordered_start(runs_dir, args.fidelity, rate=START_RATE[n], n=n, quiet=quiet)
         eta0 = oc.ordered_eta(start)
@@ -60,11 +60,9 @@ def main(argv: list[str] | None = None) -> int:
         onset = oc.onset_of(run, eta0)
         track, how, found = oc.choose_doublet(run.traj, onset)
         series[n] = (track.t, track.delta_y)
-        try:
-            f = _grow.growth_window(track.t, track.delta_y)
-            t_show = f.t_stop
-        except ValueError:
-            f, t_show = None, float(run.traj.t[-1])
+        f = oc.fit_growth(track.t, track.delta_y)
+        t_show = float(run.traj.t[-1]) if f is None else f.t_stop
+        fits[n] = f
         k = int(np.argmin(np.abs(run.traj.t - t_show)))
         shaded = sorted(_doub.doublet_members(found)) if found else list(track.members)
         snap[n] = (run.traj, k, shaded)
@@ -74,7 +72,16 @@ def main(argv: list[str] | None = None) -> int:
                    "engine_wall_s": start.wall_s + run.wall_s,
                    "fitted_rate": None if f is None else f.rate}
     claims, deviations = load_claims(), load_deviations()
-    verdicts = evaluate_system_size(delta_y=series, claims=claims, deviations=deviations)
+    # Z5 as in sdrepro.analysis.evaluate.evaluate_system_size, on fits with the
+    # window floor of _onset_common.MIN_FIT_POINTS (round-off noise makes short
+    # spurious windows)
+    z5 = {n: {**(oc.fit_summary(fits[n]) or {}), "initial": float(series[n][1][0]),
+              "ok": fits[n] is not None and fits[n].decades >= MIN_GROWTH_DECADES} for n in sizes}
+    verdicts = [judge("Z5_doublets_all_N", z5, passed=all(v["ok"] for v in z5.values()),
+                      claims=claims, deviations=deviations,
+                      reason=f"exponential growth (window >= {oc.MIN_FIT_POINTS} samples, "
+                             f"R^2 >= 0.95, >= {MIN_GROWTH_DECADES} decade) for every N; initial "
+                             f"Delta y_D reported")]
     oc.write_csv(out / "figure16.csv", ["N", "t", "delta_y_d"],
                  [(n, t, y) for n in sizes for t, y in zip(*series[n])])
     oc.write_csv(out / "figure15.csv", ["N", "t", "particle", "x", "y", "in_doublet"],

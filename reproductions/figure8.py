@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 import _onset_common as oc  # noqa: E402
 from sdrepro.analysis import growth as _grow  # noqa: E402
 from sdrepro.analysis.doublets import track_pair  # noqa: E402
-from sdrepro.analysis.evaluate import evaluate_doublets  # noqa: E402
+from sdrepro.analysis.evaluate import MIN_GROWTH_DECADES, evaluate_doublets  # noqa: E402
 from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations  # noqa: E402
 
 RATES = (12.0, 15.0, 20.0, 30.0, 100.0)
@@ -64,19 +64,32 @@ def stability_rates(rates) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return s_at, curve, s_curve
 
 
-#: Shortest growth window for the rates compared with the stability analysis
-#: (S6, growth_rates.csv) [samples]: 5 strain units at 10 samples per unit,
-#: five layer-passing periods of the Delta y_D oscillation. Shorter windows of
-#: R^2 >= 0.95 occur in round-off-level noise (Delta y_D ~ 1e-13) of runs that
-#: do not grow.
-MIN_FIT_POINTS = 51
-
-
-def fit_or_none(t, y):
-    try:
-        return _grow.growth_window(t, y, min_points=MIN_FIT_POINTS)
-    except ValueError:
-        return None
+def d1_d2(fits: dict, claims, deviations) -> list:
+    """D1 and D2 as in :func:`sdrepro.analysis.evaluate.evaluate_doublets`, but on
+    fits with the window floor :data:`_onset_common.MIN_FIT_POINTS`."""
+    ok = all(f is not None and f.decades >= MIN_GROWTH_DECADES for f in fits.values())
+    out = [judge("D1_exponential_growth", {g: oc.fit_summary(f) for g, f in fits.items()},
+                 passed=ok, claims=claims, deviations=deviations,
+                 reason=f"longest window of >= {oc.MIN_FIT_POINTS} samples (5 strain) with "
+                        f"R^2 >= 0.95 before the saturation break, >= {MIN_GROWTH_DECADES} "
+                        f"decade(s), at every rate")]
+    good = {g: f for g, f in fits.items() if f is not None}
+    if len(good) >= 2:
+        gs = sorted(good)
+        inc, notes = _grow.rates_increasing([good[g].rate for g in gs],
+                                            [good[g].stderr for g in gs])
+        missing = [g for g in fits if fits[g] is None]
+        if missing:
+            notes.append(f"no growth window at {missing}")
+        out.append(judge("D2_rate_increasing", {g: good[g].rate for g in gs},
+                         passed=inc and not missing, claims=claims, deviations=deviations,
+                         reason="; ".join(notes) or "non-decreasing within 1 combined standard "
+                                                    "error, last > first"))
+    else:
+        out.append(judge("D2_rate_increasing", {g: oc.fit_summary(f) for g, f in fits.items()},
+                         passed=False, claims=claims, deviations=deviations,
+                         reason="fewer than two rates with a growth window"))
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -115,7 +128,10 @@ def main(argv: list[str] | None = None) -> int:
         verdicts = evaluate_doublets(series, claims=claims, deviations=deviations)
         verdicts.append(judge("D4_dt_independence", math.nan, claims=claims, deviations=deviations,
                               reason=f"reference run has no growth window: {exc}"))
-    fits = {g: fit_or_none(*series[g]) for g in RATES}
+    fits = {g: oc.fit_growth(*series[g]) for g in RATES}
+    # D1, D2 with the window floor; D3, D4 from the analysis evaluator
+    verdicts = d1_d2(fits, claims, deviations) + [
+        v for v in verdicts if v.claim_id not in ("D1_exponential_growth", "D2_rate_increasing")]
     sigma, curve, s_curve = stability_rates(RATES)
     rates_fit = {g: (None if f is None else f.rate) for g, f in fits.items()}
     ratios = {g: (rates_fit[g] / s if rates_fit[g] is not None and s > 0 else math.nan)
