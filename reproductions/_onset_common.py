@@ -269,5 +269,5 @@ def fit_summary(fit) -> dict | None:
     """JSON-friendly view of an :class:`~sdrepro.analysis.growth.ExponentialFit`."""
     if fit is None:
         return None
-    return {"rate": fit.rate, "stderr": fit.stderr, "r2": fit.r2, "window": [fit.t_start, fit.t_stop],
-            "decades": fit.decades}
+    return {"rate": fit.rate, "stderr": fit.stderr, "r2": fit.r2,
+            "window": [fit.t_start, fit.t_stop], "decades": fit.decades}

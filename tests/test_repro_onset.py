@@ -51,8 +51,9 @@ SUPERCRITICAL = REPO / "scenes" / "paper-n25-12.toml"
 SIGMA_STABILITY_100 = 0.1563
 
 pytestmark = pytest.mark.reproduction
-needs_jit = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1",
-                               reason="real-engine runs of 12-22 strain units need the numba kernels")
+needs_jit = pytest.mark.skipif(
+    os.environ.get("NUMBA_DISABLE_JIT") == "1",
+    reason="real-engine runs of 12-22 strain units need the numba kernels")
 
 sys.path.insert(0, str(REPO / "reproductions"))
 import _onset_common as oc  # noqa: E402
