@@ -5,8 +5,9 @@ interval, for
 
 * hard spheres (``scenes/hard-sphere-n25.toml``: gdot* = inf, overlap repulsion
   tau1 = 1e6, Ewald + exact lubrication, random start): ``adaptive`` (its scene
-  settings), ``rosenbrock`` (atol 1e-4, gap_fraction 0.5, dt_max 0.02) and ``ab4`` at
-  the paper's dt = 7.8125e-6 (section 3; a shorter interval, it is ~100x slower);
+  settings) and ``rosenbrock`` (atol 1e-4, gap_fraction 0.5, dt_max 0.02) over 0.5
+  strain units, and the same two with ``ab4`` at the paper's dt = 7.8125e-6
+  (section 3; ~100x slower) over 0.04 ("short-");
 * the ordered lattice at 10 1/s and 0.1 1/s (``scenes/ordered-n25.toml``):
   ``ab4`` at the paper's dt = 1e-3, ``adaptive`` (atol 1e-6) and ``rosenbrock``.
 
@@ -28,7 +29,9 @@ SCENES = Path(__file__).resolve().parents[1] / "scenes"
 
 
 def _scene(name, interval, rate=None):
-    ov = {"duration": 0.1 + interval, "equilibration": 0.0, "sample_every": 0.05}
+    # sampling every 0.05 (0.01 on short intervals): multiples of both paper steps
+    ov = {"duration": 0.1 + interval, "equilibration": 0.0,
+          "sample_every": 0.05 if interval >= 0.5 else 0.01}
     if rate is not None:
         ov["flow.shear_rate"] = rate
     return load_scene(SCENES / f"{name}.toml", ov)
@@ -53,11 +56,13 @@ def _measure(benchmark, sc, integrator, interval):
         evals=st.n_evals - s0.n_evals, rejected=st.n_rejected - s0.n_rejected)
 
 
-HS = {
+ROS_HS = Integrator(name="adaptive", dt=1e-4, dt_min=1e-9, dt_max=0.02, gap_fraction=0.5, atol=1e-4)
+HS = {  # scheme -> (integrator settings or None for the scene's, interval)
     "adaptive": (None, 0.5),
-    "rosenbrock": (Integrator(name="adaptive", dt=1e-4, dt_min=1e-9, dt_max=0.02, gap_fraction=0.5,
-                              atol=1e-4), 0.5),
-    "ab4-paper-dt": (Integrator(name="ab4", dt=7.8125e-6), 0.01),
+    "rosenbrock": (ROS_HS, 0.5),
+    "short-adaptive": (None, 0.04),
+    "short-rosenbrock": (ROS_HS, 0.04),
+    "short-ab4-paper-dt": (Integrator(name="ab4", dt=7.8125e-6), 0.04),
 }
 
 
@@ -67,7 +72,7 @@ def test_hard_spheres_n25(benchmark, scheme):
     sc = _scene("hard-sphere-n25", interval)
     if integ is not None:
         sc = sc.replace(integrator=integ)
-    _measure(benchmark, sc, "ab4" if scheme.startswith("ab4") else scheme, interval)
+    _measure(benchmark, sc, "ab4" if "ab4" in scheme else scheme.replace("short-", ""), interval)
 
 
 ORD = {

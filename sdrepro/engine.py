@@ -50,6 +50,7 @@ from numba import njit
 from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 
 from sdrepro import rheology
+from sdrepro.box import offset_nb as _offset_nb, wrap_nb as _wrap_nb
 from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces
 from sdrepro.hydro.pair_blocks import pair_block_nb
 from sdrepro import integrate as _integrate_mod
@@ -992,7 +993,9 @@ class Simulation:
         x_new = res.x
         if not np.all(np.isfinite(x_new)):
             raise FloatingPointError(f"non-finite positions after the step at strain {state.strain}")
-        wrapped = self.cache.box.wrap(x_new, res.t)
+        box = self.cache.box  # box.wrap(x_new, res.t) without its argument checks (same kernel)
+        wrapped = np.empty_like(x_new)
+        _wrap_nb(np.ascontiguousarray(x_new), box.hx, box.hy, _offset_nb(float(res.t), box.hx, box.hy), wrapped)
         shift = wrapped[:, 1] - x_new[:, 1]
         hist = res.history
         if np.any(shift != 0.0):

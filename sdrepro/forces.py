@@ -79,7 +79,7 @@ class PairForceParams:
         a1 = 0.0 if (self.tau1 == 0 or math.isinf(self.gdot1_star)) else self.tau1 / self.gdot1_star
         return a0, a1
 
-    @property
+    @cached_property
     def active(self) -> bool:
         """True when at least one term is non-zero."""
         return any(a > 0 for a in self.amplitudes)

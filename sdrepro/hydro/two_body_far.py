@@ -438,7 +438,7 @@ CHEB_EDGES = np.array(
     [2.0, 2.1, 2.25, 2.5, 2.75, 3.0, 3.5, 4.0, 4.5, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 16.0]
 )
 #: Chebyshev points (first kind) per panel = number of coefficients per panel.
-CHEB_DEGREE = 16
+CHEB_DEGREE = 12
 #: Documented bound on the absolute error of the interpolant vs the direct inverse (tested).
 CHEB_ACCURACY = 1.0e-12
 
