@@ -201,6 +201,10 @@ def base_parser(description: str, figure: str):
 #: from t = 315, onset ~330, full disorder by 344.6).
 DOUBLET_WINDOW = (-60.0, 20.0)
 
+#: Delta y_D is followed until the pair separates beyond this [a] (centre
+#: distance; contact is 2, the in-layer spacing R0 = 2.06).
+BREAK_DISTANCE = 3.0
+
 
 def onset_of(run: RunData, eta0: float):
     """Onset [strain since the start] by the :mod:`sdrepro.analysis.onset` rule, or None."""
@@ -221,8 +225,12 @@ def choose_doublet(traj: Trajectory, onset):
     pair's Delta y follows the same unstable mode, so its growth rate is the
     one a later doublet would show.
 
+    The track is followed from the start of the run until the pair first
+    separates beyond :data:`BREAK_DISTANCE` (after that Delta y_D no longer
+    describes a doublet, :func:`sdrepro.analysis.doublets.delta_y_d`).
+
     Returns:
-        ``(PairTrack over the whole run, how, doublets_found)``.
+        ``(PairTrack, how, doublets_found)``.
     """
     from sdrepro.analysis import doublets as _doub
     from sdrepro.analysis.trajectory import pair_separations
@@ -234,13 +242,15 @@ def choose_doublet(traj: Trajectory, onset):
         found = _doub.find_doublets(traj, lo, hi)
     if found:
         best = _doub.select_doublet(found)
-        return _doub.track_pair(traj, best.i, best.j), "doublet", found
+        track = _doub.track_pair(traj, best.i, best.j, break_distance=BREAK_DISTANCE)
+        return track, "doublet", found
     ii, jj, dr = pair_separations(traj.positions[0], traj.offsets[0], traj.hx, traj.hy)
     r = np.hypot(dr[:, 0], dr[:, 1])
     cand = np.flatnonzero((r < 2.5) & (np.abs(dr[:, 1]) < 1.0))
     if cand.size == 0:
         raise ValueError("traj: no in-layer neighbour pair (distance < 2.5 a, |dy| < 1 a) at t = 0")
-    tracks = [_doub.track_pair(traj, int(ii[c]), int(jj[c])) for c in cand]
+    tracks = [_doub.track_pair(traj, int(ii[c]), int(jj[c]), break_distance=BREAK_DISTANCE)
+              for c in cand]
     best = max(tracks, key=lambda tr: tr.delta_y[-1])
     return best, "pre-onset pair", found
 
@@ -271,3 +281,11 @@ def fit_summary(fit) -> dict | None:
         return None
     return {"rate": fit.rate, "stderr": fit.stderr, "r2": fit.r2,
             "window": [fit.t_start, fit.t_stop], "decades": fit.decades}
+
+
+def growth_series(track) -> tuple[np.ndarray, np.ndarray]:
+    """``(t, Delta y_D)`` of a pair track without the samples where Delta y_D is
+    exactly 0 (an exactly aligned pair, e.g. at the unperturbed lattice start):
+    the log-linear fits of :mod:`sdrepro.analysis.growth` need y > 0."""
+    keep = track.delta_y > 0.0
+    return track.t[keep], track.delta_y[keep]

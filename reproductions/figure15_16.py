@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
                                duration=DURATION[args.fidelity], quiet=quiet)
         onset = oc.onset_of(run, eta0)
         track, how, found = oc.choose_doublet(run.traj, onset)
-        series[n] = (track.t, track.delta_y)
-        f = oc.fit_growth(track.t, track.delta_y)
+        series[n] = oc.growth_series(track)
+        f = oc.fit_growth(*series[n])
         t_show = float(run.traj.t[-1]) if f is None else f.t_stop
         fits[n] = f
         k = int(np.argmin(np.abs(run.traj.t - t_show)))

@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
         run = oc.supercritical(runs_dir, args.fidelity, g, start, quiet=quiet)
         onset = oc.onset_of(run, eta0)
         track, how, found = oc.choose_doublet(run.traj, onset)
-        series[g] = (track.t, track.delta_y)
+        series[g] = oc.growth_series(track)
         runs[g] = run
         info[g] = {"run": run.name, "onset": onset, "pair": list(track.members), "how": how,
                    "doublets_found": len(found), "initial_delta_y": float(track.delta_y[0])}
@@ -118,8 +118,8 @@ def main(argv: list[str] | None = None) -> int:
         for g in oc.D4_DURATIONS[args.fidelity]:
             chk = oc.d4_check(runs_dir, args.fidelity, g, start, quiet=quiet)
             i, j = info[g]["pair"]
-            tr = track_pair(chk.traj, i, j)
-            dt_check[g] = (series[g], (tr.t, tr.delta_y))
+            tr = track_pair(chk.traj, i, j, break_distance=oc.BREAK_DISTANCE)
+            dt_check[g] = (series[g], oc.growth_series(tr))
             info[g]["d4_run"] = chk.name
     try:
         verdicts = evaluate_doublets(series, dt_check=dt_check, claims=claims,
