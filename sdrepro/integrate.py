@@ -58,6 +58,18 @@ at a fixed step (1e-3 ordered, 7.8125e-6 disordered; paper section 3). Here:
   uninterrupted one. Two right-hand-side evaluations (one with the Jacobian)
   per try.
 
+  Measured at N = 25 (2-core machine, ``benchmarks/bench_integrate.py``):
+  hard spheres, eta over 1 strain unit vs ``adaptive`` at atol 1e-8 (24.348):
+  ``adaptive`` atol 1e-6: -0.06 % at 0.63 strain/s; ``rosenbrock`` atol 1e-4,
+  gap_fraction 0.5: -0.27 % at 0.42 strain/s (gap_rtol 0.1), -1.3 % at 1.1
+  (gap_rtol 1). The step there is limited by accuracy, not stability, so
+  ``adaptive`` is the better choice for disordered runs. Perturbed lattice,
+  5 strain units, vs AB4 at dt = 2.5e-4: at 10 1/s ``rosenbrock`` (atol 1e-4)
+  9.4 strain/s, eta within 2e-5, against 2.5 for AB4 at dt = 1e-3 and 5.4
+  for ``adaptive``; at 0.1 1/s AB4 at dt = 1e-3 is off by +0.37 %,
+  ``adaptive`` (atol 1e-6) by -0.01 % at 1.9 strain/s, ``rosenbrock`` by
+  +0.08 % (atol 1e-4, 1.3 strain/s) or -0.01 % (atol 1e-5, 0.56 strain/s).
+
 All integrators are pure: state in, state out (:class:`History` is immutable;
 arrays are never modified in place), so a run can be checkpointed and resumed
 bitwise.
