@@ -87,7 +87,7 @@ __all__ = [
 #: random non-overlapping (seeded), positions from a file, final state of a run.
 INIT_KINDS = ("lattice", "random", "file", "run")
 #: Integrators known to the engine (``sdrepro.integrate.INTEGRATORS``).
-INTEGRATOR_NAMES = ("ab4", "adaptive", "ab2", "euler")
+INTEGRATOR_NAMES = ("ab4", "adaptive", "rosenbrock", "ab2", "euler")
 #: Observers a scene may declare (``sdrepro.observers.OBSERVERS``).
 OBSERVER_NAMES = ("positions", "velocities", "viscosity", "gaps", "steps")
 FAR_FIELD_KINDS = ("ewald", "none")
@@ -399,6 +399,8 @@ class Integrator:
             near gap as a fraction of that gap [-], in (0, 1).
         atol: adaptive scheme: local error tolerance on positions per step [a].
 
+    "rosenbrock" is the adaptive ROS2 W-method with the pair-force Jacobian
+    treated implicitly (``sdrepro.integrate``); it uses the same controls.
     "ab2" and "euler" are low-order baselines of ``sdrepro.integrate``.
     """
 
@@ -420,7 +422,7 @@ class Integrator:
         if not 0.0 < frac < 1.0:
             raise SceneError(f"{p}.gap_fraction", f"must be in (0, 1), got {frac}", "use e.g. 0.1")
         object.__setattr__(self, "gap_fraction", frac)
-        if self.name == "adaptive":
+        if self.name in ("adaptive", "rosenbrock"):
             if self.dt_min > self.dt_max:
                 raise SceneError(f"{p}.dt_min",
                                  f"dt_min = {self.dt_min} exceeds dt_max = {self.dt_max}",

@@ -324,3 +324,13 @@ def test_check_no_overlap_direct_and_across_the_periodic_boundary():
     assert check_no_overlap(top, s.box, 0.0) > 0
     with pytest.raises(SceneError, match="overlap"):
         check_no_overlap(top, s.box, 0.5)
+
+
+def test_rosenbrock_is_a_scene_integrator():
+    from sdrepro.scene import load_scene
+    s = load_scene(Path(__file__).resolve().parents[1] / "scenes" / "ordered-n25.toml",
+                   {"integrator.name": "rosenbrock"})
+    assert s.integrator.name == "rosenbrock"
+    with pytest.raises(SceneError, match="integrator.dt"):
+        load_scene(Path(__file__).resolve().parents[1] / "scenes" / "ordered-n25.toml",
+                   {"integrator.name": "rosenbrock", "integrator.dt": 1.0})
