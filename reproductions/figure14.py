@@ -148,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
                             for g, r in rr.items()},
             "wall_s_history": {f"N={k[0]},from={k[1]:g}": r["wall_s"]
                                for k, r in hist_rows.items()},
+            "wall_s_total_runs": float(sum(r["wall_s"] for rr in rows.values() for r in rr.values())
+                                       + sum(r["wall_s"] for r in hist_rows.values())),
             "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision()}
     table = VerdictTable("figure14", verdict_list, meta=meta)
     out.mkdir(parents=True, exist_ok=True)

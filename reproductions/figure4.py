@@ -99,6 +99,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"fidelity": args.fidelity, "runs_from": str(runs_from),
             "windows": {f"{g:g}": w[0] for g, w in wins.items()},
             "wall_s_runs": {f"{g:g}": res[g].wall_s for g in PANEL_RATES},
+            "wall_s_total_runs": float(sum(r.wall_s for r in res.values())),
             "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision()}
     table = VerdictTable("figure4", verdict_list, meta=meta)
     y_max = min(tr.hy for tr in trajs.values()) / 2.0

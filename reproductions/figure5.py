@@ -78,6 +78,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"fidelity": args.fidelity, "runs_from": str(runs_from), "t_a": t_a, "t_b": t_b,
             "eta_max_15": float(tr15.eta[k]),
             "wall_s_runs": {"10": res[10.0].wall_s, "15": res[15.0].wall_s},
+            "wall_s_total_runs": float(sum(r.wall_s for r in res.values())),
             "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision()}
     table = VerdictTable("figure5", verdict_list, meta=meta)
     out = Path(args.out) if args.out else figure4.figure3.default_out("figure5", args.fidelity)
