@@ -106,7 +106,7 @@ class StubEngine:
         xx, yy = np.meshgrid(g, g)
         x = np.column_stack([xx.ravel(), yy.ravel()])
         if scene.particles.init == "random":
-            x[:, 0] += 0.02 * rng.standard_normal(n)  # rows stay rows: no overlap under shear
+            x[:, 0] += rng.uniform(-0.02, 0.02, n)  # rows stay rows: no overlap under shear
         return StubState(positions=x)
 
     class Simulation:
