@@ -192,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         ax.plot([], [], "o", color="C3", label=r"fitted $\Delta y_D$ growth rate")
         ax.axhline(0, color="0.5", lw=0.5)
         ax.set_xscale("log")
+        ax.set_yscale("symlog", linthresh=0.1)   # as figure 12 (reproductions/stability.py)
         ax.set_xlabel(r"$\dot\gamma$ [s$^{-1}$]")
         ax.set_ylabel(r"growth rate [$\dot\gamma$]")
         ax.set_title("S6: simulated growth rates over the stability eigenvalue (figure-12 style)",
