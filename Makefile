@@ -48,6 +48,21 @@ stability-map: install
 figure3: install
 	$(VPY) reproductions/figure3.py --fidelity $(FIDELITY)
 
+figure6: install
+	$(VPY) reproductions/figure6.py --fidelity $(FIDELITY)
+
+figure7: install
+	$(VPY) reproductions/figure7.py --fidelity $(FIDELITY)
+
+figure8: install
+	$(VPY) reproductions/figure8.py --fidelity $(FIDELITY)
+
+figure9: install
+	$(VPY) reproductions/figure9_10.py --fidelity $(FIDELITY)
+
+figure15: install
+	$(VPY) reproductions/figure15_16.py --fidelity $(FIDELITY)
+
 ## Regenerate the Jeffrey-Onishi coefficient tables shipped in sdrepro/data/ (~10 min, 1.5 GB).
 two-sphere-tables: install
 	$(VPY) tools/generate_two_sphere_tables.py --M 600
