@@ -232,3 +232,15 @@ def test_system_size_claims():
                               delta_y={25: (np.arange(100.0), np.ones(100) * 0.01 * np.exp(rng.normal(0, 0.1, 100)))},
                               deviations=NO_DEVIATIONS)
     assert verdicts(vs) == {"Z1_eta_ordered_all_N": "miss", "Z4_metastability": "miss", "Z5_doublets_all_N": "miss"}
+
+
+def test_round_off_noise_is_neither_growth_nor_saturation():
+    # Delta y_D that never grows: round-off noise around 1e-13, 10 samples per strain.
+    from sdrepro.analysis.evaluate import evaluate_doublets
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 60.0, 0.1)
+    noise = 1e-13 * np.exp(rng.normal(0.0, 1.0, t.size))
+    verdicts = {v.claim_id: v for v in evaluate_doublets({20.0: (t, noise), 30.0: (t, noise)},
+                                                           min_points=51)}
+    assert verdicts["D1_exponential_growth"].verdict != "pass"
+    assert verdicts["D3_saturation"].verdict != "pass"

@@ -233,10 +233,17 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
 
 # ---------------------------------------------------------------- doublets
 def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, tuple] | None = None,
-                      r2_min: float = 0.95, claims=None, deviations=None) -> list[Verdict]:
+                      r2_min: float = 0.95, min_points: int = 5, claims=None,
+                      deviations=None) -> list[Verdict]:
     """Claims D1-D4.
 
+    A saturation level (D3) counts only after a growth window was found at
+    that rate: round-off noise that never grows is not "growth that stops".
+
     Args:
+        min_points: the fewest samples a growth window may have (pass the
+            number covering several strain units: with few samples a fit can
+            pass R^2 on round-off noise).
         delta_y: shear rate (12, 15, 20, 30, 100) -> ``(t, Delta y_D)`` of the chosen doublet.
         dt_check: shear rate (30, 100) -> ``((t, y) reference run, (t, y) dt = 1e-3 run)``.
             Both are fitted over the same window: the reference's growth
@@ -247,7 +254,7 @@ def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float
     fits = {}
     for g, (t, y) in sorted(delta_y.items()):
         try:
-            fits[g] = _grow.growth_window(t, y, r2_min=r2_min)
+            fits[g] = _grow.growth_window(t, y, r2_min=r2_min, min_points=min_points)
         except ValueError:
             fits[g] = None
     if fits:
@@ -271,7 +278,8 @@ def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float
     for g in (20.0, 30.0, 100.0):
         if g in delta_y:
             s = _grow.saturation(*delta_y[g])
-            sat[g] = s.level if s.saturated else math.nan
+            grew = fits.get(g) is not None
+            sat[g] = s.level if (s.saturated and grew) else math.nan
     if sat:
         band = claims["D3_saturation"].band
         out.append(judge("D3_saturation", sat, passed=_all_in_band(sat, band), claims=claims,
@@ -280,7 +288,7 @@ def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float
     if dt_check:
         rel = {}
         for g, ((t_ref, y_ref), (t_chk, y_chk)) in dt_check.items():
-            w = _grow.growth_window(t_ref, y_ref, r2_min=r2_min)
+            w = _grow.growth_window(t_ref, y_ref, r2_min=r2_min, min_points=min_points)
             a, b = w.t_start, min(w.t_stop, float(np.max(t_chk)))
             ref = _grow.fit_exponential(t_ref, y_ref, a, b)
             chk = _grow.fit_exponential(t_chk, y_chk, a, b)
@@ -331,8 +339,9 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
                          disorders_n36: Mapping[float, bool] | None = None,
                          history: Mapping[tuple, bool] | None = None,
                          delta_y: Mapping[int, tuple] | None = None,
-                         r2_min: float = 0.95, claims=None, deviations=None) -> list[Verdict]:
-    """Claims Z1-Z5.
+                         r2_min: float = 0.95, min_points: int = 5, claims=None,
+                         deviations=None) -> list[Verdict]:
+    """Claims Z1-Z5 (``min_points`` as in :func:`evaluate_doublets`).
 
     Args:
         eta_before_thickening: N -> time-averaged eta at the highest ordered rate.
@@ -367,7 +376,7 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
         res = {}
         for n, (t, y) in sorted(delta_y.items()):
             try:
-                f = _grow.growth_window(t, y, r2_min=r2_min)
+                f = _grow.growth_window(t, y, r2_min=r2_min, min_points=min_points)
                 res[n] = {"rate": f.rate, "r2": f.r2, "decades": f.decades, "initial": float(y[0]),
                           "ok": f.decades >= MIN_GROWTH_DECADES}
             except ValueError:
