@@ -21,7 +21,9 @@ Tildesley 1987; :func:`sdrepro.analysis.timeseries.time_average`). Whether a
 run *disorders* (claim V4) is measured from the layer order parameter psi
 (:func:`sdrepro.analysis.microstructure.order_intermittency`, 5 layers for
 N = 25): a run disorders when psi falls below 0.6 for at least 5 strain
-units anywhere in T_e <= t <= T_s.
+units, ending after T_e; a random start that never orders (psi never > 0.8,
+as at 0.1 s^-1) has not gone through the order-disorder transition and does
+not count (its mean psi is in the CSV).
 
 Outputs (``--out``, default ``results/figure3``, or ``results/figure3-<fidelity>``
 for the paper and quick levels): ``figure3.png`` (log-log
@@ -176,8 +178,11 @@ def analyse(res, n: int = 25) -> dict:
                                       psi_disordered=PSI_DISORDERED,
                                       min_duration=MIN_DISORDERED_STRAIN)
     t_e_abs = res.start_strain + eq.t_e
-    disordered = any(b - a >= MIN_DISORDERED_STRAIN - 1e-9 and b > t_e_abs
-                     for a, b in inter.disordered)
+    # disorder that follows order: a start from a random configuration that never orders
+    # (0.1 s^-1) has not "disordered" in the sense of the order-disorder transition (V4)
+    never_ordered_random = res.scene.particles.init == "random" and not inter.ordered
+    disordered = not never_ordered_random and any(
+        b - a >= MIN_DISORDERED_STRAIN - 1e-9 and b > t_e_abs for a, b in inter.disordered)
     r0 = res.scene.cell_size / n_layers
     frac = micro.layer_fraction(traj, r0, sel)
     k = int(np.argmax(eta))
@@ -219,8 +224,8 @@ def verdicts(rows: dict, meta: dict) -> VerdictTable:
     dis = {g: r["disordered"] for g, r in rows.items() if g != INF}
     if dis:
         table.add(judge("V4_critical_shear_rate_N25", critical_shear_rate(dis), claims=claims,
-                        reason="lowest rate whose run disorders (psi < 0.6 for >= 5 strain after "
-                               "T_e); disordered: "
+                        reason="lowest rate whose run disorders (psi < 0.6 for >= 5 strain "
+                               "ending after T_e; random starts that never order excluded); disordered: "
                                + ", ".join(f"{g:g}" for g, d in sorted(dis.items()) if d)))
     if have(10.0, 20.0):
         table.add(judge("V5_thickening_ratio", eta[20.0] / eta[10.0], claims=claims,
@@ -466,7 +471,7 @@ def main(argv: list[str] | None = None) -> int:
         "rule_disordered_setup": "overlap repulsion and disordered numerics for gdot > 10 1/s "
                                  "and inf (sdrepro.runs.is_disordered_rate)",
         "rule_disorders": f"psi < {PSI_DISORDERED} for >= {MIN_DISORDERED_STRAIN} strain "
-                          "after T_e (5 layers)",
+                          "ending after T_e; a random start that never orders is excluded",
         "rule_t_e": f"running average within {TE_REL_TOL:.0%} of its final value",
     }
     table = verdicts(rows, meta)
