@@ -48,6 +48,15 @@ stability-map: install
 figure3: install
 	$(VPY) reproductions/figure3.py --fidelity $(FIDELITY)
 
+figure4: install
+	$(VPY) reproductions/figure4.py --fidelity $(FIDELITY)
+
+figure5: install
+	$(VPY) reproductions/figure5.py --fidelity $(FIDELITY)
+
+figure14: install
+	$(VPY) reproductions/figure14.py --fidelity $(FIDELITY)
+
 figure6: install
 	$(VPY) reproductions/figure6.py --fidelity $(FIDELITY)
 
