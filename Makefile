@@ -11,7 +11,7 @@ OPENBLAS_NUM_THREADS ?= 1
 OMP_NUM_THREADS ?= 1
 export OPENBLAS_NUM_THREADS OMP_NUM_THREADS
 
-.PHONY: install test test-nojit test-all bench stability stability-map figure3 figure4 figure5 \
+.PHONY: quick install test test-nojit test-all bench stability stability-map figure3 figure4 figure5 \
         figure14 figure6 figure7 figure8 figure9 figure15 report clean clean-cache two-sphere-tables
 
 install: $(STAMP)
@@ -37,6 +37,12 @@ test-all: install
 ## Speed and memory benchmarks (pytest-benchmark), saved under .benchmarks/.
 bench: install
 	$(VPY) -m pytest benchmarks -q --benchmark-only --benchmark-autosave --benchmark-columns=min,median,mean,rounds
+
+## The main job: stability analysis + figure 3 at quick fidelity (~5 min on 2 cores), then the report.
+quick: install
+	$(VPY) reproductions/stability.py
+	$(VPY) reproductions/figure3.py --fidelity quick
+	$(MAKE) --no-print-directory report
 
 ## Linear stability analysis of paper section 3.3 (figures 12, 13).
 stability: install
