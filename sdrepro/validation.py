@@ -258,19 +258,28 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
 
 
 def collect_report(results_dir: str | Path) -> str:
-    """Markdown report of every ``verdicts.json`` under ``results_dir``."""
+    """Markdown report of every ``verdicts.json`` under ``results_dir``.
+
+    One row per claim: result, claim, paper value, band, ours, verdict, the
+    fidelity and wall time of the runs behind it (from the table's ``meta``:
+    ``fidelity`` and ``wall_s_total_runs`` or ``wall_s``), and the reason.
+    """
     results_dir = Path(results_dir)
     claims = load_claims()
-    rows = ["# sdrepro report", "", "| result | claim | paper | band | ours | verdict | reason |", "|---|---|---|---|---|---|---|"]
+    rows = ["# sdrepro report", "",
+            "| result | claim | paper | band | ours | verdict | fidelity | wall [s] | reason |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for path in sorted(results_dir.glob("*/verdicts.json")):
         data = json.loads(path.read_text())
+        meta = data.get("meta", {}) or {}
+        fidelity = meta.get("fidelity", "")
+        wall = meta.get("wall_s_total_runs", meta.get("wall_s", ""))
+        wall = f"{wall:.0f}" if isinstance(wall, (int, float)) else str(wall)
         for cid, v in data.get("verdicts", {}).items():
             paper = claims[cid].paper if cid in claims else "?"
             band = "" if v.get("band") is None else f"[{v['band'][0]:g}, {v['band'][1]:g}]"
-            rows.append(f"| {path.parent.name} | {cid} | {_short(paper)} | {band} | {_short(v.get('value'))} | {v.get('verdict')} | {v.get('reason', '')} |")
-        meta = data.get("meta", {})
-        if meta:
-            rows.append(f"| {path.parent.name} | (meta) | | | {_short(meta)} | | |")
+            rows.append(f"| {path.parent.name} | {cid} | {_short(paper)} | {band} | {_short(v.get('value'))} "
+                        f"| {v.get('verdict')} | {fidelity} | {wall} | {v.get('reason', '')} |")
     return "\n".join(rows) + "\n"
 
 

@@ -53,7 +53,7 @@ def test_unknown_claim_and_wrong_type():
 
 
 def test_table_layout_and_report(tmp_path):
-    t = VerdictTable("demo", meta={"wall_s": 1.5})
+    t = VerdictTable("demo", meta={"wall_s": 1.5, "fidelity": "quick"})
     t.add(judge("tau", 47.656, claims=CLAIMS, deviations={}))
     t.add(judge("R0", 3.0, claims=CLAIMS, deviations={}))
     assert not t.all_passed and [v.claim_id for v in t.misses] == ["R0"]
@@ -63,6 +63,7 @@ def test_table_layout_and_report(tmp_path):
     assert data["verdicts"]["R0"]["verdict"] == "miss"
     report = collect_report(tmp_path)
     assert "| demo | R0 |" in report and "miss" in report
+    assert "| quick | 2 |" in report  # fidelity and wall time columns
 
 
 def test_judge_all_in_band():
