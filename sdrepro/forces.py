@@ -197,6 +197,25 @@ def force_magnitude_derivative(h, tau, amp0, h0, tau1, amp1, h1):
 
 
 @njit(cache=True)
+def _pair_stiffness(dx, dy, tau, amp0, h0, tau1, amp1, h1):
+    """Stiffness block (kxx, kyy, kxy) = dF_i/dx_i of one pair with separation dr = x_j - x_i.
+
+    F_i = f(h) n with n = -dr/r and h = r - 2, so
+    K = f'(h) n n + (f/r)(I - n n). Returns zeros when the force vanishes.
+    """
+    r = math.sqrt(dx * dx + dy * dy)
+    h = r - 2.0
+    f = force_magnitude(h, tau, amp0, h0, tau1, amp1, h1)
+    if f == 0.0:
+        return 0.0, 0.0, 0.0
+    fp = force_magnitude_derivative(h, tau, amp0, h0, tau1, amp1, h1)
+    nx = -dx / r
+    ny = -dy / r
+    t = f / r
+    return fp * nx * nx + t * (1.0 - nx * nx), fp * ny * ny + t * (1.0 - ny * ny), (fp - t) * nx * ny
+
+
+@njit(cache=True)
 def pair_force_jacobian_kernel(n, pi, pj, dr, tau, amp0, h0, tau1, amp1, h1, jac):
     """Dense Jacobian dF/dx (2N x 2N) of the eq. (6) forces over a pair list.
 
@@ -216,20 +235,9 @@ def pair_force_jacobian_kernel(n, pi, pj, dr, tau, amp0, h0, tau1, amp1, h1, jac
         for b in range(2 * n):
             jac[a, b] = 0.0
     for m in range(pi.shape[0]):
-        dx = dr[m, 0]
-        dy = dr[m, 1]
-        r = math.sqrt(dx * dx + dy * dy)
-        h = r - 2.0
-        f = force_magnitude(h, tau, amp0, h0, tau1, amp1, h1)
-        if f == 0.0:
+        kxx, kyy, kxy = _pair_stiffness(dr[m, 0], dr[m, 1], tau, amp0, h0, tau1, amp1, h1)
+        if kxx == 0.0 and kyy == 0.0 and kxy == 0.0:
             continue
-        fp = force_magnitude_derivative(h, tau, amp0, h0, tau1, amp1, h1)
-        nx = -dx / r
-        ny = -dy / r
-        t = f / r
-        kxx = fp * nx * nx + t * (1.0 - nx * nx)
-        kyy = fp * ny * ny + t * (1.0 - ny * ny)
-        kxy = (fp - t) * nx * ny
         i2 = 2 * pi[m]
         j2 = 2 * pj[m]
         for q in range(4):
@@ -258,19 +266,7 @@ def pair_force_shift_rate_kernel(n, pi, pj, dr, shift, tau, amp0, h0, tau1, amp1
         s = shift[m]
         if s == 0.0:
             continue
-        dx = dr[m, 0]
-        dy = dr[m, 1]
-        r = math.sqrt(dx * dx + dy * dy)
-        h = r - 2.0
-        f = force_magnitude(h, tau, amp0, h0, tau1, amp1, h1)
-        if f == 0.0:
-            continue
-        fp = force_magnitude_derivative(h, tau, amp0, h0, tau1, amp1, h1)
-        nx = -dx / r
-        ny = -dy / r
-        t = f / r
-        kxx = fp * nx * nx + t * (1.0 - nx * nx)
-        kxy = (fp - t) * nx * ny
+        kxx, _, kxy = _pair_stiffness(dr[m, 0], dr[m, 1], tau, amp0, h0, tau1, amp1, h1)
         i = pi[m]
         j = pj[m]
         out[i, 0] -= kxx * s
