@@ -64,9 +64,6 @@ D4_DURATIONS = {"paper": {30.0: 75.0, 100.0: 40.0}, "standard": {30.0: 75.0, 100
 #: (T_e = 2 of scenes/ordered-n25.toml) [strain].
 ORDERED_TE = 2.0
 
-#: Figure 3's 10 s^-1 run (repro-rheology's store), used as the ordered start
-#: at paper/standard fidelity when it is complete.
-FIGURE3_RUN = REPO / "results" / "figure3" / "runs" / store.rate_label(10.0)
 
 
 @dataclass(frozen=True)
@@ -106,33 +103,101 @@ def ensure(runs: Path, name: str, scene: dict, quiet: bool = True) -> RunData:
     return _data(store.ensure_run(scene, Path(runs) / name, progress=not quiet))
 
 
+def sequential_run(n: int, rate: float, fidelity: str) -> Path:
+    """The run directory of the sequential protocol (random start at 0.1 s^-1,
+    each rate from the previous one's final state, section 3.1) at ``rate`` for
+    N particles: figure 3's store for N = 25, figure 14's for N = 36, 81, 100
+    (``results/figure3[-<fidelity>]/runs/gdot_<rate>``,
+    ``results/figure14[-<fidelity>]/runs/n<N>_gdot_<rate>``)."""
+    suffix = "" if fidelity == "standard" else f"-{fidelity}"
+    if n == 25:
+        return REPO / "results" / f"figure3{suffix}" / "runs" / store.rate_label(rate)
+    return REPO / "results" / f"figure14{suffix}" / "runs" / store.rate_label(rate, f"n{n}_gdot")
+
+
 def ordered_start(runs: Path, fidelity: str, rate: float = 10.0, n: int = 25,
                   quiet: bool = True) -> RunData:
     """The ordered start at ``rate`` (5, 10 or 15 s^-1) for N particles.
 
-    N = 25 at 10 s^-1, paper/standard fidelity: figure 3's run
-    (:data:`FIGURE3_RUN`) when it is complete and this store has no start of
-    its own yet; otherwise a lattice start of :func:`sdrepro.runs.paper_scene`
-    (no overlap repulsion) run for :data:`ORDERED_DURATION`.
+    Paper/standard fidelity: the sequential protocol's run at that rate
+    (:func:`sequential_run`: figure 3's for N = 25, figure 14's for N = 36, 81,
+    100), whenever it is complete, as the paper does (section 3.2: "a
+    configuration from a simulation for which gdot = 10 s^-1"; section 3.4:
+    figures 15-16 start from the 10 and 15 s^-1 runs; O7 from 5 s^-1); run
+    ``make figure3`` / ``make figure14`` first. Otherwise (quick fidelity, or
+    no such run yet, with a note on stderr) a lattice start of
+    :func:`sdrepro.runs.paper_scene` (no overlap repulsion) run for
+    :data:`ORDERED_DURATION`. The two differ in their seed of the
+    instability: the lattice start's layers are aligned to round-off
+    (Delta y ~ 1e-14), figure 3's 10 s^-1 state to ~6e-13, and a perfect
+    square lattice (N = 36, 100) slides affinely and never disorders.
     """
     name = f"n{n}_{store.rate_label(rate)}_ordered_{fidelity}"
     scene = store.paper_scene(rate, fidelity, n=n, init="lattice", disordered=False,
                               duration=ORDERED_DURATION[fidelity], name=name)
-    own = Path(runs) / name
-    if (n == 25 and rate == 10.0 and fidelity != "quick" and store.plan_run(scene, own) == "start"
-            and (FIGURE3_RUN / "summary.json").is_file()):
-        return _data(store.load_run(FIGURE3_RUN))
+    if fidelity != "quick":
+        seq = sequential_run(n, rate, fidelity)
+        if (seq / "summary.json").is_file():
+            return _data(store.load_run(seq))
+        import sys
+
+        print(f"note: {seq} is not complete (run `make {'figure3' if n == 25 else 'figure14'}` "
+              f"first); using a lattice start instead of the sequential protocol's "
+              f"{rate:g} 1/s state", file=sys.stderr)
     return ensure(runs, name, scene, quiet)
+
+
+#: Section 3.2: the supercritical runs were "run sufficiently long in time so
+#: that the onset of disorder could be observed". At paper/standard fidelity a
+#: run whose eta shows no onset (:func:`onset_of`), or fewer than
+#: :data:`POST_ONSET` strain units after it, is extended in steps of
+#: :data:`EXTEND_STEP` up to ``EXTEND_FACTOR`` times its :data:`DURATIONS`
+#: length. POST_ONSET: the paper's 12 s^-1 run returns to order ~30 strain
+#: after its onset (claim O6) and figure 7's instants reach onset + 15.
+POST_ONSET = 60.0
+EXTEND_STEP = 100.0
+EXTEND_FACTOR = 2.0
 
 
 def supercritical(runs: Path, fidelity: str, rate: float, start: RunData, n: int = 25,
-                  duration: float | None = None, quiet: bool = True) -> RunData:
-    """Shear ``start``'s final state at ``rate`` [1/s] with the overlap repulsion on."""
+                  duration: float | None = None, quiet: bool = True,
+                  extend: bool | None = None) -> RunData:
+    """Shear ``start``'s final state at ``rate`` [1/s] with the overlap repulsion on.
+
+    ``extend`` (default: on except at quick fidelity and when ``duration`` is
+    given): lengthen the run until its onset is observed (:data:`POST_ONSET`,
+    :data:`EXTEND_STEP`, :data:`EXTEND_FACTOR`). A run extended before is
+    reused at its extended length, so every script sees the same run.
+    """
     name = f"n{n}_{store.rate_label(rate)}_from_{start.name}"
-    scene = store.paper_scene(rate, fidelity, n=n, init="run", path=str(start.path.resolve()),
-                              disordered=True, name=name,
-                              duration=DURATIONS[fidelity][rate] if duration is None else duration)
-    return ensure(runs, name, scene, quiet)
+    base = DURATIONS[fidelity][rate] if duration is None else float(duration)
+    if extend is None:
+        extend = duration is None and not store.FIDELITY[fidelity].quick
+
+    def scene_of(length: float) -> dict:
+        return store.paper_scene(rate, fidelity, n=n, init="run", path=str(start.path.resolve()),
+                                 disordered=True, name=name, duration=length)
+
+    length = base
+    stored = store.stored_duration(Path(runs) / name)
+    if extend and stored is not None and stored > base * (1 + 1e-12) and \
+            store.plan_run(scene_of(stored), Path(runs) / name) in ("reuse", "resume"):
+        length = stored  # extended before
+    run = ensure(runs, name, scene_of(length), quiet)
+    if not extend:
+        return run
+    eta0 = ordered_eta(start)
+    cap = EXTEND_FACTOR * base
+    while length < cap:
+        onset = onset_of(run, eta0)
+        if onset is not None and run.traj.t[-1] >= onset + POST_ONSET - 1e-9:
+            break
+        want = length + EXTEND_STEP if onset is None else max(length + 1.0, onset + POST_ONSET)
+        length = float(min(cap, math.ceil(want / 10.0) * 10.0))
+        print(f"{name}: {'no onset' if onset is None else f'onset {onset:.1f}'} by "
+              f"{run.traj.t[-1]:.0f}; extending to {length:.0f} strain (section 3.2)", flush=True)
+        run = ensure(runs, name, scene_of(length), quiet)
+    return run
 
 
 def d4_check(runs: Path, fidelity: str, rate: float, start: RunData, quiet: bool = True) -> RunData:
@@ -192,7 +257,9 @@ def base_parser(description: str, figure: str):
     p.add_argument("--runs", default=str(DEFAULT_RUNS),
                    help="run store shared by figures 6-10, 15-16")
     p.add_argument("--out", default=str(REPO / "results" / figure), help="output folder")
-    p.add_argument("--verbose", action="store_true", help="engine progress bars")
+    p.add_argument("--verbose", action="store_true", default=True,
+                   help="engine progress bars (the default)")
+    p.add_argument("--quiet", dest="verbose", action="store_false", help="no progress bars")
     return p
 
 

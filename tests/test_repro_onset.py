@@ -162,3 +162,41 @@ def test_fourier_windows_follow_the_onset_or_the_run_end():
     assert w[0] == (290.0, 340.0)                                         # shifted by 70
     w, note = figure9_10.windows_for(100.0, None)
     assert w[-1][1] == 100.0 and w[0] == (10.0, 60.0) and "no usable onset" in note
+
+
+def _fake_run(length: float):
+    t = np.arange(0.0, length + 1e-9, 1.0)
+    traj = Trajectory.from_arrays(t, np.zeros((t.size, 2, 2)), (10.0, 10.0), np.zeros(t.size),
+                                  None, np.full(t.size, 4.0))
+    return oc.RunData("fake", Path("/nonexistent"), traj, 0.0, 0.0, False)
+
+
+@pytest.mark.parametrize("onset_at,expected", [
+    (None, [500.0, 600.0, 700.0, 800.0, 900.0, 1000.0]),  # never: extended to the cap
+    (520.0, [500.0, 600.0]),                               # not seen by 500: +100; seen, 600 >= 580
+    (330.0, [500.0]),                                      # onset well inside: no extension
+    (470.0, [500.0, 530.0]),                               # onset near the end: to onset + 60
+])
+def test_supercritical_extends_until_onset_is_observed(monkeypatch, tmp_path, onset_at, expected):
+    """Section 3.2 "run sufficiently long ... that the onset could be observed":
+    the extension rule of ``_onset_common.supercritical`` asks the run store
+    for these lengths (base 500 at 12 s^-1, cap 2 x 500)."""
+    asked = []
+
+    def fake_ensure(runs, name, scene, quiet=True):
+        asked.append(scene["duration"])
+        return _fake_run(scene["duration"])
+
+    def fake_onset(run, eta0):
+        return onset_at if onset_at is not None and run.traj.t[-1] >= onset_at else None
+
+    monkeypatch.setattr(oc, "ensure", fake_ensure)
+    monkeypatch.setattr(oc, "onset_of", fake_onset)
+    monkeypatch.setattr(oc.store, "stored_duration", lambda d: None)
+    start = _fake_run(10.0)
+    start = oc.RunData("start", tmp_path, start.traj, 0.0, 0.0, True)
+    oc.supercritical(tmp_path, "standard", 12.0, start)
+    assert asked == expected
+    asked.clear()
+    oc.supercritical(tmp_path, "quick", 12.0, start)  # quick: never extended
+    assert asked == [oc.DURATIONS["quick"][12.0]]
