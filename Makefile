@@ -5,6 +5,8 @@ VENV    := .venv
 VPY     := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed
 FIDELITY ?= standard
+# Figure 14 sizes (see the figure14 target).
+FIG14_SIZES ?= 25,36
 # One BLAS thread: the matrices are small (6N <= 600) and on a busy 2-core machine a
 # threaded 150x150 Cholesky takes 1-2 ms instead of 70 us. Override on the command line.
 OPENBLAS_NUM_THREADS ?= 1
@@ -60,8 +62,10 @@ figure4: install
 figure5: install
 	$(VPY) reproductions/figure5.py --fidelity $(FIDELITY)
 
+## Figure 14: N = 25 (figure 3's runs) and 36 by default (~1 h at standard); the paper's full
+## study adds N = 81 and 100: make figure14 FIG14_SIZES=25,36,81,100 (~6 h more on 2 cores).
 figure14: install
-	$(VPY) reproductions/figure14.py --fidelity $(FIDELITY)
+	$(VPY) reproductions/figure14.py --fidelity $(FIDELITY) --sizes $(FIG14_SIZES)
 
 figure6: install
 	$(VPY) reproductions/figure6.py --fidelity $(FIDELITY)

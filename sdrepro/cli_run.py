@@ -88,6 +88,11 @@ def _rng_for(scene: Scene) -> np.random.Generator:
     return np.random.default_rng(0 if seed is None else seed)
 
 
+#: Deepest overlap [a] accepted in the initial state of a continuation (``particles.init =
+#: "run"``): a run's final state, not user input (module comment in :func:`build_initial_state`).
+RUN_OVERLAP_TOL = 1e-3
+
+
 def build_initial_state(scene: Scene):
     """Initial engine state, checked for overlaps (``SceneError`` naming ``particles.*``)."""
     engine = _engine_module()
@@ -104,8 +109,12 @@ def build_initial_state(scene: Scene):
     if positions.shape != (scene.particles.n, 2):
         raise SceneError("particles.n", f"the initial state has {positions.shape[0]} particles, "
                          f"the scene {scene.particles.n}", "make particles.n match the source")
+    # A continuation (init = "run") starts from the engine's own final state, which may hold
+    # the tiny overlaps a run tolerates (floored at MIN_GAP and counted; with the overlap
+    # repulsion of eq. 6 gaps of -1e-7 .. -1e-5 a occur): accepted down to -RUN_OVERLAP_TOL.
+    tol = RUN_OVERLAP_TOL if scene.particles.init == "run" else 0.0
     check_no_overlap(positions, scene.box, float(state.strain),
-                     field_name=f"particles.init ({scene.particles.init})")
+                     field_name=f"particles.init ({scene.particles.init})", tol=tol)
     return state
 
 

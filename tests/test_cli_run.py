@@ -636,3 +636,34 @@ def test_real_engine_continuation_of_a_run_covers_duration_from_its_start(tmp_pa
     assert run([cont, "--out", tmp_path / "c2", "--quiet"]) == 1 and fired
     assert run([cont, "--out", tmp_path / "c2", "--quiet", "--resume"]) == 0
     assert_same_run(tmp_path / "c1", tmp_path / "c2")
+
+
+@pytest.mark.parametrize("depth,code", [(1e-6, 0), (2e-2, 2)])
+def test_continuation_accepts_a_runs_tiny_overlap_only(tmp_path, depth, code, capsys):
+    """init = "run" starts from an engine state, which may end with a tiny overlap (the
+    overlap repulsion of eq. 6 lets gaps reach ~-1e-6 a): accepted down to
+    -RUN_OVERLAP_TOL = -1e-3 a; a deeper one is refused naming the field."""
+    src = tmp_path / "src.toml"
+    src.write_text(REAL.format(integrator="ab4").replace("duration = 0.3", "duration = 0.1"))
+    assert run([src, "--out", tmp_path / "src", "--quiet"]) == 0
+    npz = tmp_path / "src" / "trajectory.npz"
+    with np.load(npz) as d:
+        arrays = {k: d[k].copy() for k in d.files}
+    from sdrepro.analysis.trajectory import pair_separations
+
+    pos = arrays["positions"]
+    hx, hy = np.asarray(arrays["box"], dtype=float).reshape(-1)[:2]
+    # move the closest pair of the last sample (minimum image) to centre distance 2 - depth
+    ii, jj, dr = pair_separations(pos[-1], arrays["offsets"][-1], hx, hy)
+    k = int(np.argmin(np.hypot(dr[:, 0], dr[:, 1])))
+    r = float(np.hypot(*dr[k]))
+    pos[-1, jj[k]] += dr[k] * ((2.0 - depth) / r - 1.0)
+    np.savez(npz, **arrays)
+    cont = tmp_path / "cont.toml"
+    cont.write_text(REAL.format(integrator="ab4").replace(
+        'init = "random"\nseed = 3', f'init = "run"\npath = "{tmp_path / "src"}"')
+        .replace("duration = 0.3", "duration = 0.05"))
+    rc = cli_run.main_validate([str(cont)])
+    assert rc == code
+    if code:
+        assert "particles.init (run): particles" in capsys.readouterr().err
