@@ -7,6 +7,7 @@ STAMP   := $(VENV)/.installed
 FIDELITY ?= standard
 # Figure 14 sizes (see the figure14 target).
 FIG14_SIZES ?= 25,36
+FIG15_SIZES ?= 25,36
 # One BLAS thread: the matrices are small (6N <= 600) and on a busy 2-core machine a
 # threaded 150x150 Cholesky takes 1-2 ms instead of 70 us. Override on the command line.
 OPENBLAS_NUM_THREADS ?= 1
@@ -79,8 +80,11 @@ figure8: install
 figure9: install
 	$(VPY) reproductions/figure9_10.py --fidelity $(FIDELITY)
 
+## Figures 15-16 at 20 1/s: N = 25 and 36 by default (their starts come from figure 3 and
+## figure 14); N = 81 and 100 (make figure15 FIG15_SIZES=25,36,81,100) need figure 14's
+## N = 81 / 100 runs and cost ~10-20 s per strain unit each.
 figure15: install
-	$(VPY) reproductions/figure15_16.py --fidelity $(FIDELITY)
+	$(VPY) reproductions/figure15_16.py --fidelity $(FIDELITY) --sizes $(FIG15_SIZES)
 
 ## Regenerate the Jeffrey-Onishi coefficient tables shipped in sdrepro/data/ (~10 min, 1.5 GB).
 two-sphere-tables: install

@@ -34,9 +34,10 @@ from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations
 RATE = 20.0
 #: Shear rate of the ordered start for each N (section 3.4).
 START_RATE = {25: 10.0, 36: 15.0, 81: 10.0, 100: 15.0}
-#: Length of the 20 s^-1 runs [strain] (figure 16's axis reaches ~300); the
-#: N = 25 run is figure 8's 20 s^-1 run (same length at every fidelity).
-DURATION = {fid: d[RATE] for fid, d in oc.DURATIONS.items()}
+#: The 20 s^-1 runs are :func:`_onset_common.supercritical`'s: the length of
+#: :data:`_onset_common.DURATIONS` (300; figure 16's axis reaches ~300),
+#: extended until the onset is observed at paper/standard fidelity; the
+#: N = 25 run is figures 6 and 8's 20 s^-1 run.
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -55,8 +56,7 @@ def main(argv: list[str] | None = None) -> int:
     for n in sizes:
         start = oc.ordered_start(runs_dir, args.fidelity, rate=START_RATE[n], n=n, quiet=quiet)
         eta0 = oc.ordered_eta(start)
-        run = oc.supercritical(runs_dir, args.fidelity, RATE, start, n=n,
-                               duration=DURATION[args.fidelity], quiet=quiet)
+        run = oc.supercritical(runs_dir, args.fidelity, RATE, start, n=n, quiet=quiet)
         onset = oc.onset_of(run, eta0)
         track, how, found = oc.choose_doublet(run.traj, onset)
         series[n] = oc.growth_series(track)
