@@ -394,6 +394,85 @@ def accuracy_vs_cost(out: Path, cases=None, progress=True, log=print) -> dict:
     return rows
 
 
+#: The accuracy-vs-cost sweep of the adaptive integrator (``--accuracy-sweep``):
+#: (atol, dt_max) settings per regime, run on the COMPARE_CASES runs and judged
+#: against the same ``paper`` runs as ``--accuracy-cost``. ``standard`` is
+#: (1e-6, 1e-2) ordered and (1e-6, 1e-3) disordered (:data:`sdrepro.runs.FIDELITY`).
+SWEEP_SETTINGS = {
+    "ordered": [(1e-5, 1e-2), (1e-6, 1e-2), (1e-7, 1e-2), (1e-6, 4e-2)],
+    "disordered": [(1e-5, 1e-3), (1e-6, 1e-3), (1e-7, 1e-3), (1e-6, 4e-3), (1e-5, 4e-3)],
+}
+
+
+def accuracy_sweep(out: Path, cases=None, settings=None, progress=True, log=print) -> dict:
+    """eta-bar error vs wall time over adaptive-integrator settings (accuracy-vs-cost curve).
+
+    For every case of :data:`COMPARE_CASES` and every (atol, dt_max) of
+    :data:`SWEEP_SETTINGS` for its regime, the same short run as
+    :func:`accuracy_vs_cost` with those integrator settings; the error is
+    measured against that function's ``paper``-fidelity run (AB4 at the
+    paper's dt), which is made (or reused) first. Written to
+    ``out/accuracy_sweep.json`` and plotted in ``out/accuracy_sweep.png``.
+    """
+    cases = COMPARE_CASES if cases is None else cases
+    settings = SWEEP_SETTINGS if settings is None else settings
+    base = accuracy_vs_cost(out, cases=cases, progress=progress, log=log)
+    rows = {}
+    for rate, c in cases.items():
+        regime = "disordered" if rs.is_disordered_rate(rate) else "ordered"
+        kw = {"init": c["init"]}
+        if c["init"] == "random":
+            kw["seed"] = SEED_HARD_SPHERE
+        elif c["init"] == "perturbed":
+            kw = {"init": "file", "path": str(perturbed_lattice(out / "accuracy_cost"))}
+        ref = base[f"{rate:g}"]["paper"]
+        points = []
+        for atol, dt_max in settings[regime]:
+            tag = f"atol{atol:g}_dtmax{dt_max:g}"
+            d = rs.paper_scene(rate, "standard", duration=c["duration"], equilibration=c["t_e"],
+                               name=f"sweep-{tag}-{rs.rate_label(rate)}", **kw)
+            d["integrator"] = dict(d["integrator"], atol=atol, dt_max=dt_max,
+                                   dt=min(d["integrator"]["dt"], dt_max))
+            d["sample_every"] = c["sample_every"]
+            d["checkpoint_every"] = max(c["duration"] / 5.0, c["sample_every"])
+            res = rs.ensure_run(d, out / "accuracy_cost" / "sweep" / rs.rate_label(rate) / tag,
+                                progress=progress)
+            t, eta = res.eta
+            mean = float(np.mean(eta[t >= c["t_e"] - 1e-9]))
+            pt = {"atol": atol, "dt_max": dt_max, "eta_mean": mean,
+                  "rel_err": abs(mean - ref["eta_mean"]) / abs(ref["eta_mean"]),
+                  "steps": res.metadata.get("steps"), "wall_s": res.wall_s,
+                  "speedup_vs_paper": ref["wall_s"] / max(res.wall_s, 1e-9)}
+            points.append(pt)
+            log(f"  sweep gdot = {rate:g} {tag}: rel. err {pt['rel_err']:.2e}, "
+                f"{pt['steps']} steps, {res.wall_s:.1f} s (paper {ref['wall_s']:.0f} s)")
+        rows[f"{rate:g}"] = {"regime": regime, "paper": ref, "points": points}
+    out.mkdir(parents=True, exist_ok=True)
+    import json
+
+    atomic_write_text(out / "accuracy_sweep.json", json.dumps(rows, indent=2) + "\n")
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    for (g, row), mk in zip(rows.items(), "osd^"):
+        w = [p["wall_s"] for p in row["points"]]
+        e = [max(p["rel_err"], 1e-12) for p in row["points"]]
+        ax.loglog(w, e, mk, mfc="none", label=f"{g} 1/s (paper {row['paper']['wall_s']:.0f} s)")
+        for p, x, y in zip(row["points"], w, e):
+            ax.annotate(f"{p['atol']:g}/{p['dt_max']:g}", (x, y), fontsize=5)
+    ax.set_xlabel("wall time of the run [s]")
+    ax.set_ylabel(r"|$\bar\eta$ - $\bar\eta_{paper}$| / $\bar\eta_{paper}$")
+    ax.set_title("adaptive integrator: accuracy vs cost (labels atol/dt_max)", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "accuracy_sweep.png", dpi=150)
+    plt.close(fig)
+    return rows
+
+
 def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog=prog, description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
@@ -412,6 +491,9 @@ def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
     p.add_argument("--accuracy-cost", action="store_true",
                    help="only the paper-vs-standard comparison (COMPARE_CASES) -> "
                         "OUT/accuracy_cost.json")
+    p.add_argument("--accuracy-sweep", action="store_true",
+                   help="only the adaptive-integrator sweep over (atol, dt_max) (SWEEP_SETTINGS) "
+                        "against the paper runs -> OUT/accuracy_sweep.json, .png")
     return p
 
 
@@ -437,6 +519,15 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     out = Path(args.out) if args.out else default_out("figure3", args.fidelity)
     t0 = time.perf_counter()
+    if args.accuracy_sweep:
+        try:
+            accuracy_sweep(out, progress=not args.quiet)
+        except rs.RunFailed as exc:
+            print(f"figure3.py: {exc}\nfigure3.py: rerun the same command to resume.",
+                  file=sys.stderr)
+            return 1
+        print(f"outputs in {out}/accuracy_sweep.json, accuracy_sweep.png")
+        return 0
     if args.accuracy_cost:
         try:
             rows = accuracy_vs_cost(out, progress=not args.quiet)

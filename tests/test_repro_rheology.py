@@ -531,3 +531,24 @@ def test_a_disordered_setup_that_stays_ordered_is_extended_and_then_reused(tmp_p
     done = fig3.run_protocol(tmp_path, "quick", (12.0,), **kw4)[12.0]
     assert done.action == "resumed" and done.eta[0][-1] == pytest.approx(4.0)
     assert done.metadata["resumes"] == 3
+
+
+@needs_jit
+@pytest.mark.reproduction
+def test_accuracy_sweep_error_falls_with_the_tolerance(tmp_path):
+    """The accuracy-vs-cost sweep (``figure3.py --accuracy-sweep``) on a short ordered case
+    (perturbed lattice, 10 s^-1, 1 strain): the adaptive integrator's eta-bar converges as
+    atol is tightened. Judged against the atol = 1e-9 run (the paper-fidelity AB4 run the
+    sweep reports against has an error of its own, ~1e-6 here): 1e-4 -> 1e-7 must cut the
+    error at least 30-fold, and the tighter runs take more steps."""
+    fig3 = load_script("figure3")
+    cases = {10.0: dict(init="perturbed", duration=1.0, t_e=0.0, sample_every=0.05)}
+    settings = {"ordered": [(1e-4, 1e-2), (1e-7, 1e-2), (1e-9, 1e-2)], "disordered": []}
+    rows = fig3.accuracy_sweep(tmp_path, cases=cases, settings=settings, progress=False,
+                               log=lambda *a: None)
+    loose, tight, ref = rows["10"]["points"]
+    err = [abs(p["eta_mean"] - ref["eta_mean"]) for p in (loose, tight)]
+    assert err[1] < err[0] / 30.0, (err, rows)
+    assert loose["steps"] < tight["steps"] < ref["steps"]
+    assert loose["rel_err"] > 0 and (tmp_path / "accuracy_sweep.json").is_file()
+    assert (tmp_path / "accuracy_sweep.png").is_file()
