@@ -40,8 +40,10 @@ O7_DURATIONS = {"paper": (6000.0, 1500.0), "standard": (6000.0, 1500.0), "quick"
 O7_SEED = 1997
 
 
-def o7_runs(runs: Path, fidelity: str, quiet: bool = True) -> dict:
-    """The two O7 runs at 10 s^-1: ``{"ordered_start": RunData, "random_start": RunData}``."""
+def o7_runs(runs: Path, fidelity: str, quiet: bool = True, which: str = "both") -> dict:
+    """The O7 runs at 10 s^-1: ``{"ordered_start": RunData, "random_start": RunData}``
+    (``which = "ordered"``: the first only; the random start at 10 s^-1 without the
+    overlap repulsion costs ~16 s per strain unit on 2 cores while it stays jammed)."""
     long_ordered, long_random = O7_DURATIONS[fidelity]
     start5 = oc.ordered_start(runs, fidelity, rate=5.0, quiet=quiet)
     name = f"n25_gdot_10_o7_from_{start5.name}"
@@ -49,6 +51,8 @@ def o7_runs(runs: Path, fidelity: str, quiet: bool = True) -> dict:
         10.0, fidelity, init="run", path=str(start5.path.resolve()), duration=long_ordered,
         name=name),
         quiet)
+    if which == "ordered":
+        return {"ordered_start": ordered}
     # random start: the paper's rule for 10 s^-1 (no overlap repulsion; the
     # adaptive integrator's gap control handles the close pairs of a random start)
     name = f"n25_gdot_10_o7_random_{fidelity}"
@@ -84,6 +88,8 @@ def plot(runs: dict, results: dict, out: Path, fidelity: str) -> None:
 def main(argv: list[str] | None = None) -> int:
     p = oc.base_parser(__doc__.splitlines()[0], "figure6")
     p.add_argument("--with-o7", action="store_true", help="also the two long O7 runs at 10 1/s")
+    p.add_argument("--o7", choices=("none", "ordered", "both"), default=None,
+                   help="which O7 runs (default: both with --with-o7, else none)")
     p.add_argument("--no-plot", action="store_true")
     args = p.parse_args(argv)
     clock = oc.Clock()
@@ -97,8 +103,9 @@ def main(argv: list[str] | None = None) -> int:
                for g, r in runs.items()}
     claims, deviations = load_claims(), load_deviations()
     o7 = None
-    if args.with_o7:
-        o7r = o7_runs(runs_dir, args.fidelity, quiet)
+    which = args.o7 or ("both" if args.with_o7 else "none")
+    if which != "none":
+        o7r = o7_runs(runs_dir, args.fidelity, quiet, which=which)
         o7 = {k: (r.traj.t, r.traj.eta) for k, r in o7r.items()}
         runs.update({f"o7_{k}": r for k, r in o7r.items()})
     verdicts = evaluate_onset({g: (runs[g].traj.t, runs[g].traj.eta) for g in RATES}, o7_runs=o7,

@@ -215,7 +215,9 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
                          passed=all(ok for ok, _ in ends.values()) and len(ends) == 2,
                          claims=claims, deviations=deviations,
                          reason=f"both runs end in an ordered period >= 50 strain with mean eta < "
-                                f"{criterion.low_factor} x {o7_eta_ordered:.3g}"))
+                                f"{criterion.low_factor} x {o7_eta_ordered:.3g}"
+                                + ("" if len(ends) == 2 else
+                                   "; only " + ", ".join(ends) + " was run (both are needed)")))
     if trajectory_12 is not None and onsets.get(12.0) is not None:
         on = onsets[12.0]
         found = _doub.find_doublets(trajectory_12, on + doublet_window[0], on + doublet_window[1])
