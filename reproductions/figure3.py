@@ -55,7 +55,7 @@ import numpy as np
 
 from sdrepro import runs as rs
 from sdrepro.analysis import microstructure as micro
-from sdrepro.analysis.evaluate import critical_shear_rate
+from sdrepro.analysis.evaluate import critical_shear_rate, lowest_disordering_rate
 from sdrepro.analysis.timeseries import equilibration_time, time_average
 from sdrepro.io import git_revision
 from sdrepro.validation import (VerdictTable, atomic_write_text, judge, judge_all_in_band,
@@ -224,9 +224,13 @@ def verdicts(rows: dict, meta: dict) -> VerdictTable:
     dis = {g: r["disordered"] for g, r in rows.items() if g != INF}
     if dis:
         table.add(judge("V4_critical_shear_rate_N25", critical_shear_rate(dis), claims=claims,
-                        reason="lowest rate whose run disorders (psi < 0.6 for >= 5 strain "
-                               "ending after T_e; random starts that never order excluded); disordered: "
-                               + ", ".join(f"{g:g}" for g, d in sorted(dis.items()) if d)))
+                        reason="first order-to-disorder transition on increasing gdot (lowest "
+                               "disordering rate above an ordered one; a run disorders when "
+                               "psi < 0.6 for >= 5 strain ending after T_e; random starts that "
+                               "never order excluded); disordered: "
+                               + ", ".join(f"{g:g}" for g, d in sorted(dis.items()) if d)
+                               + f"; lowest disordering rate at all: "
+                                 f"{lowest_disordering_rate(dis):g}"))
     if have(10.0, 20.0):
         table.add(judge("V5_thickening_ratio", eta[20.0] / eta[10.0], claims=claims,
                         reason="eta-bar(20) / eta-bar(10)"))

@@ -75,6 +75,37 @@ def windows_of(results: dict) -> dict:
     return out
 
 
+#: G3 (section 3.1: at 12 s^-1 the alternation of order and disorder "did not
+#: die out" over ~1000 time units): at paper/standard fidelity the g(y) and the
+#: intermittency at 12 s^-1 use figure 3's 12 s^-1 run continued, with the same
+#: scene, to this total length [strain]; figure 3's own run stops at T_s = 500,
+#: where its disorder has only begun. quick: figure 3's run alone.
+G3_LENGTH = {"paper": 1000.0, "standard": 1000.0, "quick": None}
+
+
+def continued(res, length: float, run_dir: Path, progress: bool = True):
+    """``res`` (a figure-3 run) continued with its scene to ``length`` strain in total:
+    the continuation run (``particles.init = "run"`` from ``res``), and the joined
+    :class:`~sdrepro.analysis.Trajectory` (the continuation's samples after its first,
+    which repeats the source's last, with their strain shifted to follow on)."""
+    from sdrepro.analysis import Trajectory
+
+    d = res.scene.to_dict()
+    d["particles"] = {"n": res.scene.particles.n, "phi_a": res.scene.particles.phi_a,
+                      "init": "run", "path": str(Path(res.run_dir).resolve())}
+    d["name"] = f"{d['name']}-continued"
+    d["duration"] = float(length - (res.trajectory.t[-1] - res.trajectory.t[0]))
+    d["equilibration"] = 0.0
+    cont = rs.ensure_run(d, run_dir, progress=progress)
+    a, b = res.trajectory, cont.trajectory
+    t = np.concatenate([a.t, b.t[1:] - b.t[0] + a.t[-1]])
+    cat = lambda x, y: None if x is None or y is None else np.concatenate([x, y[1:]])  # noqa: E731
+    joined = Trajectory.from_arrays(t, cat(a.positions, b.positions), (a.hx, a.hy),
+                                    cat(a.offsets, b.offsets), cat(a.velocities, b.velocities),
+                                    cat(a.eta, b.eta))
+    return cont, joined
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="figure4.py", description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
@@ -92,6 +123,17 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     trajs = {g: res[g].trajectory for g in PANEL_RATES}
     wins = {g: w for g, w in windows_of({g: res[g] for g in PANEL_RATES}).items()}
+    out = Path(args.out) if args.out else figure3.default_out("figure4", args.fidelity)
+    g3_run = None
+    if G3_LENGTH[args.fidelity]:
+        try:
+            g3_run, trajs[12.0] = continued(res[12.0], G3_LENGTH[args.fidelity],
+                                            out / "runs" / "gdot_12_continued",
+                                            progress=not args.quiet)
+        except rs.RunFailed as exc:
+            print(f"figure4.py: {exc}\nfigure4.py: rerun the same command to resume.",
+                  file=sys.stderr)
+            return 1
     r0 = res[10.0].scene.cell_size / 5.0  # R0 = (pi/phi_a)^(1/2): 5 layers, N = 25
     verdict_list = [v for v in evaluate_microstructure(trajs, layer_spacing=r0, n_layers=5,
                                                        windows=wins, bin_width=BIN_WIDTH)
@@ -99,13 +141,15 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"fidelity": args.fidelity, "runs_from": str(runs_from),
             "windows": {f"{g:g}": w[0] for g, w in wins.items()},
             "wall_s_runs": {f"{g:g}": res[g].wall_s for g in PANEL_RATES},
+            "g3_12_run": ("figure 3's 12 1/s run" if g3_run is None else
+                          f"figure 3's 12 1/s run continued to {G3_LENGTH[args.fidelity]:g} "
+                          f"strain ({g3_run.run_dir}, {g3_run.wall_s:.0f} s)"),
             "wall_s_total_runs": float(sum(r.wall_s for r in res.values())),
             "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision()}
     table = VerdictTable("figure4", verdict_list, meta=meta)
     y_max = min(tr.hy for tr in trajs.values()) / 2.0
     gy = {g: micro.g_of_y(trajs[g], trajs[g].index_range(*wins[g]), bin_width=BIN_WIDTH,
                           y_max=y_max) for g in PANEL_RATES}
-    out = Path(args.out) if args.out else figure3.default_out("figure4", args.fidelity)
     out.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
     w = csv.writer(buf)

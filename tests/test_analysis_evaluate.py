@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from sdrepro.analysis.evaluate import (critical_shear_rate, evaluate_doublets, evaluate_fourier,
+from sdrepro.analysis.evaluate import (critical_shear_rate, lowest_disordering_rate, evaluate_doublets, evaluate_fourier,
                                        evaluate_microstructure, evaluate_onset, evaluate_system_size)
 from sdrepro.analysis.trajectory import Trajectory
 
@@ -218,6 +218,11 @@ def test_system_size_claims():
     rng = np.random.default_rng(56)
     assert critical_shear_rate({10.0: False, 15.0: False, 20.0: True, 30.0: True}) == 20.0
     assert critical_shear_rate({10.0: False}) == INF
+    # the transition, not disorder below every ordered run (the 0.1 s^-1 random start)
+    seq = {0.1: True, 0.2: False, 1.0: False, 10.0: False, 12.0: True, 15.0: True}
+    assert critical_shear_rate(seq) == 12.0 and lowest_disordering_rate(seq) == 0.1
+    assert critical_shear_rate({0.1: True, 1.0: True}) == INF  # never ordered: no transition
+    assert critical_shear_rate({5.0: False, 10.0: True, 12.0: False, 15.0: True}) == 10.0
     history = {(36, 1.0): True, (36, 5.0): False, (100, 1.0): True, (100, 5.0): False}
     dy = {n: growth_series(0.12, rng) for n in (25, 36, 81, 100)}
     vs = evaluate_system_size(eta_before_thickening={25: 4.1, 36: 3.9, 81: 4.2, 100: 4.0},

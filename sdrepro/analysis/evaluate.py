@@ -77,7 +77,27 @@ def _all_in_band(values: Mapping, band) -> bool:
 
 
 def critical_shear_rate(disorders: Mapping[float, bool]) -> float:
-    """Lowest simulated shear rate whose run disorders (V4, Z3) [s^-1]; inf if none."""
+    """Critical shear rate of the order-disorder transition (V4, Z3) [s^-1]; inf if none.
+
+    Rule: the lowest simulated rate whose run disorders while the next lower
+    simulated rate's run stayed ordered, i.e. the first order-to-disorder
+    transition met on increasing the shear rate along the sequential protocol
+    (section 3.1: "For gdot > 10 s^-1, the suspension exhibited varying
+    degrees of disorder"; the shear thickening "is associated with an
+    order-disorder transition"). Disorder at the lowest rates, below any
+    ordered run (the partially ordered 0.1 s^-1 run from the random start, in
+    the shear-thinning regime), is not that transition; see
+    :func:`lowest_disordering_rate` for the literal reading.
+    """
+    rates = sorted(disorders)
+    for lo, hi in zip(rates, rates[1:]):
+        if disorders[hi] and not disorders[lo]:
+            return float(hi)
+    return INF
+
+
+def lowest_disordering_rate(disorders: Mapping[float, bool]) -> float:
+    """Lowest simulated shear rate whose run disorders at all [s^-1]; inf if none."""
     rates = sorted(g for g, d in disorders.items() if d)
     return float(rates[0]) if rates else INF
 
