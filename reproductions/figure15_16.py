@@ -1,8 +1,11 @@
 """Reproduce paper section 3.4, figures 15-16: doublets, N = 25-100, 20 s^-1 (``make figure15``).
 
 Protocol (section 3.4): ordered configurations from 10 s^-1 (N = 25, 81) and
-15 s^-1 (N = 36, 100) -- lattice starts of :func:`sdrepro.runs.paper_scene` (no overlap
-repulsion) -- are sheared at 20 s^-1 with the overlap repulsion on.
+15 s^-1 (N = 36, 100) -- the sequential protocol's runs (figure 3's for N = 25,
+figure 14's for N = 36, 81, 100) when they exist, else lattice starts
+(:func:`_onset_common.ordered_start`; a perfect square lattice never disorders)
+-- are sheared at 20 s^-1 with the overlap repulsion on, until the onset is
+observed (:func:`_onset_common.supercritical`).
 Figure 15: the configuration at the end of the growth window (or the last
 sample), doublet members shaded. Figure 16: Delta y_D(t) of the pair chosen by
 :func:`_onset_common.choose_doublet`. Claim Z5 (the rule of
