@@ -552,3 +552,24 @@ def test_accuracy_sweep_error_falls_with_the_tolerance(tmp_path):
     assert loose["steps"] < tight["steps"] < ref["steps"]
     assert loose["rel_err"] > 0 and (tmp_path / "accuracy_sweep.json").is_file()
     assert (tmp_path / "accuracy_sweep.png").is_file()
+
+
+def test_figure4_continues_a_run_and_joins_the_trajectories(tmp_path, stub):
+    """G3's longer 12 s^-1 record: a figure-3 run continued with the same scene to a
+    given total length, joined to one trajectory with strictly increasing strain and
+    no repeated sample; reused on a second call."""
+    fig4 = load_script("figure4")
+    src = rs.ensure_run(tiny(12.0, duration=2.0), tmp_path / "src", progress=False)
+    cont, joined = fig4.continued(src, 5.0, tmp_path / "cont", progress=False)
+    a = src.trajectory
+    assert cont.scene.particles.init == "run" and cont.scene.duration == pytest.approx(3.0)
+    a_d, c_d = src.scene.to_dict(), cont.scene.to_dict()
+    assert {k: v for k, v in c_d.items() if k not in ("particles", "name", "duration")} == \
+        {k: v for k, v in a_d.items() if k not in ("particles", "name", "duration")}
+    assert np.all(np.diff(joined.t) > 0)
+    assert joined.t[-1] - joined.t[0] == pytest.approx(5.0)
+    assert joined.n_samples == a.n_samples + cont.trajectory.n_samples - 1
+    assert np.array_equal(joined.positions[:a.n_samples], a.positions)
+    calls = stub.calls
+    again, _ = fig4.continued(src, 5.0, tmp_path / "cont", progress=False)
+    assert stub.calls == calls and again.action == "reused"
