@@ -291,7 +291,7 @@ def plot(path: Path, rows: dict, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    fig, ax = plt.subplots(figsize=(7.2, 4.2))
     g = np.array([k for k in rows if k != INF])
     m = np.array([rows[k]["eta_mean"] for k in g])
     e = np.array([rows[k]["eta_err"] for k in g])
@@ -310,7 +310,7 @@ def plot(path: Path, rows: dict, title: str) -> None:
     ax.set_xlabel(r"$\dot\gamma$ [s$^{-1}$]")
     ax.set_ylabel(r"$\bar\eta$")
     ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=150)
