@@ -3,9 +3,10 @@
 Paper section 3.4: the N = 25 simulations "have been repeated with N = 36, 81
 and 100 ... all numerical parameters were identical", supercritical rates
 only for N = 25 and 36 ("for N = 81 and 100 computational costs precluded
-performing simulations at supercritical shear rates"). Overlap repulsion
-(figure 14 caption): N = 25 at gdot >= 12, N = 36 at gdot >= 20, never for
-N = 81 and 100.
+performing simulations at supercritical shear rates"). Overlap repulsion:
+gdot >= 12 for every N (:data:`REPULSION_FROM`; the figure 14 caption has
+N = 36 only from 20, because the paper's N = 36 runs stayed ordered at 12 and
+15 s^-1 -- ours does not, see there).
 
 Runs (all through :mod:`sdrepro.runs`, reused when unchanged):
 
@@ -65,8 +66,15 @@ from sdrepro.validation import VerdictTable, atomic_write_text  # noqa: E402
 
 INF = math.inf
 SIZES = (25, 36, 81, 100)
-#: Lowest rate with overlap repulsion per N [1/s] (figure 14 caption); inf: never.
-REPULSION_FROM = {25: 12.0, 36: 20.0, 81: INF, 100: INF}
+#: Lowest rate with overlap repulsion per N [1/s]; inf: never. The figure 14
+#: caption has N = 36 from 20 s^-1 because the paper's N = 36 runs stayed
+#: ordered at 12 and 15 s^-1; ours disorders at 12 s^-1 (at strain ~440 of
+#: 500), and without the repulsion its pairs then overlap (gaps -6e-4 a) and
+#: the run crawls (~50 s per strain unit). The repulsion is the paper's device
+#: against overlaps in disordered states (section 2) and negligible while the
+#: layers are ordered (gaps > 0.01, section 3.2 on D4), so N = 36 follows the
+#: N = 25 rule (gdot > 10 s^-1), as does N = 100 at 12 and 15 s^-1.
+REPULSION_FROM = {25: 12.0, 36: 12.0, 81: 12.0, 100: 12.0}
 SEEDS = {36: 3601, 81: 8101, 100: 10001}
 
 
@@ -87,6 +95,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="output folder (default results/figure14[-<fidelity>])")
     p.add_argument("--runs-from", default=None, help="figure 3's output folder (N = 25 runs)")
     p.add_argument("--sizes", default="25,36,81,100", help="comma-separated N to include")
+    p.add_argument("--max-rate", type=float, default=None,
+                   help="stop each N's sequential protocol at this rate [1/s] (a partial "
+                        "study; rerun without it to complete, finished runs are reused)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
@@ -112,6 +123,8 @@ def main(argv: list[str] | None = None) -> int:
         for n, (rates, first) in plan(args.fidelity).items():
             if n not in sizes:
                 continue
+            if args.max_rate is not None:
+                rates = tuple(g for g in rates if g <= args.max_rate)
             dis = (lambda g, lim=REPULSION_FROM[n]: g >= lim)
             results[n] = figure3.run_protocol(out, args.fidelity, rates, n=n, hard_spheres=False,
                                               disordered=dis, seed=SEEDS[n], first_init=first,

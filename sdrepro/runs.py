@@ -47,9 +47,9 @@ were subjected to an additional repulsive force"; figure 3 caption: "For
 gdot >= 12 s^-1, additional repulsion ..."). The rule is decided before the
 run from the shear rate (:func:`is_disordered_rate`), not from the run's
 outcome, because the scene, and so the run's identity, must be fixed before
-it starts. Figure 14's N = 36 ordered runs at 12 and 15 1/s are the
-exception the paper states (its caption: repulsion for N = 36 only at
-gdot >= 20 1/s); scripts pass ``disordered=`` explicitly there.
+it starts. Scripts may pass ``disordered=`` explicitly (figure 14 does, per
+N; the paper's caption has N = 36 without repulsion at 12 and 15 1/s, where
+its runs stayed ordered and ours does not: see ``reproductions/figure14.py``).
 
 Units: SD units (lengths in a, time = strain); shear rates in 1/s.
 """

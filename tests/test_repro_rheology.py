@@ -494,9 +494,12 @@ def test_figure14_runs_the_history_test_and_judges_z1_to_z4(tmp_path, stub, monk
     src = json.loads((tmp_path / "f14" / "runs" / "n100_from1_gdot_10" / "metadata.json")
                      .read_text())["scene"]["particles"]
     assert src["init"] == "run" and src["path"].endswith("n100_gdot_1")
-    # N = 36 has no overlap repulsion below 20 1/s (figure 14 caption)
+    # overlap repulsion above 10 1/s for N = 36 too (figure14.REPULSION_FROM: ours disorders
+    # at 12 1/s, where the paper's N = 36 stayed ordered), none at 10 1/s
     s15 = json.loads((tmp_path / "f14" / "runs" / "n36_gdot_15" / "metadata.json").read_text())
-    assert "overlap_repulsion" not in s15["scene"]["effects"]
+    assert "overlap_repulsion" in s15["scene"]["effects"]
+    s10 = json.loads((tmp_path / "f14" / "runs" / "n36_gdot_10" / "metadata.json").read_text())
+    assert "overlap_repulsion" not in s10["scene"]["effects"]
     s20 = json.loads((tmp_path / "f14" / "runs" / "n36_gdot_20" / "metadata.json").read_text())
     assert "overlap_repulsion" in s20["scene"]["effects"]
 
