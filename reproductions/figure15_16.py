@@ -1,7 +1,9 @@
 """Reproduce paper section 3.4, figures 15-16: doublets, N = 25-100, 20 s^-1 (``make figure15``).
 
-Protocol (section 3.4): ordered configurations from 10 s^-1 (N = 25, 81) and
-15 s^-1 (N = 36, 100) -- the sequential protocol's runs (figure 3's for N = 25,
+Protocol (section 3.4): ordered configurations from "the highest shear rate
+for which the sliding layer microstructure was maintained"
+(:func:`highest_ordered_rate`; the paper's: 10 s^-1 for N = 25, 81 and
+15 s^-1 for N = 36, 100) -- the sequential protocol's runs (figure 3's for N = 25,
 figure 14's for N = 36, 81, 100) when they exist, else lattice starts
 (:func:`_onset_common.ordered_start`; a perfect square lattice never disorders)
 -- are sheared at 20 s^-1 with the overlap repulsion on, until the onset is
@@ -43,6 +45,32 @@ START_RATE = {25: 10.0, 36: 15.0, 81: 10.0, 100: 15.0}
 #: N = 25 run is figures 6 and 8's 20 s^-1 run.
 
 
+def highest_ordered_rate(n: int, fidelity: str) -> float:
+    """The start rate for N (section 3.4: "simulations at the highest shear rate for
+    which the sliding layer microstructure was maintained"): at paper/standard
+    fidelity, the rate just below the order-to-disorder transition of the
+    sequential protocol's stored runs (figure 3 / figure 14; the disorder rule of
+    ``figure3.analyse``), when they reach that far; else the paper's
+    :data:`START_RATE` (10 s^-1 for N = 25, 81; 15 s^-1 for N = 36, 100)."""
+    if oc.store.FIDELITY[fidelity].quick:
+        return START_RATE[n]
+    import figure3
+
+    from sdrepro.analysis.evaluate import critical_shear_rate
+
+    dis = {}
+    for g in oc.store.PAPER_RATES:
+        d = oc.sequential_run(n, g, fidelity)
+        if not (d / "summary.json").is_file():
+            break
+        dis[g] = figure3.analyse(oc.store.load_run(d), n=n)["disordered"]
+    crit = critical_shear_rate(dis)
+    below = [g for g in dis if g < crit]
+    if crit == float("inf") or not below:
+        return START_RATE[n]
+    return max(below)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = oc.base_parser(__doc__.splitlines()[0], "figure15")
     p.add_argument("--sizes", default="25,36,81,100", help="comma-separated N (perfect squares)")
@@ -57,7 +85,8 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     series, info, snap, fits = {}, {}, {}, {}
     for n in sizes:
-        start = oc.ordered_start(runs_dir, args.fidelity, rate=START_RATE[n], n=n, quiet=quiet)
+        rate0 = highest_ordered_rate(n, args.fidelity)
+        start = oc.ordered_start(runs_dir, args.fidelity, rate=rate0, n=n, quiet=quiet)
         eta0 = oc.ordered_eta(start)
         run = oc.supercritical(runs_dir, args.fidelity, RATE, start, n=n, quiet=quiet)
         onset = oc.onset_of(run, eta0)
@@ -69,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
         k = int(np.argmin(np.abs(run.traj.t - t_show)))
         shaded = sorted(_doub.doublet_members(found)) if found else list(track.members)
         snap[n] = (run.traj, k, shaded)
-        info[n] = {"start": start.name, "start_rate": START_RATE[n], "eta0": eta0, "run": run.name,
+        info[n] = {"start": start.name, "start_rate": rate0, "eta0": eta0, "run": run.name,
                    "onset": onset, "pair": list(track.members), "how": how,
                    "doublets_found": len(found), "initial_delta_y": float(track.delta_y[0]),
                    "engine_wall_s": start.wall_s + run.wall_s,
@@ -112,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
         for n in sizes:
             t, y = series[n]
             ax.semilogy(t, np.maximum(y, 1e-300), lw=0.8,
-                        label=f"N = {n} (from {START_RATE[n]:g} 1/s)")
+                        label=f"N = {n} (from {info[n]['start_rate']:g} 1/s)")
         ax.set_xlabel("t")
         ax.set_ylabel(r"$\Delta y_D$")
         ax.set_title(f"Figure 16: Delta y_D at 20 1/s (fidelity {args.fidelity})", fontsize=9)

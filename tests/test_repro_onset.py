@@ -200,3 +200,32 @@ def test_supercritical_extends_until_onset_is_observed(monkeypatch, tmp_path, on
     asked.clear()
     oc.supercritical(tmp_path, "quick", 12.0, start)  # quick: never extended
     assert asked == [oc.DURATIONS["quick"][12.0]]
+
+
+def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
+    """Section 3.4: the supercritical runs start "at the highest shear rate for which the
+    sliding layer microstructure was maintained": the rate just below the sequential
+    protocol's order-to-disorder transition (the paper's 10 / 15 s^-1 when unknown)."""
+    import figure3
+    import figure15_16 as f15
+
+    outcome = {0.1: True, 0.2: False, 0.5: False, 1.0: False, 2.0: False, 5.0: False,
+               10.0: False, 12.0: True, 15.0: True}
+
+    def seq(n, g, fid):
+        d = tmp_path / f"{n}_{g:g}"
+        if g in outcome:
+            d.mkdir(exist_ok=True)
+            (d / "summary.json").write_text("{}")
+        return d
+
+    monkeypatch.setattr(oc, "sequential_run", seq)
+    monkeypatch.setattr(oc.store, "load_run", lambda d: d)
+    monkeypatch.setattr(figure3, "analyse",
+                        lambda d, n=25: {"disordered": outcome[float(d.name.split("_")[1])]})
+    assert f15.highest_ordered_rate(36, "standard") == 10.0
+    outcome[12.0] = False
+    assert f15.highest_ordered_rate(36, "standard") == 12.0
+    outcome.update({12.0: False, 15.0: False})
+    assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]  # no transition seen
+    assert f15.highest_ordered_rate(36, "quick") == f15.START_RATE[36]
