@@ -109,11 +109,15 @@ def main(argv: list[str] | None = None) -> int:
     # spurious windows)
     z5 = {n: {**(oc.fit_summary(fits[n]) or {}), "initial": float(series[n][1][0]),
               "ok": fits[n] is not None and fits[n].decades >= MIN_GROWTH_DECADES} for n in sizes}
-    verdicts = [judge("Z5_doublets_all_N", z5, passed=all(v["ok"] for v in z5.values()),
+    missing = sorted(set(START_RATE) - set(sizes))
+    verdicts = [judge("Z5_doublets_all_N", z5,
+                      passed=all(v["ok"] for v in z5.values()) and not missing,
                       claims=claims, deviations=deviations,
                       reason=f"exponential growth (window >= {oc.MIN_FIT_POINTS} samples, "
                              f"R^2 >= 0.95, >= {MIN_GROWTH_DECADES} decade) for every N; initial "
-                             f"Delta y_D reported")]
+                             f"Delta y_D reported"
+                             + (f"; not run for N = {', '.join(map(str, missing))} (--sizes), so "
+                                "the claim for all N is not shown" if missing else ""))]
     oc.write_csv(out / "figure16.csv", ["N", "t", "delta_y_d"],
                  [(n, t, y) for n in sizes for t, y in zip(*series[n])])
     oc.write_csv(out / "figure15.csv", ["N", "t", "particle", "x", "y", "in_doublet"],

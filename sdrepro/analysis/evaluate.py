@@ -377,16 +377,22 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
     out = []
     if eta_before_thickening:
         band = claims["Z1_eta_ordered_all_N"].band
+        missing = sorted({25, 36, 81, 100} - set(eta_before_thickening))
         out.append(judge("Z1_eta_ordered_all_N", dict(eta_before_thickening),
-                         passed=_all_in_band(eta_before_thickening, band), claims=claims,
-                         deviations=deviations, reason=f"every N in band {band}"))
+                         passed=_all_in_band(eta_before_thickening, band) and not missing,
+                         claims=claims, deviations=deviations,
+                         reason=f"every N in band {band}"
+                         + (f"; not run for N = {', '.join(map(str, missing))}, so the claim "
+                            "for all N is not shown" if missing else "")))
     if eta_high_n36:
         band = claims["Z2_eta_high_N36"].band
         out.append(judge("Z2_eta_high_N36", dict(eta_high_n36), passed=_all_in_band(eta_high_n36, band),
                          claims=claims, deviations=deviations, reason=f"every rate >= 20 in band {band}"))
     if disorders_n36:
         out.append(judge("Z3_critical_N36", critical_shear_rate(disorders_n36), claims=claims,
-                         deviations=deviations, reason="lowest simulated rate whose run disorders"))
+                         deviations=deviations,
+                         reason="first order-to-disorder transition on increasing gdot "
+                                "(lowest disordering rate above an ordered one)"))
     if history:
         expected = {(36, 1.0): True, (36, 5.0): False, (100, 1.0): True, (100, 5.0): False}
         got = {k: bool(history.get(k)) for k in expected if k in history}
