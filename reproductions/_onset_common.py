@@ -356,3 +356,16 @@ def growth_series(track) -> tuple[np.ndarray, np.ndarray]:
     the log-linear fits of :mod:`sdrepro.analysis.growth` need y > 0."""
     keep = track.delta_y > 0.0
     return track.t[keep], track.delta_y[keep]
+
+
+def run_main(main) -> int:
+    """Run a script's ``main`` and turn an interrupted or failed run (``RunFailed``,
+    its checkpoint kept) into exit code 1 with the resume hint, as figure 3 does."""
+    import sys
+
+    try:
+        return main()
+    except store.RunFailed as exc:
+        print(f"{Path(sys.argv[0]).name}: {exc}\n{Path(sys.argv[0]).name}: rerun the same "
+              "command to resume.", file=sys.stderr)
+        return 1

@@ -229,3 +229,14 @@ def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
     outcome.update({12.0: False, 15.0: False})
     assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]  # no transition seen
     assert f15.highest_ordered_rate(36, "quick") == f15.START_RATE[36]
+
+
+def test_onset_scripts_turn_an_interrupted_run_into_exit_1(capsys):
+    """An interrupted run (RunFailed, checkpoint kept) ends the script with exit code 1 and
+    the resume hint instead of a traceback."""
+    def interrupted():
+        raise oc.store.RunFailed(Path("/tmp/run"), 1, "/tmp/run: sdrepro run exited with code 1")
+
+    assert oc.run_main(interrupted) == 1
+    assert "rerun the same command to resume" in capsys.readouterr().err
+    assert oc.run_main(lambda: 0) == 0
