@@ -53,11 +53,16 @@ def o7_runs(runs: Path, fidelity: str, quiet: bool = True, which: str = "both") 
         quiet)
     if which == "ordered":
         return {"ordered_start": ordered}
-    # random start: the paper's rule for 10 s^-1 (no overlap repulsion; the
-    # adaptive integrator's gap control handles the close pairs of a random start)
-    name = f"n25_gdot_10_o7_random_{fidelity}"
+    # random start with the overlap repulsion on. The paper's rate rule has none at
+    # 10 s^-1, but without it our random start jams with overlapping pairs (gaps down
+    # to -3.6e-4 a, eta 150-200) at 12-55 s per strain unit; the repulsion is the
+    # paper's device against overlaps in disordered states (section 2) and negligible
+    # once the layers form (gaps > 0.01, section 3.2 on D4), so it is on here, as for
+    # every disordered-regime run, with the disordered numerics.
+    name = f"n25_gdot_10_o7_random_repulsion_{fidelity}"
     random = oc.ensure(runs, name, store.paper_scene(
-        10.0, fidelity, init="random", seed=O7_SEED, duration=long_random, name=name), quiet)
+        10.0, fidelity, init="random", seed=O7_SEED, duration=long_random, name=name,
+        disordered=True), quiet)
     return {"ordered_start": ordered, "random_start": random}
 
 
