@@ -88,6 +88,40 @@ AB4_COEFFS = (55.0, -59.0, 37.0, -9.0)
 RHS = Callable[[float, np.ndarray], np.ndarray]
 
 
+def _judge_step(name: str, err: float, gr: float, exponent: float, h: float, t: float,
+                dt_min: float, rejected: int, max_tries: int):
+    """The accept/reject decision shared by the adaptive and rosenbrock steps.
+
+    ``err`` is the scaled local error (accept at <= 1), ``gr`` the gap ratio
+    (accept at <= 1), ``exponent`` 1/(order + 1) of the error estimate.
+    Returns ``(verdict, fac, rejected, retry)``: verdict "accept", "forced"
+    (rejected but already at dt_min) or "retry" (with the next trial step
+    ``retry``); ``fac`` the step-size factor the errors ask for.
+
+    Raises:
+        FloatingPointError: a non-finite state at dt_min.
+        RuntimeError: more than ``max_tries`` rejections.
+    """
+    if not (math.isfinite(err) and math.isfinite(gr)):
+        err = gr = math.inf
+    fac_err = 5.0 if err == 0 else 0.9 * err ** (-exponent)
+    fac_gap = 5.0 if gr == 0 else 0.9 / gr
+    fac = min(5.0, fac_err, fac_gap)
+    if err <= 1.0 and gr <= 1.0:
+        return "accept", fac, rejected, None
+    if h <= dt_min * (1 + 1e-12):
+        if not math.isfinite(err):
+            raise FloatingPointError(
+                f"{name} step at dt_min = {dt_min} gives a non-finite state at t = {t}; "
+                "lower integrator.dt_min or check the forces")
+        return "forced", fac, rejected, None
+    rejected += 1
+    if rejected > max_tries:
+        raise RuntimeError(f"{name} step rejected {rejected} times at t = {t} (dt = {h}); "
+                           "raise integrator.dt_min or the tolerance")
+    return "retry", fac, rejected, max(h * max(0.1, min(0.5, fac)), dt_min)
+
+
 @dataclass(frozen=True)
 class History:
     """Multistep / FSAL memory of an integrator.
@@ -264,25 +298,12 @@ class BogackiShampine(Integrator):
             x2 = x + h * (_BS_B2[0] * k1 + _BS_B2[1] * k2 + _BS_B2[2] * k3 + _BS_B2[3] * k4)
             err = float(np.max(np.abs(x3 - x2))) / atol if x.size else 0.0
             gr = float(gap_ratio(x, x3, h)) if gap_ratio is not None else 0.0
-            if not (math.isfinite(err) and math.isfinite(gr)):
-                err = gr = math.inf
-            fac_err = 5.0 if err == 0 else 0.9 * err ** (-1.0 / 3.0)
-            fac_gap = 5.0 if gr == 0 else 0.9 / gr
-            fac = min(5.0, fac_err, fac_gap)
-            if err <= 1.0 and gr <= 1.0:
+            verdict, fac, rejected, retry = _judge_step("adaptive", err, gr, 1.0 / 3.0, h, t,
+                                                        dt_min, rejected, max_tries)
+            if verdict != "retry":
+                forced = int(verdict == "forced")
                 break
-            if h <= dt_min * (1 + 1e-12):
-                if not math.isfinite(err):
-                    raise FloatingPointError(
-                        f"adaptive step at dt_min = {dt_min} gives a non-finite state at t = {t}; "
-                        "lower integrator.dt_min or check the forces")
-                forced = 1
-                break
-            rejected += 1
-            if rejected > max_tries:
-                raise RuntimeError(f"adaptive step rejected {rejected} times at t = {t} (dt = {h}); "
-                                   "raise integrator.dt_min or the tolerance")
-            proposal = max(h * max(0.1, min(0.5, fac)), dt_min)
+            proposal = retry
         # a step shortened by dt_cap says nothing about the step size: keep the proposal
         dt_next = proposal if h < proposal else h * max(0.2, fac)
         dt_next = min(max(dt_next, dt_min), dt_max)
@@ -386,25 +407,12 @@ class Rosenbrock2(Integrator):
             if gap_err is not None:
                 err = max(err, float(gap_err(x_new, x_low, h)) / gap_rtol)
             gr = float(gap_ratio(x, x_new, h)) if gap_ratio is not None else 0.0
-            if not (math.isfinite(err) and math.isfinite(gr)):
-                err = gr = math.inf
-            fac_err = 5.0 if err == 0 else 0.9 * err ** -0.5
-            fac_gap = 5.0 if gr == 0 else 0.9 / gr
-            fac = min(5.0, fac_err, fac_gap)
-            if err <= 1.0 and gr <= 1.0:
+            verdict, fac, rejected, retry = _judge_step("rosenbrock", err, gr, 0.5, h, t,
+                                                        dt_min, rejected, max_tries)
+            if verdict != "retry":
+                forced = int(verdict == "forced")
                 break
-            if h <= dt_min * (1 + 1e-12):
-                if not math.isfinite(err):
-                    raise FloatingPointError(
-                        f"rosenbrock step at dt_min = {dt_min} gives a non-finite state at t = {t}; "
-                        "lower integrator.dt_min or check the forces")
-                forced = 1
-                break
-            rejected += 1
-            if rejected > max_tries:
-                raise RuntimeError(f"rosenbrock step rejected {rejected} times at t = {t} (dt = {h}); "
-                                   "raise integrator.dt_min or the tolerance")
-            proposal = max(h * max(0.1, min(0.5, fac)), dt_min)
+            proposal = retry
         if rejected:  # no growth right after a rejection (Hairer & Wanner 1996, IV.8)
             fac = min(fac, 1.0)
         dt_next = proposal if h < proposal else h * max(0.2, min(ROS2_MAX_GROWTH, fac))
