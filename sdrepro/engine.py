@@ -549,14 +549,19 @@ def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stressle
     return v.reshape(n, 3), stress, (i, j, dr)
 
 
-def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stresslets=False) -> Kinematics:
-    positions = np.asarray(positions, dtype=float)
-    n = len(positions)
+def _cached_params(scene, cache: EngineCache):
+    """The scene's pair-force parameters and box, made once per cache."""
     if cache.force_params is None:
         cache.force_params = force_params(scene)
     if cache.box is None:
         cache.box = scene.box
-    params, box = cache.force_params, cache.box
+    return cache.force_params, cache.box
+
+
+def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stresslets=False) -> Kinematics:
+    positions = np.asarray(positions, dtype=float)
+    n = len(positions)
+    params, box = _cached_params(scene, cache)
     sparse = scene.far_field is None and scene.lubrication is not None and n >= SPARSE_MIN_N
     if sparse:
         tables = _sparse_tables(scene, positions, strain, box)
@@ -660,11 +665,7 @@ def _w_system(scene, positions, strain, cache: EngineCache, r_inf):
 
     positions = np.asarray(positions, dtype=float)
     n = len(positions)
-    if cache.force_params is None:
-        cache.force_params = force_params(scene)
-    if cache.box is None:
-        cache.box = scene.box
-    params, box = cache.force_params, cache.box
+    params, box = _cached_params(scene, cache)
     sparse = scene.far_field is None and scene.lubrication is not None and n >= SPARSE_MIN_N
     if sparse:  # dense W-solve on the sparse scene's matrix (correct; cost O(N^3))
         from sdrepro.hydro.resistance import build_resistance
