@@ -37,6 +37,13 @@ from sdrepro.analysis.evaluate import MIN_GROWTH_DECADES  # noqa: E402
 from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations  # noqa: E402
 
 RATE = 20.0
+#: Base length [strain] of the 20 s^-1 runs for N = 81, 100 (None: the
+#: :data:`_onset_common.DURATIONS` length, 300). Their disordered phase costs
+#: ~10x N = 25's per strain unit and Z5 needs only the growth before the onset;
+#: the paper's figure 15 instants for N = 81 and 100 are t = 118 and 41. As for
+#: every supercritical run, the run is extended until the onset is observed
+#: (onset + POST_ONSET, up to 2x this length).
+BASE_LENGTH = {81: 150.0, 100: 150.0}
 #: Shear rate of the ordered start for each N (section 3.4).
 START_RATE = {25: 10.0, 36: 15.0, 81: 10.0, 100: 15.0}
 #: The 20 s^-1 runs are :func:`_onset_common.supercritical`'s: the length of
@@ -50,8 +57,10 @@ def highest_ordered_rate(n: int, fidelity: str) -> float:
     which the sliding layer microstructure was maintained"): at paper/standard
     fidelity, the rate just below the order-to-disorder transition of the
     sequential protocol's stored runs (figure 3 / figure 14; the disorder rule of
-    ``figure3.analyse``), when they reach that far; else the paper's
-    :data:`START_RATE` (10 s^-1 for N = 25, 81; 15 s^-1 for N = 36, 100)."""
+    ``figure3.analyse``); with no transition among them, the highest ordered stored
+    rate (e.g. 10 s^-1 for N = 100 while figure 14 ran with ``--max-rate 10``);
+    with no ordered stored run, the paper's :data:`START_RATE` (10 s^-1 for
+    N = 25, 81; 15 s^-1 for N = 36, 100)."""
     if oc.store.FIDELITY[fidelity].quick:
         return START_RATE[n]
     import figure3
@@ -66,7 +75,13 @@ def highest_ordered_rate(n: int, fidelity: str) -> float:
         dis[g] = figure3.analyse(oc.store.load_run(d), n=n)["disordered"]
     crit = critical_shear_rate(dis)
     below = [g for g in dis if g < crit]
-    if crit == float("inf") or not below:
+    if crit == float("inf"):
+        # no transition among the stored runs: the highest ordered one (the paper's
+        # rate once the protocol reaches it; lower while figure 14 was run with
+        # --max-rate), else the paper's rate
+        ordered = [g for g, d in dis.items() if not d]
+        return max(ordered) if ordered else START_RATE[n]
+    if not below:
         return START_RATE[n]
     return max(below)
 
@@ -88,7 +103,9 @@ def main(argv: list[str] | None = None) -> int:
         rate0 = highest_ordered_rate(n, args.fidelity)
         start = oc.ordered_start(runs_dir, args.fidelity, rate=rate0, n=n, quiet=quiet)
         eta0 = oc.ordered_eta(start)
-        run = oc.supercritical(runs_dir, args.fidelity, RATE, start, n=n, quiet=quiet)
+        base = None if oc.store.FIDELITY[args.fidelity].quick else BASE_LENGTH.get(n)
+        run = oc.supercritical(runs_dir, args.fidelity, RATE, start, n=n, quiet=quiet,
+                               duration=base, extend=None if base is None else True)
         onset = oc.onset_of(run, eta0)
         track, how, found = oc.choose_doublet(run.traj, onset)
         series[n] = oc.growth_series(track)

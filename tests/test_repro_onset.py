@@ -214,9 +214,11 @@ def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
 
     def seq(n, g, fid):
         d = tmp_path / f"{n}_{g:g}"
+        d.mkdir(exist_ok=True)
         if g in outcome:
-            d.mkdir(exist_ok=True)
             (d / "summary.json").write_text("{}")
+        else:
+            (d / "summary.json").unlink(missing_ok=True)
         return d
 
     monkeypatch.setattr(oc, "sequential_run", seq)
@@ -227,7 +229,13 @@ def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
     outcome[12.0] = False
     assert f15.highest_ordered_rate(36, "standard") == 12.0
     outcome.update({12.0: False, 15.0: False})
-    assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]  # no transition seen
+    assert f15.highest_ordered_rate(36, "standard") == 15.0  # no transition: highest ordered
+    del outcome[12.0], outcome[15.0]  # protocol stopped at 10 (figure14 --max-rate 10)
+    assert f15.highest_ordered_rate(36, "standard") == 10.0
+    outcome.clear()  # no stored runs: the paper's rate
+    assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]
+    outcome.update({0.1: True, 0.2: True})  # only disordered runs stored: the paper's rate
+    assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]
     assert f15.highest_ordered_rate(36, "quick") == f15.START_RATE[36]
 
 
