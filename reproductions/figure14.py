@@ -143,17 +143,20 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     rows = {n: {g: figure3.analyse(r, n=n) for g, r in res.items()} for n, res in results.items()}
     hist_rows = {k: figure3.analyse(r, n=k[0]) for k, r in history.items()}
-    before = {}
+    before, before_rate = {}, {}
     for n, rr in rows.items():
         ordered = [g for g, r in rr.items() if not r["disordered"]]
         if ordered:
-            before[n] = rr[max(ordered)]["eta_mean"]
+            g0 = max(ordered)
+            before[n] = rr[g0]["eta_mean"]
+            before_rate[n] = (g0, any(r["disordered"] for g, r in rr.items() if g > g0))
     high36 = {g: r["eta_mean"] for g, r in rows.get(36, {}).items() if g >= 20.0}
     dis36 = {g: r["disordered"] for g, r in rows.get(36, {}).items()}
     verdict_list = evaluate_system_size(
         eta_before_thickening=before or None, eta_high_n36=high36 or None,
         disorders_n36=dis36 or None,
-        history={k: r["disordered"] for k, r in hist_rows.items()} or None)
+        history={k: r["disordered"] for k, r in hist_rows.items()} or None,
+        rate_before_thickening=before_rate or None)
     meta = {"fidelity": args.fidelity, "sizes": list(sizes), "runs_from_n25": str(runs_from),
             "highest_ordered_rate": {str(n): max((g for g, r in rr.items() if not r["disordered"]),
                                                  default=None) for n, rr in rows.items()},

@@ -237,6 +237,12 @@ def test_system_size_claims():
                               delta_y={25: (np.arange(100.0), np.ones(100) * 0.01 * np.exp(rng.normal(0, 0.1, 100)))},
                               deviations=NO_DEVIATIONS)
     assert verdicts(vs) == {"Z1_eta_ordered_all_N": "miss", "Z4_metastability": "miss", "Z5_doublets_all_N": "miss"}
+    # Z1's reason names each N's rate and whether a disordering rate above it was run
+    (z1,) = evaluate_system_size(eta_before_thickening={25: 4.1, 100: 4.0},
+                                 rate_before_thickening={25: (10.0, True), 100: (10.0, False)},
+                                 deviations=NO_DEVIATIONS)
+    assert "N = 25: 10 1/s (disorders above)" in z1.reason
+    assert "N = 100: 10 1/s (highest rate run)" in z1.reason
 
 
 def test_round_off_noise_is_neither_growth_nor_saturation():

@@ -360,6 +360,7 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
                          eta_high_n36: Mapping[float, float] | None = None,
                          disorders_n36: Mapping[float, bool] | None = None,
                          history: Mapping[tuple, bool] | None = None,
+                         rate_before_thickening: Mapping[int, tuple] | None = None,
                          delta_y: Mapping[int, tuple] | None = None,
                          r2_min: float = 0.95, min_points: int = 5, claims=None,
                          deviations=None) -> list[Verdict]:
@@ -371,6 +372,10 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
         disorders_n36: shear rate -> whether the N = 36 run disordered.
         history: ``(N, start_rate)`` -> whether the 10 s^-1 run disordered, for
             N in (36, 100) and start_rate in (1, 5).
+        rate_before_thickening: N -> ``(rate, disordering rate above it was run)``, the
+            rate of ``eta_before_thickening``, named in Z1's reason (a rate with no
+            disordering run above it is the highest rate run, not shown to be the last
+            before the thickening).
         delta_y: N -> ``(t, Delta y_D)`` at 20 s^-1.
     """
     claims = _claims(claims)
@@ -382,6 +387,10 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
                          passed=_all_in_band(eta_before_thickening, band) and not missing,
                          claims=claims, deviations=deviations,
                          reason=f"every N in band {band}"
+                         + ("; rates: " + ", ".join(
+                             f"N = {n}: {g:g} 1/s ({'disorders above' if above else 'highest rate run'})"
+                             for n, (g, above) in sorted(rate_before_thickening.items()))
+                            if rate_before_thickening else "")
                          + (f"; not run for N = {', '.join(map(str, missing))}, so the claim "
                             "for all N is not shown" if missing else "")))
     if eta_high_n36:
