@@ -195,6 +195,8 @@ class EngineCache:
         n_assemblies: resistance assemblies.
         n_force_evals: interparticle-force evaluations (pair searches).
         n_stresslets: stresslet evaluations.
+        kin_inf: ``(r_inf, R_VV_inf, (R_VE.E)_inf)``: the kinematic part of the cached
+            far field (3N x 3N and 3N), taken out of ``r_inf`` once per anchor.
     """
 
     r_inf: np.ndarray | None = field(default=None, repr=False)
@@ -207,6 +209,7 @@ class EngineCache:
     n_stresslets: int = 0
     force_params: PairForceParams | None = None
     box: object = field(default=None, repr=False)
+    kin_inf: tuple | None = field(default=None, repr=False)
 
 
 # ---------------------------------------------------------------------------
@@ -549,6 +552,93 @@ def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stressle
     return v.reshape(n, 3), stress, (i, j, dr)
 
 
+@njit(cache=True)
+def _add_pairs_kinematic_nb(rvv, rhs, ii, jj, dr, t11, t12, factors):
+    """Add each pair's R_VV blocks into ``rvv`` (3N x 3N) and its R_VE.E into ``rhs`` (3N).
+
+    The kinematic rows and columns of ``pair_blocks.add_pair_blocks_nb``'s four
+    blocks ((i,i) += B(s11, d), (j,j) += B(s11, -d), (i,j) += B(s12, d),
+    (j,i) += B(s12, d)^T; E = (0, 1/sqrt 2, 0)), without the 6N x 6N matrix.
+    """
+    s = 1.0 / math.sqrt(2.0)
+    blk = np.empty((6, 6))
+    for m in range(ii.shape[0]):
+        i = ii[m]
+        j = jj[m]
+        r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
+        dx = dr[m, 0] / r
+        dy = dr[m, 1] / r
+        for blkno in range(3):
+            if blkno == 0:
+                pair_block_nb(t11[m], factors, dx, dy, False, blk)
+                a0, b0 = i, i
+            elif blkno == 1:
+                pair_block_nb(t11[m], factors, -dx, -dy, False, blk)
+                a0, b0 = j, j
+            else:
+                pair_block_nb(t12[m], factors, dx, dy, True, blk)
+                a0, b0 = i, j
+            for p in range(3):
+                rhs[3 * a0 + p] += s * blk[p, 4]
+                for q in range(3):
+                    rvv[3 * a0 + p, 3 * b0 + q] += blk[p, q]
+            if blkno == 2:  # the transpose block (j, i)
+                for p in range(3):
+                    rhs[3 * j + p] += s * blk[4, p]
+                    for q in range(3):
+                        rvv[3 * j + p, 3 * i + q] += blk[q, p]
+
+
+def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
+    """Velocities for far field + exact lubrication without the 6N x 6N matrix (the
+    stepping evaluations, which need no stresslets).
+
+    Solves the system of :func:`solve_kinematics` for the matrix of
+    :func:`_assemble_ewald_exact` (tested equal): R_VV = (R_VV)_inf + sum over pairs
+    of the kinematic blocks of (R2B_exact - R2B_inf), the (R_VV)_inf part taken out of
+    the cached far field once per anchor (``cache.kin_inf``). Returns ``(v (N, 3),
+    ForceResult)``, or None when R_VV is not SPD (the caller's full path then raises
+    its diagnosis).
+    """
+    from sdrepro.hydro import two_sphere
+    from sdrepro.hydro.pair_blocks import KK_TO_SD
+    from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_subtract_nb
+    from sdrepro.neighbors import pairs_within
+
+    n = len(positions)
+    if cache.kin_inf is None or cache.kin_inf[0] is not r_inf:
+        rvv0 = np.empty((3 * n, 3 * n), order="F")
+        rhs0 = np.empty(3 * n)
+        _kinematic_system(r_inf, np.zeros((n, 3)), rvv0, rhs0)
+        cache.kin_inf = (r_inf, rvv0, rhs0)
+    _, rvv0, rhs0 = cache.kin_inf
+    i, j, dr = pairs_within(positions, box, strain, cutoff)
+    if params.active:
+        if cutoff >= params.range_cutoff:
+            fres = pair_forces(n, i, j, dr, params)
+        else:
+            fres = interparticle_forces(positions, box, strain, params)
+        cache.n_force_evals += 1
+    else:
+        fres = ForceResult(np.zeros((n, 2)), 0.0, 0)
+    rvv = rvv0.copy(order="F")
+    rhs = rhs0.copy()
+    rhs.reshape(n, 3)[:, :2] += fres.forces
+    if len(i):
+        r = np.sqrt(dr[:, 0] * dr[:, 0] + dr[:, 1] * dr[:, 1])
+        table = two_sphere.scalar_table(r, "exact")
+        r2b_inf_cheb_subtract_nb(r, 2.0 + two_sphere.MIN_GAP, CHEB_EDGES, CHEB_COEFFS, table)
+        _add_pairs_kinematic_nb(rvv, rhs, i, j, dr, np.ascontiguousarray(table[:, 0::2]),
+                                np.ascontiguousarray(table[:, 1::2]), KK_TO_SD)
+    c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
+    if info != 0 or not np.isfinite(c[-1, -1]):
+        return None
+    v, info = _dpotrs(c, rhs, lower=1)
+    if info != 0 or not np.all(np.isfinite(v)):
+        return None
+    return v.reshape(n, 3), fres
+
+
 def _cached_params(scene, cache: EngineCache):
     """The scene's pair-force parameters and box, made once per cache."""
     if cache.force_params is None:
@@ -562,6 +652,16 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
     positions = np.asarray(positions, dtype=float)
     n = len(positions)
     params, box = _cached_params(scene, cache)
+    lub = scene.lubrication
+    if (not want_stresslets and r_inf is not None and scene.far_field is not None and lub is not None
+            and lub.form == "exact" and n > 1):
+        fast = _kinematics_ewald_exact(positions, box, strain, r_inf, lub.cutoff, params, cache)
+        if fast is not None:  # else: not SPD, the full path below raises the diagnosis
+            cache.n_assemblies += 1
+            v, fres = fast
+            U = v[:, :2].copy()
+            U[:, 0] += positions[:, 1]
+            return Kinematics(U, v[:, 2] - 0.5, v, fres.forces, fres.virial)
     sparse = scene.far_field is None and scene.lubrication is not None and n >= SPARSE_MIN_N
     if sparse:
         tables = _sparse_tables(scene, positions, strain, box)

@@ -9,7 +9,8 @@ height ``≥ cutoff`` along y and columns of width ``≥ cutoff`` along x. For a
 particle in row ``r``, the rows ``r − 1, r, r + 1`` are searched; a row reached
 across the top (bottom) boundary holds images displaced by ``+δ`` (``−δ``) in
 x, so the searched columns are those overlapping ``[x − c ∓ δ, x + c ∓ δ]``.
-Fewer than three rows or columns fall back to the all-pairs loop. Both paths
+Fewer than three rows or columns, or fewer than :data:`CELL_MIN_N`
+particles, use the all-pairs loop. Both paths
 use the same minimum-image kernel, so they return the same pairs.
 """
 
@@ -23,6 +24,12 @@ from numba import njit
 from sdrepro.box import LeesEdwardsBox, minimum_image_nb, wrap_nb
 
 __all__ = ["pairs_within"]
+
+#: The cell list is used from this many particles on (and with >= 3 rows and
+#: columns). Measured on this machine (cutoff 4 a, phi_a = 0.74): all pairs
+#: 54 / 71 / 278 us and cells 176 / 185 / 328 us for N = 81 / 100 / 196; cells
+#: win at N = 400 (868 vs 1028 us).
+CELL_MIN_N = 300
 
 
 @njit(cache=True)
@@ -161,7 +168,7 @@ def pairs_within(
     wrap_nb(np.ascontiguousarray(pos), box.hx, box.hy, delta, wrapped)
     ncx = int(box.hx // c)
     ncy = int(box.hy // c)
-    if ncx >= 3 and ncy >= 3:
+    if ncx >= 3 and ncy >= 3 and len(pos) >= CELL_MIN_N:
         i, j, dr = _cell_pairs_nb(wrapped, box.hx, box.hy, delta, c, ncx, ncy)
         order = np.lexsort((j, i))
         i, j, dr = i[order], j[order], dr[order]

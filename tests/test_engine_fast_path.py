@@ -37,3 +37,47 @@ def test_fast_assembly_equals_build_resistance_with_direct_r2b_inf(monkeypatch):
     # each pair touches 4 blocks; the interpolant error enters with SD factors <= 4/3
     np.testing.assert_allclose(R, ref.matrix, rtol=0, atol=8 * CHEB_ACCURACY)
     assert np.max(np.abs(R - r_inf)) > 1.0  # the pair terms are really there
+
+
+def test_kinematic_path_equals_the_solve_of_the_assembled_matrix():
+    """The stepping evaluations (``_kinematics_ewald_exact``: R_VV and R_VE.E built from the
+    cached far field's kinematic part plus the pairs' kinematic blocks, no 6N x 6N matrix)
+    give the velocities of ``solve_kinematics`` on ``_assemble_ewald_exact``'s matrix, with
+    the interparticle forces, near contact (gap 1e-4 a) and across the sheared boundary (lattice spacing 2.4 a <
+    the 4 a cutoff)."""
+    from sdrepro.engine import EngineCache, _kinematics_ewald_exact, solve_kinematics
+    from sdrepro.forces import PairForceParams, interparticle_forces
+    from sdrepro.neighbors import pairs_within
+
+    rng = np.random.default_rng(5)
+    box = LeesEdwardsBox(12.0, 12.0)
+    g = (np.arange(5) + 0.5) * 12.0 / 5
+    x = np.column_stack([np.tile(g, 5), np.repeat(g, 5)]) + rng.uniform(-0.15, 0.15, (25, 2))
+    x[1] = x[0] + np.array([2.0001, 0.0])
+    n = len(x)
+    a = rng.normal(size=(6 * n, 6 * n))
+    r_inf = a @ a.T / (6 * n) + np.eye(6 * n)
+    params = PairForceParams(tau=47.656, gdot_star=6.575, tau1=1e6, gdot1_star=1.0)
+    cache = EngineCache()
+    i, j, dr = pairs_within(x, box, 0.37, 4.0)
+    assert np.any(np.abs(x[j, 1] - x[i, 1]) > 6.0)  # pairs across the sheared boundary
+    for strain in (0.37, 0.52):
+        v, fres = _kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache)
+        R, _ = _assemble_ewald_exact(x, box, strain, r_inf, 4.0)
+        ref_f = interparticle_forces(x, box, strain, params)
+        np.testing.assert_allclose(fres.forces, ref_f.forces, rtol=1e-13, atol=1e-13)
+        ref_v, _ = solve_kinematics(R, ref_f.forces)
+        rvv = np.linalg.cond(R.reshape(n, 6, n, 6)[:, :3, :, :3].reshape(3 * n, 3 * n))
+        np.testing.assert_allclose(v, ref_v, rtol=0, atol=1e-15 * rvv * np.max(np.abs(ref_v)))
+        assert np.max(np.abs(fres.forces)) > 1.0  # the near-contact pair pushes
+    kept = cache.kin_inf[1]
+    _kinematics_ewald_exact(x, box, 0.6, r_inf, 4.0, params, cache)
+    assert cache.kin_inf[1] is kept  # same far field: its kinematic part is reused
+    r_inf2 = r_inf + np.eye(6 * n)
+    v2, _ = _kinematics_ewald_exact(x, box, 0.6, r_inf2, 4.0, params, cache)
+    assert cache.kin_inf[0] is r_inf2  # a new anchor: taken out again
+    ref2, _ = solve_kinematics(_assemble_ewald_exact(x, box, 0.6, r_inf2, 4.0)[0],
+                               interparticle_forces(x, box, 0.6, params).forces)
+    np.testing.assert_allclose(v2, ref2, rtol=0, atol=1e-15 * rvv * np.max(np.abs(ref2)))
+    # not SPD: None, so that the caller's full path raises its diagnosis
+    assert _kinematics_ewald_exact(x, box, 0.6, -np.eye(6 * n), 4.0, params, EngineCache()) is None

@@ -23,7 +23,8 @@ def brute_pairs(pos, hx, hy, delta, cutoff):
 
 
 CASES = [
-    # (hx, hy, N, cutoff): cell-list path and all-pairs fallback path
+    # (hx, hy, N, cutoff): >= 3 cell rows and columns (cell path when forced), and the
+    # all-pairs fallback (9 x 8.5)
     (20.0, 18.0, 120, 4.0),
     (9.0, 8.5, 30, 4.0),
     (30.0, 12.0, 150, 3.0),
@@ -32,7 +33,12 @@ CASES = [
 
 @pytest.mark.parametrize("hx, hy, n, cutoff", CASES, ids=lambda v: str(v))
 @pytest.mark.parametrize("strain", [0.0, 0.17, 0.5, -2.3])
-def test_matches_brute_force(hx, hy, n, cutoff, strain):
+@pytest.mark.parametrize("cell_min_n", [0, None], ids=["cells", "default"])
+def test_matches_brute_force(hx, hy, n, cutoff, strain, cell_min_n, monkeypatch):
+    import sdrepro.neighbors as nbm
+
+    if cell_min_n is not None:  # force the cell list at these sizes
+        monkeypatch.setattr(nbm, "CELL_MIN_N", cell_min_n)
     rng = np.random.default_rng(int(100 * hx + n))
     pos = rng.uniform(-hx, 2 * hx, (n, 2)) * np.array([1.0, hy / hx])
     box = LeesEdwardsBox(hx, hy)
