@@ -53,6 +53,8 @@ from sdrepro import rheology
 from sdrepro.box import offset_nb as _offset_nb, wrap_nb as _wrap_nb
 from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces
 from sdrepro.hydro.pair_blocks import pair_block_nb
+from sdrepro.hydro.two_body_far import r2b_inf_cheb_into, r2b_inf_into
+from sdrepro.hydro.two_sphere import _exact_kernel
 from sdrepro import integrate as _integrate_mod
 from sdrepro.integrate import History, get_integrator
 
@@ -553,30 +555,57 @@ def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stressle
 
 
 @njit(cache=True)
-def _add_pairs_kinematic_nb(rvv, rhs, ii, jj, dr, t11, t12, factors):
+def _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
+                                  factors):
     """Add each pair's R_VV blocks into ``rvv`` (3N x 3N) and its R_VE.E into ``rhs`` (3N).
 
     The kinematic rows and columns of ``pair_blocks.add_pair_blocks_nb``'s four
     blocks ((i,i) += B(s11, d), (j,j) += B(s11, -d), (i,j) += B(s12, d),
-    (j,i) += B(s12, d)^T; E = (0, 1/sqrt 2, 0)), without the 6N x 6N matrix.
-    """
+    (j,i) += B(s12, d)^T; E = (0, 1/sqrt 2, 0)) for the scalars of
+    :func:`_assemble_ewald_exact`: the exact two-sphere scalars
+    (``two_sphere.scalars_into``, gap floored at ``min_gap``) minus R2B_inf from the
+    Chebyshev interpolant at the same floored distance
+    (``two_body_far.r2b_inf_cheb_subtract_nb``), made per pair in place, without the
+    6N x 6N matrix or the (P, 22) tables. The tables passed hold the leading scalars
+    only (:data:`_KIN_SCALARS`): the M letters enter the stresslet rows alone."""
     s = 1.0 / math.sqrt(2.0)
+    nk = g.shape[0]  # the leading scalars the tables hold (_KIN_SCALARS)
     blk = np.empty((6, 6))
+    row = np.empty(nk)
+    inf = np.empty(nk)
+    inf_all = np.empty(22)
+    t11 = np.zeros(11)  # the letters beyond the tables (M) stay 0: they enter no kinematic entry
+    t12 = np.zeros(11)
     for m in range(ii.shape[0]):
         i = ii[m]
         j = jj[m]
         r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
+        xi = r - 2.0
+        if not (xi >= min_gap):
+            xi = min_gap
+        r_floor = 2.0 + min_gap
+        _exact_kernel(xi, g, near, panels, far, row)
+        reff = r if r > r_floor else r_floor
+        if edges[0] <= reff <= edges[edges.shape[0] - 1]:
+            r2b_inf_cheb_into(reff, edges, coef, inf)
+        else:  # beyond the interpolant (a cutoff > 14 a): the direct inverse, all 22
+            r2b_inf_into(reff, inf_all)
+            for k in range(nk):
+                inf[k] = inf_all[k]
+        for k in range(nk // 2):
+            t11[k] = row[2 * k] - inf[2 * k]
+            t12[k] = row[2 * k + 1] - inf[2 * k + 1]
         dx = dr[m, 0] / r
         dy = dr[m, 1] / r
         for blkno in range(3):
             if blkno == 0:
-                pair_block_nb(t11[m], factors, dx, dy, False, blk)
+                pair_block_nb(t11, factors, dx, dy, False, blk)
                 a0, b0 = i, i
             elif blkno == 1:
-                pair_block_nb(t11[m], factors, -dx, -dy, False, blk)
+                pair_block_nb(t11, factors, -dx, -dy, False, blk)
                 a0, b0 = j, j
             else:
-                pair_block_nb(t12[m], factors, dx, dy, True, blk)
+                pair_block_nb(t12, factors, dx, dy, True, blk)
                 a0, b0 = i, j
             for p in range(3):
                 rhs[3 * a0 + p] += s * blk[p, 4]
@@ -587,6 +616,27 @@ def _add_pairs_kinematic_nb(rvv, rhs, ii, jj, dr, t11, t12, factors):
                     rhs[3 * j + p] += s * blk[4, p]
                     for q in range(3):
                         rvv[3 * j + p, 3 * i + q] += blk[q, p]
+
+
+#: Scalars the kinematic rows need, a prefix of SCALAR_NAMES: XA..YH (11 and 12), 16 of
+#: 22 (pair_block_nb reads A, B, C (Y^C only), G, H for R_VV and R_VE; M for R_SE alone).
+_KIN_SCALARS = 16
+_KIN_TABLES = None
+
+
+def _kin_tables():
+    """The exact-kernel and R2B_inf interpolant tables cut to :data:`_KIN_SCALARS` columns."""
+    global _KIN_TABLES
+    if _KIN_TABLES is None:
+        from sdrepro.hydro import two_sphere as ts
+        from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES
+
+        assert ts.SCALAR_NAMES[_KIN_SCALARS - 1] == "YH12" and ts.SCALAR_NAMES[_KIN_SCALARS] == "XM11"
+        k = _KIN_SCALARS
+        c = np.ascontiguousarray
+        _KIN_TABLES = (c(ts._EX_G[:k]), c(ts._EX_NEAR[:k]), c(ts._EX_PANELS[:, :k, :]),
+                       c(ts._EX_FAR[:, :k]), c(CHEB_EDGES), c(CHEB_COEFFS[:, :, :k]))
+    return _KIN_TABLES
 
 
 def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
@@ -602,7 +652,6 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     """
     from sdrepro.hydro import two_sphere
     from sdrepro.hydro.pair_blocks import KK_TO_SD
-    from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_subtract_nb
     from sdrepro.neighbors import pairs_within
 
     n = len(positions)
@@ -625,11 +674,8 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     rhs = rhs0.copy()
     rhs.reshape(n, 3)[:, :2] += fres.forces
     if len(i):
-        r = np.sqrt(dr[:, 0] * dr[:, 0] + dr[:, 1] * dr[:, 1])
-        table = two_sphere.scalar_table(r, "exact")
-        r2b_inf_cheb_subtract_nb(r, 2.0 + two_sphere.MIN_GAP, CHEB_EDGES, CHEB_COEFFS, table)
-        _add_pairs_kinematic_nb(rvv, rhs, i, j, dr, np.ascontiguousarray(table[:, 0::2]),
-                                np.ascontiguousarray(table[:, 1::2]), KK_TO_SD)
+        _add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, two_sphere.MIN_GAP, *_kin_tables(),
+                                      KK_TO_SD)
     c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
     if info != 0 or not np.isfinite(c[-1, -1]):
         return None

@@ -81,3 +81,24 @@ def test_kinematic_path_equals_the_solve_of_the_assembled_matrix():
     np.testing.assert_allclose(v2, ref2, rtol=0, atol=1e-15 * rvv * np.max(np.abs(ref2)))
     # not SPD: None, so that the caller's full path raises its diagnosis
     assert _kinematics_ewald_exact(x, box, 0.6, -np.eye(6 * n), 4.0, params, EngineCache()) is None
+
+
+def test_kinematic_path_beyond_the_r2b_inf_interpolant():
+    """Pairs farther than the R2B_inf interpolant's 16 a (a cutoff of 17 a in a 36 a cell)
+    take the direct inverse in the kinematic path too."""
+    from sdrepro.engine import EngineCache, _kinematics_ewald_exact, solve_kinematics
+    from sdrepro.forces import PairForceParams
+    from sdrepro.hydro.two_body_far import CHEB_EDGES
+
+    rng = np.random.default_rng(11)
+    box = LeesEdwardsBox(36.0, 36.0)
+    g = (np.arange(3) + 0.5) * 12.0
+    x = np.column_stack([np.tile(g, 3), np.repeat(g, 3)]) + rng.uniform(-2.0, 2.0, (9, 2))
+    n = len(x)
+    a = rng.normal(size=(6 * n, 6 * n))
+    r_inf = a @ a.T / (6 * n) + np.eye(6 * n)
+    v, _ = _kinematics_ewald_exact(x, box, 0.2, r_inf, 17.0, PairForceParams(), EngineCache())
+    R, (i, j, dr) = _assemble_ewald_exact(x, box, 0.2, r_inf, 17.0)
+    assert np.max(np.hypot(dr[:, 0], dr[:, 1])) > CHEB_EDGES[-1]
+    ref, _ = solve_kinematics(R, np.zeros((n, 2)))
+    np.testing.assert_allclose(v, ref, rtol=0, atol=1e-13 * np.max(np.abs(ref)))
