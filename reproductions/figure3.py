@@ -94,7 +94,7 @@ def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: 
                  disordered=None, seed: int = SEED_SEQUENTIAL, hs_seed: int = SEED_HARD_SPHERE,
                  first_init: str = "random", first_path: str | None = None,
                  progress: bool = True, label_prefix: str = "gdot", log=print,
-                 extend_ordered: bool = True) -> dict:
+                 extend_ordered: bool = True, jobs: int = 1) -> dict:
     """Run (or reuse) the sequential protocol; returns {rate: RunResult} (inf for hard spheres).
 
     Args:
@@ -116,36 +116,77 @@ def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: 
             extended to the ordered T_s (500): "T_s = 500 while ordered and
             150 when disordered" (issue 6; paper section 3 opening paragraph).
             Hard spheres are never extended.
+        jobs: with >= 2 the gdot* = inf run (independent of the sequence) runs in a
+            second process, without progress bar, while the sequence runs here.
     """
     is_dis = rs.is_disordered_rate if disordered is None else disordered
     results = {}
-    prev = None
     todo = list(rates) + ([INF] if hard_spheres else [])
+    pool = hs_future = None
+    if hard_spheres and jobs >= 2:
+        import concurrent.futures as cf
+        import multiprocessing as mp
+
+        label = rs.rate_label(INF, label_prefix)
+        d = _hard_sphere_scene(fidelity, n, label, durations, hs_seed)
+        # spawn: a fresh interpreter (no forked numba / BLAS state)
+        pool = cf.ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+        hs_future = pool.submit(rs.ensure_run, d, out / "runs" / label, progress=False)
+        t_hs = time.perf_counter()
+        log(f"[{len(todo)}/{len(todo)}] {label}: running in a second process")
+    total = len(todo)
+    try:
+        _sequence(results, todo[:-1] if pool is not None else todo, total, is_dis, extend_ordered,
+                  durations, label_prefix, hs_seed, first_init, seed, first_path, fidelity, n, out,
+                  progress, log)
+    finally:
+        if pool is not None:
+            try:
+                res = hs_future.result()  # RunFailed (checkpoint kept) propagates
+                results[INF] = res
+                log(f"[{total}/{total}] {rs.rate_label(INF, label_prefix)}: "
+                    f"{res.action} in {time.perf_counter() - t_hs:.1f} s (second process, run "
+                    f"wall {res.wall_s:.1f} s), eta_mean(summary) = {res.summary.get('eta_mean')}")
+            finally:
+                pool.shutdown()
+    return results
+
+
+def _hard_sphere_scene(fidelity, n, label, durations, hs_seed) -> dict:
+    """The gdot* = inf scene: random start (``hs_seed``), disordered numerics."""
+    return rs.paper_scene(INF, fidelity, n=n, name=f"figure-n{n}-{label}", disordered=True,
+                          duration=durations[1], init="random", seed=hs_seed)
+
+
+def _sequence(results, todo, total, is_dis, extend_ordered, durations, label_prefix, hs_seed,
+              first_init, seed, first_path, fidelity, n, out, progress, log):
+    """The loop of :func:`run_protocol` over ``todo`` (rates, maybe inf last) of ``total``."""
+    prev = None
     for k, rate in enumerate(todo):
         dis = bool(is_dis(rate)) if rate != INF else True
         extend = extend_ordered and rate != INF
         duration = durations[1] if dis else durations[0]
         label = rs.rate_label(rate, label_prefix)
         if rate == INF:
-            kw = dict(init="random", seed=hs_seed)
-        elif prev is None:
-            kw = dict(init=first_init, seed=seed if first_init == "random" else None,
-                      path=first_path)
+            d = _hard_sphere_scene(fidelity, n, label, durations, hs_seed)
         else:
-            kw = dict(init="run", path=f"../{prev}")
-        d = rs.paper_scene(rate, fidelity, n=n, name=f"figure-n{n}-{label}", disordered=dis,
-                           duration=duration, **kw)
+            if prev is None:
+                kw = dict(init=first_init, seed=seed if first_init == "random" else None,
+                          path=first_path)
+            else:
+                kw = dict(init="run", path=f"../{prev}")
+            d = rs.paper_scene(rate, fidelity, n=n, name=f"figure-n{n}-{label}", disordered=dis,
+                               duration=duration, **kw)
         run_dir = out / "runs" / label
         t0 = time.perf_counter()
         res = _ensure_with_extension(d, run_dir, dis and extend, n,
                                      rs._get_fidelity(fidelity).duration_ordered
                                      if durations[0] is None else durations[0], progress)
-        log(f"[{k + 1}/{len(todo)}] {label}: {res.action} in {time.perf_counter() - t0:.1f} s "
+        log(f"[{k + 1}/{total}] {label}: {res.action} in {time.perf_counter() - t0:.1f} s "
             f"(run wall {res.wall_s:.1f} s), eta_mean(summary) = {res.summary.get('eta_mean')}")
         results[rate] = res
         if rate != INF:
             prev = label
-    return results
 
 
 def _ensure_with_extension(d: dict, run_dir: Path, extend: bool, n: int, t_ordered: float,
@@ -491,6 +532,9 @@ def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
     p.add_argument("--duration-disordered", type=float, default=None,
                    help="T_s of disordered runs [strain] (default: the level's)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
+    p.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1),
+                   help="processes: >= 2 runs gdot* = inf beside the sequence (default: "
+                        "2 where there are 2 cores)")
     p.add_argument("--no-plot", action="store_true", help="skip the PNG")
     p.add_argument("--accuracy-cost", action="store_true",
                    help="only the paper-vs-standard comparison (COMPARE_CASES) -> "
@@ -548,7 +592,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         results = run_protocol(out, args.fidelity, rates, hard_spheres=not args.no_hard_spheres,
                                durations=(args.duration_ordered, args.duration_disordered),
-                               progress=not args.quiet)
+                               progress=not args.quiet, jobs=args.jobs)
     except rs.RunFailed as exc:
         print(f"figure3.py: {exc}\nfigure3.py: rerun the same command to resume.", file=sys.stderr)
         return 1

@@ -325,6 +325,22 @@ def test_protocol_chains_rates_and_resumes(tmp_path, stub):
     assert stub.calls == calls  # the resumed run was already at its end: nothing recomputed
 
 
+def test_protocol_runs_hard_spheres_in_a_second_process(tmp_path):
+    """jobs=2: the gdot* = inf run goes to a second process beside the sequence; its scene
+    is the sequential loop's (a jobs=1 rerun reuses it)."""
+    fig3 = load_script("figure3")
+    lines = []
+    res = fig3.run_protocol(tmp_path, "quick", (5.0,), hard_spheres=True, durations=(0.3, 0.3),
+                            progress=False, log=lines.append, jobs=2)
+    assert sorted(res) == [5.0, fig3.INF]
+    assert res[fig3.INF].action == "started" and res[fig3.INF].scene.particles.init == "random"
+    assert res[fig3.INF].scene.particles.seed == fig3.SEED_HARD_SPHERE
+    assert any("second process" in line for line in lines)
+    again = fig3.run_protocol(tmp_path, "quick", (5.0,), hard_spheres=True, durations=(0.3, 0.3),
+                              progress=False, log=lines.append, jobs=1)
+    assert [again[g].action for g in (5.0, fig3.INF)] == ["reused", "reused"]
+
+
 # ---------------------------------------------------------------------------
 # figure 3 verdict logic on synthetic numbers
 # ---------------------------------------------------------------------------
