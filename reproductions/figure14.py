@@ -145,20 +145,21 @@ def main(argv: list[str] | None = None) -> int:
     hist_rows = {k: figure3.analyse(r, n=k[0]) for k, r in history.items()}
     before, before_rate = {}, {}
     for n, rr in rows.items():
-        ordered = [g for g, r in rr.items() if not r["disordered"]]
+        ordered = [g for g, r in rr.items() if r["ordered"]]
         if ordered:
             g0 = max(ordered)
             before[n] = rr[g0]["eta_mean"]
             before_rate[n] = (g0, any(r["disordered"] for g, r in rr.items() if g > g0))
     high36 = {g: r["eta_mean"] for g, r in rows.get(36, {}).items() if g >= 20.0}
     dis36 = {g: r["disordered"] for g, r in rows.get(36, {}).items()}
+    kept36 = {g: r["ordered"] for g, r in rows.get(36, {}).items()}
     verdict_list = evaluate_system_size(
         eta_before_thickening=before or None, eta_high_n36=high36 or None,
-        disorders_n36=dis36 or None,
+        disorders_n36=dis36 or None, ordered_n36=kept36 or None,
         history={k: r["disordered"] for k, r in hist_rows.items()} or None,
         rate_before_thickening=before_rate or None)
     meta = {"fidelity": args.fidelity, "sizes": list(sizes), "runs_from_n25": str(runs_from),
-            "highest_ordered_rate": {str(n): max((g for g, r in rr.items() if not r["disordered"]),
+            "highest_ordered_rate": {str(n): max((g for g, r in rr.items() if r["ordered"]),
                                                  default=None) for n, rr in rows.items()},
             "wall_s_runs": {f"N={n},gdot={g:g}": r["wall_s"] for n, rr in rows.items()
                             for g, r in rr.items()},

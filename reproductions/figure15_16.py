@@ -67,23 +67,21 @@ def highest_ordered_rate(n: int, fidelity: str) -> float:
 
     from sdrepro.analysis.evaluate import critical_shear_rate
 
-    dis = {}
+    dis, kept = {}, {}
     for g in oc.store.PAPER_RATES:
         d = oc.sequential_run(n, g, fidelity)
         if not (d / "summary.json").is_file():
             break
-        dis[g] = figure3.analyse(oc.store.load_run(d), n=n)["disordered"]
-    crit = critical_shear_rate(dis)
-    below = [g for g in dis if g < crit]
+        row = figure3.analyse(oc.store.load_run(d), n=n)
+        dis[g], kept[g] = row["disordered"], row["ordered"]
+    crit = critical_shear_rate(dis, kept)
+    below = [g for g in dis if g < crit and kept[g]]
     if crit == float("inf"):
         # no transition among the stored runs: the highest ordered one (the paper's
         # rate once the protocol reaches it; lower while figure 14 was run with
         # --max-rate), else the paper's rate
-        ordered = [g for g, d in dis.items() if not d]
-        return max(ordered) if ordered else START_RATE[n]
-    if not below:
-        return START_RATE[n]
-    return max(below)
+        below = [g for g in kept if kept[g]]
+    return max(below) if below else START_RATE[n]
 
 
 def main(argv: list[str] | None = None) -> int:

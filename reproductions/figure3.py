@@ -232,6 +232,9 @@ def analyse(res, n: int = 25) -> dict:
         "t_s": float(t[-1]), "n_avg": ta.n_samples, "eta_max": float(eta[k]),
         "t_eta_max": float(t[k]), "psi_mean": float(np.mean(inter.psi[sel])),
         "between_layer_fraction": frac, "disordered": bool(disordered),
+        # kept its layers: ordered at some point and never disordered (a random start
+        # that never orders is neither)
+        "ordered": bool(inter.ordered and not disordered),
         "min_gap": res.summary.get("min_gap"), "overlaps": res.summary.get("overlaps"),
         "steps": res.metadata.get("steps"), "wall_s": res.wall_s, "action": res.action,
     }
@@ -263,10 +266,11 @@ def verdicts(rows: dict, meta: dict) -> VerdictTable:
     else:
         missing.append("V3_eta_plateau")
     dis = {g: r["disordered"] for g, r in rows.items() if g != INF}
+    kept = {g: r.get("ordered", not r["disordered"]) for g, r in rows.items() if g != INF}
     if dis:
-        table.add(judge("V4_critical_shear_rate_N25", critical_shear_rate(dis), claims=claims,
+        table.add(judge("V4_critical_shear_rate_N25", critical_shear_rate(dis, kept), claims=claims,
                         reason="first order-to-disorder transition on increasing gdot (lowest "
-                               "disordering rate above an ordered one; a run disorders when "
+                               "disordering rate above one that kept its layers; a run disorders when "
                                "psi < 0.6 for >= 5 strain ending after T_e; random starts that "
                                "never order excluded); disordered: "
                                + ", ".join(f"{g:g}" for g, d in sorted(dis.items()) if d)

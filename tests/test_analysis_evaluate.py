@@ -223,6 +223,11 @@ def test_system_size_claims():
     assert critical_shear_rate(seq) == 12.0 and lowest_disordering_rate(seq) == 0.1
     assert critical_shear_rate({0.1: True, 1.0: True}) == INF  # never ordered: no transition
     assert critical_shear_rate({5.0: False, 10.0: True, 12.0: False, 15.0: True}) == 10.0
+    # a never-ordered random start (not "disordered", not ordered either) is no transition's
+    # lower side
+    never = {0.1: False, 0.2: True, 0.5: False, 10.0: False, 12.0: True}
+    kept = {0.1: False, 0.2: False, 0.5: True, 10.0: True, 12.0: False}
+    assert critical_shear_rate(never) == 0.2 and critical_shear_rate(never, kept) == 12.0
     history = {(36, 1.0): True, (36, 5.0): False, (100, 1.0): True, (100, 5.0): False}
     dy = {n: growth_series(0.12, rng) for n in (25, 36, 81, 100)}
     vs = evaluate_system_size(eta_before_thickening={25: 4.1, 36: 3.9, 81: 4.2, 100: 4.0},

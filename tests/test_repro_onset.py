@@ -223,8 +223,11 @@ def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
 
     monkeypatch.setattr(oc, "sequential_run", seq)
     monkeypatch.setattr(oc.store, "load_run", lambda d: d)
-    monkeypatch.setattr(figure3, "analyse",
-                        lambda d, n=25: {"disordered": outcome[float(d.name.split("_")[1])]})
+    def analyse(d, n=25):  # True: disordered, False: kept its layers, "never": never ordered
+        o = outcome[float(d.name.split("_")[1])]
+        return {"disordered": o is True, "ordered": o is False}
+
+    monkeypatch.setattr(figure3, "analyse", analyse)
     assert f15.highest_ordered_rate(36, "standard") == 10.0
     outcome[12.0] = False
     assert f15.highest_ordered_rate(36, "standard") == 12.0
@@ -236,6 +239,12 @@ def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
     assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]
     outcome.update({0.1: True, 0.2: True})  # only disordered runs stored: the paper's rate
     assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]
+    # N = 81's protocol: a random start that never orders (neither disordered nor ordered),
+    # a disordered 0.2 1/s run, then layers from 0.5 to 10 1/s: not a transition at 0.2
+    outcome.clear()
+    outcome.update({0.1: "never", 0.2: True, 0.5: False, 1.0: False, 2.0: False, 5.0: False,
+                    10.0: False})
+    assert f15.highest_ordered_rate(81, "standard") == 10.0
     assert f15.highest_ordered_rate(36, "quick") == f15.START_RATE[36]
 
 

@@ -76,7 +76,8 @@ def _all_in_band(values: Mapping, band) -> bool:
     return bool(values) and all(in_band(float(v), band) for v in values.values())
 
 
-def critical_shear_rate(disorders: Mapping[float, bool]) -> float:
+def critical_shear_rate(disorders: Mapping[float, bool],
+                        ordered: Mapping[float, bool] | None = None) -> float:
     """Critical shear rate of the order-disorder transition (V4, Z3) [s^-1]; inf if none.
 
     Rule: the lowest simulated rate whose run disorders while the next lower
@@ -88,10 +89,16 @@ def critical_shear_rate(disorders: Mapping[float, bool]) -> float:
     ordered run (the partially ordered 0.1 s^-1 run from the random start, in
     the shear-thinning regime), is not that transition; see
     :func:`lowest_disordering_rate` for the literal reading.
+
+    ``ordered`` (rate -> the run kept its layers): what "stayed ordered" means for
+    the lower rate; by default "did not disorder", which also counts a random
+    start that never ordered (excluded from ``disorders``) as ordered -- pass it
+    where such runs occur (N = 81's 0.1 s^-1 run is one).
     """
     rates = sorted(disorders)
     for lo, hi in zip(rates, rates[1:]):
-        if disorders[hi] and not disorders[lo]:
+        kept = ordered[lo] if ordered is not None and lo in ordered else not disorders[lo]
+        if disorders[hi] and kept:
             return float(hi)
     return INF
 
@@ -359,6 +366,7 @@ def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=N
 def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = None,
                          eta_high_n36: Mapping[float, float] | None = None,
                          disorders_n36: Mapping[float, bool] | None = None,
+                         ordered_n36: Mapping[float, bool] | None = None,
                          history: Mapping[tuple, bool] | None = None,
                          rate_before_thickening: Mapping[int, tuple] | None = None,
                          delta_y: Mapping[int, tuple] | None = None,
@@ -370,6 +378,7 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
         eta_before_thickening: N -> time-averaged eta at the highest ordered rate.
         eta_high_n36: shear rate (>= 20) -> time-averaged eta, N = 36.
         disorders_n36: shear rate -> whether the N = 36 run disordered.
+        ordered_n36: shear rate -> whether it kept its layers (``critical_shear_rate``).
         history: ``(N, start_rate)`` -> whether the 10 s^-1 run disordered, for
             N in (36, 100) and start_rate in (1, 5).
         rate_before_thickening: N -> ``(rate, disordering rate above it was run)``, the
@@ -398,7 +407,7 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
         out.append(judge("Z2_eta_high_N36", dict(eta_high_n36), passed=_all_in_band(eta_high_n36, band),
                          claims=claims, deviations=deviations, reason=f"every rate >= 20 in band {band}"))
     if disorders_n36:
-        out.append(judge("Z3_critical_N36", critical_shear_rate(disorders_n36), claims=claims,
+        out.append(judge("Z3_critical_N36", critical_shear_rate(disorders_n36, ordered_n36), claims=claims,
                          deviations=deviations,
                          reason="first order-to-disorder transition on increasing gdot "
                                 "(lowest disordering rate above an ordered one)"))
