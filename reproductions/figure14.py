@@ -88,6 +88,20 @@ def plan(fidelity: str) -> dict:
             100: (tuple(g for g in full if g <= 15.0), "random")}
 
 
+def _complete(run_dir: Path) -> bool:
+    return (run_dir / "summary.json").is_file()
+
+
+def stored_prefix(out: Path, rates, prefix: str) -> tuple:
+    """The leading ``rates`` whose runs (``out/runs/<prefix>_<rate>``) are complete."""
+    done = []
+    for g in rates:
+        if not _complete(out / "runs" / rs.rate_label(g, prefix)):
+            break
+        done.append(g)
+    return tuple(done)
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="figure14.py", description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
@@ -98,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-rate", type=float, default=None,
                    help="stop each N's sequential protocol at this rate [1/s] (a partial "
                         "study; rerun without it to complete, finished runs are reused)")
+    p.add_argument("--stored-only", action="store_true",
+                   help="run nothing: each N's protocol up to its first rate without a "
+                        "complete stored run (a report while long runs go on elsewhere)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
@@ -125,6 +142,10 @@ def main(argv: list[str] | None = None) -> int:
                 continue
             if args.max_rate is not None:
                 rates = tuple(g for g in rates if g <= args.max_rate)
+            if args.stored_only:
+                rates = stored_prefix(out, rates, f"n{n}_gdot")
+                if not rates:
+                    continue
             dis = (lambda g, lim=REPULSION_FROM[n]: g >= lim)
             results[n] = figure3.run_protocol(out, args.fidelity, rates, n=n, hard_spheres=False,
                                               disordered=dis, seed=SEEDS[n], first_init=first,
@@ -132,6 +153,8 @@ def main(argv: list[str] | None = None) -> int:
             if n in (36, 100) and 1.0 in results[n] and 10.0 in rates:
                 src = results[n][1.0].run_dir
                 label = f"n{n}_from1_gdot_10"
+                if args.stored_only and not _complete(out / "runs" / label):
+                    continue
                 d = rs.paper_scene(10.0, args.fidelity, n=n, init="run", path=f"../{src.name}",
                                    disordered=dis(10.0), name=f"figure14-{label}")
                 history[(n, 1.0)] = rs.ensure_run(d, out / "runs" / label, progress=progress)

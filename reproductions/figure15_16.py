@@ -87,18 +87,28 @@ def highest_ordered_rate(n: int, fidelity: str) -> float:
 def main(argv: list[str] | None = None) -> int:
     p = oc.base_parser(__doc__.splitlines()[0], "figure15")
     p.add_argument("--sizes", default="25,36,81,100", help="comma-separated N (perfect squares)")
+    p.add_argument("--start-rates", default="",
+                   help="N=rate[,N=rate]: the ordered start's rate [1/s] for these N instead of "
+                        "the section 3.4 rule (highest_ordered_rate), e.g. 100=10")
     p.add_argument("--no-plot", action="store_true")
     args = p.parse_args(argv)
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     bad = [n for n in sizes if n not in START_RATE]
     if bad:
         p.error(f"--sizes: {bad} not among {sorted(START_RATE)}; pick from those")
+    try:
+        forced = {int(a): float(b) for a, b in
+                  (item.split("=") for item in args.start_rates.split(",") if item.strip())}
+    except ValueError:
+        p.error(f"--start-rates: expected N=rate[,N=rate], got {args.start_rates!r}")
+    if set(forced) - set(START_RATE):
+        p.error(f"--start-rates: N must be among {sorted(START_RATE)}")
     clock = oc.Clock()
     out, runs_dir, quiet = Path(args.out), Path(args.runs), not args.verbose
     out.mkdir(parents=True, exist_ok=True)
     series, info, snap, fits = {}, {}, {}, {}
     for n in sizes:
-        rate0 = highest_ordered_rate(n, args.fidelity)
+        rate0 = forced.get(n) or highest_ordered_rate(n, args.fidelity)
         start = oc.ordered_start(runs_dir, args.fidelity, rate=rate0, n=n, quiet=quiet)
         eta0 = oc.ordered_eta(start)
         base = None if oc.store.FIDELITY[args.fidelity].quick else BASE_LENGTH.get(n)
@@ -113,7 +123,9 @@ def main(argv: list[str] | None = None) -> int:
         k = int(np.argmin(np.abs(run.traj.t - t_show)))
         shaded = sorted(_doub.doublet_members(found)) if found else list(track.members)
         snap[n] = (run.traj, k, shaded)
-        info[n] = {"start": start.name, "start_rate": rate0, "eta0": eta0, "run": run.name,
+        info[n] = {"start": start.name, "start_rate": rate0,
+                   "start_rule": "--start-rates" if n in forced else "highest_ordered_rate",
+                   "eta0": eta0, "run": run.name,
                    "onset": onset, "pair": list(track.members), "how": how,
                    "doublets_found": len(found), "initial_delta_y": float(track.delta_y[0]),
                    "engine_wall_s": start.wall_s + run.wall_s,

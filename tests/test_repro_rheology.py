@@ -592,3 +592,16 @@ def test_figure4_continues_a_run_and_joins_the_trajectories(tmp_path, stub):
     calls = stub.calls
     again, _ = fig4.continued(src, 5.0, tmp_path / "cont", progress=False)
     assert stub.calls == calls and again.action == "reused"
+
+
+def test_figure14_stored_prefix_stops_at_the_first_incomplete_run(tmp_path):
+    """``figure14.py --stored-only`` analyses each N's protocol up to its first rate
+    without a complete stored run (summary.json), and runs nothing."""
+    fig14 = load_script("figure14")
+    for g, complete in ((0.1, True), (0.2, True), (0.5, False), (1.0, True)):
+        d = tmp_path / "runs" / rs.rate_label(g, "n100_gdot")
+        d.mkdir(parents=True)
+        if complete:
+            (d / "summary.json").write_text("{}")
+    assert fig14.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n100_gdot") == (0.1, 0.2)
+    assert fig14.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n81_gdot") == ()
