@@ -52,6 +52,12 @@ START_RATE = {25: 10.0, 36: 15.0, 81: 10.0, 100: 15.0}
 #: N = 25 run is figures 6 and 8's 20 s^-1 run.
 
 
+def _first_nonzero(y) -> float:
+    """The first nonzero Delta y_D sample (a layered start can have Delta y_D(0) = 0 exactly)."""
+    nz = np.flatnonzero(np.asarray(y) > 0)
+    return float(y[nz[0]]) if nz.size else 0.0
+
+
 def highest_ordered_rate(n: int, fidelity: str) -> float:
     """The start rate for N (section 3.4: "simulations at the highest shear rate for
     which the sliding layer microstructure was maintained"): at paper/standard
@@ -143,6 +149,10 @@ def main(argv: list[str] | None = None) -> int:
                       reason=f"exponential growth (window >= {oc.MIN_FIT_POINTS} samples, "
                              f"R^2 >= 0.95, >= {MIN_GROWTH_DECADES} decade) for every N; initial "
                              f"Delta y_D reported"
+                             + "; initial Delta y_D (first nonzero sample) "
+                             + ", ".join(f"N = {n}: {_first_nonzero(series[n][1]):.1e}"
+                                         for n in sizes)
+                             + " (paper: ~1e-10 for N = 25, 81, ~1e-2 for N = 36, 100)"
                              + (f"; not run for N = {', '.join(map(str, missing))} (--sizes), so "
                                 "the claim for all N is not shown" if missing else ""))]
     oc.write_csv(out / "figure16.csv", ["N", "t", "delta_y_d"],
