@@ -135,20 +135,28 @@ def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: 
         t_hs = time.perf_counter()
         log(f"[{len(todo)}/{len(todo)}] {label}: running in a second process")
     total = len(todo)
+    failed = None
     try:
         _sequence(results, todo[:-1] if pool is not None else todo, total, is_dis, extend_ordered,
                   durations, label_prefix, hs_seed, first_init, seed, first_path, fidelity, n, out,
                   progress, log)
-    finally:
-        if pool is not None:
-            try:
-                res = hs_future.result()  # RunFailed (checkpoint kept) propagates
-                results[INF] = res
-                log(f"[{total}/{total}] {rs.rate_label(INF, label_prefix)}: "
-                    f"{res.action} in {time.perf_counter() - t_hs:.1f} s (second process, run "
-                    f"wall {res.wall_s:.1f} s), eta_mean(summary) = {res.summary.get('eta_mean')}")
-            finally:
-                pool.shutdown()
+    except BaseException as exc:  # Ctrl-C reaches both processes: wait for the other's checkpoint
+        failed = exc
+    if pool is not None:
+        try:
+            res = hs_future.result()  # RunFailed (checkpoint kept) propagates
+            results[INF] = res
+            log(f"[{total}/{total}] {rs.rate_label(INF, label_prefix)}: "
+                f"{res.action} in {time.perf_counter() - t_hs:.1f} s (second process, run "
+                f"wall {res.wall_s:.1f} s), eta_mean(summary) = {res.summary.get('eta_mean')}")
+        except rs.RunFailed as exc:
+            if failed is None:
+                raise
+            log(f"{rs.rate_label(INF, label_prefix)} (second process): {exc}")
+        finally:
+            pool.shutdown()
+    if failed is not None:
+        raise failed  # the sequence's own failure first
     return results
 
 

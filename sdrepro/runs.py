@@ -113,6 +113,9 @@ class RunFailed(RuntimeError):
         self.exit_code = int(exit_code)
         super().__init__(message)
 
+    def __reduce__(self):  # picklable, so that it crosses a process pool (figure3 --jobs)
+        return (type(self), (self.run_dir, self.exit_code, str(self)))
+
 
 @dataclass(frozen=True)
 class Fidelity:

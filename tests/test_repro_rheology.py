@@ -605,3 +605,14 @@ def test_figure14_stored_prefix_stops_at_the_first_incomplete_run(tmp_path):
             (d / "summary.json").write_text("{}")
     assert fig14.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n100_gdot") == (0.1, 0.2)
     assert fig14.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n81_gdot") == ()
+
+
+def test_run_failed_crosses_a_process_boundary():
+    """RunFailed pickles with its fields (figure3 --jobs gets it back from the second process;
+    unpicklable, the pool reported a BrokenProcessPool instead of the resume hint)."""
+    import pickle
+
+    exc = rs.RunFailed(Path("/tmp/run"), 1, "/tmp/run: sdrepro run exited with code 1")
+    back = pickle.loads(pickle.dumps(exc))
+    assert isinstance(back, rs.RunFailed)
+    assert (back.run_dir, back.exit_code, str(back)) == (exc.run_dir, 1, str(exc))
