@@ -1014,6 +1014,43 @@ def initial_state(scene, rng: np.random.Generator | None = None) -> SDState:
 # ---------------------------------------------------------------------------
 
 
+@njit(cache=True)
+def _gap_dt_nb(x, v, ii, jj, dr0, r0, allow):
+    """min over near pairs of allow / |d gap / dt| (inf when none approaches or recedes).
+
+    The approach rate of pair (i, j) is d0 . (v_j - v_i + (dr0_y - (y_j - y_i)) e_x),
+    the relative velocity of the minimum image of j (Lees-Edwards), along d0 = dr0 / r0.
+    """
+    best = math.inf
+    for m in range(ii.shape[0]):
+        a = ii[m]
+        b = jj[m]
+        dvx = (v[b, 0] - v[a, 0]) + (dr0[m, 1] - (x[b, 1] - x[a, 1]))
+        dvy = v[b, 1] - v[a, 1]
+        rate = abs((dr0[m, 0] * dvx + dr0[m, 1] * dvy) / r0[m])
+        if rate > 0.0:
+            q = allow[m] / rate
+            if q < best:
+                best = q
+    return best
+
+
+@njit(cache=True)
+def _gap_ratio_nb(xa, xb, dt, ii, jj, dr0, image_shift, h0, allow):
+    """max over near pairs of |h(xb) - h0| / allow, the pair separation moved from dr0 by
+    the displacement xa -> xb (and the image's shift over dt)."""
+    worst = 0.0
+    for m in range(ii.shape[0]):
+        a = ii[m]
+        b = jj[m]
+        dx = dr0[m, 0] + (xb[b, 0] - xb[a, 0]) - (xa[b, 0] - xa[a, 0]) + image_shift[m] * dt
+        dy = dr0[m, 1] + (xb[b, 1] - xb[a, 1]) - (xa[b, 1] - xa[a, 1])
+        q = abs((math.hypot(dx, dy) - 2.0) - h0[m]) / allow[m]
+        if q > worst:
+            worst = q
+    return worst
+
+
 def _near_pairs(scene, positions, strain, box=None):
     from sdrepro.neighbors import pairs_within
 
@@ -1083,13 +1120,7 @@ class Simulation:
         def gap_dt(x, v):
             if len(i) == 0:
                 return math.inf
-            dv = v[j] - v[i]
-            dv[:, 0] += dr0[:, 1] - (x[j, 1] - x[i, 1])  # velocity of the minimum image of j
-            rate = np.abs(np.einsum("ij,ij->i", dr0, dv) / r0)
-            moving = rate > 0
-            if not np.any(moving):
-                return math.inf
-            return GAP_SAFETY * float(np.min(allow[moving] / rate[moving]))
+            return GAP_SAFETY * _gap_dt_nb(x, v, i, j, dr0, r0, allow)
 
         # x-shift per unit strain of the image of j used by the pair (Lees–Edwards: the image
         # n cells up moves with u_inf + n h_y, so its offset grows by n h_y per unit strain)
@@ -1098,10 +1129,7 @@ class Simulation:
         def gap_ratio(xa, xb, dt):
             if len(i) == 0:
                 return 0.0
-            dr = dr0 + (xb[j] - xb[i]) - (xa[j] - xa[i])
-            dr[:, 0] += image_shift * dt
-            h1 = np.hypot(dr[:, 0], dr[:, 1]) - 2.0
-            return float(np.max(np.abs(h1 - h0) / allow))
+            return _gap_ratio_nb(xa, xb, dt, i, j, dr0, image_shift, h0, allow)
 
         out = dict(atol=integ.atol, dt_min=integ.dt_min, dt_max=integ.dt_max, gap_dt=gap_dt,
                    gap_ratio=gap_ratio)

@@ -102,3 +102,30 @@ def test_kinematic_path_beyond_the_r2b_inf_interpolant():
     assert np.max(np.hypot(dr[:, 0], dr[:, 1])) > CHEB_EDGES[-1]
     ref, _ = solve_kinematics(R, np.zeros((n, 2)))
     np.testing.assert_allclose(v, ref, rtol=0, atol=1e-13 * np.max(np.abs(ref)))
+
+
+def test_gap_control_kernels_equal_their_array_formulas():
+    """The adaptive step's gap controls (``_gap_dt_nb``, ``_gap_ratio_nb``) give the values
+    of the array expressions they replaced (same operations per pair)."""
+    from sdrepro.engine import _gap_dt_nb, _gap_ratio_nb
+
+    rng = np.random.default_rng(2)
+    n, m = 25, 40
+    x, xb, v = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)), rng.normal(size=(n, 2))
+    i = rng.integers(0, n, m)
+    j = (i + rng.integers(1, n, m)) % n
+    dr0 = rng.normal(size=(m, 2)) + 2.0
+    r0 = np.hypot(dr0[:, 0], dr0[:, 1])
+    h0 = r0 - 2.0
+    allow = 0.1 * np.maximum(np.abs(h0), 1e-6)
+    dv = v[j] - v[i]
+    dv[:, 0] += dr0[:, 1] - (x[j, 1] - x[i, 1])
+    rate = np.abs(np.einsum("ij,ij->i", dr0, dv) / r0)
+    assert _gap_dt_nb(x, v, i, j, dr0, r0, allow) == np.min(allow / rate)
+    shift = rng.normal(size=m)
+    dr = dr0 + (xb[j] - xb[i]) - (x[j] - x[i])
+    dr[:, 0] += shift * 0.3
+    ref = np.max(np.abs(np.hypot(dr[:, 0], dr[:, 1]) - 2.0 - h0) / allow)
+    np.testing.assert_allclose(_gap_ratio_nb(x, xb, 0.3, i, j, dr0, shift, h0, allow), ref,
+                               rtol=1e-14)
+    assert _gap_dt_nb(x, np.zeros_like(v) + 0.0, i[:0], j[:0], dr0[:0], r0[:0], allow[:0]) == np.inf
