@@ -652,7 +652,7 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     """
     from sdrepro.hydro import two_sphere
     from sdrepro.hydro.pair_blocks import KK_TO_SD
-    from sdrepro.neighbors import pairs_within
+    from sdrepro.neighbors import pairs_within_unchecked
 
     n = len(positions)
     if cache.kin_inf is None or cache.kin_inf[0] is not r_inf:
@@ -661,7 +661,7 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
         _kinematic_system(r_inf, np.zeros((n, 3)), rvv0, rhs0)
         cache.kin_inf = (r_inf, rvv0, rhs0)
     _, rvv0, rhs0 = cache.kin_inf
-    i, j, dr = pairs_within(positions, box, strain, cutoff)
+    i, j, dr = pairs_within_unchecked(positions, box, strain, float(cutoff))
     if params.active:
         if cutoff >= params.range_cutoff:
             fres = pair_forces(n, i, j, dr, params)
@@ -1052,11 +1052,12 @@ def _gap_ratio_nb(xa, xb, dt, ii, jj, dr0, image_shift, h0, allow):
 
 
 def _near_pairs(scene, positions, strain, box=None):
-    from sdrepro.neighbors import pairs_within
+    from sdrepro.neighbors import pairs_within_unchecked
 
     box = scene.box if box is None else box
     cut = min(GAP_WATCH, 0.5 * min(box.hx, box.hy))
-    return pairs_within(positions, box, strain, cut)
+    pos = np.asarray(positions, dtype=float)
+    return pairs_within_unchecked(pos, box, strain, float(cut))
 
 
 @dataclass(frozen=True)

@@ -21,9 +21,9 @@ import math
 import numpy as np
 from numba import njit
 
-from sdrepro.box import LeesEdwardsBox, minimum_image_nb, wrap_nb
+from sdrepro.box import LeesEdwardsBox, minimum_image_nb, offset_nb as _offset_nb, wrap_nb
 
-__all__ = ["pairs_within"]
+__all__ = ["pairs_within", "pairs_within_unchecked"]
 
 #: The cell list is used from this many particles on (and with >= 3 rows and
 #: columns). Measured on this machine (cutoff 4 a, phi_a = 0.74): all pairs
@@ -163,7 +163,13 @@ def pairs_within(
             f"cutoff={c} exceeds min(hx, hy)/2 = {limit}: the minimum image would not be "
             "unique. Use a smaller cutoff or a larger cell."
         )
-    delta = box.offset(strain)
+    return pairs_within_unchecked(pos, box, strain, c)
+
+
+def pairs_within_unchecked(pos: np.ndarray, box: LeesEdwardsBox, strain: float, c: float):
+    """:func:`pairs_within` without its argument checks, for the engine's hot path
+    (float64 ``(N, 2)`` positions, a valid cutoff; the engine checks its results)."""
+    delta = _offset_nb(float(strain), box.hx, box.hy)
     wrapped = np.empty_like(pos)
     wrap_nb(np.ascontiguousarray(pos), box.hx, box.hy, delta, wrapped)
     ncx = int(box.hx // c)
