@@ -80,13 +80,10 @@ def highest_ordered_rate(n: int, fidelity: str) -> float:
             break
         row = figure3.analyse(oc.store.load_run(d), n=n)
         dis[g], kept[g] = row["disordered"], row["ordered"]
+    # with no transition among the stored runs (crit = inf), every stored rate that kept
+    # its layers counts (the paper's rate once the protocol reaches it)
     crit = critical_shear_rate(dis, kept)
-    below = [g for g in dis if g < crit and kept[g]]
-    if crit == float("inf"):
-        # no transition among the stored runs: the highest ordered one (the paper's
-        # rate once the protocol reaches it; lower while figure 14 was run with
-        # --max-rate), else the paper's rate
-        below = [g for g in kept if kept[g]]
+    below = [g for g in kept if kept[g] and g < crit]
     return max(below) if below else START_RATE[n]
 
 

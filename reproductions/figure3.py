@@ -136,10 +136,32 @@ def run_protocol(out: Path, fidelity: str, rates, *, n: int = 25, hard_spheres: 
         log(f"[{len(todo)}/{len(todo)}] {label}: running in a second process")
     total = len(todo)
     failed = None
+    prev = None
     try:
-        _sequence(results, todo[:-1] if pool is not None else todo, total, is_dis, extend_ordered,
-                  durations, label_prefix, hs_seed, first_init, seed, first_path, fidelity, n, out,
-                  progress, log)
+        for k, rate in enumerate(todo[:-1] if pool is not None else todo):
+            dis = bool(is_dis(rate)) if rate != INF else True
+            extend = extend_ordered and rate != INF
+            duration = durations[1] if dis else durations[0]
+            label = rs.rate_label(rate, label_prefix)
+            if rate == INF:
+                d = _hard_sphere_scene(fidelity, n, label, durations, hs_seed)
+            else:
+                if prev is None:
+                    kw = dict(init=first_init, seed=seed if first_init == "random" else None,
+                              path=first_path)
+                else:
+                    kw = dict(init="run", path=f"../{prev}")
+                d = rs.paper_scene(rate, fidelity, n=n, name=f"figure-n{n}-{label}",
+                                   disordered=dis, duration=duration, **kw)
+            t0 = time.perf_counter()
+            res = _ensure_with_extension(d, out / "runs" / label, dis and extend, n,
+                                         rs._get_fidelity(fidelity).duration_ordered
+                                         if durations[0] is None else durations[0], progress)
+            log(f"[{k + 1}/{total}] {label}: {res.action} in {time.perf_counter() - t0:.1f} s "
+                f"(run wall {res.wall_s:.1f} s), eta_mean(summary) = {res.summary.get('eta_mean')}")
+            results[rate] = res
+            if rate != INF:
+                prev = label
     except BaseException as exc:  # Ctrl-C reaches both processes: wait for the other's checkpoint
         failed = exc
     if pool is not None:
@@ -164,37 +186,6 @@ def _hard_sphere_scene(fidelity, n, label, durations, hs_seed) -> dict:
     """The gdot* = inf scene: random start (``hs_seed``), disordered numerics."""
     return rs.paper_scene(INF, fidelity, n=n, name=f"figure-n{n}-{label}", disordered=True,
                           duration=durations[1], init="random", seed=hs_seed)
-
-
-def _sequence(results, todo, total, is_dis, extend_ordered, durations, label_prefix, hs_seed,
-              first_init, seed, first_path, fidelity, n, out, progress, log):
-    """The loop of :func:`run_protocol` over ``todo`` (rates, maybe inf last) of ``total``."""
-    prev = None
-    for k, rate in enumerate(todo):
-        dis = bool(is_dis(rate)) if rate != INF else True
-        extend = extend_ordered and rate != INF
-        duration = durations[1] if dis else durations[0]
-        label = rs.rate_label(rate, label_prefix)
-        if rate == INF:
-            d = _hard_sphere_scene(fidelity, n, label, durations, hs_seed)
-        else:
-            if prev is None:
-                kw = dict(init=first_init, seed=seed if first_init == "random" else None,
-                          path=first_path)
-            else:
-                kw = dict(init="run", path=f"../{prev}")
-            d = rs.paper_scene(rate, fidelity, n=n, name=f"figure-n{n}-{label}", disordered=dis,
-                               duration=duration, **kw)
-        run_dir = out / "runs" / label
-        t0 = time.perf_counter()
-        res = _ensure_with_extension(d, run_dir, dis and extend, n,
-                                     rs._get_fidelity(fidelity).duration_ordered
-                                     if durations[0] is None else durations[0], progress)
-        log(f"[{k + 1}/{total}] {label}: {res.action} in {time.perf_counter() - t0:.1f} s "
-            f"(run wall {res.wall_s:.1f} s), eta_mean(summary) = {res.summary.get('eta_mean')}")
-        results[rate] = res
-        if rate != INF:
-            prev = label
 
 
 def _ensure_with_extension(d: dict, run_dir: Path, extend: bool, n: int, t_ordered: float,

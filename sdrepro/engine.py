@@ -53,7 +53,8 @@ from sdrepro import rheology
 from sdrepro.box import offset_nb as _offset_nb, wrap_nb as _wrap_nb
 from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces
 from sdrepro.hydro.pair_blocks import pair_block_nb
-from sdrepro.hydro.two_body_far import r2b_inf_cheb_into, r2b_inf_into
+from sdrepro.hydro import two_sphere as _ts
+from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_into, r2b_inf_into
 from sdrepro.hydro.two_sphere import _exact_kernel
 from sdrepro import integrate as _integrate_mod
 from sdrepro.integrate import History, get_integrator
@@ -576,6 +577,7 @@ def _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels
     inf_all = np.empty(22)
     t11 = np.zeros(11)  # the letters beyond the tables (M) stay 0: they enter no kinematic entry
     t12 = np.zeros(11)
+    r_floor = 2.0 + min_gap
     for m in range(ii.shape[0]):
         i = ii[m]
         j = jj[m]
@@ -583,7 +585,6 @@ def _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels
         xi = r - 2.0
         if not (xi >= min_gap):
             xi = min_gap
-        r_floor = 2.0 + min_gap
         _exact_kernel(xi, g, near, panels, far, row)
         reff = r if r > r_floor else r_floor
         if edges[0] <= reff <= edges[edges.shape[0] - 1]:
@@ -621,22 +622,11 @@ def _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels
 #: Scalars the kinematic rows need, a prefix of SCALAR_NAMES: XA..YH (11 and 12), 16 of
 #: 22 (pair_block_nb reads A, B, C (Y^C only), G, H for R_VV and R_VE; M for R_SE alone).
 _KIN_SCALARS = 16
-_KIN_TABLES = None
-
-
-def _kin_tables():
-    """The exact-kernel and R2B_inf interpolant tables cut to :data:`_KIN_SCALARS` columns."""
-    global _KIN_TABLES
-    if _KIN_TABLES is None:
-        from sdrepro.hydro import two_sphere as ts
-        from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES
-
-        assert ts.SCALAR_NAMES[_KIN_SCALARS - 1] == "YH12" and ts.SCALAR_NAMES[_KIN_SCALARS] == "XM11"
-        k = _KIN_SCALARS
-        c = np.ascontiguousarray
-        _KIN_TABLES = (c(ts._EX_G[:k]), c(ts._EX_NEAR[:k]), c(ts._EX_PANELS[:, :k, :]),
-                       c(ts._EX_FAR[:, :k]), c(CHEB_EDGES), c(CHEB_COEFFS[:, :, :k]))
-    return _KIN_TABLES
+assert _ts.SCALAR_NAMES[_KIN_SCALARS - 1] == "YH12" and _ts.SCALAR_NAMES[_KIN_SCALARS] == "XM11"
+#: The exact-kernel and R2B_inf interpolant tables cut to :data:`_KIN_SCALARS` columns.
+_KIN_TABLES = tuple(np.ascontiguousarray(a) for a in (
+    _ts._EX_G[:_KIN_SCALARS], _ts._EX_NEAR[:_KIN_SCALARS], _ts._EX_PANELS[:, :_KIN_SCALARS, :],
+    _ts._EX_FAR[:, :_KIN_SCALARS], CHEB_EDGES, CHEB_COEFFS[:, :, :_KIN_SCALARS]))
 
 
 def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
@@ -650,7 +640,6 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     ForceResult)``, or None when R_VV is not SPD (the caller's full path then raises
     its diagnosis).
     """
-    from sdrepro.hydro import two_sphere
     from sdrepro.hydro.pair_blocks import KK_TO_SD
     from sdrepro.neighbors import pairs_within_unchecked
 
@@ -662,20 +651,12 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
         cache.kin_inf = (r_inf, rvv0, rhs0)
     _, rvv0, rhs0 = cache.kin_inf
     i, j, dr = pairs_within_unchecked(positions, box, strain, float(cutoff))
-    if params.active:
-        if cutoff >= params.range_cutoff:
-            fres = pair_forces(n, i, j, dr, params)
-        else:
-            fres = interparticle_forces(positions, box, strain, params)
-        cache.n_force_evals += 1
-    else:
-        fres = ForceResult(np.zeros((n, 2)), 0.0, 0)
+    fres = _interparticle(positions, box, strain, params, (i, j, dr), cutoff, cache)
     rvv = rvv0.copy(order="F")
     rhs = rhs0.copy()
     rhs.reshape(n, 3)[:, :2] += fres.forces
     if len(i):
-        _add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, two_sphere.MIN_GAP, *_kin_tables(),
-                                      KK_TO_SD)
+        _add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, _ts.MIN_GAP, *_KIN_TABLES, KK_TO_SD)
     c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
     if info != 0 or not np.isfinite(c[-1, -1]):
         return None
@@ -683,6 +664,18 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     if info != 0 or not np.all(np.isfinite(v)):
         return None
     return v.reshape(n, 3), fres
+
+
+def _interparticle(positions, box, strain, params, pairs, pairs_cutoff, cache: EngineCache) -> ForceResult:
+    """The eq. (6) forces; from ``pairs`` (the lubrication pair list, None: none) when it
+    covers the force range, else from a pair search of their own."""
+    n = len(positions)
+    if not params.active:
+        return ForceResult(np.zeros((n, 2)), 0.0, 0)
+    cache.n_force_evals += 1
+    if pairs is not None and pairs_cutoff >= params.range_cutoff:
+        return pair_forces(n, pairs[0], pairs[1], pairs[2], params)
+    return interparticle_forces(positions, box, strain, params)
 
 
 def _cached_params(scene, cache: EngineCache):
@@ -699,36 +692,28 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
     n = len(positions)
     params, box = _cached_params(scene, cache)
     lub = scene.lubrication
+    fast = None
     if (not want_stresslets and r_inf is not None and scene.far_field is not None and lub is not None
             and lub.form == "exact" and n > 1):
+        # None when R_VV is not SPD: the full path below then raises its diagnosis
         fast = _kinematics_ewald_exact(positions, box, strain, r_inf, lub.cutoff, params, cache)
-        if fast is not None:  # else: not SPD, the full path below raises the diagnosis
-            cache.n_assemblies += 1
-            v, fres = fast
-            U = v[:, :2].copy()
-            U[:, 0] += positions[:, 1]
-            return Kinematics(U, v[:, 2] - 0.5, v, fres.forces, fres.virial)
-    sparse = scene.far_field is None and scene.lubrication is not None and n >= SPARSE_MIN_N
-    if sparse:
-        tables = _sparse_tables(scene, positions, strain, box)
-        R, pairs = None, tables[:3]
+    if fast is not None:
+        (v, fres), stress = fast, None
     else:
-        R, pairs = _assemble(scene, positions, strain, r_inf, box)
-    cache.n_assemblies += 1
-    if params.active:
-        if pairs is not None and scene.lubrication.cutoff >= params.range_cutoff:
-            # the lubrication pair list covers the force range: no second pair search
-            fres = pair_forces(n, pairs[0], pairs[1], pairs[2], params)
+        sparse = scene.far_field is None and lub is not None and n >= SPARSE_MIN_N
+        if sparse:
+            tables = _sparse_tables(scene, positions, strain, box)
+            R, pairs = None, tables[:3]
         else:
-            fres = interparticle_forces(positions, box, strain, params)
-        cache.n_force_evals += 1
-    else:
-        fres = ForceResult(np.zeros((n, 2)), 0.0, 0)
-    if sparse:
-        v, stress, _ = solve_kinematics_sparse(scene, positions, strain, fres.forces, box, want_stresslets,
-                                               tables)
-    else:
-        v, stress = solve_kinematics(R, fres.forces, want_stresslets, positions, box, strain)
+            R, pairs = _assemble(scene, positions, strain, r_inf, box)
+        fres = _interparticle(positions, box, strain, params, pairs,
+                              lub.cutoff if lub is not None else 0.0, cache)
+        if sparse:
+            v, stress, _ = solve_kinematics_sparse(scene, positions, strain, fres.forces, box,
+                                                   want_stresslets, tables)
+        else:
+            v, stress = solve_kinematics(R, fres.forces, want_stresslets, positions, box, strain)
+    cache.n_assemblies += 1
     U = v[:, :2].copy()
     U[:, 0] += positions[:, 1]
     omega = v[:, 2] - 0.5
