@@ -51,11 +51,15 @@ from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 
 from sdrepro import rheology
 from sdrepro.box import offset_nb as _offset_nb, wrap_nb as _wrap_nb
-from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces
+from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces, pair_forces_kernel
+from sdrepro.hydro.pair_blocks import KK_TO_SD
+from sdrepro.neighbors import CELL_MIN_N, _all_pairs_nb
 from sdrepro.hydro.pair_blocks import pair_block_nb
 from sdrepro.hydro import two_sphere as _ts
 from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_into, r2b_inf_into
 from sdrepro.hydro.two_sphere import _exact_kernel
+from sdrepro.hydro import near_correction as _nc
+from sdrepro.hydro.near_correction import near_correction_into
 from sdrepro import integrate as _integrate_mod
 from sdrepro.integrate import History, get_integrator
 
@@ -557,7 +561,7 @@ def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stressle
 
 @njit(cache=True)
 def _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
-                                  factors):
+                                  fused, factors):
     """Add each pair's R_VV blocks into ``rvv`` (3N x 3N) and its R_VE.E into ``rhs`` (3N).
 
     The kinematic rows and columns of ``pair_blocks.add_pair_blocks_nb``'s four
@@ -568,7 +572,10 @@ def _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels
     Chebyshev interpolant at the same floored distance
     (``two_body_far.r2b_inf_cheb_subtract_nb``), made per pair in place, without the
     6N x 6N matrix or the (P, 22) tables. The tables passed hold the leading scalars
-    only (:data:`_KIN_SCALARS`): the M letters enter the stresslet rows alone."""
+    only (:data:`_KIN_SCALARS`): the M letters enter the stresslet rows alone.
+    Gaps in the range of ``near_correction`` (1.9e-6 <= xi < 2 a) take its fused
+    table (``fused``: one polynomial of the difference instead of two Chebyshev sums, the same
+    scalars to 1e-14 relative, tested); other gaps take the two sums above."""
     s = 1.0 / math.sqrt(2.0)
     nk = g.shape[0]  # the leading scalars the tables hold (_KIN_SCALARS)
     blk = np.empty((6, 6))
@@ -583,19 +590,24 @@ def _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels
         j = jj[m]
         r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
         xi = r - 2.0
-        if not (xi >= min_gap):
-            xi = min_gap
-        _exact_kernel(xi, g, near, panels, far, row)
-        reff = r if r > r_floor else r_floor
-        if edges[0] <= reff <= edges[edges.shape[0] - 1]:
-            r2b_inf_cheb_into(reff, edges, coef, inf)
-        else:  # beyond the interpolant (a cutoff > 14 a): the direct inverse, all 22
-            r2b_inf_into(reff, inf_all)
-            for k in range(nk):
-                inf[k] = inf_all[k]
-        for k in range(nk // 2):
-            t11[k] = row[2 * k] - inf[2 * k]
-            t12[k] = row[2 * k + 1] - inf[2 * k + 1]
+        if near_correction_into(xi, fused, g, row):
+            for k in range(nk // 2):
+                t11[k] = row[2 * k]
+                t12[k] = row[2 * k + 1]
+        else:
+            if not (xi >= min_gap):
+                xi = min_gap
+            _exact_kernel(xi, g, near, panels, far, row)
+            reff = r if r > r_floor else r_floor
+            if edges[0] <= reff <= edges[edges.shape[0] - 1]:
+                r2b_inf_cheb_into(reff, edges, coef, inf)
+            else:  # beyond the interpolant (a cutoff > 14 a): the direct inverse, all 22
+                r2b_inf_into(reff, inf_all)
+                for k in range(nk):
+                    inf[k] = inf_all[k]
+            for k in range(nk // 2):
+                t11[k] = row[2 * k] - inf[2 * k]
+                t12[k] = row[2 * k + 1] - inf[2 * k + 1]
         dx = dr[m, 0] / r
         dy = dr[m, 1] / r
         for blkno in range(3):
@@ -626,7 +638,45 @@ assert _ts.SCALAR_NAMES[_KIN_SCALARS - 1] == "YH12" and _ts.SCALAR_NAMES[_KIN_SC
 #: The exact-kernel and R2B_inf interpolant tables cut to :data:`_KIN_SCALARS` columns.
 _KIN_TABLES = tuple(np.ascontiguousarray(a) for a in (
     _ts._EX_G[:_KIN_SCALARS], _ts._EX_NEAR[:_KIN_SCALARS], _ts._EX_PANELS[:, :_KIN_SCALARS, :],
-    _ts._EX_FAR[:, :_KIN_SCALARS], CHEB_EDGES, CHEB_COEFFS[:, :, :_KIN_SCALARS]))
+    _ts._EX_FAR[:, :_KIN_SCALARS], CHEB_EDGES, CHEB_COEFFS[:, :, :_KIN_SCALARS], _nc.POWERS))
+assert _nc.N_SCALARS == _KIN_SCALARS and np.array_equal(_nc.SINGULAR, _KIN_TABLES[0])
+
+
+@njit(cache=True)
+def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs, forces,
+                         min_gap, g, near, panels, far, edges, coef, fused, factors):
+    """The stepping system of :func:`_kinematics_ewald_exact` in one call (N < CELL_MIN_N).
+
+    The same operations in the same order as its composed path (``pairs_within_unchecked``'s
+    all-pairs search, ``forces.pair_forces_kernel`` on that pair list when ``forces_on``,
+    ``rvv = rvv0``, ``rhs = rhs0 + F_p``, :func:`_add_pairs_kinematic_exact_nb`), so the
+    result is bitwise that of the composed path (tested), without five Python-level calls
+    per evaluation. ``fc``: ``PairForceParams.kernel_constants``. Writes ``rvv`` (3N x 3N,
+    Fortran order), ``rhs`` (3N) and ``forces`` (N, 2); returns ``(virial, n_pairs)``.
+    """
+    n = pos.shape[0]
+    delta = _offset_nb(strain, hx, hy)
+    wrapped = np.empty_like(pos)
+    _wrap_nb(pos, hx, hy, delta, wrapped)
+    ii, jj, dr = _all_pairs_nb(wrapped, hx, hy, delta, cutoff)
+    virial = 0.0
+    if forces_on:
+        virial = pair_forces_kernel(n, ii, jj, dr, fc[0], fc[1], fc[2], fc[3], fc[4], fc[5], forces)
+    else:
+        for a in range(n):
+            forces[a, 0] = 0.0
+            forces[a, 1] = 0.0
+    for b in range(3 * n):
+        for a in range(3 * n):
+            rvv[a, b] = rvv0[a, b]
+    for a in range(n):
+        rhs[3 * a] = rhs0[3 * a] + forces[a, 0]
+        rhs[3 * a + 1] = rhs0[3 * a + 1] + forces[a, 1]
+        rhs[3 * a + 2] = rhs0[3 * a + 2]
+    if ii.shape[0]:
+        _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
+                                      fused, factors)
+    return virial, ii.shape[0]
 
 
 def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
@@ -640,9 +690,6 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     ForceResult)``, or None when R_VV is not SPD (the caller's full path then raises
     its diagnosis).
     """
-    from sdrepro.hydro.pair_blocks import KK_TO_SD
-    from sdrepro.neighbors import pairs_within_unchecked
-
     n = len(positions)
     if cache.kin_inf is None or cache.kin_inf[0] is not r_inf:
         rvv0 = np.empty((3 * n, 3 * n), order="F")
@@ -650,13 +697,22 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
         _kinematic_system(r_inf, np.zeros((n, 3)), rvv0, rhs0)
         cache.kin_inf = (r_inf, rvv0, rhs0)
     _, rvv0, rhs0 = cache.kin_inf
-    i, j, dr = pairs_within_unchecked(positions, box, strain, float(cutoff))
-    fres = _interparticle(positions, box, strain, params, (i, j, dr), cutoff, cache)
-    rvv = rvv0.copy(order="F")
-    rhs = rhs0.copy()
-    rhs.reshape(n, 3)[:, :2] += fres.forces
-    if len(i):
-        _add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, _ts.MIN_GAP, *_KIN_TABLES, KK_TO_SD)
+    if n < CELL_MIN_N and (not params.active or cutoff >= params.range_cutoff):
+        # one numba call: search, forces, system (bitwise the composed path below)
+        rvv = np.empty((3 * n, 3 * n), order="F")
+        rhs = np.empty(3 * n)
+        forces = np.empty((n, 2))
+        virial, npairs = _kinematic_system_nb(
+            np.ascontiguousarray(positions), box.hx, box.hy, float(strain), float(cutoff),
+            params.kernel_constants, params.active, rvv0, rhs0, rvv, rhs, forces, _ts.MIN_GAP,
+            *_KIN_TABLES, KK_TO_SD)
+        if params.active:
+            cache.n_force_evals += 1
+            fres = ForceResult(forces, float(virial), int(npairs))
+        else:
+            fres = ForceResult(forces, 0.0, 0)
+    else:
+        rvv, rhs, fres = _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0)
     c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
     if info != 0 or not np.isfinite(c[-1, -1]):
         return None
@@ -664,6 +720,22 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     if info != 0 or not np.all(np.isfinite(v)):
         return None
     return v.reshape(n, 3), fres
+
+
+def _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0):
+    """R_VV, R_VE.E + F_p and the forces of :func:`_kinematics_ewald_exact`, step by step
+    (any N, any force range; :func:`_kinematic_system_nb` is the same in one call)."""
+    from sdrepro.neighbors import pairs_within_unchecked
+
+    n = len(positions)
+    i, j, dr = pairs_within_unchecked(positions, box, strain, float(cutoff))
+    fres = _interparticle(positions, box, strain, params, (i, j, dr), cutoff, cache)
+    rvv = rvv0.copy(order="F")
+    rhs = rhs0.copy()
+    rhs.reshape(n, 3)[:, :2] += fres.forces
+    if len(i):
+        _add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, _ts.MIN_GAP, *_KIN_TABLES, KK_TO_SD)
+    return rvv, rhs, fres
 
 
 def _interparticle(positions, box, strain, params, pairs, pairs_cutoff, cache: EngineCache) -> ForceResult:

@@ -129,3 +129,45 @@ def test_gap_control_kernels_equal_their_array_formulas():
     np.testing.assert_allclose(_gap_ratio_nb(x, xb, 0.3, i, j, dr0, shift, h0, allow), ref,
                                rtol=1e-14)
     assert _gap_dt_nb(x, np.zeros_like(v) + 0.0, i[:0], j[:0], dr0[:0], r0[:0], allow[:0]) == np.inf
+
+
+def test_one_call_system_is_bitwise_the_composed_system(monkeypatch):
+    """``_kinematic_system_nb`` (search, forces and R_VV in one numba call) gives bitwise the
+    velocities and forces of the step-by-step ``_composed_system`` (the path for N >=
+    CELL_MIN_N and for force ranges beyond the pair cutoff), with pairs in the fused
+    table's range, one below it (gap 1e-7 a: the two-sum branch), one at contact (floored)
+    and pairs across the sheared boundary; forces on and off."""
+    from sdrepro import engine
+    from sdrepro.engine import EngineCache, _kinematics_ewald_exact
+    from sdrepro.forces import PairForceParams, interparticle_forces
+    from sdrepro.hydro.near_correction import XI_MIN
+
+    rng = np.random.default_rng(8)
+    box = LeesEdwardsBox(12.0, 12.0)
+    g = (np.arange(5) + 0.5) * 12.0 / 5
+    x = np.column_stack([np.tile(g, 5), np.repeat(g, 5)]) + rng.uniform(-0.15, 0.15, (25, 2))
+    x[1] = x[0] + np.array([2.0 + 1e-7, 0.0])
+    x[6] = x[5] + np.array([0.0, 2.0])
+    assert 1e-7 < XI_MIN
+    n = len(x)
+    a = rng.normal(size=(6 * n, 6 * n))
+    r_inf = a @ a.T / (6 * n) + np.eye(6 * n)
+    for params in (PairForceParams(tau=47.656, gdot_star=6.575, tau1=1e6, gdot1_star=1.0), PairForceParams()):
+        for strain in (0.37, 0.81):
+            cache = EngineCache()
+            v1, f1 = _kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache)
+            with monkeypatch.context() as m:
+                m.setattr(engine, "CELL_MIN_N", 0)  # force the composed path
+                cache2 = EngineCache()
+                v2, f2 = _kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache2)
+            np.testing.assert_array_equal(v1, v2)
+            np.testing.assert_array_equal(f1.forces, f2.forces)
+            assert f1.virial == f2.virial and f1.n_pairs == f2.n_pairs
+            assert cache.n_force_evals == cache2.n_force_evals == (1 if params.active else 0)
+    # a force range beyond the pair cutoff takes the composed path (its own force search)
+    soft = PairForceParams(tau=15.0, gdot_star=1.0)
+    assert 4.0 < soft.range_cutoff < 6.0
+    v, f = _kinematics_ewald_exact(x, box, 0.37, r_inf, 4.0, soft, EngineCache())
+    ref = interparticle_forces(x, box, 0.37, soft)
+    np.testing.assert_array_equal(f.forces, ref.forces)
+    assert np.all(np.isfinite(v)) and f.n_pairs == ref.n_pairs > 0
