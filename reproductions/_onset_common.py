@@ -248,15 +248,29 @@ def write_csv(path: Path, header: list[str], rows) -> None:
     Path(path).write_text("\n".join(lines) + "\n")
 
 
+def output_dirs(args) -> tuple[Path, Path]:
+    """``(out, runs)`` of a parsed :func:`base_parser`: the given folders, else
+    ``results/<figure>`` and ``results/onset_runs`` at the standard level (what the make
+    targets use) and the same with ``-<fidelity>`` appended otherwise, so that a quick
+    look never replaces the standard verdicts or runs (as figure 3's ``default_out``)."""
+    suffix = "" if args.fidelity == "standard" else f"-{args.fidelity}"
+    out = Path(args.out) if args.out else REPO / "results" / f"{args.figure}{suffix}"
+    runs = Path(args.runs) if args.runs else Path(f"{DEFAULT_RUNS}{suffix}")
+    return out, runs
+
+
 def base_parser(description: str, figure: str):
     """argparse with ``--fidelity``, ``--runs``, ``--out``, ``--verbose``."""
     import argparse
 
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--fidelity", choices=FIDELITIES, default="standard")
-    p.add_argument("--runs", default=str(DEFAULT_RUNS),
-                   help="run store shared by figures 6-10, 15-16")
-    p.add_argument("--out", default=str(REPO / "results" / figure), help="output folder")
+    p.add_argument("--runs", default=None,
+                   help="run store shared by figures 6-10, 15-16 (default results/onset_runs"
+                        "[-<fidelity>])")
+    p.add_argument("--out", default=None,
+                   help=f"output folder (default results/{figure}[-<fidelity>])")
+    p.set_defaults(figure=figure)
     p.add_argument("--verbose", action="store_true", default=True,
                    help="engine progress bars (the default)")
     p.add_argument("--quiet", dest="verbose", action="store_false", help="no progress bars")

@@ -107,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     if set(forced) - set(START_RATE):
         p.error(f"--start-rates: N must be among {sorted(START_RATE)}")
     clock = oc.Clock()
-    out, runs_dir, quiet = Path(args.out), Path(args.runs), not args.verbose
+    (out, runs_dir), quiet = oc.output_dirs(args), not args.verbose
     out.mkdir(parents=True, exist_ok=True)
     series, info, snap, fits = {}, {}, {}, {}
     for n in sizes:

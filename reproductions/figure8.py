@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--no-plot", action="store_true")
     args = p.parse_args(argv)
     clock = oc.Clock()
-    out, runs_dir, quiet = Path(args.out), Path(args.runs), not args.verbose
+    (out, runs_dir), quiet = oc.output_dirs(args), not args.verbose
     out.mkdir(parents=True, exist_ok=True)
     start = oc.ordered_start(runs_dir, args.fidelity, quiet=quiet)
     eta0 = oc.ordered_eta(start)

@@ -686,9 +686,11 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     Solves the system of :func:`solve_kinematics` for the matrix of
     :func:`_assemble_ewald_exact` (tested equal): R_VV = (R_VV)_inf + sum over pairs
     of the kinematic blocks of (R2B_exact - R2B_inf), the (R_VV)_inf part taken out of
-    the cached far field once per anchor (``cache.kin_inf``). Returns ``(v (N, 3),
-    ForceResult)``, or None when R_VV is not SPD (the caller's full path then raises
-    its diagnosis).
+    the cached far field once per anchor (``cache.kin_inf``). Below CELL_MIN_N particles,
+    with the forces' range inside the pair cutoff, the system is made by one numba call
+    (:func:`_kinematic_system_nb`), else step by step (:func:`_composed_system`); the two
+    are bitwise equal (tested). Returns ``(v (N, 3), ForceResult)``, or None when R_VV is
+    not SPD (the caller's full path then raises its diagnosis).
     """
     n = len(positions)
     if cache.kin_inf is None or cache.kin_inf[0] is not r_inf:

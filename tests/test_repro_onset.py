@@ -257,3 +257,17 @@ def test_onset_scripts_turn_an_interrupted_run_into_exit_1(capsys):
     assert oc.run_main(interrupted) == 1
     assert "rerun the same command to resume" in capsys.readouterr().err
     assert oc.run_main(lambda: 0) == 0
+
+
+@pytest.mark.parametrize("fig", ["figure6", "figure7", "figure8", "figure9", "figure15"])
+def test_onset_scripts_keep_each_fidelity_in_its_own_folders(fig):
+    """Standard writes results/<figure> and results/onset_runs (what the make targets use);
+    quick and paper get their own folders, so a quick look never replaces standard verdicts
+    or runs; --out / --runs override both (``base_parser`` + ``output_dirs``, which every
+    onset script uses)."""
+    p = oc.base_parser("test", fig)
+    assert oc.output_dirs(p.parse_args([])) == (REPO / "results" / fig, oc.DEFAULT_RUNS)
+    out_q, runs_q = oc.output_dirs(p.parse_args(["--fidelity", "quick"]))
+    assert out_q == REPO / "results" / f"{fig}-quick" and runs_q == REPO / "results" / "onset_runs-quick"
+    given = p.parse_args(["--fidelity", "paper", "--out", "/tmp/o", "--runs", "/tmp/r"])
+    assert oc.output_dirs(given) == (Path("/tmp/o"), Path("/tmp/r"))
