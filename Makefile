@@ -41,7 +41,7 @@ test-all: install
 bench: install
 	$(VPY) -m pytest benchmarks -q --benchmark-only --benchmark-autosave --benchmark-columns=min,median,mean,rounds
 
-## The main job: stability analysis + figure 3 at quick fidelity (~5 min on 2 cores), then the report.
+## The main job: stability analysis + figure 3 at quick fidelity (~1 min on 2 cores), then the report.
 quick: install
 	$(VPY) reproductions/stability.py
 	$(VPY) reproductions/figure3.py --fidelity quick
