@@ -37,9 +37,11 @@ test-nojit: install
 test-all: install
 	$(VPY) -m pytest -q
 
-## Speed and memory benchmarks (pytest-benchmark), saved under .benchmarks/.
+## Speed and memory benchmarks (pytest-benchmark), saved under .benchmarks/. The files are
+## benchmarks/bench_*.py, which pytest's default test_*.py pattern would not collect.
 bench: install
-	$(VPY) -m pytest benchmarks -q --benchmark-only --benchmark-autosave --benchmark-columns=min,median,mean,rounds
+	$(VPY) -m pytest benchmarks -q -o python_files='bench_*.py' --benchmark-only --benchmark-autosave \
+	    --benchmark-columns=min,median,mean,rounds
 
 ## The main job: stability analysis + figure 3 at quick fidelity (~1 min on 2 cores), then the report.
 quick: install
