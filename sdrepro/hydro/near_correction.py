@@ -7,7 +7,8 @@ engine's stepping evaluations need only the 16 leading scalars of
 the stresslets alone). Evaluated as two Chebyshev sums, the exact remainder on
 the dyadic panels of :mod:`sdrepro.hydro.two_sphere` (24 terms) and R2B∞ on
 the panels of :mod:`sdrepro.hydro.two_body_far` (12 terms, found by bisection),
-that is ~490 ns per pair, the largest single cost of a step at N = 25.
+that is ~370 ns per pair (``benchmarks/bench_near_correction.py``; 67 ns for the
+fused path below), the largest single cost of a step at N = 25.
 
 Here the same quantity is the singular part, exact,
 
@@ -24,8 +25,8 @@ coefficients each. The coefficients are fitted at import, at the first-kind
 Chebyshev points, to the exact tables' remainder (``two_sphere._exact_kernel``
 without its singular part) and to the *direct* R2B∞ (the 12 × 12 inverse of
 ``two_body_far``, not its interpolant), so D is at least as accurate as the
-two-sum path: :data:`FIT_ACCURACY` bounds |D_fit − D| (measured 8e-15;
-tests/test_near_correction.py), against the 1e-12 (CHEB_ACCURACY) bound of the
+two-sum path: :data:`FIT_ACCURACY` bounds the error relative to
+max(1, |R2B − R2B∞|) (measured 8e-15; tests/test_near_correction.py), against the 1e-12 (CHEB_ACCURACY) bound of the
 R2B∞ interpolant the two-sum path carries. Gaps outside the range return
 ``False`` and the caller uses the two-sum path.
 
@@ -56,7 +57,7 @@ DEGREE = 10
 #: Gap range of the table [a]: 2^-19 ≈ 1.9e-6 <= ξ < 2.
 XI_MIN = 2.0 ** (1 - LEVELS)
 XI_MAX = 2.0
-#: Documented bound on |D_fit − D| (absolute, K&K units; tested).
+#: Documented bound on |fused − (exact − direct R2B∞)| / max(1, |R2B − R2B∞|) (tested).
 FIT_ACCURACY = 5.0e-14
 
 assert _ts.SCALAR_NAMES[N_SCALARS - 1] == "YH12"
