@@ -52,14 +52,13 @@ from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 from sdrepro import rheology
 from sdrepro.box import offset_nb as _offset_nb, wrap_nb as _wrap_nb
 from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces, pair_forces_kernel
-from sdrepro.hydro.pair_blocks import KK_TO_SD
-from sdrepro.neighbors import CELL_MIN_N, _all_pairs_nb
-from sdrepro.hydro.pair_blocks import pair_block_nb
+from sdrepro.hydro import near_correction as _nc
 from sdrepro.hydro import two_sphere as _ts
+from sdrepro.hydro.near_correction import near_correction_into
+from sdrepro.hydro.pair_blocks import KK_TO_SD, pair_block_nb
 from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_into, r2b_inf_into
 from sdrepro.hydro.two_sphere import _exact_kernel
-from sdrepro.hydro import near_correction as _nc
-from sdrepro.hydro.near_correction import near_correction_into
+from sdrepro.neighbors import CELL_MIN_N, _all_pairs_nb
 from sdrepro import integrate as _integrate_mod
 from sdrepro.integrate import History, get_integrator
 
