@@ -137,7 +137,7 @@ def ordered_start(runs: Path, fidelity: str, rate: float = 10.0, n: int = 25,
                               duration=ORDERED_DURATION[fidelity], name=name)
     if fidelity != "quick":
         seq = sequential_run(n, rate, fidelity)
-        if (seq / "summary.json").is_file():
+        if store.is_complete(seq):
             return _data(store.load_run(seq))
         import sys
 

@@ -88,15 +88,11 @@ def plan(fidelity: str) -> dict:
             100: (tuple(g for g in full if g <= 15.0), "random")}
 
 
-def _complete(run_dir: Path) -> bool:
-    return (run_dir / "summary.json").is_file()
-
-
 def stored_prefix(out: Path, rates, prefix: str) -> tuple:
     """The leading ``rates`` whose runs (``out/runs/<prefix>_<rate>``) are complete."""
     done = []
     for g in rates:
-        if not _complete(out / "runs" / rs.rate_label(g, prefix)):
+        if not rs.is_complete(out / "runs" / rs.rate_label(g, prefix)):
             break
         done.append(g)
     return tuple(done)
@@ -153,7 +149,7 @@ def main(argv: list[str] | None = None) -> int:
             if n in (36, 100) and 1.0 in results[n] and 10.0 in rates:
                 src = results[n][1.0].run_dir
                 label = f"n{n}_from1_gdot_10"
-                if args.stored_only and not _complete(out / "runs" / label):
+                if args.stored_only and not rs.is_complete(out / "runs" / label):
                     continue
                 d = rs.paper_scene(10.0, args.fidelity, n=n, init="run", path=f"../{src.name}",
                                    disordered=dis(10.0), name=f"figure14-{label}")

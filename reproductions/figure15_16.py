@@ -76,7 +76,7 @@ def highest_ordered_rate(n: int, fidelity: str) -> float:
     dis, kept = {}, {}
     for g in oc.store.PAPER_RATES:
         d = oc.sequential_run(n, g, fidelity)
-        if not (d / "summary.json").is_file():
+        if not oc.store.is_complete(d):
             break
         row = figure3.analyse(oc.store.load_run(d), n=n)
         dis[g], kept[g] = row["disordered"], row["ordered"]

@@ -265,7 +265,7 @@ def verdicts(rows: dict, meta: dict) -> VerdictTable:
     else:
         missing.append("V3_eta_plateau")
     dis = {g: r["disordered"] for g, r in rows.items() if g != INF}
-    kept = {g: r.get("ordered", not r["disordered"]) for g, r in rows.items() if g != INF}
+    kept = {g: r["ordered"] for g, r in rows.items() if g != INF}
     if dis:
         table.add(judge("V4_critical_shear_rate_N25", critical_shear_rate(dis, kept), claims=claims,
                         reason="first order-to-disorder transition on increasing gdot (lowest "

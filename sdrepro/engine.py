@@ -58,7 +58,7 @@ from sdrepro.hydro.near_correction import near_correction_into
 from sdrepro.hydro.pair_blocks import KK_TO_SD, pair_block_nb
 from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_into, r2b_inf_into
 from sdrepro.hydro.two_sphere import _exact_kernel
-from sdrepro.neighbors import CELL_MIN_N, _all_pairs_nb
+from sdrepro.neighbors import CELL_MIN_N, _all_pairs_nb, pairs_within, pairs_within_unchecked
 from sdrepro import integrate as _integrate_mod
 from sdrepro.integrate import History, get_integrator
 
@@ -280,7 +280,6 @@ def _assemble_ewald_exact(positions, box, strain, r_inf, cutoff):
     from sdrepro.hydro import two_sphere
     from sdrepro.hydro.pair_blocks import KK_TO_SD, add_pair_list_nb
     from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_subtract_nb
-    from sdrepro.neighbors import pairs_within
 
     i, j, dr = pairs_within(positions, box, strain, cutoff)
     R = r_inf.copy()
@@ -496,7 +495,6 @@ def _sparse_tables(scene, positions, strain, box):
     """Pairs and their scalar tables (11 and 12 functions, isolated values removed from the 11s)."""
     from sdrepro.hydro import two_sphere
     from sdrepro.hydro.pair_blocks import ISOLATED_SCALARS11
-    from sdrepro.neighbors import pairs_within
 
     lub = scene.lubrication
     i, j, dr = pairs_within(positions, box, strain, lub.cutoff)
@@ -726,8 +724,6 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
 def _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0):
     """R_VV, R_VE.E + F_p and the forces of :func:`_kinematics_ewald_exact`, step by step
     (any N, any force range; :func:`_kinematic_system_nb` is the same in one call)."""
-    from sdrepro.neighbors import pairs_within_unchecked
-
     n = len(positions)
     i, j, dr = pairs_within_unchecked(positions, box, strain, float(cutoff))
     fres = _interparticle(positions, box, strain, params, (i, j, dr), cutoff, cache)
@@ -865,7 +861,6 @@ def _w_system(scene, positions, strain, cache: EngineCache, r_inf):
         the y boundary), with the resistance frozen.
     """
     from sdrepro.forces import pair_force_jacobian_kernel, pair_force_shift_rate_kernel
-    from sdrepro.neighbors import pairs_within
 
     positions = np.asarray(positions, dtype=float)
     n = len(positions)
@@ -998,8 +993,6 @@ def random_positions(n: int, box, rng: np.random.Generator, min_gap: float = 1e-
     Raises:
         ValueError: if no configuration is found within ``max_sweeps`` sweeps.
     """
-    from sdrepro.neighbors import pairs_within
-
     x = np.column_stack([rng.uniform(0, box.hx, n), rng.uniform(0, box.hy, n)])
     accept, target = 2.0 + min_gap, 2.0 + 5.0 * min_gap
     for _ in range(max_sweeps):
@@ -1110,8 +1103,6 @@ def _gap_ratio_nb(xa, xb, dt, ii, jj, dr0, image_shift, h0, allow):
 
 
 def _near_pairs(scene, positions, strain, box=None):
-    from sdrepro.neighbors import pairs_within_unchecked
-
     box = scene.box if box is None else box
     cut = min(GAP_WATCH, 0.5 * min(box.hx, box.hy))
     pos = np.asarray(positions, dtype=float)

@@ -495,6 +495,11 @@ def ensure_run(scene, run_dir, *, progress: bool = True) -> RunResult:
     return result
 
 
+def is_complete(run_dir) -> bool:
+    """True when ``run_dir`` holds a finished run (its summary is written last)."""
+    return (Path(run_dir) / sio.OUTPUT_FILES["summary"]).is_file()
+
+
 def stored_duration(run_dir) -> float | None:
     """The duration [strain] the store last asked of the run in ``run_dir`` (None: no run).
 

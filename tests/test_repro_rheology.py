@@ -347,8 +347,8 @@ def test_protocol_runs_hard_spheres_in_a_second_process(tmp_path):
 
 
 def _rows(eta: dict, disordered=lambda g: g > 10):
-    return {g: {"eta_mean": v, "eta_err": 0.1, "disordered": bool(disordered(g))}
-            for g, v in eta.items()}
+    return {g: {"eta_mean": v, "eta_err": 0.1, "disordered": bool(disordered(g)),
+                "ordered": not disordered(g)} for g, v in eta.items()}
 
 
 def test_figure3_verdicts_pass_on_the_papers_numbers_and_miss_otherwise():
