@@ -17,7 +17,9 @@ Verdicts:
 * ``miss``: it does not, and no documented deviation exists;
 * ``deviation``: it does not, and ``reference_data/deviations.toml`` documents
   why (measured value, evidence). A deviation is still not a pass; it is a
-  finding that has been investigated.
+  finding that has been investigated;
+* ``not run``: the runs this claim needs were not part of this run set (e.g. Z1
+  without N = 81 and 100); neither a pass nor a miss (see :func:`not_run`).
 """
 from __future__ import annotations
 
@@ -30,7 +32,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
-VERDICTS = ("pass", "miss", "deviation")
+VERDICTS = ("pass", "miss", "deviation", "not run")
 
 
 def reference_dir() -> Path:
@@ -184,6 +186,14 @@ def judge(
     return Verdict(claim_id, value, claim.band, "miss", reason)
 
 
+def not_run(claim_id: str, reason: str, *, claims: dict[str, Claim] | None = None) -> Verdict:
+    """Verdict for a claim whose runs are not in this run set (``reason`` says which)."""
+    claims = load_claims() if claims is None else claims
+    if claim_id not in claims:
+        raise KeyError(f"unknown claim id {claim_id!r}; see reference_data/claims.toml")
+    return Verdict(claim_id, None, claims[claim_id].band, "not run", reason)
+
+
 def judge_all_in_band(claim_id: str, values: dict, *, reason: str = "", claims=None, deviations=None) -> Verdict:
     """Verdict on a banded claim that must hold at every point of ``values``.
 
@@ -221,6 +231,11 @@ class VerdictTable:
     @property
     def misses(self) -> list[Verdict]:
         return [v for v in self.verdicts if v.verdict == "miss"]
+
+    @property
+    def exit_code(self) -> int:
+        """1 when any claim misses, else 0 (pass, deviation and not run are not misses)."""
+        return 1 if self.misses else 0
 
     def as_dict(self) -> dict:
         return {
