@@ -161,7 +161,9 @@ def judge(
 
     Returns:
         A :class:`Verdict`; a miss becomes ``deviation`` only when
-        ``deviations.toml`` documents that claim.
+        ``deviations.toml`` documents that claim AND the new value matches the
+        value recorded there (:func:`matches_record`); otherwise it stays a miss
+        whose reason gives the recorded and the new value.
     """
     claims = load_claims() if claims is None else claims
     if claim_id not in claims:
@@ -181,9 +183,82 @@ def judge(
         return Verdict(claim_id, value, claim.band, "pass", reason)
     deviations = load_deviations() if deviations is None else deviations
     if claim_id in deviations:
-        note = deviations[claim_id].get("reason", "")
-        return Verdict(claim_id, value, claim.band, "deviation", "; ".join(x for x in (reason, note) if x))
+        entry = deviations[claim_id]
+        matched, why = matches_record(entry, value)
+        if matched:
+            note = entry.get("reason", "")
+            return Verdict(claim_id, value, claim.band, "deviation", "; ".join(x for x in (reason, note) if x))
+        return Verdict(claim_id, value, claim.band, "miss",
+                       "; ".join(x for x in (reason, f"not the documented deviation: {why}") if x))
     return Verdict(claim_id, value, claim.band, "miss", reason)
+
+
+def _key(k: Any) -> str:
+    """Normalised mapping key: numbers (and numeric strings) as ``%g``, so 30.0 == "30"."""
+    try:
+        return f"{float(k):g}"
+    except (TypeError, ValueError):
+        return str(k)
+
+
+def _compare(recorded: Any, new: Any, tol: float, rtol: float, path: str) -> str | None:
+    """None when ``new`` matches ``recorded`` (numbers within ``tol + rtol |recorded|``;
+    booleans and strings exactly; mappings on every recorded key; lists elementwise and of
+    equal length), else the first difference as text."""
+    where = path or "value"
+    if isinstance(recorded, dict):
+        if not isinstance(new, dict):
+            return f"{where}: recorded a mapping, got {new!r}"
+        got = {_key(k): v for k, v in new.items()}
+        for k, rv in recorded.items():
+            if _key(k) not in got:
+                return f"{where}[{k}]: recorded {rv!r}, not measured"
+            diff = _compare(rv, got[_key(k)], tol, rtol, f"{where}[{k}]")
+            if diff:
+                return diff
+        return None
+    if isinstance(recorded, (list, tuple)):
+        if not isinstance(new, (list, tuple)) or len(new) != len(recorded):
+            return f"{where}: recorded {list(recorded)!r}, got {new!r}"
+        for i, (rv, nv) in enumerate(zip(recorded, new)):
+            diff = _compare(rv, nv, tol, rtol, f"{where}[{i}]")
+            if diff:
+                return diff
+        return None
+    if isinstance(recorded, bool) or isinstance(recorded, str):
+        return None if new == recorded else f"{where}: recorded {recorded!r}, got {new!r}"
+    try:
+        r, n = float(recorded), float(new)
+    except (TypeError, ValueError):
+        return f"{where}: recorded {recorded!r}, got {new!r}"
+    if math.isfinite(n) and abs(n - r) <= tol + rtol * abs(r):
+        return None
+    return f"{where}: recorded {r:.6g} (tolerance {tol:g} + {rtol:g} x |recorded|), got {n:.6g}"
+
+
+def matches_record(entry: dict, value: Any) -> tuple[bool, str]:
+    """Whether ``value`` is the value a deviation entry documents.
+
+    A deviation documents one measured value, not a region: an entry of
+    ``deviations.toml`` records it as ``value`` (a number, list or table shaped like the
+    judged value, or a subset of its keys) with ``tolerance`` (absolute) and/or
+    ``rel_tolerance``, or as ``range = [lo, hi]`` for a number. A value far from the
+    record is a miss, not the documented deviation. Returns ``(matched, reason)``.
+    """
+    if "range" in entry:
+        lo, hi = (float(x) for x in entry["range"])
+        try:
+            n = float(value)
+        except (TypeError, ValueError):
+            return False, f"recorded range [{lo:g}, {hi:g}], got {value!r}"
+        ok = math.isfinite(n) and lo <= n <= hi
+        return ok, f"recorded range [{lo:g}, {hi:g}], got {n:.6g}"
+    if "value" not in entry:
+        return False, "the deviation entry records no measured value ('value' or 'range')"
+    tol = float(entry.get("tolerance", 0.0))
+    rtol = float(entry.get("rel_tolerance", 0.0))
+    diff = _compare(entry["value"], value, tol, rtol, "")
+    return diff is None, diff or "matches the recorded value"
 
 
 def not_run(claim_id: str, reason: str, *, claims: dict[str, Claim] | None = None) -> Verdict:

@@ -31,11 +31,52 @@ def test_band_edges_inclusive_and_outside_miss():
 
 
 def test_documented_deviation_is_not_a_pass():
-    dev = {"S3_critical_shear_rate": {"reason": "tensors unpublished"}}
-    v = judge("S3_critical_shear_rate", 20.0, claims=CLAIMS, deviations=dev)
+    dev = {"S3_critical_shear_rate": {"reason": "tensors unpublished", "value": 64.36, "tolerance": 0.05}}
+    v = judge("S3_critical_shear_rate", 64.38, claims=CLAIMS, deviations=dev)
     assert v.verdict == "deviation" and "unpublished" in v.reason
     # a deviation entry never turns a pass into anything else
     assert judge("S3_critical_shear_rate", 40.0, claims=CLAIMS, deviations=dev).verdict == "pass"
+
+
+def test_judge_refuses_a_value_far_from_the_deviation_record():
+    """A deviation documents one measured value: 20.0 is not the documented 64.36."""
+    dev = {"S3_critical_shear_rate": {"reason": "tensors unpublished", "value": 64.36, "tolerance": 0.05}}
+    v = judge("S3_critical_shear_rate", 20.0, claims=CLAIMS, deviations=dev)
+    assert v.verdict == "miss"
+    assert "64.36" in v.reason and "20" in v.reason
+    # nan never matches a record
+    assert judge("S3_critical_shear_rate", float("nan"), claims=CLAIMS, deviations=dev).verdict == "miss"
+
+
+def test_deviation_entry_without_a_recorded_value_is_a_miss():
+    dev = {"S3_critical_shear_rate": {"reason": "tensors unpublished"}}
+    v = judge("S3_critical_shear_rate", 64.36, claims=CLAIMS, deviations=dev)
+    assert v.verdict == "miss" and "records no measured value" in v.reason
+
+
+def test_deviation_record_shapes():
+    from sdrepro.validation import matches_record
+    # mapping keys are compared as numbers where they are numbers: 30.0 is "30"
+    rec = {"value": {"20": 0.92, "30": 0.28}, "tolerance": 0.02}
+    assert matches_record(rec, {20.0: 0.93, 30.0: 0.27, 100.0: 5.0})[0]
+    assert not matches_record(rec, {20.0: 0.93, 30.0: 0.35})[0]
+    assert not matches_record(rec, {20.0: 0.93})[0]          # a recorded key not measured
+    # relative tolerance, lists elementwise and of the same length, booleans exactly
+    assert matches_record({"value": 16.58, "rel_tolerance": 0.05}, 17.2)[0]
+    assert not matches_record({"value": 16.58, "rel_tolerance": 0.05}, 22.7)[0]
+    assert matches_record({"value": [0.2, 0.8], "tolerance": 0.01}, [0.205, 0.8])[0]
+    assert not matches_record({"value": [0.2, 0.8], "tolerance": 0.01}, [0.2, 0.8, 1.2])[0]
+    assert matches_record({"value": {"N=36": False}}, {"N=36": False, "N=100": True})[0]
+    assert not matches_record({"value": {"N=36": False}}, {"N=36": True})[0]
+    assert matches_record({"range": [60, 70]}, 64.4)[0] and not matches_record({"range": [60, 70]}, 20)[0]
+
+
+def test_every_documented_deviation_records_its_value():
+    from sdrepro.validation import load_deviations
+    for cid, entry in load_deviations().items():
+        assert cid in CLAIMS, cid
+        assert "value" in entry or "range" in entry, f"{cid}: deviation records no measured value"
+        assert entry.get("reason"), cid
 
 
 def test_qualitative_claim_needs_rule():
