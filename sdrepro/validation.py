@@ -193,7 +193,7 @@ def judge(
     return Verdict(claim_id, value, claim.band, "miss", reason)
 
 
-def _key(k: Any) -> str:
+def normalise_key(k: Any) -> str:
     """Normalised mapping key: numbers (and numeric strings) as ``%g``, so 30.0 == "30"."""
     try:
         return f"{float(k):g}"
@@ -209,11 +209,11 @@ def _compare(recorded: Any, new: Any, tol: float, rtol: float, path: str) -> str
     if isinstance(recorded, dict):
         if not isinstance(new, dict):
             return f"{where}: recorded a mapping, got {new!r}"
-        got = {_key(k): v for k, v in new.items()}
+        got = {normalise_key(k): v for k, v in new.items()}
         for k, rv in recorded.items():
-            if _key(k) not in got:
+            if normalise_key(k) not in got:
                 return f"{where}[{k}]: recorded {rv!r}, not measured"
-            diff = _compare(rv, got[_key(k)], tol, rtol, f"{where}[{k}]")
+            diff = _compare(rv, got[normalise_key(k)], tol, rtol, f"{where}[{k}]")
             if diff:
                 return diff
         return None
