@@ -39,7 +39,7 @@ import scipy.linalg.lapack
 from sdrepro.box import LeesEdwardsBox
 from sdrepro.hydro import _ewald
 
-__all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "SCHEMES"]
+__all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "self_block", "SCHEMES"]
 
 #: Image schemes: ``"ewald"`` converged to ``tol``; ``"paper"`` the paper's
 #: literal truncation of the real-space image domains (see :func:`mobility`).
@@ -170,7 +170,7 @@ def _wave_vectors(hx, hy, delta, k_cut):
     return np.ascontiguousarray(arr[:, :2]), arr[:, 2]
 
 
-def _self_block(lam: float) -> np.ndarray:
+def self_block(lam: float) -> np.ndarray:
     """Isolated-sphere block minus the smooth Ewald part at the origin.
 
     REFERENCE.md §4.3 "Self terms": translation 1 − 6λ/√π + (40/3)λ³/√π
@@ -276,7 +276,7 @@ def _mobility_offset(pos, hx, hy, delta, zc, lam, r_cut, k_cut, paper):
     S = np.zeros((kpar.shape[0], 6, 6))
     _ewald.kz_presum(kpar, weight / (hx * hy * zc), zc, lam, k_cut, C, S)
     _ewald.reciprocal_pair_sum(pos, kpar, C, S, M)
-    blk = _self_block(lam)
+    blk = self_block(lam)
     for a in range(n):
         M[6 * a:6 * a + 6, 6 * a:6 * a + 6] += blk
     return M

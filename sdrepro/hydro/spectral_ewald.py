@@ -1,0 +1,141 @@
+"""Matrix-free far-field mobility product M∞·L by a spectral (NUFFT) Ewald sum — prototype.
+
+The dense far field (:func:`sdrepro.hydro.far_field.mobility`) builds the 6N × 6N grand
+mobility by a real-space sum over all pairs and a reciprocal sum over all pairs and wave
+vectors: O(N²) memory and O(N² K) work. Past N ~ 1000 that is the wall (design and cost
+model: ``docs/fast_far_field.md``). This module evaluates the *same* operator, the
+Ewald-summed FTS mobility of the periodic sheared monolayer in the even sector (rows
+U_x, U_y, Ω_z, E1, E2, E3; columns F_x, F_y, T_z, S1, S2, S3; SD units, a = 1; the
+conventions of :mod:`sdrepro.hydro.far_field`), applied to a load vector without forming
+the reciprocal part:
+
+* reciprocal part: with all centres at z = 0 the k_z sum is done once per in-plane wave
+  vector (``_ewald.kz_presum``); the pair sum Σ_β Σ_k [C_k cos k·r + S_k sin k·r] L_β is
+  Σ_k (C_k − i S_k) e^{ik·x_α} L̂_k with the load structure factor
+  L̂_k = Σ_β L_β e^{−ik·x_β}. In the fractional coordinates of the sheared cell,
+  s = (x − δ y/h_y)/h_x, t = y/h_y, the wave vectors k = n1 b1 + n2 b2 give
+  k·x = 2π(n1 s + n2 t), so L̂ and the back-transform are a 2D type-1 and type-2
+  non-uniform FFT on a regular mode grid (FINUFFT, Barnett, Magland & af Klinteberg 2019):
+  O(N log N + K) instead of O(N K);
+* real-space part: the erfc-screened kernels within r_c. Here it is still built densely
+  (``_ewald.real_space_sum``) — this prototype checks the reciprocal route; with λ fixed
+  (independent of the cell) r_c is fixed and a cell-list build gives O(N) non-zero blocks;
+* self terms: :func:`sdrepro.hydro.far_field.self_block`.
+
+The mean-field k_∥ = 0, k_z ≠ 0 terms of the tall cell are kept, as in the dense
+mobility, so the product is the same operator to the Ewald tolerance and the NUFFT
+tolerance (checked against the dense matrix at N = 100 in ``tests/test_spectral_ewald.py``).
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sdrepro.box import LeesEdwardsBox
+from sdrepro.hydro import _ewald
+from sdrepro.hydro.far_field import Z_CELL_FACTOR, ewald_parameters, self_block
+
+__all__ = ["SpectralEwaldMobility"]
+
+
+class SpectralEwaldMobility:
+    """The far-field operator M∞ of one configuration, applied matrix-free.
+
+    Args:
+        positions: ``(N, 2)`` in-plane centres [a].
+        cell: ``(h_x, h_y)`` [a].
+        strain: shear strain γ (Lees–Edwards offset δ = γ h_y wrapped, as in far_field).
+        z_cell: z period [a]; None = the paper's 100 h_y (paper §2).
+        tol: Ewald truncation tolerance per entry (sets r_c and k_c, as in far_field).
+        xi: splitting parameter λ [1/a]. Default 1.0: fixed, so that r_c does not grow
+            with the cell (the real-space part stays O(N) entries) and the reciprocal
+            mode count grows as the cell area (∝ N).
+        nufft_eps: relative tolerance of the non-uniform FFTs.
+
+    Attributes:
+        n_modes: ``(M1, M2)`` reciprocal mode grid; ``real``: the dense real-space + self
+            part (prototype); ``kernel``: ``(6, 6, M1, M2)`` complex multipliers C − iS.
+    """
+
+    def __init__(self, positions, cell, strain: float = 0.0, z_cell: float | None = None,
+                 tol: float = 1e-10, xi: float | None = 1.0, nufft_eps: float = 1e-13):
+        pos = np.ascontiguousarray(np.asarray(positions, dtype=np.float64)[:, :2])
+        if pos.ndim != 2 or pos.shape[0] < 1:
+            raise ValueError(f"positions: expected an (N, 2) array, got shape {np.shape(positions)}")
+        hx, hy = (float(c) for c in cell)
+        if not (hx > 0 and hy > 0):
+            raise ValueError(f"cell = {cell}: both lengths must be positive [a]")
+        zc = Z_CELL_FACTOR * hy if z_cell is None else float(z_cell)
+        self.n = pos.shape[0]
+        self.hx, self.hy, self.zc = hx, hy, zc
+        self.delta = LeesEdwardsBox(hx, hy).offset(strain)
+        self.lam, self.r_cut, self.k_cut = ewald_parameters(hx, hy, tol, xi)
+        self.nufft_eps = float(nufft_eps)
+        # fractional coordinates times 2π, in [-π, π)
+        t = pos[:, 1] / hy
+        s = (pos[:, 0] - self.delta * t) / hx
+        self._u = np.mod(2.0 * math.pi * s + math.pi, 2.0 * math.pi) - math.pi
+        self._v = np.mod(2.0 * math.pi * t + math.pi, 2.0 * math.pi) - math.pi
+        self.kernel, self.n_modes = self._kernel()
+        self._plans = None
+        # real space (dense in this prototype) and self terms
+        c, p = _ewald.erfc_iterate_coefficients(self.lam)
+        real = np.zeros((6 * self.n, 6 * self.n))
+        _ewald.real_space_sum(pos, hx, hy, self.delta, zc, self.lam, self.r_cut, c, p, False, 0, real)
+        blk = self_block(self.lam)
+        for a in range(self.n):
+            real[6 * a:6 * a + 6, 6 * a:6 * a + 6] += blk
+        self.real = real
+
+    def _kernel(self):
+        """Multipliers C_k − i S_k on the full mode grid (zero beyond k_c), k_z presummed."""
+        hx, hy, d = self.hx, self.hy, self.delta
+        n1max = int(math.floor(self.k_cut * hx / (2.0 * math.pi)))
+        # |ky| <= k_c with ky = 2π(n2 - n1 δ/h_x)/h_y bounds n2
+        n2max = int(math.ceil(self.k_cut * hy / (2.0 * math.pi) + n1max * abs(d) / hx))
+        m1, m2 = 2 * n1max + 1, 2 * n2max + 1
+        n1, n2 = np.meshgrid(np.arange(-n1max, n1max + 1), np.arange(-n2max, n2max + 1), indexing="ij")
+        kx = 2.0 * math.pi * n1 / hx
+        ky = 2.0 * math.pi * (n2 - n1 * d / hx) / hy
+        inside = kx * kx + ky * ky <= self.k_cut * self.k_cut
+        kpar = np.ascontiguousarray(np.stack([kx[inside], ky[inside]], axis=1))
+        weight = np.full(kpar.shape[0], 1.0 / (hx * hy * self.zc))
+        C = np.zeros((kpar.shape[0], 6, 6))
+        S = np.zeros((kpar.shape[0], 6, 6))
+        _ewald.kz_presum(kpar, weight, self.zc, self.lam, self.k_cut, C, S)
+        kern = np.zeros((6, 6, m1, m2), dtype=np.complex128)
+        kern[:, :, inside] = np.transpose(C - 1j * S, (1, 2, 0))
+        return kern, (m1, m2)
+
+    def _nufft_plans(self):
+        """Type-1 (loads -> modes, isign -1) and type-2 (modes -> centres, isign +1) plans for
+        the six load components at once; modes ordered -n..n (FINUFFT's modeord 0)."""
+        if self._plans is None:
+            try:
+                import finufft  # noqa: PLC0415 - optional dependency of the fast far field
+            except ImportError as exc:  # pragma: no cover - finufft is in the dev extra
+                raise ImportError("the spectral Ewald far field needs FINUFFT: pip install finufft "
+                                  "(or pip install -e '.[dev]')") from exc
+            p1 = finufft.Plan(1, self.n_modes, n_trans=6, eps=self.nufft_eps, isign=-1)
+            p2 = finufft.Plan(2, self.n_modes, n_trans=6, eps=self.nufft_eps, isign=1)
+            p1.setpts(self._u, self._v)
+            p2.setpts(self._u, self._v)
+            self._plans = (p1, p2)
+        return self._plans
+
+    def apply_reciprocal(self, loads: np.ndarray) -> np.ndarray:
+        """Reciprocal part of M∞·L for loads ``(6N,)`` (particle-major), by two NUFFTs."""
+        p1, p2 = self._nufft_plans()
+        L = np.ascontiguousarray(np.asarray(loads, dtype=np.float64).reshape(self.n, 6).T, dtype=np.complex128)
+        hat = p1.execute(L)                                   # L̂_k = Σ_β L_β e^{-i k·x_β}
+        uhat = np.ascontiguousarray(np.einsum("abij,bij->aij", self.kernel, hat))
+        out = p2.execute(uhat)                                # Σ_k (C − iS) L̂_k e^{+i k·x_α}
+        return np.ascontiguousarray(out.real.T).reshape(6 * self.n)
+
+    def apply(self, loads: np.ndarray) -> np.ndarray:
+        """M∞·L for loads ``(6N,)``: real space and self (dense here) plus the NUFFT reciprocal part."""
+        loads = np.asarray(loads, dtype=np.float64)
+        if loads.shape != (6 * self.n,):
+            raise ValueError(f"loads: expected shape ({6 * self.n},), got {loads.shape}")
+        return self.real @ loads + self.apply_reciprocal(loads)
