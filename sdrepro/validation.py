@@ -23,6 +23,7 @@ Verdicts:
 """
 from __future__ import annotations
 
+import importlib.resources
 import json
 import math
 import os
@@ -35,16 +36,47 @@ from typing import Any, Iterable
 VERDICTS = ("pass", "miss", "deviation", "not run")
 
 
+#: Where a non-editable install carries ``reference_data/`` (copied there by ``setup.py``'s
+#: build hook; the repository keeps one copy, at its top level).
+PACKAGED_REFERENCE = ("data", "reference")
+
+
 def reference_dir() -> Path:
-    """Location of ``reference_data/`` (the repository's, or $SDREPRO_REFERENCE_DATA)."""
+    """Location of the claims tables (``claims.toml``, ``deviations.toml``, ...).
+
+    In this order:
+
+    1. ``$SDREPRO_REFERENCE_DATA``, when set (it must hold ``claims.toml``);
+    2. ``reference_data/`` of the checkout this package was imported from (an
+       editable install, or running from the repository);
+    3. ``sdrepro/data/reference/`` inside an installed (non-editable) package,
+       found with :mod:`importlib.resources`.
+    """
     env = os.environ.get("SDREPRO_REFERENCE_DATA")
-    path = Path(env) if env else Path(__file__).resolve().parents[1] / "reference_data"
-    if not (path / "claims.toml").is_file():
-        raise FileNotFoundError(
-            f"reference data not found at {path}: run from a checkout of sdrepro or set "
-            "SDREPRO_REFERENCE_DATA to the folder holding claims.toml"
-        )
-    return path
+    if env:
+        path = Path(env)
+        if not (path / "claims.toml").is_file():
+            raise FileNotFoundError(
+                f"SDREPRO_REFERENCE_DATA={env!r} holds no claims.toml: point it at a folder "
+                "holding claims.toml (such as the repository's reference_data/) or unset it"
+            )
+        return path
+    checkout = Path(__file__).resolve().parents[1] / "reference_data"
+    if (checkout / "claims.toml").is_file():
+        return checkout
+    packaged = importlib.resources.files("sdrepro").joinpath(*PACKAGED_REFERENCE)
+    if packaged.joinpath("claims.toml").is_file():
+        if not isinstance(packaged, Path):
+            raise FileNotFoundError(
+                f"the installed sdrepro's reference data ({packaged}) is not on the file system "
+                "(a zipped install): install sdrepro unzipped or set SDREPRO_REFERENCE_DATA"
+            )
+        return packaged
+    raise FileNotFoundError(
+        f"reference data not found: neither {checkout} (a checkout) nor the installed "
+        f"package's {packaged} holds claims.toml; reinstall sdrepro (pip install .) or set "
+        "SDREPRO_REFERENCE_DATA to the folder holding claims.toml"
+    )
 
 
 @dataclass(frozen=True)
