@@ -40,6 +40,8 @@ OLD_NAME = "REFERENCE.md"
 SCAN = ("sdrepro", "tests", "reproductions", "tools", "benchmarks", "scenes", "reference_data",
         "docs", "README.md", "Makefile", "pyproject.toml", "setup.py")
 SUFFIXES = {".py", ".md", ".toml", ".txt", ".cfg", ".ini", ".rst"}
+#: Files whose text shows citation patterns as examples (this checker and its test), not citations.
+EXAMPLES = ("tools/check_doc_citations.py", "tests/test_docs.py")
 #: Generated output, never committed: names under it are not required to exist.
 GENERATED = ("results/",)
 
@@ -121,8 +123,8 @@ def find_citations(root: Path) -> tuple[list[Citation], list[tuple[str, int, str
     md_mentions: list[tuple[str, int, str]] = []
     for path in scanned_files(root):
         rel = path.relative_to(root).as_posix()
-        if rel == "tools/check_doc_citations.py":
-            continue  # its docstring shows the patterns, not citations
+        if rel in EXAMPLES:
+            continue
         text = path.read_text(encoding="utf-8", errors="replace")
         for m in _CITE.finditer(text):
             line = text.count("\n", 0, m.start()) + 1
