@@ -4,10 +4,12 @@ import math
 import numpy as np
 import pytest
 
+from sdrepro.box import LeesEdwardsBox
 from sdrepro.forces import (
     PairForceParams,
     force_magnitude,
     force_range,
+    interparticle_forces,
     pair_forces,
 )
 
@@ -116,11 +118,8 @@ def test_bad_params():
 
 def test_interparticle_forces_lees_edwards_minimum_image():
     """Against a brute-force minimum image over 3x3 (sheared) images written here."""
-    box_mod = pytest.importorskip("sdrepro.box", reason="sdrepro.box (helper 'pairs') not landed yet")
-    from sdrepro.forces import interparticle_forces
-
     h = 10.0
-    box = box_mod.LeesEdwardsBox(h, h)
+    box = LeesEdwardsBox(h, h)
     strain = 0.37
     delta = (strain * h + h / 2) % h - h / 2
     # particle 1 near the top, particle 0 near the bottom: they touch through the sheared image

@@ -40,8 +40,13 @@ from sdrepro.scene import (
     load_scene,
 )
 
+# The one skip in this module is a platform condition, not a guard for missing code:
+# with numba's JIT disabled (``make test-nojit``, NUMBA_DISABLE_JIT=1) the dense N = 9
+# Ewald + exact-lubrication run below executes its kernels as pure Python and takes
+# minutes. ``make test`` (JIT on) always runs it, so a regression there still fails.
 jit_only = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"),
-                              reason="jit-only: minutes of pure-Python Ewald/two-sphere kernels")
+                              reason="NUMBA_DISABLE_JIT is set: the pure-Python Ewald/two-sphere "
+                                     "kernels make this run take minutes; it runs under make test")
 ROS = Rosenbrock2()
 
 

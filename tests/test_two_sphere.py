@@ -230,28 +230,34 @@ _WILSON_CASES = [
     for (s, lab), row in _WILSON.items()
     for col, text in zip(_WILSON_COLUMNS, row.split())
 ]
-# Z^M near contact: the J&O/Jeffrey (1992, eqs. 73-76) series and Wilson's
-# Lamb's-method values drift apart as s' -> 2 (|diff| 5e-8 at 2.5, 5e-6 at
-# 2.2, 1e-5 at 2.1, 5.5e-5 at 2.05), growing like t^36 (a truncated series?),
-# while all 21 other functions agree to ~1e-7. Not settled; see module notes.
-_ZM_NOTE = ("Z^M_12 at s'=2.05: J&O series -0.0591900 vs Wilson -0.0591352 "
-            "(9e-4 relative); likely truncation of the tabulated Z^M, not settled")
+#: The one table entry the series does not reproduce to its printed precision (next test).
+_ZM_CASE = ("ZM12", 2.05)
 
 
-def _wilson_param(case):
-    marks = ()
-    if case[2] == "ZM12" and case[0] == 2.05:
-        marks = (pytest.mark.xfail(strict=True, reason=_ZM_NOTE),)
-    return pytest.param(*case, marks=marks, id=f"{case[2]}@{case[0]}")
-
-
-@pytest.mark.parametrize("s, lab, name, text", [_wilson_param(c) for c in _WILSON_CASES])
+@pytest.mark.parametrize("s, lab, name, text",
+                         [pytest.param(*c, id=f"{c[2]}@{c[0]}") for c in _WILSON_CASES
+                          if (c[2], c[0]) != _ZM_CASE])
 def test_exact_vs_wilson_lamb_tables(s, lab, name, text):
     """<= 1e-4 relative, or half a unit of the last printed digit if larger."""
     value = float(text)
     decimals = len(text.split(".")[1]) if "." in text else 0
     tol = max(1e-4 * abs(value), 0.5 * 10.0 ** (-decimals))
     assert resistance_scalars(s, "exact")[name] == pytest.approx(value, abs=tol)
+
+
+def test_zm12_at_2_05_differs_from_wilson_by_the_known_amount():
+    """Z^M_12 at s' = 2.05: series -0.0591900, Wilson's table -0.0591352 (9.3e-4 relative).
+
+    A discrepancy with a published table, asserted with its measured size (it is not
+    a pass): the J&O/Jeffrey (1992, eqs. 73-76) series and the Lamb's-method values
+    drift apart as s' -> 2 (|diff| 5e-8 at 2.5, 5e-6 at 2.2, 1e-5 at 2.1, 5.5e-5 at
+    2.05), growing like t^36 -- probably a truncated Z^M in the tabulating code --
+    while the 21 other functions agree to ~1e-7. Not settled (sdrepro.hydro.two_sphere notes).
+    If either side changes, the bracket fails and the note must be revisited.
+    """
+    wilson = float(_WILSON[(2.05, "12")].split()[_WILSON_COLUMNS.index("ZM")])
+    rel = (resistance_scalars(2.05, "exact")["ZM12"] - wilson) / abs(wilson)
+    assert -2e-3 < rel < -5e-4  # measured -9.26e-4: the series is the more negative
 
 
 # ---------------------------------------------------------------------------
@@ -266,15 +272,21 @@ def test_lubrication_matches_exact_near_contact(xi):
         assert abs(lu[name] - ex[name]) <= 1e-3 * max(abs(ex[name]), 1.0), name
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "at xi = 0.01 the neglected O(xi) term (coefficients up to ~0.36) gives errors "
-    "up to ~3e-3 (Y^B_11, relative to max(|F|,1)) and 9e-3 relative (Y^H_11); the "
-    "1e-3 claim holds for xi <= 3e-3 (test above)"))
-def test_lubrication_within_1e3_at_xi_001():
+def test_lubrication_error_at_xi_001_is_the_known_o_xi_term():
+    """At xi = 0.01 the near-field forms miss by up to 2.9e-3 (Y^B_11), not 1e-3.
+
+    Measured, relative to max(|F|, 1): Y^B_11 2.90e-3, Y^G_11 1.56e-3, Y^C_11 1.54e-3,
+    Y^B_12 1.20e-3, Y^G_12 1.15e-3, Y^M_11 1.07e-3, the other 16 below 1e-3. This is
+    the neglected O(xi) term (coefficients up to ~0.36), so the 1e-3 accuracy holds
+    only for xi <= 3e-3 (test above); the bracket fails if the forms get better or worse.
+    """
     ex = resistance_scalars(2.01, "exact")
     lu = resistance_scalars(2.01, "lubrication")
-    for name in SCALAR_NAMES:
-        assert abs(lu[name] - ex[name]) <= 1e-3 * max(abs(ex[name]), 1.0), name
+    err = {name: abs(lu[name] - ex[name]) / max(abs(ex[name]), 1.0) for name in SCALAR_NAMES}
+    assert max(err, key=err.get) == "YB11"
+    assert 2e-3 < err["YB11"] < 4e-3
+    assert sorted(n for n, e in err.items() if e > 1e-3) == [
+        "YB11", "YB12", "YC11", "YG11", "YG12", "YM11"]
 
 
 @pytest.mark.parametrize("xi", [1e-10, 1e-7, 1e-5, 1e-3, 1e-2])
