@@ -1,10 +1,151 @@
-"""Test-session setup: single-threaded BLAS, as `make test`, the CLI and the scripts use.
+"""Test-session setup, shared scene factories and tolerance tiers.
 
-Must run before numpy is imported. Without it a plain ``pytest`` uses threaded BLAS
-in-process while ``python -m sdrepro run`` subprocesses (SIGKILL/resume tests) run
+Single-threaded BLAS, as `make test`, the CLI and the scripts use. It must be set
+before numpy is imported: without it a plain ``pytest`` uses threaded BLAS in-process
+while ``python -m sdrepro run`` subprocesses (SIGKILL/resume tests) run
 single-threaded, and their bitwise comparisons differ by round-off.
+
+Shared helpers (defined once here; a test module imports them with
+``from conftest import make_scene, ROUNDOFF``: pytest puts ``tests/`` on the import
+path for its rootdir conftest in its default "prepend" import mode). The package is
+imported lazily inside the factories, so collecting a test that needs none of them
+costs nothing.
+
+Tolerance tiers — pick the tier by *why* two numbers should agree, and say so:
+
+* :data:`IDENTITY` (1e-14): an algebraic identity evaluated in floating point (an
+  isolated sphere's mobility, a symmetry of one matrix);
+* :data:`ROUNDOFF` (1e-12): the same quantity by two routes of different summation
+  order or factorisation (dense vs sparse assembly, Cholesky vs LU);
+* :data:`CONVERGED` (1e-9): a converged series or sum against an independent
+  converged one (bispherical series, Ewald sums at two splitting parameters);
+* :func:`printed_tolerance`: a published table, to half a unit of its last printed
+  digit (or a relative floor, whichever is larger).
 """
+import math
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+#: Algebraic identity evaluated in floating point (relative).
+IDENTITY = 1e-14
+#: Same quantity by two floating-point routes (relative).
+ROUNDOFF = 1e-12
+#: Converged series or sum against an independent converged one (relative).
+CONVERGED = 1e-9
+
+
+def printed_tolerance(text: str, rel_floor: float = 0.0) -> float:
+    """Absolute tolerance for comparing with a value printed as ``text`` in a published table.
+
+    Half a unit of the last printed digit, or ``rel_floor`` times the value if that is
+    larger (e.g. ``printed_tolerance("0.250598") == 5e-7``).
+    """
+    value = float(text)
+    mantissa = text.lower().split("e")[0]
+    decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
+    exponent = int(text.lower().split("e")[1]) if "e" in text.lower() else 0
+    return max(rel_floor * abs(value), 0.5 * 10.0 ** (exponent - decimals))
+
+
+# ---------------------------------------------------------------------------
+# Scene factories (the engine's and the integrators' tests)
+# ---------------------------------------------------------------------------
+
+def make_scene(n=2, phi=0.02, init=None, seed=None, far=False, lub="lubrication", cutoff=2.1,
+               gdot_star=math.inf, elec=False, overlap=False, integ="adaptive", dt=1e-3,
+               dt_min=1e-10, dt_max=0.05, atol=1e-6, gap_fraction=None, duration=1.0, sample=0.1,
+               stresslets=True, checkpoint=10.0, t_inv=0.1, name="test", **kw):
+    """A small :class:`sdrepro.scene.Scene` with every effect switched by a keyword.
+
+    Defaults: two spheres at φ_a = 0.02, no far field, near-field lubrication with a
+    2.1 a cutoff, no forces, the adaptive integrator. ``init=None`` places a square
+    lattice when ``n`` is a square, else a random start with seed 0 (pair tests
+    overwrite the positions). ``gap_fraction=None`` keeps the scene's default.
+    Remaining keywords go to :class:`~sdrepro.scene.Scene`.
+    """
+    from sdrepro.scene import (Electrostatic, FarField, Flow, Integrator, Lubrication,
+                               OverlapRepulsion, Particles, Scene)
+
+    if init is None:
+        init, seed = ("lattice", None) if math.isqrt(n) ** 2 == n else ("random", 0)
+    controls = dict(name=integ, dt=dt, dt_min=dt_min, dt_max=dt_max, atol=atol)
+    if gap_fraction is not None:
+        controls["gap_fraction"] = gap_fraction
+    return Scene(
+        name=name,
+        particles=Particles(n=n, phi_a=phi, init=init, seed=seed),
+        flow=Flow(gdot_star=gdot_star),
+        far_field=FarField(t_inv=t_inv) if far else None,
+        lubrication=Lubrication(form=lub, cutoff=cutoff) if lub else None,
+        electrostatic=Electrostatic() if elec else None,
+        overlap_repulsion=OverlapRepulsion() if overlap else None,
+        stresslets=stresslets,
+        integrator=Integrator(**controls),
+        duration=duration, sample_every=sample, checkpoint_every=checkpoint,
+        observers=("viscosity", "gaps", "steps") if stresslets else ("gaps", "steps"),
+        **kw,
+    )
+
+
+def pair_state(scene, gap, axis=(1.0, -1.0)):
+    """The scene's initial state with two spheres at surface gap ``gap`` about the cell centre along ``axis``."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from sdrepro.engine import initial_state
+
+    h = scene.box.hx
+    c = np.array([h / 2, h / 2])
+    d = np.asarray(axis, float) / np.linalg.norm(axis)
+    x = np.array([c - d * (1 + gap / 2), c + d * (1 + gap / 2)])
+    return replace(initial_state(scene), positions=x)
+
+
+def run_scene(scene, state=None, until=None, integrator=None):
+    """Run ``scene`` (from ``state``, to ``until``); returns ``(simulation, {observer name: observer})``.
+
+    ``integrator`` overrides the scene's integrator name (e.g. ``"rosenbrock"``).
+    """
+    from sdrepro.engine import Simulation
+    from sdrepro.observers import build_observers
+
+    sim = Simulation(scene, state) if integrator is None else Simulation(scene, state, integrator=integrator)
+    obs = build_observers(scene.observers)
+    sim.run(until, observers=obs)
+    return sim, {o.name: o for o in obs}
+
+
+def dense_hard_sphere_scene(n, cutoff, duration):
+    """``scenes/hard-sphere-n25.toml`` (φ_a = 0.74, γ̇* = ∞, overlap repulsion, Ewald + exact lubrication) resized."""
+    from pathlib import Path
+
+    from sdrepro.scene import load_scene
+
+    path = Path(__file__).resolve().parents[1] / "scenes" / "hard-sphere-n25.toml"
+    return load_scene(path, {"particles.n": n, "duration": duration, "equilibration": 0.0,
+                             "sample_every": 0.01, "effects.lubrication.cutoff": cutoff})
+
+
+# ---------------------------------------------------------------------------
+# Lees-Edwards wrap written independently of sdrepro.box (analysis tests)
+# ---------------------------------------------------------------------------
+
+def le_wrap(true_pos, strain, hx, hy):
+    """Wrap unwrapped trajectories ``(T, N, 2)`` into the sheared cell, one strain per frame.
+
+    Written here, not taken from :mod:`sdrepro.box`, so that the analysis tests feed
+    the package positions wrapped by an independent rule: a particle that is
+    ``n`` cells up is moved down by ``n h_y`` and back by ``n γ h_y`` in x
+    (docs/theory.md §6), then x is wrapped into ``[0, h_x)``.
+    """
+    import numpy as np
+
+    out = np.array(true_pos, dtype=float)
+    n_up = np.floor(out[..., 1] / hy)
+    out[..., 1] -= n_up * hy
+    out[..., 0] -= n_up * (np.asarray(strain)[:, None] * hy)
+    out[..., 0] -= hx * np.floor(out[..., 0] / hx)
+    return out

@@ -10,7 +10,6 @@ two-sphere problem).
 import math
 import os
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -27,18 +26,9 @@ from sdrepro.forces import (
 )
 from sdrepro.integrate import ROS2_GAMMA, History, Rosenbrock2, dense_jac_f, get_integrator
 from sdrepro.neighbors import pairs_within
-from sdrepro.observers import build_observers
-from sdrepro.scene import (
-    Electrostatic,
-    FarField,
-    Flow,
-    Integrator,
-    Lubrication,
-    OverlapRepulsion,
-    Particles,
-    Scene,
-    load_scene,
-)
+from sdrepro.scene import Integrator
+
+from conftest import dense_hard_sphere_scene, make_scene as base_scene, pair_state, run_scene
 
 # The one skip in this module is a platform condition, not a guard for missing code:
 # with numba's JIT disabled (``make test-nojit``, NUMBA_DISABLE_JIT=1) the dense N = 9
@@ -169,39 +159,13 @@ def test_lees_edwards_force_time_derivative_matches_finite_differences():
 # in the engine
 # ---------------------------------------------------------------------------
 
-def make_scene(n=2, phi=0.02, init=None, seed=None, far=False, lub="exact", cutoff=4.0, gdot_star=math.inf,
-               elec=False, overlap=False, dt=1e-3, duration=1.0, sample=0.1, stresslets=True, dt_max=0.05,
-               dt_min=1e-10, atol=1e-6, frac=0.1, checkpoint=10.0):
-    if init is None:
-        init, seed = ("lattice", None) if math.isqrt(n) ** 2 == n else ("random", 0)
-    return Scene(
-        name="test-ros",
-        particles=Particles(n=n, phi_a=phi, init=init, seed=seed),
-        flow=Flow(gdot_star=gdot_star),
-        far_field=FarField(t_inv=0.1) if far else None,
-        lubrication=Lubrication(form=lub, cutoff=cutoff) if lub else None,
-        electrostatic=Electrostatic() if elec else None,
-        overlap_repulsion=OverlapRepulsion() if overlap else None,
-        stresslets=stresslets,
-        integrator=Integrator(name="adaptive", dt=dt, dt_min=dt_min, dt_max=dt_max, atol=atol,
-                              gap_fraction=frac),
-        duration=duration, sample_every=sample, checkpoint_every=checkpoint,
-        observers=("viscosity", "gaps", "steps") if stresslets else ("gaps", "steps"),
-    )
+def make_scene(lub="exact", cutoff=4.0, frac=0.1, **kw):
+    """conftest's scene factory with this module's defaults: exact lubrication to 4 a, gap fraction 0.1."""
+    return base_scene(lub=lub, cutoff=cutoff, gap_fraction=frac, name="test-ros", **kw)
 
 
 def run(scene, state=None, until=None, integrator="rosenbrock"):
-    sim = Simulation(scene, state, integrator=integrator)
-    obs = build_observers(scene.observers)
-    sim.run(until, observers=obs)
-    return sim, {o.name: o for o in obs}
-
-
-def pair_state(scene, gap, axis=(1.0, -1.0)):
-    h = scene.box.hx
-    c = np.array([h / 2, h / 2])
-    d = np.asarray(axis, float) / np.linalg.norm(axis)
-    return replace(initial_state(scene), positions=np.array([c - d * (1 + gap / 2), c + d * (1 + gap / 2)]))
+    return run_scene(scene, state, until, integrator=integrator)
 
 
 def test_measured_order_two_spheres_passing_in_shear():
@@ -253,9 +217,7 @@ def test_stiff_pair_pushed_together_matches_adaptive_reference():
 
 
 def _dense_hard_sphere_scene(n, cutoff, duration):
-    path = Path(__file__).resolve().parents[1] / "scenes" / "hard-sphere-n25.toml"
-    sc = load_scene(path, {"particles.n": n, "duration": duration, "equilibration": 0.0,
-                           "sample_every": 0.01, "effects.lubrication.cutoff": cutoff})
+    sc = dense_hard_sphere_scene(n, cutoff, duration)
     return sc.replace(integrator=Integrator(name="adaptive", dt=1e-4, dt_min=1e-9, dt_max=0.02,
                                             gap_fraction=0.5, atol=1e-4))
 

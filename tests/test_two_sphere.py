@@ -28,6 +28,8 @@ import pytest
 from sdrepro.hydro import two_sphere as ts
 from sdrepro.hydro.two_sphere import MIN_GAP, SCALAR_NAMES, resistance_scalars, scalar_table
 
+from conftest import printed_tolerance
+
 FORMS = ["exact", "lubrication"]
 
 
@@ -239,10 +241,8 @@ _ZM_CASE = ("ZM12", 2.05)
                           if (c[2], c[0]) != _ZM_CASE])
 def test_exact_vs_wilson_lamb_tables(s, lab, name, text):
     """<= 1e-4 relative, or half a unit of the last printed digit if larger."""
-    value = float(text)
-    decimals = len(text.split(".")[1]) if "." in text else 0
-    tol = max(1e-4 * abs(value), 0.5 * 10.0 ** (-decimals))
-    assert resistance_scalars(s, "exact")[name] == pytest.approx(value, abs=tol)
+    tol = printed_tolerance(text, rel_floor=1e-4)
+    assert resistance_scalars(s, "exact")[name] == pytest.approx(float(text), abs=tol)
 
 
 def test_zm12_at_2_05_differs_from_wilson_by_the_known_amount():
