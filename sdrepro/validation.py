@@ -33,6 +33,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+from sdrepro.paths import checkout_root
+
 VERDICTS = ("pass", "miss", "deviation", "not run")
 
 
@@ -61,9 +63,9 @@ def reference_dir() -> Path:
                 "holding claims.toml (such as the repository's reference_data/) or unset it"
             )
         return path
-    checkout = Path(__file__).resolve().parents[1] / "reference_data"
-    if (checkout / "claims.toml").is_file():
-        return checkout
+    root = checkout_root()
+    if root is not None and (root / "reference_data" / "claims.toml").is_file():
+        return root / "reference_data"
     packaged = importlib.resources.files("sdrepro").joinpath(*PACKAGED_REFERENCE)
     if packaged.joinpath("claims.toml").is_file():
         if not isinstance(packaged, Path):
@@ -72,10 +74,11 @@ def reference_dir() -> Path:
                 "(a zipped install): install sdrepro unzipped or set SDREPRO_REFERENCE_DATA"
             )
         return packaged
+    where = f"the checkout's {root / 'reference_data'}" if root is not None else "no checkout"
     raise FileNotFoundError(
-        f"reference data not found: neither {checkout} (a checkout) nor the installed "
-        f"package's {packaged} holds claims.toml; reinstall sdrepro (pip install .) or set "
-        "SDREPRO_REFERENCE_DATA to the folder holding claims.toml"
+        f"reference data not found: {where}, and the installed package's {packaged} holds no "
+        "claims.toml; reinstall sdrepro (pip install .) or set SDREPRO_REFERENCE_DATA to the "
+        "folder holding claims.toml"
     )
 
 

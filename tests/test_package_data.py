@@ -28,6 +28,8 @@ REPO = Path(__file__).resolve().parents[1]
 SOURCES = ("sdrepro", "reference_data", "setup.py", "pyproject.toml", "MANIFEST.in", "README.md")
 JUDGE = ("from sdrepro.validation import judge, reference_dir; "
          "print(reference_dir()); print(judge('S3_critical_shear_rate', 40.0).verdict)")
+#: an installed package has no checkout: results go to ./results of the working directory
+RESULTS = "from sdrepro.paths import checkout_root, results_root; print(checkout_root(), results_root())"
 
 
 def _copy_sources(dst: Path) -> Path:
@@ -84,6 +86,10 @@ def test_build_hook_ships_one_copy_and_the_built_package_judges(tmp_path):
     where, verdict = run.stdout.split()
     assert Path(where) == shipped
     assert verdict == "pass"
+    paths = subprocess.run([sys.executable, "-c", RESULTS], cwd=elsewhere, capture_output=True,
+                           text=True, env=env)
+    assert paths.returncode == 0, paths.stderr
+    assert paths.stdout.split() == ["None", str((elsewhere / "results").resolve())]
 
 
 def test_build_without_reference_data_fails_with_the_fix(tmp_path):
