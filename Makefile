@@ -102,3 +102,8 @@ clean-cache:
 
 clean: clean-cache
 	rm -rf results .pytest_cache .benchmarks
+
+.PHONY: check-docs
+## Every docs/theory.md citation in the tree names a section that exists (also part of make test).
+check-docs: install
+	$(VPY) tools/check_doc_citations.py

@@ -1,7 +1,7 @@
 """The repository's citations of its own notes resolve (``tools/check_doc_citations.py``).
 
 Every ``docs/theory.md §X`` citation (and, until the docstrings are renamed, every
-citation of the same sections under the old sheet's name ``REFERENCE.md``) must
+citation of the same sections under the old sheet's name, ``cdc.OLD_NAME``) must
 name a section that exists in ``docs/theory.md``, a quoted paragraph label after
 the number must occur in that section, and no ``*.md`` file named anywhere in the
 tree may be missing. The checker itself is tested on small synthetic trees, so a
@@ -30,6 +30,8 @@ def _load_checker():
 
 
 cdc = _load_checker()
+#: the old sheet's name, never spelled out here, so that renaming it tree-wide leaves these tests intact
+OLD = cdc.OLD_NAME
 
 THEORY = """# notes
 
@@ -76,12 +78,12 @@ def test_command_line_exit_code_is_zero_on_the_repository():
 
 
 @pytest.mark.parametrize("text, sections", [
-    ("(REFERENCE.md §1.1, a = 1)", ("1.1",)),
+    (f"({OLD} §1.1, a = 1)", ("1.1",)),
     ("docs/theory.md §1.1–1.6", ("1.1", "1.6")),
-    ("(REFERENCE.md sections 1.1 and 4.3)", ("1.1", "4.3")),
-    ("REFERENCE.md §1.6, §4.3;", ("1.6", "4.3")),
-    ("# tabulated in REFERENCE.md\n# section 7(c) from", ("7(c)",)),
-    ("REFERENCE.md 7c table", ("7(c)",)),
+    (f"({OLD} sections 1.1 and 4.3)", ("1.1", "4.3")),
+    (f"{OLD} §1.6, §4.3;", ("1.6", "4.3")),
+    (f"# tabulated in {OLD}\n# section 7(c) from", ("7(c)",)),
+    (f"{OLD} 7c table", ("7(c)",)),
     ("docs/theory.md 4.3: kernels", ("4.3",)),
 ])
 def test_citation_forms_are_parsed(tmp_path, text, sections):
@@ -93,8 +95,8 @@ def test_citation_forms_are_parsed(tmp_path, text, sections):
 
 @pytest.mark.parametrize("text, message", [
     ("see docs/theory.md §4.2 for the table", "§4.2 does not exist"),
-    ("see REFERENCE.md §1.4–1.6", "§1.4 does not exist"),
-    ("see REFERENCE.md section 8", "§8 does not exist"),
+    (f"see {OLD} §1.4–1.6", "§1.4 does not exist"),
+    (f"see {OLD} section 8", "§8 does not exist"),
     ('docs/theory.md §4.3 "Self terms" and §4.3', None),
     ('docs/theory.md §4.3 "Monolayer in a tall cell"', '"Monolayer in a tall cell" does not occur'),
     ("the layout is in docs/missing.md", "cites docs/missing.md, which is not in the repository"),
@@ -115,10 +117,10 @@ def test_generated_results_paths_are_not_required(tmp_path):
 
 
 def test_strict_mode_rejects_the_old_name(tmp_path):
-    _tree(tmp_path, "# REFERENCE.md §1.1 and docs/theory.md §1.6\n")
+    _tree(tmp_path, f"# {OLD} §1.1 and docs/theory.md §1.6\n")
     assert cdc.check(tmp_path)[0] == []
     problems = cdc.check(tmp_path, strict=True)[0]
-    assert len(problems) == 1 and "REFERENCE.md" in problems[0]
+    assert len(problems) == 1 and OLD in problems[0]
 
 
 def test_duplicate_section_numbers_are_an_error(tmp_path):
@@ -139,3 +141,15 @@ def test_theory_keeps_the_sections_the_code_was_written_against():
     expected = {"1", "1.1", "1.2", "1.3", "1.4", "1.5", "1.6", "2", "3", "4", "4.1", "4.2", "4.3",
                 "5", "6", "7", "7(a)", "7(b)", "7(c)", "7(d)", "7(e)", "8", "9", "10", "11", "12"}
     assert expected <= set(sections)
+
+
+def test_renaming_the_old_name_tree_wide_leaves_every_citation_resolved(tmp_path):
+    """The merge-time rename (old sheet name -> docs/theory.md in every file) passes --strict."""
+    for path in cdc.scanned_files(REPO):
+        rel = path.relative_to(REPO)
+        text = path.read_text(encoding="utf-8", errors="replace")
+        (tmp_path / rel).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / rel).write_text(text.replace(OLD, "docs/theory.md"), encoding="utf-8")
+    problems, citations = cdc.check(tmp_path, strict=True)
+    assert problems == []
+    assert not any(c.name == OLD for c in citations)

@@ -6,7 +6,7 @@ Docstrings and comments cite the project's theory notes as ``docs/theory.md §4.
 (``§4.3 "Self terms"``), which must then occur in that section's text.
 
 Older docstrings cite the same numbering under the name of the developer
-reference sheet the notes replace, ``REFERENCE.md``: by default such a citation
+reference sheet the notes replace (:data:`OLD_NAME`): by default such a citation
 is checked against ``docs/theory.md`` like the new name (its sections 1–7 keep
 that numbering); with ``--strict`` every such mention is an error, because that
 file is not part of the repository.
@@ -35,7 +35,8 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 THEORY = Path("docs") / "theory.md"
 #: The old name of the notes, accepted as an alias of THEORY unless --strict.
-OLD_NAME = "REFERENCE.md"
+#: (Spelled in two pieces so that a tree-wide rename of the old name leaves this checker intact.)
+OLD_NAME = "REFERENCE" + ".md"
 #: Folders and files scanned for citations (relative to the repository root).
 SCAN = ("sdrepro", "tests", "reproductions", "tools", "benchmarks", "scenes", "reference_data",
         "docs", "README.md", "Makefile", "pyproject.toml", "setup.py")
@@ -134,7 +135,7 @@ def find_citations(root: Path) -> tuple[list[Citation], list[tuple[str, int, str
             citations.append(Citation(rel, line, m.group("name"), _expand(m.group("spec") or ""), label))
         for m in _MD.finditer(text):
             name = m.group(1)
-            if name.endswith(("REFERENCE.md", "theory.md")):
+            if name.endswith((OLD_NAME, "theory.md")):
                 continue
             md_mentions.append((rel, text.count("\n", 0, m.start()) + 1, name))
     return citations, md_mentions
