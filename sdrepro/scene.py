@@ -67,6 +67,7 @@ from sdrepro import parameters
 
 __all__ = [
     "SceneError",
+    "SceneErrors",
     "Particles",
     "Flow",
     "FarField",
@@ -92,6 +93,11 @@ INTEGRATOR_NAMES = ("ab4", "adaptive", "rosenbrock", "ab2", "euler")
 OBSERVER_NAMES = ("positions", "velocities", "viscosity", "gaps", "steps")
 FAR_FIELD_KINDS = ("ewald", "none")
 LUBRICATION_FORMS = ("exact", "lubrication", "singular", "none")
+#: ``kind`` of the other effect tables: a name of the model, or "none" (the effect is off).
+#: Every effect is switched off the same way: ``kind = "none"`` or ``enabled = false``.
+LUBRICATION_KINDS = ("two_sphere", "none")
+ELECTROSTATIC_KINDS = ("double_layer", "none")
+OVERLAP_KINDS = ("exponential", "none")
 
 
 class SceneError(ValueError):
@@ -106,6 +112,58 @@ class SceneError(ValueError):
         self.problem = problem
         self.fix = fix
         super().__init__(f"{path}: {problem}; {fix}")
+
+
+class SceneErrors(SceneError):
+    """Several scene problems found at once (every one names its field and its fix).
+
+    Attributes:
+        errors: the :class:`SceneError` s, in the order found. ``path``,
+            ``problem`` and ``fix`` are the first one's; the message lists all.
+    """
+
+    def __init__(self, errors):
+        flat: list[SceneError] = []
+        for e in errors:
+            flat.extend(e.errors if isinstance(e, SceneErrors) else [e])
+        self.errors = flat
+        first = flat[0]
+        ValueError.__init__(self, f"{len(flat)} problems:\n" + "\n".join(f"  {e}" for e in flat))
+        self.path, self.problem, self.fix = first.path, first.problem, first.fix
+
+    def __reduce__(self):
+        return (type(self), (self.errors,))
+
+    @staticmethod
+    def raise_if_any(errors) -> None:
+        """Raise nothing (empty), the one error, or a :class:`SceneErrors` of them all."""
+        errors = list(errors)
+        if len(errors) == 1 and not isinstance(errors[0], SceneErrors):
+            raise errors[0]
+        if errors:
+            raise SceneErrors(errors)
+
+
+class _Collect:
+    """Runs independent checks and keeps every SceneError (``with errs: ...`` per check)."""
+
+    def __init__(self):
+        self.errors: list[SceneError] = []
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, kind, exc, tb):
+        if isinstance(exc, SceneErrors):
+            self.errors.extend(exc.errors)
+            return True
+        if isinstance(exc, SceneError):
+            self.errors.append(exc)
+            return True
+        return False
+
+    def raise_if_any(self) -> None:
+        SceneErrors.raise_if_any(self.errors)
 
 
 # ---------------------------------------------------------------------------
@@ -209,15 +267,20 @@ class Particles:
 
     def __post_init__(self):
         p = "particles"
-        _int(f"{p}.n", self.n, positive=True)
-        phi = _float(f"{p}.phi_a", self.phi_a)
-        if not 0.0 < phi <= parameters.PHI_A_MAX:
-            raise SceneError(f"{p}.phi_a",
-                             f"must be in (0, {parameters.PHI_A_MAX:.4f}], got {phi!r}",
-                             "0.9069 is hexagonal close packing of a monolayer; "
-                             "the paper uses 0.74")
-        object.__setattr__(self, "phi_a", phi)
-        _choice(f"{p}.init", self.init, INIT_KINDS)
+        errs = _Collect()
+        with errs:
+            _int(f"{p}.n", self.n, positive=True)
+        with errs:
+            phi = _float(f"{p}.phi_a", self.phi_a)
+            if not 0.0 < phi <= parameters.PHI_A_MAX:
+                raise SceneError(f"{p}.phi_a",
+                                 f"must be in (0, {parameters.PHI_A_MAX:.4f}], got {phi!r}",
+                                 "0.9069 is hexagonal close packing of a monolayer; "
+                                 "the paper uses 0.74")
+            object.__setattr__(self, "phi_a", phi)
+        with errs:
+            _choice(f"{p}.init", self.init, INIT_KINDS)
+        errs.raise_if_any()
         if self.seed is not None:
             _int(f"{p}.seed", self.seed)
             if self.seed < 0:
@@ -413,15 +476,22 @@ class Integrator:
 
     def __post_init__(self):
         p = "integrator"
-        object.__setattr__(self, "atol", _float(f"{p}.atol", self.atol, positive=True))
-        _choice(f"{p}.name", self.name, INTEGRATOR_NAMES)
+        errs = _Collect()
+        with errs:
+            object.__setattr__(self, "atol", _float(f"{p}.atol", self.atol, positive=True))
+        with errs:
+            _choice(f"{p}.name", self.name, INTEGRATOR_NAMES)
         for name in ("dt", "dt_min", "dt_max"):
-            object.__setattr__(self, name, _float(f"{p}.{name}", getattr(self, name),
-                                                  positive=True))
-        frac = _float(f"{p}.gap_fraction", self.gap_fraction)
-        if not 0.0 < frac < 1.0:
-            raise SceneError(f"{p}.gap_fraction", f"must be in (0, 1), got {frac}", "use e.g. 0.1")
-        object.__setattr__(self, "gap_fraction", frac)
+            with errs:
+                object.__setattr__(self, name, _float(f"{p}.{name}", getattr(self, name),
+                                                      positive=True))
+        with errs:
+            frac = _float(f"{p}.gap_fraction", self.gap_fraction)
+            if not 0.0 < frac < 1.0:
+                raise SceneError(f"{p}.gap_fraction", f"must be in (0, 1), got {frac}",
+                                 "use e.g. 0.1")
+            object.__setattr__(self, "gap_fraction", frac)
+        errs.raise_if_any()
         if self.name in ("adaptive", "rosenbrock"):
             if self.dt_min > self.dt_max:
                 raise SceneError(f"{p}.dt_min",
@@ -446,7 +516,8 @@ class Scene:
             from ``flow``; with gdot* = inf it is zero and may be left out.
         overlap_repulsion: eq. (6) second term, or None.
         stresslets: compute stresslets (eq. 8) at the sampling strains; true
-            exactly when the "viscosity" observer is declared.
+            exactly when the "viscosity" observer is declared. None (the
+            default, in Python as in TOML) follows the observers.
         integrator: time integrator and step.
         duration: length of the run [strain], > 0, counted from the strain of
             the initial state (0, or a continued run's final strain modulo the
@@ -468,7 +539,7 @@ class Scene:
     lubrication: Lubrication | None = None
     electrostatic: Electrostatic | None = None
     overlap_repulsion: OverlapRepulsion | None = None
-    stresslets: bool = False
+    stresslets: bool | None = None
     integrator: Integrator = field(default_factory=Integrator)
     duration: float = 1.0
     equilibration: float = 0.0
@@ -477,71 +548,97 @@ class Scene:
     observers: tuple[str, ...] = ()
 
     def __post_init__(self):
-        name = _str("name", self.name)
-        if not name.strip():
-            raise SceneError("name", "is empty", 'give the scene a name, e.g. name = "ordered-n25"')
+        errs = _Collect()
+        with errs:
+            name = _str("name", self.name)
+            if not name.strip():
+                raise SceneError("name", "is empty",
+                                 'give the scene a name, e.g. name = "ordered-n25"')
         for attr, cls in (("particles", Particles), ("flow", Flow), ("integrator", Integrator)):
             got = type(getattr(self, attr)).__name__
             if not isinstance(getattr(self, attr), cls):
-                raise SceneError(attr, f"expected a {cls.__name__}, got {got}",
-                                 f"pass sdrepro.scene.{cls.__name__}(...)")
+                errs.errors.append(SceneError(attr, f"expected a {cls.__name__}, got {got}",
+                                              f"pass sdrepro.scene.{cls.__name__}(...)"))
         for attr, cls in (("far_field", FarField), ("lubrication", Lubrication),
                           ("electrostatic", Electrostatic), ("overlap_repulsion",
                                                              OverlapRepulsion)):
             value = getattr(self, attr)
             if value is not None and not isinstance(value, cls):
-                raise SceneError(f"effects.{attr}", f"expected a {cls.__name__} or None, "
-                                 f"got {type(value).__name__}",
-                                 f"pass sdrepro.scene.{cls.__name__}(...)")
-        _bool("effects.stresslets", self.stresslets)
+                errs.errors.append(SceneError(f"effects.{attr}", f"expected a {cls.__name__} or "
+                                              f"None, got {type(value).__name__}",
+                                              f"pass sdrepro.scene.{cls.__name__}(...)"))
+        errs.raise_if_any()  # the cross-checks below need well-typed parts
+        if self.stresslets is not None:
+            with errs:
+                _bool("effects.stresslets", self.stresslets)
         for attr in ("duration", "sample_every", "checkpoint_every"):
-            object.__setattr__(self, attr, _float(attr, getattr(self, attr), positive=True))
-        object.__setattr__(self, "equilibration", _float("equilibration", self.equilibration,
-                                                         nonnegative=True))
-        if isinstance(self.observers, str) or not isinstance(self.observers, (tuple, list)):
-            raise SceneError("observers", f"expected a list of names, got {self.observers!r}",
-                             f"write e.g. observers = [\"positions\", \"viscosity\"]")
-        obs = tuple(_choice(f"observers[{k}]", o, OBSERVER_NAMES) for k,
-                    o in enumerate(self.observers))
-        if len(set(obs)) != len(obs):
-            raise SceneError("observers", f"a name is repeated in {list(obs)}",
-                             "list each observer once")
-        object.__setattr__(self, "observers", obs)
-        if self.sample_every > self.duration:
-            raise SceneError("sample_every",
-                             f"{self.sample_every} exceeds duration = {self.duration}",
-                             "sample at least once per run: make sample_every <= duration")
-        if self.integrator.dt > self.sample_every:
-            raise SceneError("integrator.dt", f"dt = {self.integrator.dt} exceeds sample_every = "
-                             f"{self.sample_every}", "make dt <= sample_every")
-        if self.stresslets and "viscosity" not in obs:
-            raise SceneError("effects.stresslets",
-                             "stresslets are on but no \"viscosity\" observer "
-                             "samples them",
-                             "add \"viscosity\" to observers or set stresslets = false")
-        if "viscosity" in obs and not self.stresslets:
-            raise SceneError("effects.stresslets",
-                             "the \"viscosity\" observer needs stresslets (eq. 7-8)",
-                             "set stresslets = true in [effects]")
-        if self.far_field is None and self.lubrication is None:
-            raise SceneError("effects",
-                             "neither far_field nor lubrication is on: there is no hydrodynamics",
-                             "add [effects.lubrication] and/or [effects.far_field]")
-        if self.lubrication is not None and self.lubrication.cutoff > 0.5 * self.cell_size:
-            raise SceneError("effects.lubrication.cutoff",
-                             f"{self.lubrication.cutoff} exceeds half the cell, "
-                             f"h/2 = {0.5 * self.cell_size:.4g}, "
-                             "so a pair's minimum image is not unique",
-                             "lower the cutoff, or raise particles.n / lower particles.phi_a")
-        if self.electrostatic is not None:
-            given = self.electrostatic.gdot_star
-            if given is not None and not math.isclose(given, self.flow.gdot_star, rel_tol=1e-12):
-                raise SceneError("effects.electrostatic.gdot_star",
-                                 f"{given} differs from the flow's gdot_star = "
-                                 f"{self.flow.gdot_star}",
-                                 "leave it out; it is taken from [flow]")
-            object.__setattr__(self, "electrostatic", Electrostatic(self.electrostatic.tau,
-                                                                    self.flow.gdot_star))
+            with errs:
+                object.__setattr__(self, attr, _float(attr, getattr(self, attr), positive=True))
+        with errs:
+            object.__setattr__(self, "equilibration", _float("equilibration", self.equilibration,
+                                                             nonnegative=True))
+        obs: tuple = ()
+        with errs:
+            if isinstance(self.observers, str) or not isinstance(self.observers, (tuple, list)):
+                raise SceneError("observers", f"expected a list of names, got {self.observers!r}",
+                                 'write e.g. observers = ["positions", "viscosity"]')
+            checked = []
+            for k, o in enumerate(self.observers):
+                with errs:
+                    checked.append(_choice(f"observers[{k}]", o, OBSERVER_NAMES))
+            obs = tuple(checked)
+            if len(set(obs)) != len(obs):
+                raise SceneError("observers", f"a name is repeated in {list(obs)}",
+                                 "list each observer once")
+            object.__setattr__(self, "observers", obs)
+        errs.raise_if_any()  # the checks below compare the fields checked above
+        # stresslets follow the observers (as in TOML) unless given: on exactly with "viscosity"
+        if self.stresslets is None:
+            object.__setattr__(self, "stresslets", "viscosity" in obs)
+        with errs:
+            if self.sample_every > self.duration:
+                raise SceneError("sample_every",
+                                 f"{self.sample_every} exceeds duration = {self.duration}",
+                                 "sample at least once per run: make sample_every <= duration")
+        with errs:
+            if self.integrator.dt > self.sample_every:
+                raise SceneError("integrator.dt", f"dt = {self.integrator.dt} exceeds "
+                                 f"sample_every = {self.sample_every}", "make dt <= sample_every")
+        with errs:
+            if self.stresslets and "viscosity" not in obs:
+                raise SceneError("effects.stresslets",
+                                 "stresslets are on but no \"viscosity\" observer "
+                                 "samples them",
+                                 "add \"viscosity\" to observers or set stresslets = false")
+            if "viscosity" in obs and not self.stresslets:
+                raise SceneError("effects.stresslets",
+                                 "the \"viscosity\" observer needs stresslets (eq. 7-8)",
+                                 "set stresslets = true in [effects]")
+        with errs:
+            if self.far_field is None and self.lubrication is None:
+                raise SceneError("effects",
+                                 "neither far_field nor lubrication is on: there is no "
+                                 "hydrodynamics",
+                                 "add [effects.lubrication] and/or [effects.far_field]")
+        with errs:
+            if self.lubrication is not None and self.lubrication.cutoff > 0.5 * self.cell_size:
+                raise SceneError("effects.lubrication.cutoff",
+                                 f"{self.lubrication.cutoff} exceeds half the cell, "
+                                 f"h/2 = {0.5 * self.cell_size:.4g}, "
+                                 "so a pair's minimum image is not unique",
+                                 "lower the cutoff, or raise particles.n / lower particles.phi_a")
+        with errs:
+            if self.electrostatic is not None:
+                given = self.electrostatic.gdot_star
+                if given is not None and not math.isclose(given, self.flow.gdot_star,
+                                                          rel_tol=1e-12):
+                    raise SceneError("effects.electrostatic.gdot_star",
+                                     f"{given} differs from the flow's gdot_star = "
+                                     f"{self.flow.gdot_star}",
+                                     "leave it out; it is taken from [flow]")
+                object.__setattr__(self, "electrostatic", Electrostatic(self.electrostatic.tau,
+                                                                        self.flow.gdot_star))
+        errs.raise_if_any()
 
     # -- derived ------------------------------------------------------------
 
@@ -622,46 +719,86 @@ class Scene:
             SceneError: unknown key (with a suggestion), wrong type, missing
                 required field or non-physical value.
         """
-        _check_keys(d, _SCHEMA, "")
+        errs = _Collect()
+        if not isinstance(d, Mapping):
+            _check_keys(d, _SCHEMA, "")
+        errs.errors += _key_errors(d, _SCHEMA, "")
         name = d.get("name")
         if name is None:
-            raise SceneError("name", "is missing", 'add name = "..." at the top of the scene')
+            errs.errors.append(SceneError("name", "is missing",
+                                          'add name = "..." at the top of the scene'))
         for table in ("particles", "flow"):
             if table not in d:
-                raise SceneError(table, "table is missing",
-                                 f"add a [{table}] table (see sdrepro/scene.py)")
-        particles = dict(d["particles"])
+                errs.errors.append(SceneError(table, "table is missing",
+                                              f"add a [{table}] table (see sdrepro/scene.py)"))
+        parts: dict[str, Any] = {}
+
+        def table_of(key) -> dict:  # a table that is not a table is reported by the key check
+            value = d.get(key, {})
+            return dict(value) if isinstance(value, Mapping) else {}
+
+        def build(key, make, *args):
+            with errs:
+                parts[key] = make(*args)
+
+        particles = table_of("particles")
         if base_dir is not None and isinstance(particles.get("path"), str):
             path = Path(particles["path"]).expanduser()
             if not path.is_absolute():
                 particles["path"] = str((Path(base_dir) / path).resolve())
-        effects = dict(d.get("effects", {}))
-        far = effects.get("far_field")
-        # kind/form = "none" switches the effect off; its other keys are then ignored
-        # (so that --set effects.far_field.kind=none works on any scene)
-        if far is not None and far.get("kind", "ewald") == "none":
-            far = None
-        lub = effects.get("lubrication")
-        if lub is not None and lub.get("form", "exact") == "none":
-            lub = None
-        elec = effects.get("electrostatic")
-        over = effects.get("overlap_repulsion")
+        if "particles" in d:
+            build("particles", lambda: Particles(**_known(particles, Particles)))
+        if "flow" in d:
+            build("flow", lambda: Flow(**_known(table_of("flow"), Flow)))
+        effects = table_of("effects")
+        # An effect is off when its table is absent, or has enabled = false, or kind = "none"
+        # (lubrication: also form = "none"); its other keys are then ignored, so that
+        # --set effects.X.kind=none (or effects.X.enabled=false) works on any scene.
+        for key, part, switches in (("far_field", FarField, {"kind": FAR_FIELD_KINDS}),
+                                   ("lubrication", Lubrication,
+                                    {"kind": LUBRICATION_KINDS, "form": LUBRICATION_FORMS}),
+                                   ("electrostatic", Electrostatic,
+                                    {"kind": ELECTROSTATIC_KINDS}),
+                                   ("overlap_repulsion", OverlapRepulsion,
+                                    {"kind": OVERLAP_KINDS})):
+            table = effects.get(key)
+            parts[key] = None
+            if table is None or not isinstance(table, Mapping):
+                continue
+            table = dict(table)
+            on = True
+            with errs:
+                if "enabled" in table:
+                    on = _bool(f"effects.{key}.enabled", table.pop("enabled"))
+            for sw, choices in switches.items():
+                if table.get(sw) == "none":
+                    on = False
+                elif sw == "kind" and key != "far_field" and sw in table:
+                    with errs:  # a description only (far_field.kind, lubrication.form:
+                        _choice(f"effects.{key}.{sw}", table[sw], choices)  # their classes)
+                if sw == "kind" and key != "far_field":
+                    table.pop(sw, None)
+            if on:
+                build(key, lambda part=part, table=table: part(**_known(table, part)))
         observers = d.get("observers", [])
-        if not isinstance(observers, (list, tuple)):
-            raise SceneError("observers", f"expected a list of names, got {observers!r}",
-                             'write e.g. observers = ["positions", "viscosity"]')
+        with errs:
+            if not isinstance(observers, (list, tuple)):
+                raise SceneError("observers", f"expected a list of names, got {observers!r}",
+                                 'write e.g. observers = ["positions", "viscosity"]')
+        build("integrator", lambda: Integrator(**_known(table_of("integrator"), Integrator)))
+        errs.raise_if_any()
         top = {k: d[k] for k in ("duration", "equilibration", "sample_every",
                                  "checkpoint_every") if k in d}
         return cls(
             name=name,
-            particles=Particles(**particles),
-            flow=Flow(**dict(d["flow"])),
-            far_field=None if far is None else FarField(**far),
-            lubrication=None if lub is None else Lubrication(**lub),
-            electrostatic=None if elec is None else Electrostatic(**elec),
-            overlap_repulsion=None if over is None else OverlapRepulsion(**over),
-            stresslets=effects.get("stresslets", "viscosity" in observers),
-            integrator=Integrator(**dict(d.get("integrator", {}))),
+            particles=parts["particles"],
+            flow=parts["flow"],
+            far_field=parts["far_field"],
+            lubrication=parts["lubrication"],
+            electrostatic=parts["electrostatic"],
+            overlap_repulsion=parts["overlap_repulsion"],
+            stresslets=effects.get("stresslets"),
+            integrator=parts["integrator"],
             observers=tuple(observers),
             **top,
         )
@@ -686,6 +823,12 @@ class Scene:
         return hashlib.sha256(text.encode()).hexdigest()
 
 
+def _known(table: dict, cls) -> dict:
+    """The keys of ``table`` that ``cls`` takes (unknown ones are reported by the key check)."""
+    names = {f.name for f in fields(cls)}
+    return {k: v for k, v in table.items() if k in names}
+
+
 # ---------------------------------------------------------------------------
 # key schema, unknown keys with suggestions
 # ---------------------------------------------------------------------------
@@ -702,10 +845,11 @@ _SCHEMA: dict[str, Any] = {
     "flow": {"shear_rate": None, "gdot_star": None},
     "effects": {
         "stresslets": None,
-        "far_field": {"kind": None, "t_inv": None, "tol": None, "z_cell_factor": None},
-        "lubrication": {"form": None, "cutoff": None},
-        "electrostatic": {"tau": None, "gdot_star": None},
-        "overlap_repulsion": {"tau1": None, "gdot1_star": None},
+        "far_field": {"kind": None, "enabled": None, "t_inv": None, "tol": None,
+                      "z_cell_factor": None},
+        "lubrication": {"kind": None, "enabled": None, "form": None, "cutoff": None},
+        "electrostatic": {"kind": None, "enabled": None, "tau": None, "gdot_star": None},
+        "overlap_repulsion": {"kind": None, "enabled": None, "tau1": None, "gdot1_star": None},
     },
     "integrator": {"name": None, "dt": None, "dt_min": None, "dt_max": None, "gap_fraction": None,
                    "atol": None},
@@ -723,9 +867,16 @@ def _all_paths(schema: Mapping, prefix: str = "") -> list[str]:
 
 
 def _check_keys(d, schema: Mapping, prefix: str) -> None:
+    """Raise for every unknown key (each with a suggestion), all at once."""
+    errors = _key_errors(d, schema, prefix)
+    SceneErrors.raise_if_any(errors)
+
+
+def _key_errors(d, schema: Mapping, prefix: str) -> list[SceneError]:
     where = prefix[:-1] if prefix else "scene"
     if not isinstance(d, Mapping):
-        raise SceneError(where, f"expected a table, got {d!r}", f"write it as a [{where}] table")
+        return [SceneError(where, f"expected a table, got {d!r}", f"write it as a [{where}] table")]
+    errors = []
     for key, value in d.items():
         path = f"{prefix}{key}"
         if key not in schema:
@@ -738,13 +889,17 @@ def _check_keys(d, schema: Mapping, prefix: str) -> None:
                 fix = f"did you mean '{prefix}{hint[0]}'?"
             else:
                 fix = f"allowed here: {', '.join(schema)}"
-            raise SceneError(path, "unknown key", fix)
+            errors.append(SceneError(path, "unknown key", fix))
+            continue
         sub = schema[key]
         if isinstance(sub, dict):
-            if key == "far_field" and value == "none" or key == "lubrication" and value == "none":
-                raise SceneError(path, "write the switch inside the table",
-                                 f'use [{path}] kind/form = "none", or leave the table out')
-            _check_keys(value, sub, path + ".")
+            if prefix == "effects." and value == "none":
+                errors.append(SceneError(path, "write the switch inside the table",
+                                         f'use [{path}] kind = "none" or enabled = false, '
+                                         "or leave the table out"))
+                continue
+            errors += _key_errors(value, sub, path + ".")
+    return errors
 
 
 # ---------------------------------------------------------------------------
