@@ -50,7 +50,7 @@ __all__ = [
     "RunError", "RunInterrupted", "RunCrashed", "SceneRunError",
     "RunDriver", "run_scene", "preflight", "check_runnable", "estimate_cost", "Cost",
     "checkpoint_strains", "build_initial_state", "RUN_OVERLAP_TOL",
-    "available_memory", "pairwise_translation_eigenvalue",
+    "available_memory", "pairwise_translation_eigenvalue", "gib", "FIXED_STEP_INTEGRATORS",
 ]
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
@@ -403,17 +403,18 @@ def check_runnable(scene: Scene, *, available_bytes: int | None = -1) -> list[Sc
     if available_bytes is not None:
         cost = estimate_cost(scene)
         if cost.memory_bytes > available_bytes:
-            big = ", ".join(f"{k}: {_gib(v)}" for k, v in cost.memory_parts.items())
+            big = ", ".join(f"{k}: {gib(v)}" for k, v in cost.memory_parts.items())
             errors.append(SceneError(
                 "particles.n",
-                f"N = {scene.particles.n} needs about {_gib(cost.memory_bytes)} of memory ({big}), "
-                f"more than the {_gib(available_bytes)} available",
+                f"N = {scene.particles.n} needs about {gib(cost.memory_bytes)} of memory ({big}), "
+                f"more than the {gib(available_bytes)} available",
                 "lower particles.n, switch the far field off (effects.far_field.kind = \"none\", "
                 "sparse solve), or run on a machine with more memory"))
     return errors
 
 
-def _gib(b: float) -> str:
+def gib(b: float) -> str:
+    """Bytes as MiB or GiB, 3 significant digits."""
     return f"{b / 2**30:.3g} GiB" if b >= 2**30 else f"{b / 2**20:.3g} MiB"
 
 

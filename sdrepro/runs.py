@@ -18,12 +18,12 @@ A run is the directory ``results/<figure>/runs/<label>/``. It holds
 2. **resume** — the scene hash and upstream match but the run is incomplete
    (an interrupted script), or complete but shorter than wanted, or its
    equilibration differs: ``sdrepro run --resume`` continues from
-   ``checkpoint.npz`` (the checkpoint machinery of :mod:`sdrepro.cli_run`,
+   ``checkpoint.npz`` (the checkpoint machinery of :mod:`sdrepro.driver`,
    bitwise equal to an uninterrupted run);
 3. **start** — anything else (no run, another scene, a changed upstream run,
    or a complete run longer than wanted): ``sdrepro run --force``.
 
-Every run goes through :func:`sdrepro.cli_run.main_run`; nothing here
+Every run goes through :func:`sdrepro.driver.run_scene`; nothing here
 duplicates the checkpoint logic.
 
 Fidelity levels (issue 6 item 3), one definition for every reproduction
@@ -458,7 +458,7 @@ def ensure_run(scene, run_dir, *, progress: bool = True) -> RunResult:
         RunFailed: the run was interrupted (Ctrl-C / SIGTERM) or failed; the
             checkpoint is kept, so calling again resumes it.
     """
-    from sdrepro.cli_run import main_run
+    from sdrepro import driver
 
     run_dir = Path(run_dir)
     d = _as_dict(scene)
@@ -467,12 +467,13 @@ def ensure_run(scene, run_dir, *, progress: bool = True) -> RunResult:
         run_dir.mkdir(parents=True, exist_ok=True)
         scene_path = run_dir / SCENE_FILE
         sio.atomic_write_text(scene_path, scene_to_toml(d))
-        if load_scene(scene_path).hash() != want.hash():  # pragma: no cover - writer bug guard
+        loaded = load_scene(scene_path)
+        if loaded.hash() != want.hash():  # pragma: no cover - writer bug guard
             raise RuntimeError(f"{scene_path}: the written scene does not read back equal")
-        argv = [str(scene_path), "--out", str(run_dir)]
-        argv.append("--resume" if action == "resume" else "--force")
-        if not progress:
-            argv.append("--quiet")
+        resume = action == "resume"
+        # the equivalent command line, recorded in metadata.json
+        command = ["sdrepro", "run", str(scene_path), "--out", str(run_dir),
+                   "--resume" if resume else "--force"] + ([] if progress else ["--quiet"])
         if action == "start":
             (run_dir / STORE_FILE).unlink(missing_ok=True)
         else:  # an extension in progress is not a complete run, even if interrupted
@@ -481,11 +482,18 @@ def ensure_run(scene, run_dir, *, progress: bool = True) -> RunResult:
                                               "duration": want.duration,
                                               "equilibration": want.equilibration,
                                               "complete": False})
-        code = main_run(argv)
-        if code != 0:
-            raise RunFailed(run_dir, code, f"{run_dir}: sdrepro run exited with code {code} "
-                            "(1: interrupted or failed, checkpoint kept - call again to resume; "
-                            "2: bad input)")
+        try:
+            driver.run_scene(loaded, run_dir, resume=resume, force=not resume,
+                             progress=progress, command=command)
+        except (SceneError, sio.CheckpointError) as exc:
+            raise RunFailed(run_dir, driver.EXIT_BAD_INPUT,
+                            f"{run_dir}: bad input (exit code 2): {exc}") from exc
+        except driver.RunError as exc:
+            how = ("interrupted or failed, checkpoint kept - call again to resume"
+                   if exc.exit_code == driver.EXIT_FAILED else "the scene is the cause")
+            raise RunFailed(run_dir, exc.exit_code,
+                            f"{run_dir}: the run stopped (exit code {exc.exit_code}: {how}): "
+                            f"{exc}") from exc
         sio.write_json(run_dir / STORE_FILE, {"scene_hash": want.hash(), "upstream": upstream,
                                               "duration": want.duration,
                                               "equilibration": want.equilibration,

@@ -25,8 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdrepro import cli_run
+from sdrepro import cli_run, driver
 from sdrepro import io as sio
+from sdrepro.scene import load_scene
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parent
@@ -142,13 +143,13 @@ class StandInEngine:
 
 
 def install_stand_in(monkeypatch=None):
-    """Route the CLI to the stand-in engine and trust its state class in checkpoints."""
+    """Route the run driver to the stand-in engine and trust its state class in checkpoints."""
     trusted = sio.TRUSTED_MODULES + (StandInState.__module__.split(".")[0],)
     if monkeypatch is None:  # subprocess use
-        cli_run._engine_module = lambda: StandInEngine
+        driver._engine_module = lambda: StandInEngine
         sio.TRUSTED_MODULES = trusted
         return
-    monkeypatch.setattr(cli_run, "_engine_module", lambda: StandInEngine)
+    monkeypatch.setattr(driver, "_engine_module", lambda: StandInEngine)
     monkeypatch.setattr(sio, "TRUSTED_MODULES", trusted)
     monkeypatch.setattr(StandInEngine, "interrupt_at", None)
     monkeypatch.setattr(StandInEngine, "fail_at", None)
@@ -223,7 +224,7 @@ def test_run_writes_all_outputs(tmp_path, scene_file, monkeypatch, capsys):
     meta = json.loads((out / "metadata.json").read_text())
     assert meta["complete"] and meta["steps"] == 100 and meta["scene"]["name"] == "cli"
     assert meta["git_revision"] and meta["versions"]["numpy"] == np.__version__
-    assert meta["scene_hash"] == cli_run.load_scene(scene_file).hash()
+    assert meta["scene_hash"] == load_scene(scene_file).hash()
     cols = sio.read_timeseries_csv(out / "timeseries.csv")
     assert np.allclose(cols["strain"], np.arange(21) * 0.05, atol=1e-12)
     assert {"eta", "eta_hydro", "eta_interparticle", "min_gap", "n_near_contact", "n_overlap",
@@ -432,10 +433,10 @@ def test_validate(scene_file, monkeypatch, capsys):
 
 
 def test_checkpoint_strains_are_multiples():
-    assert cli_run.checkpoint_strains(0.0, 1.0, 0.25) == [0.25, 0.5, 0.75, 1.0]
-    assert cli_run.checkpoint_strains(0.5, 1.0, 0.25) == [0.75, 1.0]
-    assert cli_run.checkpoint_strains(0.3, 0.3, 0.1) == []
-    got = cli_run.checkpoint_strains(0.0, 1.0, 0.1)
+    assert driver.checkpoint_strains(0.0, 1.0, 0.25) == [0.25, 0.5, 0.75, 1.0]
+    assert driver.checkpoint_strains(0.5, 1.0, 0.25) == [0.75, 1.0]
+    assert driver.checkpoint_strains(0.3, 0.3, 0.1) == []
+    got = driver.checkpoint_strains(0.0, 1.0, 0.1)
     assert got == [k * 0.1 for k in range(1, 10)] + [1.0]
 
 

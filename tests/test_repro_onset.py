@@ -39,7 +39,7 @@ from sdrepro.analysis import doublets as doub
 from sdrepro.analysis import fourier as four
 from sdrepro.analysis import growth as grow
 from sdrepro.analysis.trajectory import pair_separations
-from sdrepro.cli_run import build_initial_state, main_run
+from sdrepro.cli_run import main_run; from sdrepro.driver import build_initial_state  # noqa: E702
 from sdrepro.scene import load_scene
 
 REPO = Path(__file__).resolve().parents[1]

@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdrepro import cli_run
+from sdrepro import driver as cli_run  # the run driver moved out of cli_run (issue 13 item 4)
 from sdrepro import io as sio
 from sdrepro import runs as rs
 from sdrepro.scene import Scene, SceneError
