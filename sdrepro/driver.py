@@ -473,6 +473,12 @@ class RunDriver:
         self._wall_before = float(self.extra["wall_s"])
         self._bar = None
         self._last_postfix = 0.0
+        self._sim = None
+
+    @property
+    def live_state(self):
+        """The engine's last completed step (past ``state``, the last checkpoint, mid-segment)."""
+        return self.state if self._sim is None else self._sim.state
 
     # -- bookkeeping ---------------------------------------------------------
 
@@ -589,7 +595,7 @@ class RunDriver:
                                         "[{elapsed}<{remaining}{postfix}]")
         try:
             self.save_checkpoint()  # a resumable point exists from the very start
-            sim = engine.Simulation(self.scene, self.state)
+            sim = self._sim = engine.Simulation(self.scene, self.state)
             for target in checkpoint_strains(float(self.state.strain), self.end_strain,
                                              self.scene.checkpoint_every):
                 sim.run(until_strain=target, observers=self.observers, checkpoint_cb=None,
@@ -670,9 +676,9 @@ def run_scene(scene: Scene, out, *, resume: bool = False, force: bool = False,
                              out=out, strain=at) from None
     except Exception as exc:  # noqa: BLE001 - every engine failure becomes a typed RunError
         _safe_partial(driver, f"{type(exc).__name__}: {exc}")
-        at = float(driver.state.strain)
+        at = float(driver.live_state.strain)
         if _is_resistance_error(exc):
-            cause, fix = diagnose_resistance_failure(scene, driver.state, exc)
+            cause, fix = diagnose_resistance_failure(scene, driver.live_state, exc)
             raise SceneRunError(
                 f"the run failed at strain {at:.6g}: {type(exc).__name__}: {exc}; likely cause: "
                 f"{cause}; fix: {fix} (a resume would repeat the failure: the scene is the cause)",
