@@ -138,7 +138,7 @@ def describe_cost(cost: driver.Cost) -> str:
         time = (f"time per step ~{cost.step_s * 1e6:.3g} us, {cost.far_builds:d} far-field "
                 f"rebuilds, wall ~{_duration(cost.wall_s)}"
                 + ("" if cost.steps_exact else " or more"))
-    mem = ", ".join(f"{k} {driver.gib(v)}" for k, v in cost.memory_parts.items())
+    mem = "; ".join(f"{k}: {driver.gib(v)}" for k, v in cost.memory_parts.items())
     return "\n".join([
         "  estimated cost (a model, not a measurement; sdrepro/driver.py):",
         f"    steps {steps}; {time}",

@@ -23,8 +23,9 @@ start); a SIGKILL loses at most the segment in progress.
 Before any step (and before anything is written) :func:`preflight` refuses a
 scene the engine cannot run (:func:`check_runnable`: a pairwise-additive
 ``exact``/``lubrication`` form without far field at a density where that R is
-indefinite, a memory need above the machine's, an integrator option the chosen
-integrator ignores), every problem in one :class:`sdrepro.scene.SceneErrors`.
+indefinite, a memory need above the machine's, an option the engine would
+ignore: an adaptive control with a fixed-step integrator, electrostatics at
+gdot* = inf), every problem in one :class:`sdrepro.scene.SceneErrors`.
 :func:`estimate_cost` is the cost model ``sdrepro validate`` prints.
 
 Units: SD units (lengths a, time = strain); memory in bytes, times in seconds.
@@ -294,6 +295,10 @@ ADAPTIVE_STEP_FACTOR = 5.0
 FAR_BUILD_25 = 2.5e-3
 
 
+#: The name of the observers' share in :attr:`Cost.memory_parts`.
+OBSERVER_BUFFERS = "observer buffers"
+
+
 @dataclass(frozen=True)
 class Cost:
     """Estimated cost of a run (:func:`estimate_cost`); every number is an estimate.
@@ -339,21 +344,21 @@ def estimate_cost(scene: Scene) -> Cost:
     d8 = 8
     parts: dict[str, int] = {}
     if scene.far_field is not None:
-        parts["far field, 4 x (6N)^2"] = 4 * (6 * n) ** 2 * d8
-        parts["kinematic blocks, 3 x (3N)^2"] = 3 * (3 * n) ** 2 * d8
+        parts["far field 4 x (6N)^2"] = 4 * (6 * n) ** 2 * d8
+        parts["kinematic 3 x (3N)^2"] = 3 * (3 * n) ** 2 * d8
     else:
         sparse_min = 64  # engine.SPARSE_MIN_N (not imported: validate must not load the engine)
         if n < sparse_min:
-            parts["dense R, (6N)^2 + 2 x (3N)^2"] = ((6 * n) ** 2 + 2 * (3 * n) ** 2) * d8
+            parts["dense R (6N)^2 + 2 x (3N)^2"] = ((6 * n) ** 2 + 2 * (3 * n) ** 2) * d8
         else:
             cut = scene.lubrication.cutoff if scene.lubrication is not None else 2.0
             pairs = n * max(1.0, 0.5 * scene.particles.phi_a * cut * cut)
             parts["sparse pair blocks"] = int(4 * 9 * (n + pairs) * d8 + 22 * pairs * d8)
             if i.name == "rosenbrock":
-                parts["Rosenbrock W-solve, 2 x (3N)^2"] = 2 * (3 * n) ** 2 * d8
+                parts["Rosenbrock W-solve 2 x (3N)^2"] = 2 * (3 * n) ** 2 * d8
     samples = int(math.floor(scene.duration / scene.sample_every + 1e-9)) + 1
     per_sample = 5 * n * d8 if scene.observers else 0
-    parts["observer buffers"] = 2 * samples * per_sample
+    parts[OBSERVER_BUFFERS] = 2 * samples * per_sample
     far_builds = (int(math.ceil(scene.duration / scene.far_field.t_inv - 1e-9))
                   if scene.far_field is not None else 0)
     step_s = wall = None
@@ -398,18 +403,30 @@ def check_runnable(scene: Scene, *, available_bytes: int | None = -1) -> list[Sc
                     f"{opt} = {value:g} is ignored by integrator.name = {i.name!r} (fixed steps "
                     f"of dt = {i.dt:g})",
                     f'remove it, or choose integrator.name = "adaptive" (or "rosenbrock")'))
+    if scene.electrostatic is not None and scene.flow.hard_spheres:
+        errors.append(SceneError(
+            "effects.electrostatic",
+            "is zero at gdot* = inf (eq. 6: the term scales as 1/gdot*), so the engine ignores it",
+            'remove the table (or set effects.electrostatic.kind = "none"), or give a finite '
+            "flow.shear_rate / flow.gdot_star"))
     if available_bytes == -1:
         available_bytes = available_memory()
     if available_bytes is not None:
         cost = estimate_cost(scene)
         if cost.memory_bytes > available_bytes:
             big = ", ".join(f"{k}: {gib(v)}" for k, v in cost.memory_parts.items())
+            largest = max(cost.memory_parts, key=cost.memory_parts.get)
+            fixes = ["lower particles.n"]
+            if scene.far_field is not None:
+                fixes.append('switch the far field off (effects.far_field.kind = "none": '
+                             "a sparse solve)")
+            if largest == OBSERVER_BUFFERS:
+                fixes.append("sample less often (raise sample_every) or run shorter segments")
             errors.append(SceneError(
                 "particles.n",
                 f"N = {scene.particles.n} needs about {gib(cost.memory_bytes)} of memory ({big}), "
                 f"more than the {gib(available_bytes)} available",
-                "lower particles.n, switch the far field off (effects.far_field.kind = \"none\", "
-                "sparse solve), or run on a machine with more memory"))
+                ", ".join(fixes) + ", or run on a machine with more memory"))
     return errors
 
 

@@ -47,6 +47,8 @@ UNRUNNABLE = [
      ["integrator.name=euler", "integrator.atol=1e-8", "integrator.gap_fraction=0.2",
       "integrator.dt_min=1e-7"],
      ["integrator.atol", "integrator.gap_fraction", "integrator.dt_min"]),
+    ("electrostatics-at-infinite-rate", ORDERED, ['flow.gdot_star="inf"'],
+     ["effects.electrostatic"]),
     ("three-at-once", ORDERED,
      ["effects.far_field.kind=none", "integrator.dt_max=5e-3", "integrator.atol=1e-8"],
      ["effects.lubrication.form", "integrator.dt_max", "integrator.atol"]),
@@ -129,7 +131,7 @@ def test_memory_estimate_counts_the_dense_far_field():
     scene = load_scene(ORDERED)
     cost = driver.estimate_cost(scene)
     n = 25
-    assert cost.memory_parts["far field, 4 x (6N)^2"] == 4 * (6 * n) ** 2 * 8
+    assert cost.memory_parts["far field 4 x (6N)^2"] == 4 * (6 * n) ** 2 * 8
     assert cost.steps == 500_000 and cost.steps_exact and cost.far_builds == 5000
     # refused exactly when the estimate exceeds what is available
     assert driver.check_runnable(scene, available_bytes=cost.memory_bytes) == []
