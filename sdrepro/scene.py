@@ -27,14 +27,14 @@ TOML layout (every table and key is listed in ``_SCHEMA`` below)::
     shear_rate = 10.0         # [1/s]; or gdot_star = 6.575; or gdot_star = "inf"
 
     [effects]
-    stresslets = true         # only with the "viscosity" observer
+    stresslets = true         # only with the "viscosity" observer (default: follows it)
     [effects.far_field]       # absent, or kind = "none": no M_inf is ever built
     kind = "ewald"
     t_inv = 0.1
     [effects.lubrication]     # absent, or form = "none": no pair resistance
     form = "exact"            # exact | lubrication | singular
     cutoff = 4.0
-    [effects.electrostatic]   # eq. (6) first term
+    [effects.electrostatic]   # eq. (6) first term; kind = "none" / enabled = false: off
     tau = 47.656
     [effects.overlap_repulsion]   # eq. (6) second term
     tau1 = 1e6
@@ -45,8 +45,16 @@ TOML layout (every table and key is listed in ``_SCHEMA`` below)::
     dt = 1e-3                 # [strain]; adaptive: the first trial step
     # adaptive only: dt_min, dt_max [strain], gap_fraction [-], atol [a]
 
-An effect that is absent (or switched off with ``kind``/``form = "none"``) is
-``None`` on the scene and is not computed at all (issue 5 item 1).
+An effect that is absent, or switched off with ``kind = "none"`` or
+``enabled = false`` (the same two switches in every effect table; lubrication
+also ``form = "none"``), is ``None`` on the scene and is not computed at all
+(issue 5 item 1); the other keys of a switched-off table are ignored.
+
+Every problem of a scene is reported at once: :class:`SceneErrors` (a
+:class:`SceneError`) lists them all when there are several. What the engine
+cannot run although the scene is well formed (a memory need, an ignored
+option, an indefinite resistance) is checked by :func:`sdrepro.driver.check_runnable`
+before a run and by ``sdrepro validate``.
 
 Units: SD units of the package (lengths by a, time by 1/gdot = strain); only
 ``flow.shear_rate`` is dimensional [1/s], converted with the paper's
