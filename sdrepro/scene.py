@@ -121,6 +121,9 @@ class SceneError(ValueError):
         self.fix = fix
         super().__init__(f"{path}: {problem}; {fix}")
 
+    def __reduce__(self):  # picklable (it crosses a process pool)
+        return (type(self), (self.path, self.problem, self.fix))
+
 
 class SceneErrors(SceneError):
     """Several scene problems found at once (every one names its field and its fix).

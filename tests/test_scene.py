@@ -334,3 +334,30 @@ def test_rosenbrock_is_a_scene_integrator():
     with pytest.raises(SceneError, match="integrator.dt"):
         load_scene(Path(__file__).resolve().parents[1] / "scenes" / "ordered-n25.toml",
                    {"integrator.name": "rosenbrock", "integrator.dt": 1.0})
+
+
+def test_every_problem_is_reported_at_once():
+    """Unknown keys, bad values in several tables and cross-checks: one SceneErrors lists all."""
+    import pickle
+
+    from sdrepro.scene import SceneErrors
+
+    d = minimal()
+    d["particles"] = dict(d["particles"], n=0, phi_a=2.0, colour="red")
+    d["integrator"] = {"name": "leapfrog", "dt": -1.0, "gap_fraction": 2.0}
+    d["effects"] = dict(d.get("effects", {}), electrostatic={"tau": -1.0, "kind": "coulomb"})
+    with pytest.raises(SceneErrors) as info:
+        Scene.from_dict(d)
+    paths = [e.path for e in info.value.errors]
+    assert paths == ["particles.colour", "particles.n", "particles.phi_a",
+                     "effects.electrostatic.kind", "effects.electrostatic.tau",
+                     "integrator.name", "integrator.dt", "integrator.gap_fraction"], paths
+    assert str(info.value).startswith("8 problems:\n  particles.colour: unknown key")
+    again = pickle.loads(pickle.dumps(info.value))
+    assert [e.path for e in again.errors] == paths
+    # cross-checks of a well-formed scene, also all at once
+    d = minimal(sample_every=5.0, duration=1.0, observers=["viscosity"])
+    d["effects"] = {"stresslets": False, "lubrication": {"form": "exact"}}
+    with pytest.raises(SceneErrors) as info:
+        Scene.from_dict(d)
+    assert [e.path for e in info.value.errors] == ["sample_every", "effects.stresslets"]
