@@ -50,7 +50,7 @@ __all__ = [
     "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT",
     "RunError", "RunInterrupted", "RunCrashed", "SceneRunError",
     "RunDriver", "run_scene", "preflight", "check_runnable", "estimate_cost", "Cost",
-    "checkpoint_strains", "build_initial_state", "RUN_OVERLAP_TOL",
+    "checkpoint_strains", "build_initial_state", "RUN_OVERLAP_TOL", "diagnose_resistance_failure",
     "available_memory", "pairwise_translation_eigenvalue", "gib", "FIXED_STEP_INTEGRATORS",
 ]
 
