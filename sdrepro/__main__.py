@@ -21,6 +21,7 @@ COMMANDS = {
     "run": ("sdrepro.cli_run", "main_run", "run a scene: sdrepro run SCENE.toml --out DIR [--set k=v ...] [--resume]"),
     "validate": ("sdrepro.cli_run", "main_validate", "check a scene without running it"),
     "stability": ("sdrepro.cli_stability", "main", "linear stability of a sliding layer (paper 3.3); 'stability map' for gdot_c*(tau, phi_a)"),
+    "export": ("sdrepro.cli_export", "main", "convert a run folder: sdrepro export RUN --gsd [--out FILE.gsd]"),
 }
 
 

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from sdrepro import io as sio
+from sdrepro import gsd_io, io as sio
 from sdrepro.observers import build_observers
 from sdrepro.scene import Scene, SceneError, check_no_overlap, load_scene, parse_overrides
 
@@ -179,9 +179,11 @@ class RunDriver:
         # Lees-Edwards offset of the layer at +h, in [-h/2, h/2) (REFERENCE.md section 6)
         offsets = (t * h + h / 2.0) % h - h / 2.0
         sio.write_trajectory(self.out / sio.OUTPUT_FILES["trajectory"], t, arrays, (h, h), offsets)
+        gsd_io.append(self.out / sio.OUTPUT_FILES["gsd"], t, arrays, cols, (h, h), offsets)
         sio.write_timeseries_csv(self.out / sio.OUTPUT_FILES["timeseries"], cols)
         steps = int(getattr(self.state, "step", 0))
         meta = {
+            **sio.schema_record("metadata"),
             "scene": self.scene.to_dict(),
             "scene_hash": self.scene.hash(),
             "seed": self.scene.particles.seed,

@@ -14,12 +14,25 @@ An output directory of ``sdrepro run`` holds
 * ``summary.json`` — ``eta_mean``, ``eta_std_error`` (sub-average method,
   :func:`sdrepro.observers.block_average`) over strain >= T_e, ``min_gap``,
   ``overlaps``, ``steps``, ``wall_s``, ``complete``;
-* ``checkpoint.npz`` — everything needed to continue the run bitwise.
+* ``checkpoint.npz`` — everything needed to continue the run bitwise;
+* ``trajectory.gsd`` — the same samples as a GSD (HOOMD schema) trajectory
+  for freud, OVITO, MDAnalysis and HOOMD (:mod:`sdrepro.gsd_io`), appended
+  frame by frame.
+
+Schema and units: ``trajectory.npz``, ``metadata.json``, ``summary.json`` and
+``trajectory.gsd`` carry ``schema_version`` (:data:`SCHEMA_VERSION`) and a
+units record (:func:`schema_record`); files without it are version 0 and
+otherwise the same. ``checkpoint.npz`` has its own :data:`CHECKPOINT_VERSION`.
+``timeseries.csv`` stays a plain CSV (header row, one row per sample); the
+units of its columns are in ``metadata.json`` (``fields.timeseries``). The
+README section "Output files and schema" documents every field.
 
 Every file is written atomically (temporary file in the same directory,
 flushed and fsynced, then ``os.replace``), so a killed run never leaves a
-half-written file. ``summary.json`` is written last and only by a finished
-run: a directory without it is not a complete result.
+half-written file; files are created with the user's permissions (mode 0666
+less the umask, as ``open()`` would), not the 0600 of ``tempfile.mkstemp``.
+``summary.json`` is written last and only by a finished run: a directory
+without it is not a complete result.
 
 Checkpoints store the engine state generically: any (nested) frozen
 dataclass from the ``sdrepro`` package, NumPy arrays (bitwise), Python
@@ -37,8 +50,8 @@ import json
 import math
 import os
 import platform
+import secrets
 import subprocess
-import tempfile
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -47,6 +60,9 @@ import numpy as np
 __all__ = [
     "CheckpointError",
     "CHECKPOINT_VERSION",
+    "SCHEMA_VERSION",
+    "UNITS",
+    "schema_record",
     "atomic_write_bytes",
     "atomic_write_text",
     "write_json",
@@ -77,7 +93,107 @@ OUTPUT_FILES = {
     "metadata": "metadata.json",
     "summary": "summary.json",
     "checkpoint": "checkpoint.npz",
+    "gsd": "trajectory.gsd",
 }
+
+#: Version of the layout of the run outputs (``trajectory.npz``, ``metadata.json``,
+#: ``summary.json``, ``trajectory.gsd``). Bumped when a field is renamed, removed or changes
+#: meaning; adding a field does not bump it. A file without ``schema_version`` is version 0
+#: (written before the record existed; same fields otherwise).
+SCHEMA_VERSION = 1
+
+#: The unit system of every output (package docstring; paper section 2): a quantity is
+#: the number stored times its unit. Viscosities are relative to the solvent's.
+UNITS: dict[str, str] = {
+    "length": "a (sphere radius)",
+    "time": "1/gdot (so time = strain)",
+    "strain": "-",
+    "velocity": "gdot a",
+    "angular_velocity": "gdot",
+    "force": "6 pi eta_s a^2 gdot",
+    "torque": "6 pi eta_s a^3 gdot",
+    "viscosity": "eta_s (relative viscosity, eq. 7)",
+    "wall_time": "s",
+}
+
+#: Fields of ``trajectory.npz`` with their shapes and units (T samples, N particles).
+TRAJECTORY_FIELDS: dict[str, str] = {
+    "t": "(T,) sampling strain [-]",
+    "box": "(2,) cell size (h_x, h_y) [a]",
+    "offsets": "(T,) Lees-Edwards offset delta of the image layer at +h_y, "
+               "in [-h_x/2, h_x/2) [a]",
+    "positions": "(T, N, 2) centres wrapped into [0, h_x) x [0, h_y) [a]",
+    "velocities": "(T, N, 2) translational velocities [gdot a]",
+    "omega": "(T, N) angular velocities about z [gdot]",
+    "eta": "(T,) relative viscosity, eq. (7) [-]",
+    "schema_version": "() int, SCHEMA_VERSION",
+    "schema": "() str, JSON of schema_record('trajectory')",
+}
+
+#: Fields of ``summary.json`` with units (see :func:`make_summary`).
+SUMMARY_FIELDS: dict[str, str] = {
+    "eta_mean": "time-averaged relative viscosity over strain >= T_e [-]",
+    "eta_std_error": "its sub-average standard error [-]",
+    "eta_block_size": "samples per block of the sub-average method [-]",
+    "eta_error_converged": "whether the sub-average error reached its plateau",
+    "eta_samples": "samples in the average [-]",
+    "eta_hydro_mean": "mean stresslet part of eq. (7) [-]",
+    "eta_interparticle_mean": "mean interparticle-force part of eq. (7) [-]",
+    "min_gap": "smallest surface gap over all samples [a]",
+    "overlaps": "largest number of overlapping pairs in a sample [-]",
+    "near_contacts_max": "largest number of pairs with gap < 0.01 a in a sample [-]",
+    "samples": "number of samples [-]",
+    "steps": "integrator steps [-]",
+    "wall_s": "wall time, resumed segments included [s]",
+    "equilibration": "T_e [strain]",
+    "start_strain": "strain of the initial state [-]",
+    "final_strain": "strain of the last sample [-]",
+    "complete": "the run reached its duration",
+}
+
+#: Fields of ``metadata.json`` with units.
+METADATA_FIELDS: dict[str, str] = {
+    "scene": "the scene, TOML layout (lengths [a], strains [-], shear_rate [1/s])",
+    "scene_hash": "sha256 of the scene fields that determine the trajectory",
+    "wall_s": "wall time so far [s]",
+    "final_strain": "strain of the engine state [-]",
+    "steps": "integrator steps [-]",
+    "samples": "number of samples written [-]",
+}
+
+
+def schema_record(kind: str) -> dict:
+    """The schema/units record written into each output of ``kind``.
+
+    Args:
+        kind: "trajectory" (``trajectory.npz``), "metadata", "summary" or "gsd".
+
+    Returns:
+        ``{"schema": "sdrepro.<kind>", "schema_version": SCHEMA_VERSION, "units": UNITS,
+        "fields": {...}}``; the metadata record also lists the ``timeseries.csv``
+        columns of every observer (``fields.timeseries``), from the observers'
+        own declarations (:mod:`sdrepro.observers`).
+    """
+    fields = {"trajectory": TRAJECTORY_FIELDS, "summary": SUMMARY_FIELDS,
+              "metadata": METADATA_FIELDS, "gsd": None}
+    if kind not in fields:
+        raise ValueError(f"kind: {kind!r} is not one of {sorted(fields)}")
+    record: dict[str, Any] = {"schema": f"sdrepro.{kind}", "schema_version": SCHEMA_VERSION,
+                              "units": dict(UNITS)}
+    if kind == "gsd":
+        from sdrepro.gsd_io import GSD_FIELDS
+
+        record["fields"] = dict(GSD_FIELDS)
+    elif kind == "metadata":
+        from sdrepro.observers import OBSERVERS, StrainObserver
+
+        ts = dict(StrainObserver.columns)
+        for cls in OBSERVERS.values():
+            ts.update(cls.columns)
+        record["fields"] = {**fields[kind], "timeseries": ts}
+    else:
+        record["fields"] = dict(fields[kind])
+    return record
 
 
 #: Top-level packages whose dataclasses a checkpoint may rebuild (import on load).
@@ -93,11 +209,30 @@ class CheckpointError(ValueError):
 # ---------------------------------------------------------------------------
 
 
+def temp_path_for(path: str | Path) -> tuple[int, Path]:
+    """Create an empty, unique temporary file beside ``path``; returns ``(fd, tmp_path)``.
+
+    Opened with mode 0666 so that the kernel applies the user's umask (as for
+    any file made by ``open()``); ``tempfile.mkstemp`` would give 0600.
+    """
+    path = Path(path)
+    for _ in range(100):
+        tmp = path.parent / f".{path.name}.{secrets.token_hex(6)}.tmp"
+        try:
+            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{path.parent}: cannot create a unique temporary file")
+
+
 def atomic_write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically (temp file in the same dir + ``os.replace``)."""
+    """Write ``data`` to ``path`` atomically (temp file in the same dir + ``os.replace``).
+
+    The file gets mode 0666 less the umask, like a file made by ``open()``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = temp_path_for(path)
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
@@ -195,8 +330,13 @@ def write_trajectory(path: str | Path, t: np.ndarray, arrays: Mapping[str, np.nd
             ``omega``, ``eta`` (T,), ...).
         box: ``(h_x, h_y)`` cell size [a].
         offsets: (T,) Lees-Edwards offsets delta [a] of the image layer at +h_y.
+
+    Also stores ``schema_version`` and ``schema`` (the JSON of
+    :func:`schema_record` ("trajectory"), units and fields).
     """
-    out = {"t": np.asarray(t, dtype=np.float64), "box": np.asarray(box, dtype=np.float64)}
+    out = {"t": np.asarray(t, dtype=np.float64), "box": np.asarray(box, dtype=np.float64),
+           "schema_version": np.int64(SCHEMA_VERSION),
+           "schema": np.str_(json.dumps(schema_record("trajectory"), sort_keys=True))}
     if offsets is not None:
         out["offsets"] = np.asarray(offsets, dtype=np.float64)
     for k, v in arrays.items():
@@ -225,10 +365,13 @@ def git_revision(start: str | Path | None = None) -> str:
 def package_versions() -> dict[str, str]:
     """Versions of Python, sdrepro and its numerical dependencies."""
     out = {"python": platform.python_version(), "platform": platform.platform()}
-    for name in ("sdrepro", "numpy", "scipy", "numba", "tqdm"):
+    from importlib import metadata
+
+    for name in ("sdrepro", "numpy", "scipy", "numba", "tqdm", "gsd"):
         try:
-            out[name] = getattr(importlib.import_module(name), "__version__", "unknown")
-        except ImportError:
+            out[name] = getattr(importlib.import_module(name), "__version__", None) \
+                or metadata.version(name)
+        except (ImportError, metadata.PackageNotFoundError):
             out[name] = "not installed"
     return out
 
@@ -522,12 +665,14 @@ def make_summary(strain: np.ndarray, columns: Mapping[str, np.ndarray], *, equil
         ``eta_interparticle_mean`` (None without the viscosity observer),
         ``min_gap``, ``overlaps`` (largest number of overlapping pairs in any
         sample; None without the gaps observer), ``samples``, ``steps``,
-        ``wall_s``, ``equilibration``, ``complete``.
+        ``wall_s``, ``equilibration``, ``complete``, and the schema record
+        (``schema``, ``schema_version``, ``units``, ``fields``; :func:`schema_record`).
     """
     from sdrepro.observers import block_average_detail
 
     strain = np.asarray(strain, dtype=np.float64)
-    out: dict[str, Any] = {"samples": int(strain.size), "steps": int(steps),
+    out: dict[str, Any] = {**schema_record("summary"),
+                           "samples": int(strain.size), "steps": int(steps),
                            "wall_s": float(wall_s),
                            "equilibration": float(equilibration), "complete": bool(complete),
                            "final_strain": float(strain[-1]) if strain.size else 0.0}
