@@ -26,7 +26,8 @@ COMMANDS = {
 
 
 def _usage() -> str:
-    lines = ["usage: python -m sdrepro <command> [options]", "", "commands:"]
+    lines = ["usage: sdrepro <command> [options]   (also: python -m sdrepro <command> ...)",
+             "       sdrepro --version", "", "commands:"]
     lines += [f"  {name:10s} {info[2]}" for name, info in COMMANDS.items()]
     return "\n".join(lines)
 
@@ -35,6 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
+        return 0
+    if argv[0] in ("-V", "--version"):
+        from sdrepro import __version__
+
+        print(f"sdrepro {__version__}")
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:

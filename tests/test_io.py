@@ -15,6 +15,7 @@ import dataclasses
 import json
 import math
 import os
+import stat
 
 import numpy as np
 import pytest
@@ -82,6 +83,45 @@ def test_failed_write_keeps_the_old_file(tmp_path, monkeypatch):
         sio.atomic_write_text(f, "new")
     assert f.read_text() == "old"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
+
+
+@pytest.mark.parametrize("umask", [0o022, 0o077, 0o002])
+def test_atomic_writes_follow_the_umask(tmp_path, umask):
+    """Files get 0666 less the umask, as open() gives (tempfile.mkstemp alone gives 0600)."""
+    old = os.umask(umask)
+    try:
+        sio.write_json(tmp_path / "a.json", {"x": 1})
+        sio.write_npz(tmp_path / "b.npz", {"x": np.arange(3)})
+        sio.write_timeseries_csv(tmp_path / "c.csv", {"strain": np.arange(3.0)})
+        sio.write_json(tmp_path / "a.json", {"x": 2})  # a replaced file too
+    finally:
+        os.umask(old)
+    for name in ("a.json", "b.npz", "c.csv"):
+        assert stat.S_IMODE(os.stat(tmp_path / name).st_mode) == 0o666 & ~umask, name
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.json", "b.npz", "c.csv"]
+
+
+def test_outputs_carry_schema_version_and_units(tmp_path):
+    from sdrepro.analysis.trajectory import Trajectory
+
+    t = np.arange(3) * 0.1
+    pos = np.random.default_rng(0).uniform(0, 5, (3, 4, 2))
+    sio.write_trajectory(tmp_path / "t.npz", t, {"positions": pos, "eta": 1 + t}, (5.0, 5.0),
+                         np.zeros(3))
+    with np.load(tmp_path / "t.npz", allow_pickle=False) as z:  # no pickled objects
+        assert int(z["schema_version"]) == sio.SCHEMA_VERSION
+        rec = json.loads(str(z["schema"]))
+    assert rec["units"] == sio.UNITS and set(rec["fields"]) >= {"t", "box", "offsets", "positions"}
+    traj = Trajectory.from_npz(tmp_path / "t.npz")  # the reader is unaffected
+    assert np.array_equal(traj.positions, pos) and np.array_equal(traj.t, t)
+    s = sio.make_summary(t, {"strain": t}, equilibration=0.0, steps=1, wall_s=0.0, complete=True)
+    assert s["schema_version"] == sio.SCHEMA_VERSION and s["schema"] == "sdrepro.summary"
+    keys = {k for k in s if k not in ("schema", "schema_version", "units", "fields")}
+    assert keys <= set(s["fields"]) | {"start_strain", "scene"}  # every summary key documented
+    meta = sio.schema_record("metadata")
+    assert meta["fields"]["timeseries"]["min_gap"].endswith("[a]")
+    with pytest.raises(ValueError, match="kind"):
+        sio.schema_record("nope")
 
 
 def test_timeseries_csv_round_trip_is_exact(tmp_path):
