@@ -270,7 +270,7 @@ def test_append_rebuilds_a_file_that_is_not_a_prefix(tmp_path):
         gsd_io.append(tmp_path / "bad.gsd", t, arrays, {"eta": cols["eta"][:3]}, box)
 
 
-@pytest.mark.parametrize("umask", [0o022, 0o027])
+@pytest.mark.parametrize("umask", [0o022, 0o027, 0o002])
 def test_gsd_file_follows_the_umask(tmp_path, umask):
     old = os.umask(umask)
     try:
@@ -333,3 +333,18 @@ def test_export_converts_an_existing_run(run_dir, tmp_path, capsys):
     empty.mkdir()
     assert sdrepro_main(["export", str(empty), "--gsd"]) == 2
     assert "holds no trajectory.npz" in capsys.readouterr().err
+
+
+def test_float32_positions_stay_inside_the_box_at_its_edges():
+    """Centres a hair below an upper edge round onto it in float32; they are moved one ulp in."""
+    h, delta = 10.0, 3.7
+    eps = 1e-9
+    p = np.array([[h - eps, 5.0], [4.0, h - eps], [h - eps, h - eps], [0.0, 0.0]])
+    gsd_frame = gsd_io.make_frame(0, (h, h), delta, p)
+    r32 = gsd_frame.particles.position.astype(np.float64)
+    xy = delta / h
+    s2 = r32[:, 1] / h
+    s1 = (r32[:, 0] - xy * r32[:, 1]) / h
+    assert np.all((s1 >= -0.5) & (s1 < 0.5) & (s2 >= -0.5) & (s2 < 0.5))
+    exact = gsd_frame.log["particles/sdrepro/position"]
+    assert np.max(np.abs(r32 - exact)) < 1e-5  # within float32 resolution at |r| ~ h/2
