@@ -5,8 +5,9 @@ A run with the ``positions`` observer writes ``trajectory.gsd`` beside
 run goes (:func:`append`), or converted afterwards by
 ``sdrepro export RUN --gsd`` (:func:`export_run`). The file is a standard GSD
 file (``gsd.hoomd.open(path)`` reads it) with application ``sdrepro <version>``
-and the HOOMD schema 1.4 (single-precision floats), so that readers built on
-any gsd since 1.x open it.
+and the HOOMD schema 1.4 (single-precision floats), the schema HOOMD-blue
+v2-v4 and gsd < 5 write, so that older readers open it too (tested here with
+gsd 5.0.1 and freud 3.4.0).
 
 Units: lengths in sphere radii a (so ``particles/diameter`` = 2), time in
 1/gdot (time = strain), velocities in gdot a, angular velocities in gdot,
@@ -27,9 +28,10 @@ its fractional coordinates ``s2 = y/L_y + 1/2`` and
 therefore written as ``r = p - (h_x/2, h_y/2)`` mapped into the tilted box by
 whole lattice vectors (:func:`hoomd_positions`): the two differ by the centre
 shift plus a lattice vector, so every minimum-image separation is the same.
-``particles/position`` is float32 (the HOOMD schema); the exact float64
-values are kept in ``log/particles/sdrepro/position``. Positions lie in the
-z = 0 plane.
+``particles/position`` is float32 (the HOOMD schema): the float64 values,
+kept in ``log/particles/sdrepro/position``, rounded, and moved at most one
+float32 ulp inwards where the rounding lands on an upper box edge. Positions
+lie in the z = 0 plane.
 
 Frame contents (:data:`GSD_FIELDS`): the box, N, one type "A", diameter 2,
 positions, velocities (with the ``velocities`` observer), and as logged
@@ -45,11 +47,13 @@ Appending: the run driver calls :func:`append` after every checkpoint with
 all samples so far; it counts the frames already in the file and appends only
 the new ones. It checks the file first: frame count not above the number of
 samples, the last frame's ``log/sdrepro/strain`` and float64 positions
-present and bitwise equal to that sample's. When the check fails (a resumed run
-whose interrupted segment had written samples past its last checkpoint, a
-file of another run, a file torn by a kill during an append), the file is
-rebuilt from the samples atomically (temporary file + ``os.replace``) and
-the run goes on appending to it. ``trajectory.npz`` stays the authoritative
+present and bitwise equal to that sample's. When the check fails (more
+frames than samples, a file of another run, a file torn by a kill during an
+append), the file is rebuilt from the samples atomically (temporary file +
+``os.replace``) and the run goes on appending to it. After Ctrl-C the partial
+write may hold samples past the last checkpoint; a resumed run recomputes
+them bitwise, so at its next write they are a prefix again and only the
+frames after them are appended. ``trajectory.npz`` stays the authoritative
 record: ``sdrepro export RUN --gsd`` rebuilds the GSD file from it at any time.
 """
 from __future__ import annotations
