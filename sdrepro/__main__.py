@@ -21,11 +21,13 @@ COMMANDS = {
     "run": ("sdrepro.cli_run", "main_run", "run a scene: sdrepro run SCENE.toml --out DIR [--set k=v ...] [--resume]"),
     "validate": ("sdrepro.cli_run", "main_validate", "check a scene without running it"),
     "stability": ("sdrepro.cli_stability", "main", "linear stability of a sliding layer (paper 3.3); 'stability map' for gdot_c*(tau, phi_a)"),
+    "export": ("sdrepro.cli_export", "main", "convert a run folder: sdrepro export RUN --gsd [--out FILE.gsd]"),
 }
 
 
 def _usage() -> str:
-    lines = ["usage: python -m sdrepro <command> [options]", "", "commands:"]
+    lines = ["usage: sdrepro <command> [options]   (also: python -m sdrepro <command> ...)",
+             "       sdrepro --version", "", "commands:"]
     lines += [f"  {name:10s} {info[2]}" for name, info in COMMANDS.items()]
     return "\n".join(lines)
 
@@ -34,6 +36,11 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if not argv or argv[0] in ("-h", "--help"):
         print(_usage())
+        return 0
+    if argv[0] in ("-V", "--version"):
+        from sdrepro import __version__
+
+        print(f"sdrepro {__version__}")
         return 0
     name, rest = argv[0], argv[1:]
     if name not in COMMANDS:
