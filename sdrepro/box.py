@@ -29,7 +29,48 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-__all__ = ["LeesEdwardsBox", "minimum_image_nb", "wrap_nb", "offset_nb"]
+__all__ = ["LeesEdwardsBox", "lees_edwards_offset", "minimum_image", "minimum_image_nb", "wrap_nb", "offset_nb"]
+
+
+def lees_edwards_offset(strain, hx: float, hy: float):
+    """Lees–Edwards offset ``δ = strain·hy`` wrapped into ``[−hx/2, hx/2)`` [a] (REFERENCE.md §6).
+
+    The one definition of the offset; :func:`offset_nb` is its numba kernel (the same
+    operations). Vectorised: ``strain`` a scalar (returns a float) or an array of strains.
+
+    Args:
+        strain: accumulated shear strain(s) γ [-].
+        hx, hy: cell lengths [a].
+    """
+    s = np.asarray(strain, dtype=np.float64) * hy
+    d = s - hx * np.floor(s / hx + 0.5)
+    return float(d) if d.ndim == 0 else d
+
+
+def minimum_image(dr, hx: float, hy: float, delta) -> np.ndarray:
+    """Lees–Edwards minimum image of separations ``dr = x_j − x_i`` (REFERENCE.md §6), vectorised.
+
+    ``n_y = round(dy/hy)``, ``dy −= n_y hy``, ``dx −= n_y δ``, then ``dx −= round(dx/hx) hx``:
+    the operations of :func:`minimum_image_nb`, with ``delta`` a scalar or broadcastable to
+    ``dr.shape[:-1]`` (one offset per sample of a trajectory).
+
+    Args:
+        dr: (..., 2) separations [a].
+        hx, hy: cell size [a].
+        delta: offset [a].
+
+    Returns:
+        (..., 2) minimum-image separations [a], components in ``[−h/2, h/2)``.
+    """
+    dr = np.asarray(dr, dtype=np.float64)
+    delta = np.asarray(delta, dtype=np.float64)
+    dx = dr[..., 0]
+    dy = dr[..., 1]
+    ny = np.floor(dy / hy + 0.5)
+    dy = dy - ny * hy
+    dx = dx - ny * delta
+    dx = dx - hx * np.floor(dx / hx + 0.5)
+    return np.stack([dx, dy], axis=-1)
 
 
 @njit(cache=True)

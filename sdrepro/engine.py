@@ -14,7 +14,9 @@ section 5, "Solve, per time step"):
 * unknowns V_a = (U_x - y_a, U_y, Omega_z + 1/2) (velocities relative to
   u_inf = (y, 0, 0), Omega_inf_z = -1/2), strain vector E_a = (0, 1/sqrt 2, 0);
 * R_VV V = R_VE E + F_p, by Cholesky (SPD checked; a failure raises
-  :class:`ResistanceError` with a diagnosis);
+  :class:`ResistanceError` with a diagnosis); the system is built by
+  :mod:`sdrepro.hydro.system` from the pair corrections of
+  :mod:`sdrepro.hydro.pair_correction`;
 * stresslets (eq. 8) S = -R_SV V + R_SE E, only when sampled;
 * eq. (7) viscosity (:mod:`sdrepro.rheology`), hydrodynamic and interparticle
   parts apart.
@@ -47,20 +49,28 @@ from typing import Callable, Iterable
 
 import numpy as np
 from numba import njit
-from scipy.linalg.lapack import dpotrf as _dpotrf, dpotrs as _dpotrs
 
+from sdrepro import integrate
 from sdrepro import rheology
-from sdrepro.box import offset_nb as _offset_nb, wrap_nb as _wrap_nb
+from sdrepro.box import offset_nb, wrap_nb
 from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces, pair_forces_kernel
-from sdrepro.hydro import near_correction as _nc
-from sdrepro.hydro import two_sphere as _ts
-from sdrepro.hydro.near_correction import near_correction_into
-from sdrepro.hydro.pair_blocks import KK_TO_SD, pair_block_nb
-from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_into, r2b_inf_into
-from sdrepro.hydro.two_sphere import _exact_kernel
-from sdrepro.neighbors import CELL_MIN_N, _all_pairs_nb, pairs_within, pairs_within_unchecked
-from sdrepro import integrate as _integrate_mod
+from sdrepro.hydro.pair_blocks import KK_TO_SD
+from sdrepro.hydro.pair_correction import far_field_correction_table, kinematic_tables, pair_correction_table
+from sdrepro.hydro.system import (
+    ResistanceError,
+    add_pairs_dense_nb,
+    add_pairs_kinematic_exact_nb,
+    cholesky,
+    diagnose,
+    kinematic_system_nb,
+    pair_triplets_nb,
+    solve_cholesky,
+    sparse_stresslets_nb,
+    stresslets_nb,
+)
+from sdrepro.hydro.two_sphere import MIN_GAP
 from sdrepro.integrate import History, get_integrator
+from sdrepro.neighbors import CELL_MIN_N, all_pairs_nb, pairs_within, pairs_within_unchecked
 
 SQRT2 = math.sqrt(2.0)
 
@@ -72,8 +82,8 @@ GAP_WATCH = 3.0
 GAP_SAFETY = 0.7
 
 
-class ResistanceError(RuntimeError):
-    """The kinematic resistance block is not symmetric positive definite (diagnosis in the message)."""
+# ResistanceError (imported above) is the one error type of a non-SPD resistance,
+# sdrepro.hydro.system.ResistanceError; ``sdrepro.engine.ResistanceError`` stays importable.
 
 
 # ---------------------------------------------------------------------------
@@ -235,7 +245,7 @@ def force_params(scene) -> PairForceParams:
     return PairForceParams(tau=float(tau), gdot_star=float(gs), tau1=float(tau1), gdot1_star=float(g1))
 
 
-def _far_field_resistance(scene, positions, strain):
+def far_field_resistance(scene, positions, strain):
     """(M_inf)^-1 at the given configuration (``sdrepro.hydro.far_field.resistance``)."""
     from sdrepro.hydro import far_field
 
@@ -245,7 +255,7 @@ def _far_field_resistance(scene, positions, strain):
                                 z_cell=ff.z_cell_factor * box.hy, tol=ff.tol)
 
 
-def _assemble(scene, positions, strain, r_inf, box=None):
+def assemble(scene, positions, strain, r_inf, box=None):
     """Full 6N x 6N resistance and its pair list (``sdrepro.hydro.resistance.build_resistance``).
 
     Returns:
@@ -257,7 +267,7 @@ def _assemble(scene, positions, strain, r_inf, box=None):
     lub = scene.lubrication
     if (r_inf is not None and scene.far_field is not None and lub is not None and lub.form == "exact"
             and len(positions) > 1):
-        return _assemble_ewald_exact(positions, scene.box if box is None else box, strain, r_inf, lub.cutoff)
+        return assemble_ewald_exact(positions, scene.box if box is None else box, strain, r_inf, lub.cutoff)
     res = build_resistance(
         positions, scene.box if box is None else box, strain,
         far_field="ewald" if scene.far_field is not None else "none",
@@ -269,84 +279,32 @@ def _assemble(scene, positions, strain, r_inf, box=None):
     return res.matrix, pairs
 
 
-def _assemble_ewald_exact(positions, box, strain, r_inf, cutoff):
-    """The hot path of :func:`_assemble`: (M_inf)^-1 + sum over pairs of (R2B_exact - R2B_inf).
+def assemble_ewald_exact(positions, box, strain, r_inf, cutoff):
+    """The hot path of :func:`assemble`: (M_inf)^-1 + sum over pairs of (R2B_exact - R2B_inf).
 
     The same matrix as ``build_resistance(far_field="ewald", lubrication="exact")``
     (tested equal), without its argument checks (the engine's r_inf is the checked
-    cached far field) and with R2B_inf subtracted in place from the Chebyshev
-    interpolant (``two_body_far.r2b_inf_cheb_subtract_nb``).
+    cached far field): ``pair_correction.far_field_correction_table`` lifted by
+    ``system.add_pairs_dense_nb``.
     """
-    from sdrepro.hydro import two_sphere
-    from sdrepro.hydro.pair_blocks import KK_TO_SD, add_pair_list_nb
-    from sdrepro.hydro.two_body_far import CHEB_COEFFS, CHEB_EDGES, r2b_inf_cheb_subtract_nb
-
     i, j, dr = pairs_within(positions, box, strain, cutoff)
     R = r_inf.copy()
     if len(i):
         r = np.sqrt(dr[:, 0] * dr[:, 0] + dr[:, 1] * dr[:, 1])
-        table = two_sphere.scalar_table(r, "exact")
-        r2b_inf_cheb_subtract_nb(r, 2.0 + two_sphere.MIN_GAP, CHEB_EDGES, CHEB_COEFFS, table)
-        add_pair_list_nb(R, i, j, dr, np.ascontiguousarray(table[:, 0::2]),
-                         np.ascontiguousarray(table[:, 1::2]), KK_TO_SD)
+        table = far_field_correction_table(r, "exact")
+        add_pairs_dense_nb(R, i, j, dr, np.ascontiguousarray(table[:, 0::2]),
+                           np.ascontiguousarray(table[:, 1::2]), KK_TO_SD)
     return R, (i, j, dr)
 
 
-@njit(cache=True)
-def _kinematic_system(R, fp, rvv, rhs):
-    """R_VV (3N x 3N) and R_VE.E + F_p (3N) out of the 6N x 6N resistance R.
+def _spd_diagnosis(positions, box, strain, rebuild):
+    """``(reason, pivot) -> message`` for ``system.cholesky``: the matrix from ``rebuild()``."""
+    def diagnosis(reason, pivot):
+        if positions is None:
+            return f"the kinematic resistance block R_VV is not SPD ({reason})"
+        return diagnose(rebuild(), reason, positions=positions, box=box, strain=strain, pivot=pivot)
 
-    Per particle the rows/columns of R are (U_x, U_y, Omega_z, E1, E2, E3); E = (0, 1/sqrt2, 0)
-    for every particle, so R_VE.E is the sum of the E2 columns over 1/sqrt 2.
-    """
-    n = fp.shape[0]
-    s = 1.0 / math.sqrt(2.0)
-    for a in range(n):
-        for p in range(3):
-            row = 6 * a + p
-            acc = 0.0
-            for b in range(n):
-                acc += R[row, 6 * b + 4]
-                for q in range(3):
-                    rvv[3 * a + p, 3 * b + q] = R[row, 6 * b + q]
-            rhs[3 * a + p] = acc * s + fp[a, p]
-
-
-@njit(cache=True)
-def _stresslets_kernel(R, v, out):
-    """S = -R_SV.V + R_SE.E (eq. 8) per particle, (N, 3) in the (e1, e2, e3) basis."""
-    n = out.shape[0]
-    s = 1.0 / math.sqrt(2.0)
-    for a in range(n):
-        for p in range(3):
-            row = 6 * a + 3 + p
-            acc = 0.0
-            for b in range(n):
-                acc += s * R[row, 6 * b + 4]
-                for q in range(3):
-                    acc -= R[row, 6 * b + q] * v[3 * b + q]
-            out[a, p] = acc
-
-
-def _diagnose(rvv, positions, box, strain, exc) -> str:
-    parts = [f"the kinematic resistance block R_VV ({rvv.shape[0]}x{rvv.shape[0]}) is not SPD ({exc})"]
-    if not np.all(np.isfinite(rvv)):
-        parts.append(f"{int(np.count_nonzero(~np.isfinite(rvv)))} entries are nan/inf")
-    elif rvv.shape[0] <= 1500:  # a dense eigen-decomposition costs seconds beyond this
-        asym = float(np.max(np.abs(rvv - rvv.T)))
-        w = np.linalg.eigvalsh(0.5 * (rvv + rvv.T))
-        parts.append(f"smallest eigenvalue {w[0]:.3e}, largest {w[-1]:.3e}, max asymmetry {asym:.1e}")
-    n = len(positions)
-    if n > 1:
-        i, j = np.triu_indices(n, 1)
-        dr = box.minimum_image(positions[j] - positions[i], strain)
-        gaps = np.hypot(dr[:, 0], dr[:, 1]) - 2.0
-        k = int(np.argmin(gaps))
-        parts.append(f"minimum gap {gaps[k]:.3e} a between particles {i[k]} and {j[k]}")
-    parts.append("likely causes: overlapping particles (turn on overlap_repulsion or reduce dt), "
-                 "a far-field matrix refreshed too rarely (lower effects.far_field.t_inv), or a "
-                 "lubrication cutoff beyond the cell")
-    return "; ".join(parts) + f"; at strain {strain}"
+    return diagnosis
 
 
 def solve_kinematics(R: np.ndarray, forces: np.ndarray, want_stresslets: bool = False,
@@ -370,23 +328,19 @@ def solve_kinematics(R: np.ndarray, forces: np.ndarray, want_stresslets: bool = 
     fp[:, :2] = forces
     rvv = np.empty((3 * n, 3 * n), order="F")
     rhs = np.empty(3 * n)
-    _kinematic_system(R, fp, rvv, rhs)
-    c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
-    if info != 0 or not np.isfinite(c[-1, -1]):
-        rvv = np.empty((3 * n, 3 * n))
-        _kinematic_system(R, fp, rvv, rhs)
-        exc = f"LAPACK dpotrf info = {info}" if info else "non-finite Cholesky factor"
-        if positions is None:
-            raise ResistanceError(f"the kinematic resistance block R_VV is not SPD ({exc})")
-        raise ResistanceError(_diagnose(rvv, positions, box, strain, exc))
-    v, info = _dpotrs(c, rhs, lower=1)
-    if info != 0 or not np.all(np.isfinite(v)):
-        raise ResistanceError(f"the kinematic solve gave non-finite velocities (dpotrs info = {info}) "
-                              f"at strain {strain}; check the forces and the resistance for nan/inf")
+    kinematic_system_nb(R, fp, rvv, rhs)
+
+    def rebuild():  # the factorisation overwrote rvv
+        a = np.empty((3 * n, 3 * n))
+        kinematic_system_nb(R, fp, a, np.empty(3 * n))
+        return a
+
+    c = cholesky(rvv, overwrite=True, diagnosis=_spd_diagnosis(positions, box, strain, rebuild))
+    v = solve_cholesky(c, rhs, strain=strain)
     stress = None
     if want_stresslets:
         stress = np.empty((n, 3))
-        _stresslets_kernel(R, v, stress)
+        stresslets_nb(R, v, stress)
     return v.reshape(n, 3), stress
 
 
@@ -398,112 +352,18 @@ def solve_kinematics(R: np.ndarray, forces: np.ndarray, want_stresslets: bool = 
 #: scenes without a far field use the sparse solve from this many particles on
 SPARSE_MIN_N = 64
 
-_ISO_KIN = np.array([1.0, 1.0, 4.0 / 3.0])  # isolated sphere, REFERENCE.md section 1.4
-_ISO_SE = 10.0 / 9.0
 
-
-@njit(cache=True)
-def _sparse_kinematic_nb(n, ii, jj, dr, t11, t12, factors, fp, rows, cols, vals, rhs):
-    """COO triplets of R_VV and rhs = R_VE.E + F_p for R = R_iso + sum_pairs (4 blocks each).
-
-    Blocks per pair (i, j), d = unit(x_j - x_i): (i,i) += B(s11, d), (j,j) += B(s11, -d),
-    (i,j) += B(s12, d), (j,i) += B(s12, d)^T (``pair_blocks.add_pair_blocks_nb``).
-    """
-    s = 1.0 / math.sqrt(2.0)
-    blk = np.empty((6, 6))
-    k = 0
-    for a in range(n):
-        for p in range(3):
-            rows[k] = 3 * a + p
-            cols[k] = 3 * a + p
-            vals[k] = _ISO_KIN[p]
-            k += 1
-            rhs[3 * a + p] = fp[a, p]
-    for m in range(ii.shape[0]):
-        i = ii[m]
-        j = jj[m]
-        r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
-        dx = dr[m, 0] / r
-        dy = dr[m, 1] / r
-        for blkno in range(3):
-            if blkno == 0:
-                pair_block_nb(t11[m], factors, dx, dy, False, blk)
-                a0, b0 = i, i
-            elif blkno == 1:
-                pair_block_nb(t11[m], factors, -dx, -dy, False, blk)
-                a0, b0 = j, j
-            else:
-                pair_block_nb(t12[m], factors, dx, dy, True, blk)
-                a0, b0 = i, j
-            for p in range(3):
-                rhs[3 * a0 + p] += s * blk[p, 4]
-                for q in range(3):
-                    rows[k] = 3 * a0 + p
-                    cols[k] = 3 * b0 + q
-                    vals[k] = blk[p, q]
-                    k += 1
-            if blkno == 2:  # the transpose block (j, i)
-                for p in range(3):
-                    rhs[3 * j + p] += s * blk[4, p]
-                    for q in range(3):
-                        rows[k] = 3 * j + p
-                        cols[k] = 3 * i + q
-                        vals[k] = blk[q, p]
-                        k += 1
-    return k
-
-
-@njit(cache=True)
-def _sparse_stresslets_nb(n, ii, jj, dr, t11, t12, factors, v, out):
-    """S = -R_SV.V + R_SE.E (eq. 8) for R = R_iso + sum_pairs; v is (3N,)."""
-    s = 1.0 / math.sqrt(2.0)
-    blk = np.empty((6, 6))
-    for a in range(n):
-        out[a, 0] = 0.0
-        out[a, 1] = _ISO_SE * s
-        out[a, 2] = 0.0
-    for m in range(ii.shape[0]):
-        i = ii[m]
-        j = jj[m]
-        r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
-        dx = dr[m, 0] / r
-        dy = dr[m, 1] / r
-        pair_block_nb(t11[m], factors, dx, dy, False, blk)
-        for p in range(3):
-            acc = s * blk[3 + p, 4]
-            for q in range(3):
-                acc -= blk[3 + p, q] * v[3 * i + q]
-            out[i, p] += acc
-        pair_block_nb(t11[m], factors, -dx, -dy, False, blk)
-        for p in range(3):
-            acc = s * blk[3 + p, 4]
-            for q in range(3):
-                acc -= blk[3 + p, q] * v[3 * j + q]
-            out[j, p] += acc
-        pair_block_nb(t12[m], factors, dx, dy, True, blk)
-        for p in range(3):
-            acc_i = s * blk[3 + p, 4]
-            acc_j = s * blk[4, 3 + p]
-            for q in range(3):
-                acc_i -= blk[3 + p, q] * v[3 * j + q]
-                acc_j -= blk[q, 3 + p] * v[3 * i + q]
-            out[i, p] += acc_i
-            out[j, p] += acc_j
-
-
-def _sparse_tables(scene, positions, strain, box):
-    """Pairs and their scalar tables (11 and 12 functions, isolated values removed from the 11s)."""
-    from sdrepro.hydro import two_sphere
-    from sdrepro.hydro.pair_blocks import ISOLATED_SCALARS11
-
+def sparse_tables(scene, positions, strain, box):
+    """Pairs and their scalar tables over the isolated spheres, ``(i, j, dr, t11, t12)``
+    (``pair_correction.pair_correction_table(..., far_field="none", ...)``, (P, 11) each)."""
     lub = scene.lubrication
     i, j, dr = pairs_within(positions, box, strain, lub.cutoff)
     if len(i) == 0:
         z = np.zeros((0, 11))
         return i, j, dr, z, z
     r = np.hypot(dr[:, 0], dr[:, 1])
-    table = two_sphere.scalar_table(r, lub.form)
-    t11 = np.ascontiguousarray(table[:, 0::2]) - ISOLATED_SCALARS11[None, :]
+    table, _ = pair_correction_table(r, "none", lub.form, lub.cutoff)
+    t11 = np.ascontiguousarray(table[:, 0::2])
     t12 = np.ascontiguousarray(table[:, 1::2])
     return i, j, dr, t11, t12
 
@@ -512,7 +372,8 @@ def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stressle
     """The solve of :func:`solve_kinematics` for a scene without far field, in sparse form.
 
     R = R_iso + sum over pairs within the lubrication cutoff of the two-sphere terms,
-    the matrix ``build_resistance(far_field="none")`` builds densely (tested equal).
+    the matrix ``build_resistance(far_field="none")`` builds densely (tested equal),
+    as triplets of ``system.pair_triplets_nb``.
     R_VV (3N x 3N, ~9(1 + 2 z) non-zeros a row for z neighbours) is factorised by
     SuperLU in symmetric mode (minimum degree on A^T + A, no pivoting); by
     Sylvester's law of inertia a positive-definite R_VV has all pivots > 0, which is
@@ -524,10 +385,8 @@ def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stressle
     import scipy.sparse as sp
     from scipy.sparse.linalg import splu
 
-    from sdrepro.hydro.pair_blocks import KK_TO_SD
-
     n = len(positions)
-    i, j, dr, t11, t12 = _sparse_tables(scene, positions, strain, box) if tables is None else tables
+    i, j, dr, t11, t12 = sparse_tables(scene, positions, strain, box) if tables is None else tables
     fp = np.zeros((n, 3))
     fp[:, :2] = forces
     nnz = 3 * n + 36 * len(i)
@@ -535,127 +394,45 @@ def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stressle
     cols = np.empty(nnz, np.int64)
     vals = np.empty(nnz)
     rhs = np.empty(3 * n)
-    _sparse_kinematic_nb(n, i, j, dr, t11, t12, KK_TO_SD, fp, rows, cols, vals, rhs)
+    pair_triplets_nb(n, i, j, dr, t11, t12, KK_TO_SD, fp, rows, cols, vals, rhs)
     A = sp.csc_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
     try:
         lu = splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                   options={"SymmetricMode": True})
     except RuntimeError as exc:  # exactly singular
-        raise ResistanceError(_diagnose(A.toarray(), positions, box, strain, exc)) from None
+        raise ResistanceError(diagnose(A.toarray(), str(exc), positions=positions, box=box,
+                                       strain=strain)) from None
     piv = lu.U.diagonal()
     if not (np.array_equal(lu.perm_r, lu.perm_c) and np.all(piv > 0) and np.all(np.isfinite(piv))):
-        raise ResistanceError(_diagnose(A.toarray(), positions, box, strain,
-                                        f"{int(np.count_nonzero(~(piv > 0)))} non-positive pivots"))
+        raise ResistanceError(diagnose(A.toarray(), f"{int(np.count_nonzero(~(piv > 0)))} non-positive pivots",
+                                       positions=positions, box=box, strain=strain))
     v = lu.solve(rhs)
     if not np.all(np.isfinite(v)):
         raise ResistanceError(f"the sparse kinematic solve gave non-finite velocities at strain {strain}")
     stress = None
     if want_stresslets:
         stress = np.empty((n, 3))
-        _sparse_stresslets_nb(n, i, j, dr, t11, t12, KK_TO_SD, v, stress)
+        sparse_stresslets_nb(n, i, j, dr, t11, t12, KK_TO_SD, v, stress)
     return v.reshape(n, 3), stress, (i, j, dr)
-
-
-@njit(cache=True)
-def _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
-                                  fused, factors):
-    """Add each pair's R_VV blocks into ``rvv`` (3N x 3N) and its R_VE.E into ``rhs`` (3N).
-
-    The kinematic rows and columns of ``pair_blocks.add_pair_blocks_nb``'s four
-    blocks ((i,i) += B(s11, d), (j,j) += B(s11, -d), (i,j) += B(s12, d),
-    (j,i) += B(s12, d)^T; E = (0, 1/sqrt 2, 0)) for the scalars of
-    :func:`_assemble_ewald_exact`: the exact two-sphere scalars
-    (``two_sphere.scalars_into``, gap floored at ``min_gap``) minus R2B_inf from the
-    Chebyshev interpolant at the same floored distance
-    (``two_body_far.r2b_inf_cheb_subtract_nb``), made per pair in place, without the
-    6N x 6N matrix or the (P, 22) tables. The tables passed hold the leading scalars
-    only (:data:`_KIN_SCALARS`): the M letters enter the stresslet rows alone.
-    Gaps in the range of ``near_correction`` (1.9e-6 <= xi < 2 a) take its fused
-    table (``fused``: one polynomial of the difference instead of two Chebyshev sums, the same
-    scalars to 1e-14 relative, tested); other gaps take the two sums above."""
-    s = 1.0 / math.sqrt(2.0)
-    nk = g.shape[0]  # the leading scalars the tables hold (_KIN_SCALARS)
-    blk = np.empty((6, 6))
-    row = np.empty(nk)
-    inf = np.empty(nk)
-    inf_all = np.empty(22)
-    t11 = np.zeros(11)  # the letters beyond the tables (M) stay 0: they enter no kinematic entry
-    t12 = np.zeros(11)
-    r_floor = 2.0 + min_gap
-    for m in range(ii.shape[0]):
-        i = ii[m]
-        j = jj[m]
-        r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
-        xi = r - 2.0
-        if near_correction_into(xi, fused, g, row):
-            for k in range(nk // 2):
-                t11[k] = row[2 * k]
-                t12[k] = row[2 * k + 1]
-        else:
-            if not (xi >= min_gap):
-                xi = min_gap
-            _exact_kernel(xi, g, near, panels, far, row)
-            reff = r if r > r_floor else r_floor
-            if edges[0] <= reff <= edges[edges.shape[0] - 1]:
-                r2b_inf_cheb_into(reff, edges, coef, inf)
-            else:  # beyond the interpolant (a cutoff > 14 a): the direct inverse, all 22
-                r2b_inf_into(reff, inf_all)
-                for k in range(nk):
-                    inf[k] = inf_all[k]
-            for k in range(nk // 2):
-                t11[k] = row[2 * k] - inf[2 * k]
-                t12[k] = row[2 * k + 1] - inf[2 * k + 1]
-        dx = dr[m, 0] / r
-        dy = dr[m, 1] / r
-        for blkno in range(3):
-            if blkno == 0:
-                pair_block_nb(t11, factors, dx, dy, False, blk)
-                a0, b0 = i, i
-            elif blkno == 1:
-                pair_block_nb(t11, factors, -dx, -dy, False, blk)
-                a0, b0 = j, j
-            else:
-                pair_block_nb(t12, factors, dx, dy, True, blk)
-                a0, b0 = i, j
-            for p in range(3):
-                rhs[3 * a0 + p] += s * blk[p, 4]
-                for q in range(3):
-                    rvv[3 * a0 + p, 3 * b0 + q] += blk[p, q]
-            if blkno == 2:  # the transpose block (j, i)
-                for p in range(3):
-                    rhs[3 * j + p] += s * blk[4, p]
-                    for q in range(3):
-                        rvv[3 * j + p, 3 * i + q] += blk[q, p]
-
-
-#: Scalars the kinematic rows need, a prefix of SCALAR_NAMES: XA..YH (11 and 12), 16 of
-#: 22 (pair_block_nb reads A, B, C (Y^C only), G, H for R_VV and R_VE; M for R_SE alone).
-_KIN_SCALARS = 16
-assert _ts.SCALAR_NAMES[_KIN_SCALARS - 1] == "YH12" and _ts.SCALAR_NAMES[_KIN_SCALARS] == "XM11"
-#: The exact-kernel and R2B_inf interpolant tables cut to :data:`_KIN_SCALARS` columns.
-_KIN_TABLES = tuple(np.ascontiguousarray(a) for a in (
-    _ts._EX_G[:_KIN_SCALARS], _ts._EX_NEAR[:_KIN_SCALARS], _ts._EX_PANELS[:, :_KIN_SCALARS, :],
-    _ts._EX_FAR[:, :_KIN_SCALARS], CHEB_EDGES, CHEB_COEFFS[:, :, :_KIN_SCALARS], _nc.POWERS))
-assert _nc.N_SCALARS == _KIN_SCALARS and np.array_equal(_nc.SINGULAR, _KIN_TABLES[0])
 
 
 @njit(cache=True)
 def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs, forces,
                          min_gap, g, near, panels, far, edges, coef, fused, factors):
-    """The stepping system of :func:`_kinematics_ewald_exact` in one call (N < CELL_MIN_N).
+    """The stepping system of :func:`kinematics_ewald_exact` in one call (N < CELL_MIN_N).
 
     The same operations in the same order as its composed path (``pairs_within_unchecked``'s
     all-pairs search, ``forces.pair_forces_kernel`` on that pair list when ``forces_on``,
-    ``rvv = rvv0``, ``rhs = rhs0 + F_p``, :func:`_add_pairs_kinematic_exact_nb`), so the
+    ``rvv = rvv0``, ``rhs = rhs0 + F_p``, ``system.add_pairs_kinematic_exact_nb``), so the
     result is bitwise that of the composed path (tested), without five Python-level calls
     per evaluation. ``fc``: ``PairForceParams.kernel_constants``. Writes ``rvv`` (3N x 3N,
     Fortran order), ``rhs`` (3N) and ``forces`` (N, 2); returns ``(virial, n_pairs)``.
     """
     n = pos.shape[0]
-    delta = _offset_nb(strain, hx, hy)
+    delta = offset_nb(strain, hx, hy)
     wrapped = np.empty_like(pos)
-    _wrap_nb(pos, hx, hy, delta, wrapped)
-    ii, jj, dr = _all_pairs_nb(wrapped, hx, hy, delta, cutoff)
+    wrap_nb(pos, hx, hy, delta, wrapped)
+    ii, jj, dr = all_pairs_nb(wrapped, hx, hy, delta, cutoff)
     virial = 0.0
     if forces_on:
         virial = pair_forces_kernel(n, ii, jj, dr, fc[0], fc[1], fc[2], fc[3], fc[4], fc[5], forces)
@@ -671,17 +448,17 @@ def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0,
         rhs[3 * a + 1] = rhs0[3 * a + 1] + forces[a, 1]
         rhs[3 * a + 2] = rhs0[3 * a + 2]
     if ii.shape[0]:
-        _add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
-                                      fused, factors)
+        add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
+                                     fused, factors)
     return virial, ii.shape[0]
 
 
-def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
+def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
     """Velocities for far field + exact lubrication without the 6N x 6N matrix (the
     stepping evaluations, which need no stresslets).
 
     Solves the system of :func:`solve_kinematics` for the matrix of
-    :func:`_assemble_ewald_exact` (tested equal): R_VV = (R_VV)_inf + sum over pairs
+    :func:`assemble_ewald_exact` (tested equal): R_VV = (R_VV)_inf + sum over pairs
     of the kinematic blocks of (R2B_exact - R2B_inf), the (R_VV)_inf part taken out of
     the cached far field once per anchor (``cache.kin_inf``). Below CELL_MIN_N particles,
     with the forces' range inside the pair cutoff, the system is made by one numba call
@@ -693,7 +470,7 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
     if cache.kin_inf is None or cache.kin_inf[0] is not r_inf:
         rvv0 = np.empty((3 * n, 3 * n), order="F")
         rhs0 = np.empty(3 * n)
-        _kinematic_system(r_inf, np.zeros((n, 3)), rvv0, rhs0)
+        kinematic_system_nb(r_inf, np.zeros((n, 3)), rvv0, rhs0)
         cache.kin_inf = (r_inf, rvv0, rhs0)
     _, rvv0, rhs0 = cache.kin_inf
     if n < CELL_MIN_N and (not params.active or cutoff >= params.range_cutoff):
@@ -703,8 +480,8 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
         forces = np.empty((n, 2))
         virial, npairs = _kinematic_system_nb(
             np.ascontiguousarray(positions), box.hx, box.hy, float(strain), float(cutoff),
-            params.kernel_constants, params.active, rvv0, rhs0, rvv, rhs, forces, _ts.MIN_GAP,
-            *_KIN_TABLES, KK_TO_SD)
+            params.kernel_constants, params.active, rvv0, rhs0, rvv, rhs, forces, MIN_GAP,
+            *kinematic_tables(), KK_TO_SD)
         if params.active:
             cache.n_force_evals += 1
             fres = ForceResult(forces, float(virial), int(npairs))
@@ -712,17 +489,17 @@ def _kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache
             fres = ForceResult(forces, 0.0, 0)
     else:
         rvv, rhs, fres = _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0)
-    c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
-    if info != 0 or not np.isfinite(c[-1, -1]):
+    c = cholesky(rvv, overwrite=True, check=False)
+    if c is None:
         return None
-    v, info = _dpotrs(c, rhs, lower=1)
-    if info != 0 or not np.all(np.isfinite(v)):
+    v = solve_cholesky(c, rhs, check=False)
+    if v is None:
         return None
     return v.reshape(n, 3), fres
 
 
 def _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0):
-    """R_VV, R_VE.E + F_p and the forces of :func:`_kinematics_ewald_exact`, step by step
+    """R_VV, R_VE.E + F_p and the forces of :func:`kinematics_ewald_exact`, step by step
     (any N, any force range; :func:`_kinematic_system_nb` is the same in one call)."""
     n = len(positions)
     i, j, dr = pairs_within_unchecked(positions, box, strain, float(cutoff))
@@ -731,7 +508,7 @@ def _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0):
     rhs = rhs0.copy()
     rhs.reshape(n, 3)[:, :2] += fres.forces
     if len(i):
-        _add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, _ts.MIN_GAP, *_KIN_TABLES, KK_TO_SD)
+        add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, MIN_GAP, *kinematic_tables(), KK_TO_SD)
     return rvv, rhs, fres
 
 
@@ -765,16 +542,16 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
     if (not want_stresslets and r_inf is not None and scene.far_field is not None and lub is not None
             and lub.form == "exact" and n > 1):
         # None when R_VV is not SPD: the full path below then raises its diagnosis
-        fast = _kinematics_ewald_exact(positions, box, strain, r_inf, lub.cutoff, params, cache)
+        fast = kinematics_ewald_exact(positions, box, strain, r_inf, lub.cutoff, params, cache)
     if fast is not None:
         (v, fres), stress = fast, None
     else:
         sparse = scene.far_field is None and lub is not None and n >= SPARSE_MIN_N
         if sparse:
-            tables = _sparse_tables(scene, positions, strain, box)
+            tables = sparse_tables(scene, positions, strain, box)
             R, pairs = None, tables[:3]
         else:
-            R, pairs = _assemble(scene, positions, strain, r_inf, box)
+            R, pairs = assemble(scene, positions, strain, r_inf, box)
         fres = _interparticle(positions, box, strain, params, pairs,
                               lub.cutoff if lub is not None else 0.0, cache)
         if sparse:
@@ -824,8 +601,8 @@ class _WSolver:
         from scipy.linalg import lu_factor
 
         m = np.asfortranarray(self.rvv - gh * self.j3)
-        c, info = _dpotrf(m, lower=1, clean=0, overwrite_a=0)
-        if info == 0 and np.isfinite(c[-1, -1]):
+        c = cholesky(m, check=False)
+        if c is not None:
             fac = ("chol", c)
         else:
             fac = ("lu", lu_factor(m, check_finite=True))
@@ -842,7 +619,7 @@ class _WSolver:
         b = np.zeros(self.rvv.shape[0])
         b[self.kin] = self.jf @ rhs.ravel()
         if kind == "chol":
-            w, info = _dpotrs(fac, b, lower=1)
+            w = solve_cholesky(fac, b, what="the Rosenbrock stage solve")
         else:
             w = lu_solve(fac, b)
         if not np.all(np.isfinite(w)):
@@ -874,7 +651,7 @@ def _w_system(scene, positions, strain, cache: EngineCache, r_inf):
                                cutoff=lub.cutoff)
         R, pairs = res.matrix, (res.i, res.j, res.dr)
     else:
-        R, pairs = _assemble(scene, positions, strain, r_inf, box)
+        R, pairs = assemble(scene, positions, strain, r_inf, box)
     cache.n_assemblies += 1
     fp = np.zeros((n, 3))
     jf = np.zeros((2 * n, 2 * n))
@@ -899,26 +676,20 @@ def _w_system(scene, positions, strain, cache: EngineCache, r_inf):
                 pair_force_shift_rate_kernel(n, fi, fj, fdr, shift, *consts, dfdt)
     rvv = np.empty((3 * n, 3 * n), order="F")
     rhs = np.empty(3 * n)
-    _kinematic_system(R, fp, rvv, rhs)
-    c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=0)
-    if info != 0 or not np.isfinite(c[-1, -1]):
-        raise ResistanceError(_diagnose(np.array(rvv), positions, box, strain,
-                                        f"LAPACK dpotrf info = {info}"))
-    v, info = _dpotrs(c, rhs, lower=1)
-    if info != 0 or not np.all(np.isfinite(v)):
-        raise ResistanceError(f"the kinematic solve gave non-finite velocities at strain {strain}")
-    v = v.reshape(n, 3)
+    kinematic_system_nb(R, fp, rvv, rhs)
+    c = cholesky(rvv, diagnosis=_spd_diagnosis(positions, box, strain, lambda: np.array(rvv)))
+    v = solve_cholesky(c, rhs, strain=strain).reshape(n, 3)
     U = v[:, :2].copy()
     U[:, 0] += positions[:, 1]
     ft = None
     if dfdt is not None:
         b = np.zeros((n, 3))
         b[:, :2] = dfdt
-        ft = _dpotrs(c, b.ravel(), lower=1)[0].reshape(n, 3)[:, :2].copy()
+        ft = solve_cholesky(c, b.ravel(), strain=strain).reshape(n, 3)[:, :2].copy()
     return U, _WSolver(np.array(rvv), jf), ft
 
 
-def _r_inf_for(scene, state: SDState, cache: EngineCache):
+def r_inf_for(scene, state: SDState, cache: EngineCache):
     """The cached (M_inf)^-1 for the state's anchor (built if the anchor changed); None without far field."""
     if scene.far_field is None:
         return None
@@ -930,7 +701,7 @@ def _r_inf_for(scene, state: SDState, cache: EngineCache):
     key = np.ascontiguousarray(state.far_positions).tobytes()
     cache.far_obj = state.far_positions
     if cache.r_inf is None or cache.far_strain != state.far_strain or cache.far_key != key:
-        cache.r_inf = _far_field_resistance(scene, state.far_positions, state.far_strain)
+        cache.r_inf = far_field_resistance(scene, state.far_positions, state.far_strain)
         cache.far_strain, cache.far_key = state.far_strain, key
         cache.n_far_builds += 1
     return cache.r_inf
@@ -958,7 +729,7 @@ def velocities(scene, state: SDState, cache: EngineCache | None = None, stressle
     cache = EngineCache() if cache is None else cache
     want = scene.stresslets if stresslets is None else bool(stresslets)
     state = _with_anchor(scene, state)
-    r_inf = _r_inf_for(scene, state, cache)
+    r_inf = r_inf_for(scene, state, cache)
     return _evaluate(scene, state.positions, state.strain, cache, r_inf, want)
 
 
@@ -1066,7 +837,7 @@ def initial_state(scene, rng: np.random.Generator | None = None) -> SDState:
 
 
 @njit(cache=True)
-def _gap_dt_nb(x, v, ii, jj, dr0, r0, allow):
+def gap_dt_nb(x, v, ii, jj, dr0, r0, allow):
     """min over near pairs of allow / |d gap / dt| (inf when none approaches or recedes).
 
     The approach rate of pair (i, j) is d0 . (v_j - v_i + (dr0_y - (y_j - y_i)) e_x),
@@ -1087,7 +858,7 @@ def _gap_dt_nb(x, v, ii, jj, dr0, r0, allow):
 
 
 @njit(cache=True)
-def _gap_ratio_nb(xa, xb, dt, ii, jj, dr0, image_shift, h0, allow):
+def gap_ratio_nb(xa, xb, dt, ii, jj, dr0, image_shift, h0, allow):
     """max over near pairs of |h(xb) - h0| / allow, the pair separation moved from dr0 by
     the displacement xa -> xb (and the image's shift over dt)."""
     worst = 0.0
@@ -1150,7 +921,7 @@ class Simulation:
 
     def _rhs(self, state: SDState):
         scene, cache = self.scene, self.cache
-        r_inf = _r_inf_for(scene, state, cache)
+        r_inf = r_inf_for(scene, state, cache)
 
         def f(t, x):
             return _evaluate(scene, x, t, cache, r_inf, False).U
@@ -1170,7 +941,7 @@ class Simulation:
         def gap_dt(x, v):
             if len(i) == 0:
                 return math.inf
-            return GAP_SAFETY * _gap_dt_nb(x, v, i, j, dr0, r0, allow)
+            return GAP_SAFETY * gap_dt_nb(x, v, i, j, dr0, r0, allow)
 
         # x-shift per unit strain of the image of j used by the pair (Lees–Edwards: the image
         # n cells up moves with u_inf + n h_y, so its offset grows by n h_y per unit strain)
@@ -1179,7 +950,7 @@ class Simulation:
         def gap_ratio(xa, xb, dt):
             if len(i) == 0:
                 return 0.0
-            return _gap_ratio_nb(xa, xb, dt, i, j, dr0, image_shift, h0, allow)
+            return gap_ratio_nb(xa, xb, dt, i, j, dr0, image_shift, h0, allow)
 
         out = dict(atol=integ.atol, dt_min=integ.dt_min, dt_max=integ.dt_max, gap_dt=gap_dt,
                    gap_ratio=gap_ratio)
@@ -1196,9 +967,9 @@ class Simulation:
                 return float(np.max(np.abs(ha - hb) / np.maximum(h0, GAP_FLOOR)))
 
             out["gap_err"] = gap_err
-            out["gap_rtol"] = _integrate_mod.ROS2_GAP_RTOL  # read at call time (tunable)
+            out["gap_rtol"] = integrate.ROS2_GAP_RTOL  # read at call time (tunable)
             scene, cache = self.scene, self.cache
-            r_inf = _r_inf_for(scene, state, cache)
+            r_inf = r_inf_for(scene, state, cache)
             out["jac_f"] = lambda t, x: _w_system(scene, x, t, cache, r_inf)
         return out
 
@@ -1220,7 +991,7 @@ class Simulation:
             raise FloatingPointError(f"non-finite positions after the step at strain {state.strain}")
         box = self.cache.box  # box.wrap(x_new, res.t) without its argument checks (same kernel)
         wrapped = np.empty_like(x_new)
-        _wrap_nb(np.ascontiguousarray(x_new), box.hx, box.hy, _offset_nb(float(res.t), box.hx, box.hy), wrapped)
+        wrap_nb(np.ascontiguousarray(x_new), box.hx, box.hy, offset_nb(float(res.t), box.hx, box.hy), wrapped)
         shift = wrapped[:, 1] - x_new[:, 1]
         hist = res.history
         if np.any(shift != 0.0):
@@ -1263,7 +1034,7 @@ class Simulation:
             if state.strain >= t_sample - tol and t_sample <= until + tol:
                 st = _with_anchor(scene, state)
                 self.state = st
-                kin = _evaluate(scene, st.positions, st.strain, self.cache, _r_inf_for(scene, st, self.cache),
+                kin = _evaluate(scene, st.positions, st.strain, self.cache, r_inf_for(scene, st, self.cache),
                                 scene.stresslets)
                 for ob in observers:
                     ob.sample(scene, st, kin)

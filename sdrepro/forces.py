@@ -38,6 +38,7 @@ from functools import cached_property
 
 import numpy as np
 from numba import njit
+from scipy.special import expit
 
 #: A term of eq. (6) is cut off where it is below this fraction of its contact value.
 REL_CUTOFF = 1.0e-16
@@ -116,6 +117,20 @@ def force_range(tau: float, rel: float = REL_CUTOFF) -> float:
     if not tau > 0:
         raise ValueError(f"tau must be > 0 to have a finite range, got {tau!r}")
     return math.log(2.0 / rel) / tau
+
+
+def derjaguin(h, tau: float):
+    """The unit-strength first term of eq. (6) and its gap derivative, ``(f, df/dh)``.
+
+    ``f = tau e^{-tau h}/(1 + e^{-tau h})`` (the constant-potential Derjaguin
+    repulsion divided by 1/gdot*), ``df/dh = -tau^2 p (1 - p)`` with
+    ``p = e^{-tau h}/(1 + e^{-tau h})`` (``scipy.special.expit(-tau h)``, no overflow
+    for either sign of h). Vectorised over ``h`` [a]. The force kernels below evaluate
+    the same logistic factor by :func:`_logistic` (numba); the linear stability model
+    (:mod:`sdrepro.stability`) uses this function.
+    """
+    p = expit(-tau * np.asarray(h, dtype=float))
+    return tau * p, -tau**2 * p * (1.0 - p)
 
 
 @njit(cache=True)

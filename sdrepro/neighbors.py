@@ -21,9 +21,9 @@ import math
 import numpy as np
 from numba import njit
 
-from sdrepro.box import LeesEdwardsBox, minimum_image_nb, offset_nb as _offset_nb, wrap_nb
+from sdrepro.box import LeesEdwardsBox, minimum_image_nb, offset_nb, wrap_nb
 
-__all__ = ["pairs_within", "pairs_within_unchecked"]
+__all__ = ["pairs_within", "pairs_within_unchecked", "all_pairs_nb", "CELL_MIN_N"]
 
 #: The cell list is used from this many particles on (and with >= 3 rows and
 #: columns). Measured on this machine (cutoff 4 a, phi_a = 0.74): all pairs
@@ -33,7 +33,7 @@ CELL_MIN_N = 300
 
 
 @njit(cache=True)
-def _all_pairs_nb(pos, hx, hy, delta, cutoff):
+def all_pairs_nb(pos, hx, hy, delta, cutoff):
     n = pos.shape[0]
     c2 = cutoff * cutoff
     count = 0
@@ -169,7 +169,7 @@ def pairs_within(
 def pairs_within_unchecked(pos: np.ndarray, box: LeesEdwardsBox, strain: float, c: float):
     """:func:`pairs_within` without its argument checks, for the engine's hot path
     (float64 ``(N, 2)`` positions, a valid cutoff; the engine checks its results)."""
-    delta = _offset_nb(float(strain), box.hx, box.hy)
+    delta = offset_nb(float(strain), box.hx, box.hy)
     wrapped = np.empty_like(pos)
     wrap_nb(np.ascontiguousarray(pos), box.hx, box.hy, delta, wrapped)
     ncx = int(box.hx // c)
@@ -179,6 +179,6 @@ def pairs_within_unchecked(pos: np.ndarray, box: LeesEdwardsBox, strain: float, 
         order = np.lexsort((j, i))
         i, j, dr = i[order], j[order], dr[order]
     else:
-        i, j, dr = _all_pairs_nb(wrapped, box.hx, box.hy, delta, c)
+        i, j, dr = all_pairs_nb(wrapped, box.hx, box.hy, delta, c)
     return i, j, dr
 

@@ -22,7 +22,9 @@ any loss (bitwise).
 
 The statistical error of a time average is estimated by the sub-average
 (block-average) method of Allen & Tildesley (1987, section 6.4), as the paper
-does (section 2, last paragraph): :func:`block_average`.
+does (section 2, last paragraph): :func:`block_average`, defined in
+:mod:`sdrepro.analysis.timeseries` (the statistics belong to the analysis layer) and
+re-exported here.
 """
 from __future__ import annotations
 
@@ -31,6 +33,9 @@ from dataclasses import dataclass
 from typing import Iterable
 
 import numpy as np
+
+from sdrepro.analysis.microstructure import NEAR_CONTACT_GAP
+from sdrepro.analysis.timeseries import BlockAverage, block_average, block_average_detail
 
 __all__ = [
     "NEAR_CONTACT_GAP",
@@ -49,8 +54,8 @@ __all__ = [
     "block_average_detail",
 ]
 
-#: Gap [a] below which a pair counts as near contact (issue 5 item 5; claim G4).
-NEAR_CONTACT_GAP = 0.01
+# NEAR_CONTACT_GAP: the gap [a] below which a pair counts as near contact (issue 5 item 5;
+# claim G4), defined in sdrepro.analysis.microstructure.
 
 
 class Observer:
@@ -268,104 +273,3 @@ def build_observers(names: Iterable[str]) -> list[Observer]:
                              f"choose from {', '.join(OBSERVERS)}")
         out.append(OBSERVERS[name]())
     return out
-
-
-# ---------------------------------------------------------------------------
-# statistics: sub-average (block-average) error of a time average
-# ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class BlockAverage:
-    """Result of :func:`block_average_detail`.
-
-    Attributes:
-        mean: sample mean of the series.
-        std_error: standard error of the mean at the chosen block size.
-        block_size: chosen block length (samples).
-        converged: True if the error estimate reached a plateau.
-        block_sizes: all block lengths tried.
-        std_errors: standard error estimate at each block length.
-        std_error_errors: statistical uncertainty of each estimate.
-    """
-
-    mean: float
-    std_error: float
-    block_size: int
-    converged: bool
-    block_sizes: np.ndarray
-    std_errors: np.ndarray
-    std_error_errors: np.ndarray
-
-
-def block_average_detail(series, min_blocks: int = 16) -> BlockAverage:
-    """Sub-average (block-average) estimate of the error of a time average.
-
-    Allen & Tildesley (1987), *Computer Simulation of Liquids*, section 6.4:
-    the series is cut into n_b blocks of b samples; for uncorrelated block
-    means the standard error is sigma_b = std(block means) / sqrt(n_b), which
-    grows with b and levels off once b exceeds the correlation time (the
-    statistical inefficiency s = b var(block means) / var(x) reaches its
-    limit). Block sizes b = 1, 2, 4, ... with at least ``min_blocks`` blocks are
-    tried (Flyvbjerg & Petersen 1989, J. Chem. Phys. 91, 461); each estimate
-    has the uncertainty sigma_b / sqrt(2 (n_b - 1)).
-    The chosen b is the smallest with b^3 > 2 n (sigma_b / sigma_1)^4, the
-    optimal block length of Lee et al. (2011, Phys. Rev. E 83, 066706, eq. 14;
-    Wolff 2004): with 2 n_corr ~ (sigma_b/sigma_1)^2 it balances the bias of
-    too-short blocks against the noise of too few. If no b qualifies, the
-    largest is used and ``converged`` is False (the run is too short for its
-    correlation time).
-
-    Args:
-        series: 1-D samples at equal strain spacing (e.g. eta after T_e).
-        min_blocks: fewest blocks an estimate may use (>= 2).
-
-    Returns:
-        The :class:`BlockAverage`. For fewer than ``2 * min_blocks`` samples only
-        b = 1 is used (``converged`` False); for one sample the error is nan.
-
-    Raises:
-        ValueError: empty or non-1-D series, non-finite samples, min_blocks < 2.
-    """
-    x = np.asarray(series, dtype=np.float64)
-    if x.ndim != 1 or x.size == 0:
-        raise ValueError(f"series: expected a non-empty 1-D array, got shape {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise ValueError("series: contains nan or inf; drop those samples first")
-    if min_blocks < 2:
-        raise ValueError(f"min_blocks: must be >= 2, got {min_blocks}")
-    n = x.size
-    mean = float(x.mean())
-    if n == 1:
-        return BlockAverage(mean, math.nan, 1, False, np.array([1]), np.array([math.nan]),
-                            np.array([math.nan]))
-    sizes, ses, errs = [], [], []
-    b = 1
-    while n // b >= min_blocks or b == 1:
-        nb = n // b
-        means = x[: nb * b].reshape(nb, b).mean(axis=1)
-        se = float(np.std(means, ddof=1) / math.sqrt(nb))
-        sizes.append(b)
-        ses.append(se)
-        errs.append(se / math.sqrt(2.0 * (nb - 1)))
-        b *= 2
-    ses_a, errs_a = np.array(ses), np.array(errs)
-    chosen, converged = len(sizes) - 1, False
-    if ses_a[0] > 0.0:
-        for k, b in enumerate(sizes):
-            if float(b) ** 3 > 2.0 * n * (ses_a[k] / ses_a[0]) ** 4:
-                chosen, converged = k, True
-                break
-    else:  # a constant series: no fluctuation at any block size
-        chosen, converged = 0, True
-    return BlockAverage(mean, float(ses_a[chosen]), int(sizes[chosen]), converged,
-                        np.array(sizes), ses_a, errs_a)
-
-
-def block_average(series, min_blocks: int = 16) -> tuple[float, float]:
-    """``(mean, std_error)`` of a time series by the sub-average method.
-
-    See :func:`block_average_detail` for the method and its arguments.
-    """
-    res = block_average_detail(series, min_blocks)
-    return res.mean, res.std_error

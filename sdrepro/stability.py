@@ -103,9 +103,10 @@ from typing import Callable, Protocol
 import numpy as np
 from scipy.integrate import quad
 from scipy.optimize import brentq
-from scipy.special import expit
 
-from sdrepro.hydro.pair_blocks import ISOLATED_SCALARS11, pair_resistance_blocks
+from sdrepro.forces import derjaguin as _derjaguin
+from sdrepro.hydro.pair_blocks import pair_resistance_blocks
+from sdrepro.hydro.pair_correction import ISOLATED_SCALARS
 from sdrepro.hydro.two_sphere import SCALAR_NAMES, SINGULAR_COEFFICIENTS
 from sdrepro.parameters import lattice_spacing, paper_values
 
@@ -143,11 +144,6 @@ N_SCALARS = 22
 #: Imposed strain in the orthonormal basis (e1, e2, e3): E∞_xy = 1/2 gives
 #: E2 = e2:E∞ = 1/√2 (REFERENCE.md §1.6; package conventions).
 STRAIN_VECTOR = np.array([0.0, 1.0 / math.sqrt(2.0), 0.0])
-
-#: Isolated-sphere part of the 22 scalars (K&K normalisation): the "11"
-#: functions of one sphere alone, zero "12" functions (REFERENCE.md §1.4-1.5).
-ISOLATED_SCALARS = np.zeros(N_SCALARS)
-ISOLATED_SCALARS[0::2] = ISOLATED_SCALARS11
 
 #: Generator of in-plane rotations acting on a per-particle 6-vector
 #: (U_x, U_y, Ω_z, E1, E2, E3): U turns by θ, (E1, E2) by 2θ, Ω_z and E3 are
@@ -370,12 +366,6 @@ def lubrication_provider(model: str | ScalarProvider = DEFAULT_LUBRICATION) -> S
 # --------------------------------------------------------------------------
 # Electrostatics: eq. (6) first term and the adjacent layers, eqs. (12)-(14).
 # --------------------------------------------------------------------------
-def _derjaguin(h: np.ndarray | float, tau: float):
-    """Unit-strength eq. (6) first term ``tau e^{−tau h}/(1 + e^{−tau h})`` and d/dh."""
-    p = expit(-tau * np.asarray(h, dtype=float))
-    return tau * p, -tau**2 * p * (1.0 - p)
-
-
 def _adjacent_integrand_dy(x: float, tau: float, R0: float) -> float:
     """``g_y(x, 0)``: the y'-derivative of the integrand g of eq. (12) at y' = 0.
 

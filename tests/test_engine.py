@@ -159,7 +159,7 @@ def test_not_spd_is_diagnosed(monkeypatch):
     def bad(*a, **k):
         return -np.eye(12), None
 
-    monkeypatch.setattr(eng, "_assemble", bad)
+    monkeypatch.setattr(eng, "assemble", bad)
     with pytest.raises(ResistanceError, match="not SPD.*smallest eigenvalue.*minimum gap"):
         velocities(sc, st)
 
@@ -173,7 +173,7 @@ def test_nothing_undeclared_is_computed(monkeypatch):
     def boom(*a, **k):
         raise AssertionError("computed although the scene does not declare it")
 
-    monkeypatch.setattr(eng, "_far_field_resistance", boom)  # no far field declared
+    monkeypatch.setattr(eng, "far_field_resistance", boom)  # no far field declared
     monkeypatch.setattr(eng, "interparticle_forces", boom)  # no force term declared
     sc = make_scene(n=2, phi=0.02, integ="ab4", dt=0.01, duration=0.3, sample=0.1)
     sim, obs = run(sc, pair_state(sc, 0.05))
@@ -196,13 +196,13 @@ def test_force_terms_follow_the_scene():
 
 def test_far_field_refreshed_every_t_inv(monkeypatch):
     calls = []
-    real = eng._far_field_resistance
+    real = eng.far_field_resistance
 
     def counting(scene, positions, strain):
         calls.append(strain)
         return real(scene, positions, strain)
 
-    monkeypatch.setattr(eng, "_far_field_resistance", counting)
+    monkeypatch.setattr(eng, "far_field_resistance", counting)
     sc = make_scene(n=4, phi=0.3, far=True, lub="lubrication", cutoff=2.1, integ="ab4", dt=0.01,
                     duration=0.35, sample=0.05, elec=True, gdot_star=6.575)
     sim, _ = run(sc)
@@ -412,12 +412,12 @@ def test_hard_sphere_random_start_is_more_viscous(ordered_quick):
 @pytest.mark.parametrize("form,cutoff", [("lubrication", 2.1), ("exact", 2.3)])
 def test_sparse_solve_equals_dense(form, cutoff):
     """The sparse no-far-field solve uses the matrix build_resistance(far_field='none') builds."""
-    from sdrepro.engine import _assemble, solve_kinematics, solve_kinematics_sparse
+    from sdrepro.engine import assemble, solve_kinematics, solve_kinematics_sparse
 
     sc = make_scene(n=36, phi=0.3, init="random", seed=4, lub=form, cutoff=cutoff, overlap=True)
     st = initial_state(sc)
     f = np.random.default_rng(1).normal(size=(36, 2))
-    R, _ = _assemble(sc, st.positions, 0.0, None)
+    R, _ = assemble(sc, st.positions, 0.0, None)
     v1, s1 = solve_kinematics(R, f, True)
     v2, s2, (i, j, dr) = solve_kinematics_sparse(sc, st.positions, 0.0, f, sc.box, True)
     assert len(i) > 10  # the configuration really has lubricated pairs
@@ -431,7 +431,7 @@ def test_sparse_solve_detects_indefinite_matrix():
 
     sc = make_scene(n=36, phi=0.3, init="random", seed=4, lub="lubrication", cutoff=2.1)
     st = initial_state(sc)
-    tables = eng._sparse_tables(sc, st.positions, 0.0, sc.box)
+    tables = eng.sparse_tables(sc, st.positions, 0.0, sc.box)
     i, j, dr, t11, t12 = tables
     bad = (i, j, dr, t11 - 50.0, t12)  # drives the diagonal negative
     with pytest.raises(ResistanceError, match="non-positive pivots"):

@@ -1,6 +1,6 @@
 """The engine's hot assembly path equals the public resistance builder.
 
-``sdrepro.engine._assemble_ewald_exact`` (far field + exact two-sphere pairs,
+``sdrepro.engine.assemble_ewald_exact`` (far field + exact two-sphere pairs,
 R2B∞ from the Chebyshev interpolant, no argument checks) must give the matrix of
 ``sdrepro.hydro.resistance.build_resistance(far_field="ewald",
 lubrication="exact")`` built with the *direct* R2B∞ (the 12 × 12 inverse), up to
@@ -10,7 +10,8 @@ the interpolant's documented accuracy.
 import numpy as np
 
 from sdrepro.box import LeesEdwardsBox
-from sdrepro.engine import _assemble_ewald_exact
+from sdrepro.engine import assemble_ewald_exact
+from sdrepro.hydro import pair_correction
 from sdrepro.hydro import resistance as res_mod
 from sdrepro.hydro.two_body_far import CHEB_ACCURACY, r2b_inf_table
 
@@ -26,11 +27,12 @@ def test_fast_assembly_equals_build_resistance_with_direct_r2b_inf(monkeypatch):
     n = len(x)
     a = rng.normal(size=(6 * n, 6 * n))
     r_inf = a @ a.T / (6 * n) + np.eye(6 * n)  # any SPD stand-in for (M∞)⁻¹
-    # the reference: the public builder with the direct (inverse) R2B∞
-    monkeypatch.setattr(res_mod, "r2b_inf_cheb_table", r2b_inf_table)
-    ref = res_mod.build_resistance(x, box, strain, far_field="ewald", lubrication="exact",
-                                   cutoff=4.0, r_inf=r_inf)
-    R, (i, j, dr) = _assemble_ewald_exact(x, box, strain, r_inf, 4.0)
+    R, (i, j, dr) = assemble_ewald_exact(x, box, strain, r_inf, 4.0)
+    # the reference: the public builder with the direct (inverse) R2B∞ in the pair correction
+    with monkeypatch.context() as m:
+        m.setattr(pair_correction, "r2b_inf_cheb_table", r2b_inf_table)
+        ref = res_mod.build_resistance(x, box, strain, far_field="ewald", lubrication="exact",
+                                       cutoff=4.0, r_inf=r_inf)
     assert ref.n_floored == 1 and len(i) == len(ref.i) > 40
     np.testing.assert_array_equal(i, ref.i)
     np.testing.assert_array_equal(dr, ref.dr)
@@ -40,12 +42,12 @@ def test_fast_assembly_equals_build_resistance_with_direct_r2b_inf(monkeypatch):
 
 
 def test_kinematic_path_equals_the_solve_of_the_assembled_matrix():
-    """The stepping evaluations (``_kinematics_ewald_exact``: R_VV and R_VE.E built from the
+    """The stepping evaluations (``kinematics_ewald_exact``: R_VV and R_VE.E built from the
     cached far field's kinematic part plus the pairs' kinematic blocks, no 6N x 6N matrix)
-    give the velocities of ``solve_kinematics`` on ``_assemble_ewald_exact``'s matrix, with
+    give the velocities of ``solve_kinematics`` on ``assemble_ewald_exact``'s matrix, with
     the interparticle forces, near contact (gap 1e-4 a) and across the sheared boundary (lattice spacing 2.4 a <
     the 4 a cutoff)."""
-    from sdrepro.engine import EngineCache, _kinematics_ewald_exact, solve_kinematics
+    from sdrepro.engine import EngineCache, kinematics_ewald_exact, solve_kinematics
     from sdrepro.forces import PairForceParams, interparticle_forces
     from sdrepro.neighbors import pairs_within
 
@@ -62,8 +64,8 @@ def test_kinematic_path_equals_the_solve_of_the_assembled_matrix():
     i, j, dr = pairs_within(x, box, 0.37, 4.0)
     assert np.any(np.abs(x[j, 1] - x[i, 1]) > 6.0)  # pairs across the sheared boundary
     for strain in (0.37, 0.52):
-        v, fres = _kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache)
-        R, _ = _assemble_ewald_exact(x, box, strain, r_inf, 4.0)
+        v, fres = kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache)
+        R, _ = assemble_ewald_exact(x, box, strain, r_inf, 4.0)
         ref_f = interparticle_forces(x, box, strain, params)
         np.testing.assert_allclose(fres.forces, ref_f.forces, rtol=1e-13, atol=1e-13)
         ref_v, _ = solve_kinematics(R, ref_f.forces)
@@ -71,22 +73,22 @@ def test_kinematic_path_equals_the_solve_of_the_assembled_matrix():
         np.testing.assert_allclose(v, ref_v, rtol=0, atol=1e-15 * rvv * np.max(np.abs(ref_v)))
         assert np.max(np.abs(fres.forces)) > 1.0  # the near-contact pair pushes
     kept = cache.kin_inf[1]
-    _kinematics_ewald_exact(x, box, 0.6, r_inf, 4.0, params, cache)
+    kinematics_ewald_exact(x, box, 0.6, r_inf, 4.0, params, cache)
     assert cache.kin_inf[1] is kept  # same far field: its kinematic part is reused
     r_inf2 = r_inf + np.eye(6 * n)
-    v2, _ = _kinematics_ewald_exact(x, box, 0.6, r_inf2, 4.0, params, cache)
+    v2, _ = kinematics_ewald_exact(x, box, 0.6, r_inf2, 4.0, params, cache)
     assert cache.kin_inf[0] is r_inf2  # a new anchor: taken out again
-    ref2, _ = solve_kinematics(_assemble_ewald_exact(x, box, 0.6, r_inf2, 4.0)[0],
+    ref2, _ = solve_kinematics(assemble_ewald_exact(x, box, 0.6, r_inf2, 4.0)[0],
                                interparticle_forces(x, box, 0.6, params).forces)
     np.testing.assert_allclose(v2, ref2, rtol=0, atol=1e-15 * rvv * np.max(np.abs(ref2)))
     # not SPD: None, so that the caller's full path raises its diagnosis
-    assert _kinematics_ewald_exact(x, box, 0.6, -np.eye(6 * n), 4.0, params, EngineCache()) is None
+    assert kinematics_ewald_exact(x, box, 0.6, -np.eye(6 * n), 4.0, params, EngineCache()) is None
 
 
 def test_kinematic_path_beyond_the_r2b_inf_interpolant():
     """Pairs farther than the R2B_inf interpolant's 16 a (a cutoff of 17 a in a 36 a cell)
     take the direct inverse in the kinematic path too."""
-    from sdrepro.engine import EngineCache, _kinematics_ewald_exact, solve_kinematics
+    from sdrepro.engine import EngineCache, kinematics_ewald_exact, solve_kinematics
     from sdrepro.forces import PairForceParams
     from sdrepro.hydro.two_body_far import CHEB_EDGES
 
@@ -97,17 +99,17 @@ def test_kinematic_path_beyond_the_r2b_inf_interpolant():
     n = len(x)
     a = rng.normal(size=(6 * n, 6 * n))
     r_inf = a @ a.T / (6 * n) + np.eye(6 * n)
-    v, _ = _kinematics_ewald_exact(x, box, 0.2, r_inf, 17.0, PairForceParams(), EngineCache())
-    R, (i, j, dr) = _assemble_ewald_exact(x, box, 0.2, r_inf, 17.0)
+    v, _ = kinematics_ewald_exact(x, box, 0.2, r_inf, 17.0, PairForceParams(), EngineCache())
+    R, (i, j, dr) = assemble_ewald_exact(x, box, 0.2, r_inf, 17.0)
     assert np.max(np.hypot(dr[:, 0], dr[:, 1])) > CHEB_EDGES[-1]
     ref, _ = solve_kinematics(R, np.zeros((n, 2)))
     np.testing.assert_allclose(v, ref, rtol=0, atol=1e-13 * np.max(np.abs(ref)))
 
 
 def test_gap_control_kernels_equal_their_array_formulas():
-    """The adaptive step's gap controls (``_gap_dt_nb``, ``_gap_ratio_nb``) give the values
+    """The adaptive step's gap controls (``gap_dt_nb``, ``gap_ratio_nb``) give the values
     of the array expressions they replaced (same operations per pair)."""
-    from sdrepro.engine import _gap_dt_nb, _gap_ratio_nb
+    from sdrepro.engine import gap_dt_nb, gap_ratio_nb
 
     rng = np.random.default_rng(2)
     n, m = 25, 40
@@ -121,14 +123,14 @@ def test_gap_control_kernels_equal_their_array_formulas():
     dv = v[j] - v[i]
     dv[:, 0] += dr0[:, 1] - (x[j, 1] - x[i, 1])
     rate = np.abs(np.einsum("ij,ij->i", dr0, dv) / r0)
-    assert _gap_dt_nb(x, v, i, j, dr0, r0, allow) == np.min(allow / rate)
+    assert gap_dt_nb(x, v, i, j, dr0, r0, allow) == np.min(allow / rate)
     shift = rng.normal(size=m)
     dr = dr0 + (xb[j] - xb[i]) - (x[j] - x[i])
     dr[:, 0] += shift * 0.3
     ref = np.max(np.abs(np.hypot(dr[:, 0], dr[:, 1]) - 2.0 - h0) / allow)
-    np.testing.assert_allclose(_gap_ratio_nb(x, xb, 0.3, i, j, dr0, shift, h0, allow), ref,
+    np.testing.assert_allclose(gap_ratio_nb(x, xb, 0.3, i, j, dr0, shift, h0, allow), ref,
                                rtol=1e-14)
-    assert _gap_dt_nb(x, np.zeros_like(v) + 0.0, i[:0], j[:0], dr0[:0], r0[:0], allow[:0]) == np.inf
+    assert gap_dt_nb(x, np.zeros_like(v) + 0.0, i[:0], j[:0], dr0[:0], r0[:0], allow[:0]) == np.inf
 
 
 def test_one_call_system_is_bitwise_the_composed_system(monkeypatch):
@@ -138,7 +140,7 @@ def test_one_call_system_is_bitwise_the_composed_system(monkeypatch):
     table's range, one below it (gap 1e-7 a: the two-sum branch), one at contact (floored)
     and pairs across the sheared boundary; forces on and off."""
     from sdrepro import engine
-    from sdrepro.engine import EngineCache, _kinematics_ewald_exact
+    from sdrepro.engine import EngineCache, kinematics_ewald_exact
     from sdrepro.forces import PairForceParams, interparticle_forces
     from sdrepro.hydro.near_correction import XI_MIN
 
@@ -155,11 +157,11 @@ def test_one_call_system_is_bitwise_the_composed_system(monkeypatch):
     for params in (PairForceParams(tau=47.656, gdot_star=6.575, tau1=1e6, gdot1_star=1.0), PairForceParams()):
         for strain in (0.37, 0.81):
             cache = EngineCache()
-            v1, f1 = _kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache)
+            v1, f1 = kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache)
             with monkeypatch.context() as m:
                 m.setattr(engine, "CELL_MIN_N", 0)  # force the composed path
                 cache2 = EngineCache()
-                v2, f2 = _kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache2)
+                v2, f2 = kinematics_ewald_exact(x, box, strain, r_inf, 4.0, params, cache2)
             np.testing.assert_array_equal(v1, v2)
             np.testing.assert_array_equal(f1.forces, f2.forces)
             assert f1.virial == f2.virial and f1.n_pairs == f2.n_pairs
@@ -167,7 +169,7 @@ def test_one_call_system_is_bitwise_the_composed_system(monkeypatch):
     # a force range beyond the pair cutoff takes the composed path (its own force search)
     soft = PairForceParams(tau=15.0, gdot_star=1.0)
     assert 4.0 < soft.range_cutoff < 6.0
-    v, f = _kinematics_ewald_exact(x, box, 0.37, r_inf, 4.0, soft, EngineCache())
+    v, f = kinematics_ewald_exact(x, box, 0.37, r_inf, 4.0, soft, EngineCache())
     ref = interparticle_forces(x, box, 0.37, soft)
     np.testing.assert_array_equal(f.forces, ref.forces)
     assert np.all(np.isfinite(v)) and f.n_pairs == ref.n_pairs > 0

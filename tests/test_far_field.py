@@ -26,7 +26,7 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
-from sdrepro.hydro import _ewald, far_field
+from sdrepro.hydro import ewald_sums, far_field
 from sdrepro.hydro.far_field import mobility, resistance
 from sdrepro.hydro.pair_blocks import pair_block_nb
 
@@ -343,8 +343,8 @@ def free_space_table(r: float) -> np.ndarray:
 def test_package_scalar_map_reproduces_free_space_table(r):
     F = np.zeros(7)
     s = np.zeros(11)
-    _ewald.free_iterates(r, F)
-    _ewald.scalars_from_iterates(r, F, s)
+    ewald_sums.free_iterates(r, F)
+    ewald_sums.scalars_from_iterates(r, F, s)
     np.testing.assert_allclose(s, free_space_table(r), rtol=1e-13, atol=1e-15)
 
 
@@ -377,17 +377,17 @@ def test_3d_lift_equals_pair_block_lift_in_plane():
         th = rng.uniform(0, 2 * np.pi)
         a = np.zeros((6, 6))
         b = np.zeros((6, 6))
-        _ewald.add_block_3d(s, math.cos(th), math.sin(th), 0.0, a)
+        ewald_sums.add_block_3d(s, math.cos(th), math.sin(th), 0.0, a)
         pair_block_nb(s, np.ones(6), math.cos(th), math.sin(th), True, b)
         np.testing.assert_allclose(a, b, atol=1e-14)
 
 
 def test_erfc_iterates_match_independent_recursion():
     lam = 0.37
-    c, p = _ewald.erfc_iterate_coefficients(lam)
+    c, p = ewald_sums.erfc_iterate_coefficients(lam)
     F = np.zeros(7)
     for r in (0.8, 2.3, 7.5):
-        _ewald.erfc_iterates(r, lam, c, p, F)
+        ewald_sums.erfc_iterates(r, lam, c, p, F)
         ref = [x[0] for x in _iterates("erfc", lam, np.array([r]))]
         np.testing.assert_allclose(F, ref, rtol=1e-12)
 

@@ -15,8 +15,8 @@ import math
 import numpy as np
 import pytest
 
+from sdrepro.hydro.pair_correction import ISOLATED_SCALARS11
 from sdrepro.hydro.pair_blocks import (
-    ISOLATED_SCALARS11,
     KK_TO_SD,
     SD_UNIT_FACTORS,
     add_pair_blocks_nb,

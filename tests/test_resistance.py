@@ -17,7 +17,8 @@ import pytest
 
 from sdrepro.box import LeesEdwardsBox
 from sdrepro.hydro import two_sphere
-from sdrepro.hydro.pair_blocks import ISOLATED_SCALARS11, SD_UNIT_FACTORS, pair_resistance_blocks
+from sdrepro.hydro.pair_blocks import SD_UNIT_FACTORS, pair_resistance_blocks
+from sdrepro.hydro.pair_correction import ISOLATED_SCALARS11
 from sdrepro.hydro.resistance import (
     NotPositiveDefiniteError,
     assemble_resistance,

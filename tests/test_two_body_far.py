@@ -19,8 +19,6 @@ from sdrepro.hydro.two_body_far import (
     CHEB_ACCURACY,
     CHEB_EDGES,
     SCALAR_NAMES,
-    d_scalar_table,
-    d_scalars_into,
     mobility_scalars_sd,
     r2b_inf_scalars,
     r2b_inf_cheb_table,
@@ -49,8 +47,6 @@ TABLE_R2B_INF = {
          0.073671, -0.031300, -0.001953),
     ),
 }  # fmt: skip
-
-
 
 
 @pytest.mark.parametrize("s", sorted(TABLE_R2B_INF), ids=lambda s: f"s={s}")
@@ -123,27 +119,6 @@ def test_bad_r(bad):
         r2b_inf_scalars(bad)
 
 
-def test_d_scalar_kernel_equals_table_difference():
-    r = np.array([2.0 + 1e-6, 2.004, 2.008])
-    table = d_scalar_table(r, "lubrication")
-    ref = two_sphere.scalar_table(r, "lubrication") - r2b_inf_table(r)
-    # R2B∞ comes from the Chebyshev interpolant there: equal to its documented accuracy
-    np.testing.assert_allclose(table, ref, rtol=1e-14, atol=CHEB_ACCURACY)
-    out = np.empty(22)
-    for k, rv in enumerate(r):
-        assert d_scalars_into(rv, 1, out) == 0
-        np.testing.assert_allclose(out, ref[k], rtol=1e-13, atol=CHEB_ACCURACY)
-
-
-def test_d_scalar_kernel_floors_overlap():
-    out = np.empty(22)
-    assert d_scalars_into(1.9, 1, out) == 1
-    ref = two_sphere.scalar_table(np.array([1.9]), "lubrication")[0]  # floored by two_sphere
-    ref = ref - r2b_inf_table(np.array([2.0 + two_sphere.MIN_GAP]))[0]
-    assert np.all(np.isfinite(out))
-    np.testing.assert_allclose(out, ref, rtol=1e-12)
-
-
 def test_chebyshev_interpolant_matches_3d_inverse():
     """The fast R2B∞ (piecewise Chebyshev) vs the independent full 3D 22 × 22 inverse.
 
@@ -170,32 +145,3 @@ def test_chebyshev_interpolant_matches_3d_inverse():
     e = CHEB_EDGES[1:-1]
     lo, hi = r2b_inf_cheb_table(e * (1 - 1e-15)), r2b_inf_cheb_table(e)
     np.testing.assert_allclose(lo, hi, rtol=0, atol=CHEB_ACCURACY)
-
-
-def test_d_scalar_kernel_rejects_bad_form():
-    with pytest.raises(ValueError, match="form_code"):
-        d_scalars_into(2.5, 3, np.empty(22))
-
-
-ISOLATED_ONE = ("XA11", "YA11", "XC11", "YC11", "XM11", "YM11", "ZM11")
-
-
-def test_d_scalars_decay_faster_than_functions():
-    """R2B − R2B∞ falls off faster than the functions themselves (REFERENCE.md §5).
-
-    Exception: Z^M_11 − 1 ~ r⁻⁸ comes from multipoles beyond the FTS far field,
-    which R2B∞ does not contain, so there the correction is the whole function;
-    it must still not exceed it.
-    """
-    r = np.array([4.0, 8.0])
-    exact = two_sphere.scalar_table(r, "exact")
-    d = d_scalar_table(r, "exact")
-    for k, name in enumerate(SCALAR_NAMES):
-        f = exact[:, k] - (1.0 if name in ISOLATED_ONE else 0.0)
-        if name == "ZM11":
-            assert np.all(np.abs(d[:, k]) <= np.abs(f)), name
-            continue
-        # ratio |d|/|f| shrinks by at least 2x when r doubles
-        assert abs(d[1, k]) / abs(f[1]) < 0.5 * abs(d[0, k]) / abs(f[0]), name
-    # and the largest correction at r = 4 is small (about 2e-3 in X^A_11, REFERENCE.md §5)
-    assert np.max(np.abs(d[0])) < 0.05

@@ -490,7 +490,7 @@ def test_exact_form_is_continuous_across_representation_edges(xi_edge):
 @pytest.mark.parametrize("r", [2.07, 2.2, 2.9, 3.7, 4.2, 9.0, 17.0])
 def test_exact_kernel_matches_direct_series(r):
     """Chebyshev panels / far series vs the resummed J&O series summed directly."""
-    from sdrepro.hydro import _jeffrey_onishi as jo
+    from sdrepro.hydro import jeffrey_onishi as jo
 
     coeffs = ts._TABLES["coeffs"]
     got = scalar_table([r], "exact")[0]
@@ -576,7 +576,7 @@ def _direct_series(kind, n0, order):
 
 
 def test_generator_recurrences_match_exact_rational_transcription():
-    from sdrepro.hydro import _jeffrey_onishi as jo
+    from sdrepro.hydro import jeffrey_onishi as jo
 
     order = 10
     got = jo.series_coefficients(order)

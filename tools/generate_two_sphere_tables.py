@@ -8,7 +8,7 @@ Run once (a few minutes for M = 600, ~2 GB of memory):
 What it does, for the 22 equal-sphere resistance scalars (K&K normalisation):
 
 1. Runs the Jeffrey & Onishi (1984) / Jeffrey (1992) twin-multipole
-   recurrences (``sdrepro.hydro._jeffrey_onishi``) to get the power-series
+   recurrences (``sdrepro.hydro.jeffrey_onishi``) to get the power-series
    coefficients C_m of each function in t = 2/r, m <= M.
 2. Evaluates the series with the singular part (1/xi, ln 1/xi, xi ln 1/xi)
    summed in closed form (Townsend 2023 eqs. 14-15). After the subtraction
@@ -48,8 +48,8 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sdrepro.hydro import _jeffrey_onishi as jo  # noqa: E402
-from sdrepro.hydro._jeffrey_onishi import (  # noqa: E402
+from sdrepro.hydro import jeffrey_onishi as jo  # noqa: E402
+from sdrepro.hydro.jeffrey_onishi import (  # noqa: E402
     EXACT_F0,
     SCALAR_NAMES,
     SINGULAR_COEFFICIENTS,

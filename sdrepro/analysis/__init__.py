@@ -5,7 +5,7 @@ Modules (each tested on synthetic trajectories in ``tests/test_analysis_*.py``):
 * :mod:`~sdrepro.analysis.trajectory`: the :class:`Trajectory` input format,
   Lees–Edwards minimum images and unwrapping;
 * :mod:`~sdrepro.analysis.timeseries`: equilibration time, time averages with
-  the sub-average error (reusing :func:`sdrepro.observers.block_average_detail`),
+  the sub-average error (:func:`~sdrepro.analysis.timeseries.block_average_detail`, which the observers use),
   two-state segmentation;
 * :mod:`~sdrepro.analysis.microstructure`: g(y), between-layer fraction, L1
   distances, order/disorder intermittency, near-contact orientation (G1-G4);

@@ -54,8 +54,8 @@ __all__ = [
 
 #: Compressive axis of u = (y, 0, 0), degrees from +x (eigenvector (1, -1) of E).
 COMPRESSIVE_AXIS_DEG = 135.0
-#: Gap [a] below which a pair is "near contact" (claim G4; same value as
-#: :data:`sdrepro.observers.NEAR_CONTACT_GAP`).
+#: Gap [a] below which a pair is "near contact" (claim G4; the one definition,
+#: which :mod:`sdrepro.observers` imports).
 NEAR_CONTACT_GAP = 0.01
 
 

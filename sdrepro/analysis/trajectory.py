@@ -14,7 +14,8 @@ Input format (fixed by the engine's observers, issue 6/7 brief):
 
 Imposed flow ``u = (y, 0, 0)``: particles at larger y move faster in +x.
 
-Geometry used here (REFERENCE.md section 6):
+Geometry used here (REFERENCE.md section 6; defined in :mod:`sdrepro.box`, whose
+``lees_edwards_offset`` and ``minimum_image`` this module re-exports):
 
 * minimum image of ``dr = x_j - x_i``: ``n_y = round(dy/hy)``, ``dy -= n_y hy``,
   ``dx -= n_y delta``, then ``dx -= round(dx/hx) hx``;
@@ -31,6 +32,8 @@ from pathlib import Path
 
 import numpy as np
 
+from sdrepro.box import lees_edwards_offset, minimum_image
+
 __all__ = [
     "Trajectory",
     "lees_edwards_offset",
@@ -38,40 +41,6 @@ __all__ = [
     "unwrap_positions",
     "pair_separations",
 ]
-
-
-def lees_edwards_offset(strain, hx: float, hy: float) -> np.ndarray:
-    """Offset ``delta = strain * hy`` wrapped into ``[-hx/2, hx/2)`` [a].
-
-    Args:
-        strain: scalar or array of strains [-].
-        hx, hy: cell size [a].
-    """
-    s = np.asarray(strain, dtype=np.float64) * hy
-    return s - hx * np.floor(s / hx + 0.5)
-
-
-def minimum_image(dr, hx: float, hy: float, delta) -> np.ndarray:
-    """Lees–Edwards minimum image of separations ``dr = x_j - x_i``.
-
-    Args:
-        dr: (..., 2) separations [a].
-        hx, hy: cell size [a].
-        delta: offset [a], scalar or broadcastable to ``dr.shape[:-1]``.
-
-    Returns:
-        (..., 2) minimum-image separations [a] with components in
-        ``[-h/2, h/2)`` (REFERENCE.md section 6).
-    """
-    dr = np.asarray(dr, dtype=np.float64)
-    delta = np.asarray(delta, dtype=np.float64)
-    dx = dr[..., 0]
-    dy = dr[..., 1]
-    ny = np.floor(dy / hy + 0.5)
-    dy = dy - ny * hy
-    dx = dx - ny * delta
-    dx = dx - hx * np.floor(dx / hx + 0.5)
-    return np.stack([dx, dy], axis=-1)
 
 
 def unwrap_positions(positions, offsets, hx: float, hy: float) -> np.ndarray:

@@ -36,8 +36,8 @@ import numpy as np
 import scipy.linalg
 import scipy.linalg.lapack
 
-from sdrepro.box import LeesEdwardsBox
-from sdrepro.hydro import _ewald
+from sdrepro.box import LeesEdwardsBox, lees_edwards_offset
+from sdrepro.hydro import ewald_sums
 
 __all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "SCHEMES"]
 
@@ -57,21 +57,6 @@ XI_CELL_FACTOR = 3.0
 PAPER_IMAGE_RANGE = 2
 
 _SQPI = math.sqrt(math.pi)
-
-
-def lees_edwards_offset(strain: float, hx: float, hy: float) -> float:
-    """Lees–Edwards offset δ = γ h_y wrapped into [−h_x/2, h_x/2) (REFERENCE.md §6).
-
-    Delegates to :meth:`sdrepro.box.LeesEdwardsBox.offset`.
-
-    Args:
-        strain: accumulated shear strain γ [-].
-        hx, hy: cell lengths [a].
-
-    Returns:
-        δ [a]; the lattice for δ and δ ± h_x is the same.
-    """
-    return LeesEdwardsBox(hx, hy).offset(strain)
 
 
 def ewald_parameters(hx: float, hy: float, tol: float, xi: float | None) -> tuple[float, float, float]:
@@ -268,14 +253,14 @@ def _mobility_offset(pos, hx, hy, delta, zc, lam, r_cut, k_cut, paper):
     """
     n = pos.shape[0]
     M = np.zeros((6 * n, 6 * n))
-    c, p = _ewald.erfc_iterate_coefficients(lam)
-    _ewald.real_space_sum(pos, hx, hy, delta, zc, lam, r_cut, c, p, paper,
+    c, p = ewald_sums.erfc_iterate_coefficients(lam)
+    ewald_sums.real_space_sum(pos, hx, hy, delta, zc, lam, r_cut, c, p, paper,
                           PAPER_IMAGE_RANGE, M)
     kpar, weight = _wave_vectors(hx, hy, delta, k_cut)
     C = np.zeros((kpar.shape[0], 6, 6))
     S = np.zeros((kpar.shape[0], 6, 6))
-    _ewald.kz_presum(kpar, weight / (hx * hy * zc), zc, lam, k_cut, C, S)
-    _ewald.reciprocal_pair_sum(pos, kpar, C, S, M)
+    ewald_sums.kz_presum(kpar, weight / (hx * hy * zc), zc, lam, k_cut, C, S)
+    ewald_sums.reciprocal_pair_sum(pos, kpar, C, S, M)
     blk = _self_block(lam)
     for a in range(n):
         M[6 * a:6 * a + 6, 6 * a:6 * a + 6] += blk

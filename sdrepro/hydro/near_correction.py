@@ -21,7 +21,7 @@ plus **one** polynomial of the smooth difference
 on :data:`SUBPANELS` equal sub-panels of each dyadic panel
 [2^(e−1), 2^e) of the gap ξ = r − 2 (in a), for 2^−(LEVELS−1) ≤ ξ < 2
 (centre distances below the 4 a lubrication cutoff), :data:`DEGREE`
-coefficients each. The coefficients are fitted at import, at the first-kind
+coefficients each. The coefficients are fitted on first use (:func:`powers`, not at import), at the first-kind
 Chebyshev points, to the exact tables' remainder (``two_sphere._exact_kernel``
 without its singular part) and to the *direct* R2B∞ (the 12 × 12 inverse of
 ``two_body_far``, not its interpolant), so D is at least as accurate as the
@@ -40,11 +40,12 @@ import math
 import numpy as np
 from numba import njit
 
-from sdrepro.hydro import two_sphere as _ts
-from sdrepro.hydro.two_body_far import _direct_even_table_numpy
+from sdrepro.hydro import two_sphere
+from sdrepro.hydro.two_body_far import r2b_inf_direct_table
 
 __all__ = ["N_SCALARS", "LEVELS", "SUBPANELS", "DEGREE", "XI_MIN", "XI_MAX", "FIT_ACCURACY",
-           "COEFFS", "POWERS", "SINGULAR", "near_correction_into", "near_correction_table"]
+           "COEFFS", "POWERS", "SINGULAR", "coefficients", "powers", "near_correction_into",
+           "near_correction_table"]
 
 #: The leading scalars of SCALAR_NAMES the kinematic rows need (XA11 … YH12).
 N_SCALARS = 16
@@ -60,7 +61,7 @@ XI_MAX = 2.0
 #: Documented bound on |fused − (exact − direct R2B∞)| / max(1, |R2B − R2B∞|) (tested).
 FIT_ACCURACY = 5.0e-14
 
-assert _ts.SCALAR_NAMES[N_SCALARS - 1] == "YH12"
+assert two_sphere.SCALAR_NAMES[N_SCALARS - 1] == "YH12"
 
 
 def _nodes() -> np.ndarray:
@@ -79,11 +80,12 @@ def _nodes() -> np.ndarray:
 
 def _smooth_difference(xi: np.ndarray) -> np.ndarray:
     """D(ξ) (P, N_SCALARS): exact remainder (no singular part) minus the direct R2B∞."""
-    zero_g = np.zeros_like(_ts._EX_G)
+    ts = two_sphere
+    zero_g = np.zeros_like(ts.EXACT_G)
     rem = np.empty((xi.shape[0], 22))
     for n in range(xi.shape[0]):
-        _ts._exact_kernel(float(xi[n]), zero_g, _ts._EX_NEAR, _ts._EX_PANELS, _ts._EX_FAR, rem[n])
-    return rem[:, :N_SCALARS] - _direct_even_table_numpy(2.0 + xi)[:, :N_SCALARS]
+        ts.exact_kernel(float(xi[n]), zero_g, ts.EXACT_NEAR, ts.EXACT_PANELS, ts.EXACT_FAR, rem[n])
+    return rem[:, :N_SCALARS] - r2b_inf_direct_table(2.0 + xi)[:, :N_SCALARS]
 
 
 def _fit() -> np.ndarray:
@@ -97,17 +99,43 @@ def _fit() -> np.ndarray:
     return np.ascontiguousarray(coef)
 
 
-#: Chebyshev coefficients of D, (LEVELS*SUBPANELS, DEGREE, N_SCALARS), the fit.
-COEFFS = _fit()
-#: The same polynomials in powers of the local variable t in [-1, 1], highest power
-#: first, (LEVELS*SUBPANELS, DEGREE, N_SCALARS): evaluated by Horner's rule, all scalars
-#: at once (2.3x faster than Clenshaw's recurrence here; degree 9 on [-1, 1] with
-#: coefficients decaying to 1e-15, the two agree to 1e-15 relative, tested).
-POWERS = np.ascontiguousarray(np.stack(
-    [np.stack([np.polynomial.chebyshev.cheb2poly(COEFFS[q, :, c])[::-1] for c in range(N_SCALARS)], axis=1)
-     for q in range(COEFFS.shape[0])]))
+_FIT: dict = {}
+
+
+def coefficients() -> np.ndarray:
+    """Chebyshev coefficients of D, (LEVELS*SUBPANELS, DEGREE, N_SCALARS): the fit, made on
+    first use (~35 ms) and kept (importing the module fits nothing; issue 16 item 3)."""
+    if "coeffs" not in _FIT:
+        _FIT["coeffs"] = _fit()
+    return _FIT["coeffs"]
+
+
+def powers() -> np.ndarray:
+    """The polynomials of :func:`coefficients` in powers of the local variable t in [-1, 1],
+    highest power first, (LEVELS*SUBPANELS, DEGREE, N_SCALARS): evaluated by Horner's rule,
+    all scalars at once (2.3x faster than Clenshaw's recurrence here; degree 9 on [-1, 1]
+    with coefficients decaying to 1e-15, the two agree to 1e-15 relative, tested). Made on
+    first use and kept."""
+    if "powers" not in _FIT:
+        coeffs = coefficients()
+        _FIT["powers"] = np.ascontiguousarray(np.stack(
+            [np.stack([np.polynomial.chebyshev.cheb2poly(coeffs[q, :, c])[::-1] for c in range(N_SCALARS)],
+                      axis=1)
+             for q in range(coeffs.shape[0])]))
+    return _FIT["powers"]
+
+
+def __getattr__(name):
+    """``COEFFS`` and ``POWERS``, the module constants of earlier releases: the lazy fit."""
+    if name == "COEFFS":
+        return coefficients()
+    if name == "POWERS":
+        return powers()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 #: Singular coefficients (g1, g2, g3) of the kinematic scalars, (N_SCALARS, 3).
-SINGULAR = np.ascontiguousarray(_ts._EX_G[:N_SCALARS])
+SINGULAR = np.ascontiguousarray(two_sphere.EXACT_G[:N_SCALARS])
 
 
 @njit(cache=True)
@@ -116,7 +144,7 @@ def near_correction_into(xi, powers, g, out):
 
     Args:
         xi: gap r − 2 [a].
-        powers, g: :data:`POWERS`, :data:`SINGULAR`.
+        powers, g: :func:`powers`, :data:`SINGULAR`.
         out: ``(N_SCALARS,)``, overwritten when in range.
 
     Returns:
@@ -153,8 +181,9 @@ def near_correction_table(r: np.ndarray) -> np.ndarray:
     """
     arr = np.atleast_1d(np.asarray(r, dtype=np.float64))
     out = np.empty((arr.size, N_SCALARS))
+    table = powers()
     for n, rn in enumerate(arr):
-        if not near_correction_into(float(rn) - 2.0, POWERS, SINGULAR, out[n]):
+        if not near_correction_into(float(rn) - 2.0, table, SINGULAR, out[n]):
             raise ValueError(f"r = {rn!r} a is outside the fused table's range "
                              f"[2 + {XI_MIN:.3g}, {2.0 + XI_MAX}) a")
     return out

@@ -3,8 +3,8 @@
 One scalar kernel (:func:`pair_block_nb`), written once, turns the eleven
 scalar functions of a pair into a 6 × 6 block of the monolayer even sector;
 every lift (the public :func:`pair_resistance_blocks`, the dense adder
-:func:`add_pair_blocks_nb`, the pair-list adder :func:`add_pair_list_nb`) calls
-it. It serves resistance scalars (K&K normalisation, converted with
+:func:`add_pair_blocks_nb`, and the pair-list backends of the system builder
+:mod:`sdrepro.hydro.system`) calls it. It serves resistance scalars (K&K normalisation, converted with
 :data:`KK_TO_SD`) and far-field mobility scalars already in SD units
 (REFERENCE.md §4.2, pass :data:`SD_UNIT_FACTORS`).
 
@@ -42,10 +42,8 @@ __all__ = [
     "SCALAR11",
     "KK_TO_SD",
     "SD_UNIT_FACTORS",
-    "ISOLATED_SCALARS11",
     "pair_block_nb",
     "add_pair_blocks_nb",
-    "add_pair_list_nb",
     "pair_resistance_blocks",
 ]
 
@@ -58,9 +56,7 @@ KK_TO_SD = np.array([1.0, 2.0 / 3.0, 4.0 / 3.0, 2.0 / 3.0, 4.0 / 3.0, 10.0 / 9.0
 #: Multipliers for scalars that are already in SD units (e.g. REFERENCE.md §4.2).
 SD_UNIT_FACTORS = np.ones(6)
 
-#: The "11" scalars of an isolated sphere in K&K normalisation (X^A = Y^A =
-#: X^C = Y^C = X^M = Y^M = Z^M = 1, the rest 0), REFERENCE.md §1.4–1.5.
-ISOLATED_SCALARS11 = np.array([1.0, 1.0, 0.0, 1.0, 1.0, 0.0, 0.0, 0.0, 1.0, 1.0, 1.0])
+# The isolated sphere's scalars (ISOLATED_SCALARS11) live in sdrepro.hydro.pair_correction.
 
 _SQ2 = math.sqrt(2.0)
 _SQ3 = math.sqrt(3.0)
@@ -192,25 +188,6 @@ def add_pair_blocks_nb(M, i, j, s11, s12, d, factors):
         for b in range(6):
             M[oi + a, oj + b] += blk[a, b]
             M[oj + b, oi + a] += blk[a, b]
-
-
-@njit(cache=True)
-def add_pair_list_nb(M, ii, jj, dr, table11, table12, factors):
-    """Lift :func:`pair_block_nb` over a pair list into a dense matrix.
-
-    Args:
-        M: ``(6N, 6N)`` matrix, updated in place.
-        ii, jj: ``(P,)`` particle indices of each pair.
-        dr: ``(P, 2)`` separations ``x_j − x_i`` [a] (need not be unit).
-        table11, table12: ``(P, 11)`` scalars of each pair.
-        factors: ``(6,)`` letter multipliers.
-    """
-    d = np.empty(2)
-    for p in range(ii.shape[0]):
-        r = math.sqrt(dr[p, 0] ** 2 + dr[p, 1] ** 2)
-        d[0] = dr[p, 0] / r
-        d[1] = dr[p, 1] / r
-        add_pair_blocks_nb(M, ii[p], jj[p], table11[p], table12[p], d, factors)
 
 
 def _check_scalars(values: object, name: str) -> np.ndarray:

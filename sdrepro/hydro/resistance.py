@@ -81,11 +81,12 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.linalg import lapack
 
 from sdrepro.box import LeesEdwardsBox
-from sdrepro.hydro.pair_blocks import ISOLATED_SCALARS11, KK_TO_SD, add_pair_list_nb
-from sdrepro.hydro.two_body_far import r2b_inf_cheb_table
+from sdrepro.hydro.pair_blocks import KK_TO_SD
+from sdrepro.hydro.pair_correction import ISOLATED_DIAGONAL, pair_correction_table
+from sdrepro.hydro.system import (NotPositiveDefiniteError, ResistanceError, add_pairs_dense_nb, cholesky, diagnose,
+                                  solve_cholesky)
 from sdrepro.neighbors import pairs_within
 
 __all__ = [
@@ -93,6 +94,7 @@ __all__ = [
     "LUBRICATION_OPTIONS",
     "ISOLATED_DIAGONAL",
     "ResistanceMatrix",
+    "ResistanceError",
     "NotPositiveDefiniteError",
     "assemble_resistance",
     "build_resistance",
@@ -104,15 +106,15 @@ __all__ = [
 FAR_FIELD_OPTIONS = ("none", "ewald")
 LUBRICATION_OPTIONS = ("exact", "lubrication", "singular", "none")
 
-#: Isolated-sphere resistance per particle in SD units (REFERENCE.md §1.4).
-ISOLATED_DIAGONAL = np.array([1.0, 1.0, 4.0 / 3.0, 10.0 / 9.0, 10.0 / 9.0, 10.0 / 9.0])
+# ISOLATED_DIAGONAL (isolated-sphere resistance per particle, SD units, REFERENCE.md §1.4)
+# is defined in sdrepro.hydro.pair_correction and re-exported here.
 
 _KINEMATIC = (0, 1, 2)
 _STRAIN = (3, 4, 5)
 
 
-class NotPositiveDefiniteError(ValueError):
-    """Raised when a resistance matrix fails its Cholesky factorisation."""
+# NotPositiveDefiniteError: the name of earlier releases of the one error type of a non-SPD
+# resistance, sdrepro.hydro.system.ResistanceError (an alias, kept for one release).
 
 
 @dataclass(frozen=True)
@@ -164,12 +166,6 @@ def _check_positions(positions: object) -> np.ndarray:
     return np.ascontiguousarray(pos)
 
 
-def _two_sphere():
-    from sdrepro.hydro import two_sphere  # noqa: PLC0415  (owned by helper "two-sphere")
-
-    return two_sphere
-
-
 def _far_field_resistance(positions: np.ndarray, box: LeesEdwardsBox, strain: float) -> np.ndarray:
     try:
         from sdrepro.hydro.far_field import resistance  # noqa: PLC0415  (helper "ewald")
@@ -179,22 +175,6 @@ def _far_field_resistance(positions: np.ndarray, box: LeesEdwardsBox, strain: fl
             "available; pass r_inf=(M∞)⁻¹ explicitly or use far_field='none'."
         ) from exc
     return np.asarray(resistance(positions, (box.hx, box.hy), strain=strain), dtype=np.float64)
-
-
-def _singular_table(r: np.ndarray, cutoff: float) -> tuple[np.ndarray, int]:
-    """Shifted singular part of the near-field forms, ``(P, 22)`` K&K, and floored count."""
-    ts = _two_sphere()
-    g = np.array(
-        [[float(ts.SINGULAR_COEFFICIENTS[n][0]), float(ts.SINGULAR_COEFFICIENTS[n][1])]
-         for n in ts.SCALAR_NAMES]
-    )  # fmt: skip
-    xi = r - 2.0
-    floored = ~(xi >= ts.MIN_GAP)
-    xi = np.where(floored, ts.MIN_GAP, xi)
-    xc = cutoff - 2.0
-    f1 = 1.0 / xi - 1.0 / xc
-    f2 = np.log(xc / xi)
-    return f1[:, None] * g[None, :, 0] + f2[:, None] * g[None, :, 1], int(np.count_nonzero(floored))
 
 
 def build_resistance(
@@ -257,17 +237,8 @@ def build_resistance(
     n_floored = 0
     if i.size:
         r = np.hypot(dr[:, 0], dr[:, 1])
-        ts = _two_sphere()
-        if lubrication == "singular" or (far_field == "ewald" and lubrication == "lubrication"):
-            table, n_floored = _singular_table(r, c)
-        else:
-            table, n_floored = ts.scalar_table(r, lubrication, return_floored=True)
-            table = np.array(table, dtype=np.float64)
-            if far_field == "ewald":
-                table -= r2b_inf_cheb_table(np.maximum(r, 2.0 + ts.MIN_GAP))
-            else:
-                table[:, 0::2] -= ISOLATED_SCALARS11[None, :]
-        add_pair_list_nb(
+        table, n_floored = pair_correction_table(r, far_field, lubrication, c)
+        add_pairs_dense_nb(
             R,
             i,
             j,
@@ -326,28 +297,6 @@ def split_blocks(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
     )
 
 
-def _diagnose(info: int, block: int, pairs: ResistanceMatrix | None) -> str:
-    particle = (info - 1) // block
-    msg = (
-        f"matrix is not positive definite: Cholesky failed at pivot {info} "
-        f"(particle {particle} in blocks of {block})"
-    )
-    if pairs is not None and pairs.i.size:
-        mine = (pairs.i == particle) | (pairs.j == particle)
-        gaps = pairs.gaps
-        if np.any(mine):
-            k = np.flatnonzero(mine)[np.argmin(gaps[mine])]
-            partner = int(pairs.j[k] if pairs.i[k] == particle else pairs.i[k])
-            msg += f"; its closest partner is particle {partner} at gap {gaps[k]:.3e} a"
-        k = int(np.argmin(gaps))
-        msg += (
-            f"; smallest gap overall: pair ({int(pairs.i[k])}, {int(pairs.j[k])})"
-            f" at {gaps[k]:.3e} a"
-            f"; {pairs.n_floored} pair(s) at the gap floor"
-        )
-    return msg + ". Check for overlaps, the cutoff, and that r_inf matches the positions."
-
-
 def cholesky_factor(
     A: np.ndarray, pairs: ResistanceMatrix | None = None, block: int = 6
 ) -> np.ndarray:
@@ -364,8 +313,9 @@ def cholesky_factor(
         ``L`` with ``A = L Lᵀ``.
 
     Raises:
-        NotPositiveDefiniteError: with the failing pivot, particle and the
-            smallest gap when ``pairs`` is given.
+        ResistanceError: (``NotPositiveDefiniteError``) with the failing pivot,
+            particle and the smallest gap when ``pairs`` is given
+            (``sdrepro.hydro.system.diagnose``).
     """
     A = np.asarray(A, dtype=np.float64)
     if A.ndim != 2 or A.shape[0] != A.shape[1]:
@@ -373,13 +323,14 @@ def cholesky_factor(
     scale = max(float(np.max(np.abs(A))), 1e-300)
     asym = float(np.max(np.abs(A - A.T))) / scale
     if asym > 1e-10:
-        raise NotPositiveDefiniteError(
+        raise ResistanceError(
             f"matrix is not symmetric (max |A − Aᵀ|/max|A| = {asym:.2e})."
         )
-    L, info = lapack.dpotrf(A, lower=1, clean=1, overwrite_a=0)
-    if info != 0:
-        raise NotPositiveDefiniteError(_diagnose(int(info), block, pairs))
-    return L
+
+    def diagnosis(reason, pivot):
+        return diagnose(A, reason, what="the resistance matrix", pairs=pairs, pivot=pivot, block=block)
+
+    return cholesky(A, clean=True, diagnosis=diagnosis)
 
 
 def cholesky_solve(L: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -389,7 +340,4 @@ def cholesky_solve(L: np.ndarray, b: np.ndarray) -> np.ndarray:
         L: ``(n, n)`` lower Cholesky factor.
         b: ``(n,)`` or ``(n, k)`` right-hand side.
     """
-    x, info = lapack.dpotrs(L, np.asarray(b, dtype=np.float64), lower=1)
-    if info != 0:  # pragma: no cover - only on malformed input
-        raise ValueError(f"dpotrs failed with info={info}; pass the factor from cholesky_factor.")
-    return x
+    return solve_cholesky(L, np.asarray(b, dtype=np.float64), what="cholesky_solve")

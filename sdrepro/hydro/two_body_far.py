@@ -44,9 +44,8 @@ measured error against the direct 3D route (tests) is below
 :data:`CHEB_ACCURACY` absolute over ``[2, 16]``, all 22 scalars being of
 order ≤ 2. Outside ``[CHEB_EDGES[0], CHEB_EDGES[-1]]`` they fall back to the
 direct inverse. About 0.1 µs per pair against ~0.9 µs for the 12 × 12 inverse.
-The assembly (:mod:`sdrepro.hydro.resistance`) and the SD near-field correction
-``R2B − R2B∞`` (:func:`d_scalars_into`, :func:`d_scalar_table`) use the
-interpolant; the direct routes stay as the reference.
+The SD pair correction ``R2B − R2B∞`` (:mod:`sdrepro.hydro.pair_correction`)
+uses the interpolant; the direct routes stay as the reference.
 """
 
 from __future__ import annotations
@@ -67,11 +66,11 @@ __all__ = [
     "r2b_inf_cheb_into",
     "r2b_inf_cheb_table",
     "r2b_inf_cheb_subtract_nb",
+    "r2b_inf_direct_table",
+    "check_distances",
     "CHEB_EDGES",
     "CHEB_COEFFS",
     "CHEB_ACCURACY",
-    "d_scalars_into",
-    "d_scalar_table",
 ]
 
 #: The 22 scalar names, same order as ``sdrepro.hydro.two_sphere.SCALAR_NAMES``.
@@ -243,7 +242,8 @@ def _extract3d(block: np.ndarray) -> np.ndarray:
     return sd / _LETTER_FACTOR
 
 
-def _check_r(r: object) -> tuple[np.ndarray, bool]:
+def check_distances(r: object) -> tuple[np.ndarray, bool]:
+    """``(r as a 1-D float array, whether r was a scalar)``; a clear error for a bad ``r``."""
     arr = np.asarray(r, dtype=np.float64)
     scalar = arr.ndim == 0
     arr = np.atleast_1d(arr)
@@ -270,7 +270,7 @@ def r2b_inf_scalars(r: float | np.ndarray) -> dict[str, float | np.ndarray]:
         Mapping of the 22 names of :data:`SCALAR_NAMES` to floats (scalar
         ``r``) or arrays shaped like ``r``.
     """
-    arr, scalar = _check_r(r)
+    arr, scalar = check_distances(r)
     out = np.empty((arr.size, 22))
     for n, rv in enumerate(arr):
         R = np.linalg.inv(_mobility_22(float(rv)))
@@ -424,7 +424,7 @@ def r2b_inf_table(r: np.ndarray) -> np.ndarray:
     Args:
         r: 1-D array of centre distances [a], all ``> 0``.
     """
-    arr, _ = _check_r(r)
+    arr, _ = check_distances(r)
     out = np.empty((arr.size, 22))
     r2b_inf_table_nb(arr, out)
     return out
@@ -443,7 +443,7 @@ CHEB_DEGREE = 12
 CHEB_ACCURACY = 1.0e-12
 
 
-def _direct_even_table_numpy(r: np.ndarray) -> np.ndarray:
+def r2b_inf_direct_table(r: np.ndarray) -> np.ndarray:
     """Direct even-sector R2B∞ (K&K, (P, 22)) with NumPy's batched inverse.
 
     Same construction as :func:`r2b_inf_into`; NumPy's LAPACK inverse keeps the
@@ -476,7 +476,7 @@ def _fit_chebyshev(edges: np.ndarray, K: int) -> np.ndarray:
     t = np.cos(theta)
     a, b = edges[:-1], edges[1:]
     r = (0.5 * (a + b))[:, None] + (0.5 * (b - a))[:, None] * t[None, :]
-    f = _direct_even_table_numpy(r.ravel()).reshape(len(a), K, 22)
+    f = r2b_inf_direct_table(r.ravel()).reshape(len(a), K, 22)
     T = np.cos(np.outer(k, theta))  # T_j(t_m), (K, K)
     coef = (2.0 / K) * np.einsum("jm,pmc->pjc", T, f)
     coef[:, 0, :] *= 0.5
@@ -604,55 +604,7 @@ def r2b_inf_cheb_table(r: np.ndarray) -> np.ndarray:
     Args:
         r: 1-D array of centre distances [a], all ``> 0``.
     """
-    arr, _ = _check_r(r)
+    arr, _ = check_distances(r)
     out = np.empty((arr.size, 22))
     _cheb_table_nb(np.ascontiguousarray(arr), CHEB_EDGES, CHEB_COEFFS, out)
     return out
-
-
-def d_scalars_into(r: float, form_code: int, out: np.ndarray) -> int:
-    """Near-field correction scalars ``R2B − R2B∞`` (K&K) into ``out`` (22,).
-
-    Direct evaluation: ``sdrepro.hydro.two_sphere.scalars_into`` (form_code 0 =
-    exact, 1 = lubrication) minus R2B∞ from the Chebyshev interpolant
-    (:func:`r2b_inf_cheb_into`, error ≤ :data:`CHEB_ACCURACY`), so its accuracy
-    is that of the two-sphere kernel. Jitted callers
-    import the ``@njit`` kernel itself,
-    ``sdrepro.hydro._near_field_kernels.d_scalars_into_nb`` (kept in its own
-    module so that importing this one does not require the two-sphere module).
-
-    Args:
-        r: centre distance [a], ``r ≥ 2`` (gaps below the two-sphere floor are
-            handled, and counted, by the two-sphere kernel).
-        form_code: 0 exact, 1 lubrication.
-        out: ``(22,)`` float64, overwritten.
-
-    Returns:
-        1 if the gap was floored at ``two_sphere.MIN_GAP`` (R2B∞ is then taken
-        at the same floored distance), else 0.
-    """
-    from sdrepro.hydro._near_field_kernels import d_scalars_into_nb  # noqa: PLC0415
-
-    if out.shape != (22,) or out.dtype != np.float64:
-        raise ValueError(
-            f"out must be a float64 array of shape (22,); got {out.dtype} {out.shape}."
-        )
-    if int(form_code) not in (0, 1):
-        raise ValueError(f"form_code must be 0 (exact) or 1 (lubrication); got {form_code!r}.")
-    return int(d_scalars_into_nb(float(r), int(form_code), out))
-
-
-def d_scalar_table(r: np.ndarray, form: str = "exact") -> np.ndarray:
-    """``R2B − R2B∞`` scalars as a ``(len(r), 22)`` table (K&K, SCALAR_NAMES order).
-
-    Args:
-        r: 1-D array of centre distances [a].
-        form: ``"exact"`` or ``"lubrication"`` (the two-sphere form used for R2B).
-
-    Distances below ``2 + two_sphere.MIN_GAP`` are floored for both terms.
-    """
-    from sdrepro.hydro.two_sphere import MIN_GAP, scalar_table  # noqa: PLC0415
-
-    arr, _ = _check_r(r)
-    r_eff = np.maximum(arr, 2.0 + MIN_GAP)
-    return np.asarray(scalar_table(r_eff, form), dtype=np.float64) - r2b_inf_cheb_table(r_eff)

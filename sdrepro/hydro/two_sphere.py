@@ -88,7 +88,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from sdrepro.hydro import _jeffrey_onishi as _jo
+from sdrepro.hydro import jeffrey_onishi as _jo
 
 __all__ = [
     "SCALAR_NAMES",
@@ -119,7 +119,7 @@ FORM_CODES = {"exact": 0, "lubrication": 1}
 
 #: Singular coefficients (g1, g2, g3) of the near-field form
 #: F = g1/xi + g2 ln(1/xi) + F0 + g3 xi ln(1/xi), exact ``Fraction``s for
-#: equal spheres (see ``_jeffrey_onishi.SINGULAR_COEFFICIENTS`` for sources).
+#: equal spheres (see ``jeffrey_onishi.SINGULAR_COEFFICIENTS`` for sources).
 SINGULAR_COEFFICIENTS = _jo.SINGULAR_COEFFICIENTS
 
 # ---------------------------------------------------------------------------
@@ -153,14 +153,15 @@ def _load_tables():
 
 #: Metadata of the exact tables (M, date, generator, fit residuals), a dict.
 _TABLES, TABLE_METADATA = _load_tables()
-_EX_G = np.ascontiguousarray(_TABLES["g"])            # (22, 3) g1, g2, g3
-_EX_NEAR = np.ascontiguousarray(_TABLES["near"])      # (22, 2K+1) near-contact expansion
-_EX_PANELS = np.ascontiguousarray(_TABLES["panels"])  # (n_panels, 22, n_cheb)
-_EX_FAR = np.ascontiguousarray(_TABLES["far"])        # (n_far, 22) series in t = 2/r
+#: The exact form's tables, read by :func:`exact_kernel` (SCALAR_NAMES rows/columns).
+EXACT_G = np.ascontiguousarray(_TABLES["g"])            # (22, 3) g1, g2, g3
+EXACT_NEAR = np.ascontiguousarray(_TABLES["near"])      # (22, 2K+1) near-contact expansion
+EXACT_PANELS = np.ascontiguousarray(_TABLES["panels"])  # (n_panels, 22, n_cheb)
+EXACT_FAR = np.ascontiguousarray(_TABLES["far"])        # (n_far, 22) series in t = 2/r
 
 
 @njit(cache=True)
-def _exact_kernel(xi, g, near, panels, far, out):
+def exact_kernel(xi, g, near, panels, far, out):
     """Exact scalars at gap ``xi`` (> 0) into ``out`` (22,), K&K normalisation.
 
     xi >= 2 (r >= 4): power series sum_m C_m t^m, t = 2/r <= 1/2.
@@ -213,7 +214,7 @@ def _exact_kernel(xi, g, near, panels, far, out):
 #: -zeta(3)/8 (J&O 1984 section 6). They differ from Townsend's 100-term values
 #: (REFERENCE.md section 2) by up to ~1e-4, e.g. X^A_11: 0.995361 here (the
 #: exact bispherical value is 0.9953608) against 0.995419 there.
-LUBRICATION_CONSTANTS = {name: float(_EX_NEAR[k, 0]) for k, name in enumerate(SCALAR_NAMES)}
+LUBRICATION_CONSTANTS = {name: float(EXACT_NEAR[k, 0]) for k, name in enumerate(SCALAR_NAMES)}
 
 # Packed (22, 4) float table (g1, g2, F0, g3) in SCALAR_NAMES order, read by
 # the numba kernel (frozen into compiled code as a constant).
@@ -260,7 +261,7 @@ def scalars_into(r, form_code, out):
     if form_code == 1:
         _lubrication_kernel(xi, _LUB, out)
     elif form_code == 0:
-        _exact_kernel(xi, _EX_G, _EX_NEAR, _EX_PANELS, _EX_FAR, out)
+        exact_kernel(xi, EXACT_G, EXACT_NEAR, EXACT_PANELS, EXACT_FAR, out)
     else:
         raise ValueError("form_code must be 0 (exact) or 1 (lubrication)")
     return floored
