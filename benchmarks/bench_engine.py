@@ -25,7 +25,8 @@ import numpy as np
 import pytest
 from scipy.linalg.lapack import dpotrf
 
-from sdrepro.engine import Simulation, _assemble, _r_inf_for, _sparse_kinematic_nb, _sparse_tables
+from sdrepro.engine import Simulation, assemble, r_inf_for, sparse_tables
+from sdrepro.hydro.system import pair_triplets_nb
 from sdrepro.scene import (
     Electrostatic,
     FarField,
@@ -80,7 +81,7 @@ def test_step_full_sd(benchmark, n):
     for _ in range(4):  # past the RK4 start-up: AB4 steps, one solve each
         sim.step()
     st = sim.state
-    R, _ = _assemble(sim.scene, st.positions, st.strain, _r_inf_for(sim.scene, st, sim.cache), sim.cache.box)
+    R, _ = assemble(sim.scene, st.positions, st.strain, r_inf_for(sim.scene, st, sim.cache), sim.cache.box)
     kin = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()
     rvv = np.asfortranarray(R[np.ix_(kin, kin)])
     floor6 = _best_us(lambda: dpotrf(R, lower=1, clean=0))
@@ -102,10 +103,10 @@ def test_step_lubrication_only(benchmark, n):
     for _ in range(4):
         sim.step()
     st = sim.state
-    i, j, dr, t11, t12 = _sparse_tables(sim.scene, st.positions, st.strain, sim.cache.box)
+    i, j, dr, t11, t12 = sparse_tables(sim.scene, st.positions, st.strain, sim.cache.box)
     nnz = 3 * n + 36 * len(i)
     rows, cols, vals = np.empty(nnz, np.int64), np.empty(nnz, np.int64), np.empty(nnz)
-    _sparse_kinematic_nb(n, i, j, dr, t11, t12, KK_TO_SD, np.zeros((n, 3)), rows, cols, vals, np.empty(3 * n))
+    pair_triplets_nb(n, i, j, dr, t11, t12, KK_TO_SD, np.zeros((n, 3)), rows, cols, vals, np.empty(3 * n))
     A = sp.csc_matrix((vals, (rows, cols)), shape=(3 * n, 3 * n))
     floor = _best_us(lambda: splu(A, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                   options={"SymmetricMode": True}), number=5)
@@ -144,12 +145,12 @@ def test_peak_memory_full_n100(benchmark):
 @pytest.mark.parametrize("n", [25, 100])
 def test_far_field_refresh(benchmark, n):
     """Cost of one (M_inf)^-1 rebuild (every T_inv = 0.1 strain = 100 AB4 steps at dt = 1e-3)."""
-    from sdrepro.engine import _far_field_resistance
+    from sdrepro.engine import far_field_resistance
 
     sc = full_scene(n)
     sim = Simulation(sc)
     st = sim.state
-    benchmark.pedantic(lambda: _far_field_resistance(sc, st.positions, st.strain), rounds=3, iterations=1,
+    benchmark.pedantic(lambda: far_field_resistance(sc, st.positions, st.strain), rounds=3, iterations=1,
                        warmup_rounds=1)
     build_us = benchmark.stats.stats.min * 1e6
     steps = round(0.1 / 1e-3)

@@ -6,7 +6,7 @@ a numba loop as the engine calls them, over gaps log-uniform in [1e-3, 2) a (the
 the pairs of a dense monolayer within the 4 a cutoff cover):
 
 * ``fused``: ``near_correction.near_correction_into`` (singular part + one polynomial);
-* ``two_sum``: the exact tables' kernel (``two_sphere._exact_kernel``) minus the R2B∞
+* ``two_sum``: the exact tables' kernel (``two_sphere.exact_kernel``) minus the R2B∞
   Chebyshev interpolant (``two_body_far.r2b_inf_cheb_into``), the path it replaced.
 
 ``ns_per_pair`` (extra info) is the mean time over the number of pairs.
@@ -16,10 +16,10 @@ import numpy as np
 import pytest
 from numba import njit
 
-from sdrepro.engine import _KIN_TABLES
-from sdrepro.hydro.near_correction import POWERS, SINGULAR, near_correction_into
+from sdrepro.hydro.near_correction import SINGULAR, near_correction_into, powers
+from sdrepro.hydro.pair_correction import kinematic_tables
 from sdrepro.hydro.two_body_far import r2b_inf_cheb_into
-from sdrepro.hydro.two_sphere import _exact_kernel
+from sdrepro.hydro.two_sphere import exact_kernel
 
 N_PAIRS = 50_000
 
@@ -38,7 +38,7 @@ def _two_sum_loop(xi, g, near, panels, far, edges, coef, out):
     inf = np.empty(out.shape[0])
     acc = 0.0
     for k in range(xi.shape[0]):
-        _exact_kernel(xi[k], g, near, panels, far, out)
+        exact_kernel(xi[k], g, near, panels, far, out)
         r2b_inf_cheb_into(2.0 + xi[k], edges, coef, inf)
         acc += out[0] - inf[0]
     return acc
@@ -54,9 +54,9 @@ def test_bench_near_correction_per_pair(benchmark, path):
     xi = _gaps(N_PAIRS)
     out = np.empty(16)
     if path == "fused":
-        args, fn = (xi, POWERS, SINGULAR, out), _fused_loop
+        args, fn = (xi, powers(), SINGULAR, out), _fused_loop
     else:
-        g, near, panels, far, edges, coef, _ = _KIN_TABLES
+        g, near, panels, far, edges, coef, _ = kinematic_tables()
         args, fn = (xi, g, near, panels, far, edges, coef, out), _two_sum_loop
     benchmark.pedantic(fn, args=args, warmup_rounds=1, rounds=20)
     benchmark.extra_info["ns_per_pair"] = benchmark.stats.stats.mean / N_PAIRS * 1e9

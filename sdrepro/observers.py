@@ -90,6 +90,11 @@ class Observer:
         first = next(iter(self._buffers.values()), [])
         return len(first)
 
+    def latest(self, column: str) -> float | None:
+        """The last sample of the scalar ``column`` (None before the first sample)."""
+        buf = self._buffers[column]
+        return buf[-1] if buf else None
+
     def series(self) -> dict[str, np.ndarray]:
         """Scalar columns as float64 arrays, one entry per sample."""
         return {k: np.asarray(self._buffers[k], dtype=np.float64) for k in self.columns}

@@ -37,7 +37,9 @@ from sdrepro.scene import (
 )
 
 
-#: heavy runs: thousands of Ewald/two-sphere evaluations, minutes in pure Python
+#: heavy runs: thousands of Ewald/two-sphere evaluations, minutes in pure Python. A platform
+#: condition, not a guard of unlanded code: ``make test-nojit`` runs the kernels as plain Python,
+#: where these two runs alone would take ~450 s; ``make test`` (JIT on) always runs them.
 jit_only = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"),
                               reason="jit-only: ~450 s with NUMBA_DISABLE_JIT=1 (pure-Python kernels)")
 
@@ -122,11 +124,6 @@ BG_A = {2.5: 0.347646, 3.0: 0.186663, 4.0: 0.076287}
 @pytest.mark.parametrize("r", sorted(BG_A))
 def test_two_spheres_batchelor_green_approach_rate(r):
     """Two free spheres (far field none, exact two-sphere resistance): radial relative velocity."""
-    ts = pytest.importorskip("sdrepro.hydro.two_sphere")
-    try:
-        ts.resistance_scalars(3.0, "exact")
-    except NotImplementedError:
-        pytest.xfail("two_sphere form='exact' not implemented yet (helper 'two-sphere')")
     sc = make_scene(n=2, phi=0.01, lub="exact", cutoff=4.5)
     st = pair_state(sc, r - 2.0, axis=(1.0, -1.0))
     kin = velocities(sc, st)
@@ -409,7 +406,7 @@ def test_hard_sphere_random_start_is_more_viscous(ordered_quick):
     assert eta_hs > 1.5 * eta_ordered, (eta_hs, eta_ordered)
 
 
-@pytest.mark.parametrize("form,cutoff", [("lubrication", 2.1), ("exact", 2.3)])
+@pytest.mark.parametrize("form,cutoff", [("lubrication", 2.1), ("exact", 2.3), ("singular", 2.3)])
 def test_sparse_solve_equals_dense(form, cutoff):
     """The sparse no-far-field solve uses the matrix build_resistance(far_field='none') builds."""
     from sdrepro.engine import assemble, solve_kinematics, solve_kinematics_sparse

@@ -97,3 +97,18 @@ def test_out_of_range_gaps_are_refused():
     assert nc.near_correction_into(1.0, nc.POWERS, nc.SINGULAR, out)
     with pytest.raises(ValueError, match="outside the fused table"):
         nc.near_correction_table(np.array([2.5, 4.5]))
+
+
+def test_importing_the_engine_fits_nothing():
+    """Issue 16 item 3: the fused table is fitted on first use, not at import, and the lazy
+    fit gives the same coefficients as a fresh one (the legacy COEFFS/POWERS names too)."""
+    import subprocess
+    import sys
+
+    code = ("import sdrepro.engine, sdrepro.hydro.resistance; from sdrepro.hydro import near_correction as nc; "
+            "print(nc.fitted())")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+    np.testing.assert_array_equal(nc.COEFFS, nc._fit())
+    assert nc.POWERS is nc.powers() and nc.fitted()
+

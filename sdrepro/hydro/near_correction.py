@@ -22,7 +22,7 @@ on :data:`SUBPANELS` equal sub-panels of each dyadic panel
 [2^(e−1), 2^e) of the gap ξ = r − 2 (in a), for 2^−(LEVELS−1) ≤ ξ < 2
 (centre distances below the 4 a lubrication cutoff), :data:`DEGREE`
 coefficients each. The coefficients are fitted on first use (:func:`powers`, not at import), at the first-kind
-Chebyshev points, to the exact tables' remainder (``two_sphere._exact_kernel``
+Chebyshev points, to the exact tables' remainder (``two_sphere.exact_kernel``
 without its singular part) and to the *direct* R2B∞ (the 12 × 12 inverse of
 ``two_body_far``, not its interpolant), so D is at least as accurate as the
 two-sum path: :data:`FIT_ACCURACY` bounds the error relative to
@@ -44,7 +44,7 @@ from sdrepro.hydro import two_sphere
 from sdrepro.hydro.two_body_far import r2b_inf_direct_table
 
 __all__ = ["N_SCALARS", "LEVELS", "SUBPANELS", "DEGREE", "XI_MIN", "XI_MAX", "FIT_ACCURACY",
-           "COEFFS", "POWERS", "SINGULAR", "coefficients", "powers", "near_correction_into",
+           "COEFFS", "POWERS", "SINGULAR", "fitted", "coefficients", "powers", "near_correction_into",
            "near_correction_table"]
 
 #: The leading scalars of SCALAR_NAMES the kinematic rows need (XA11 … YH12).
@@ -100,6 +100,11 @@ def _fit() -> np.ndarray:
 
 
 _FIT: dict = {}
+
+
+def fitted() -> bool:
+    """Whether the fit has been made in this process (importing the module makes none)."""
+    return "coeffs" in _FIT
 
 
 def coefficients() -> np.ndarray:

@@ -331,18 +331,14 @@ def sparse_stresslets_nb(n, ii, jj, dr, t11, t12, factors, v, out):
         i = ii[m]
         j = jj[m]
         _, dx, dy = _unit(dr, m)
-        pair_block_k_nb(0, t11[m], t12[m], factors, dx, dy, blk)
-        for p in range(3):
-            acc = s * blk[3 + p, 4]
-            for q in range(3):
-                acc -= blk[3 + p, q] * v[3 * i + q]
-            out[i, p] += acc
-        pair_block_k_nb(1, t11[m], t12[m], factors, dx, dy, blk)
-        for p in range(3):
-            acc = s * blk[3 + p, 4]
-            for q in range(3):
-                acc -= blk[3 + p, q] * v[3 * j + q]
-            out[j, p] += acc
+        for kb in range(2):  # (i, i) and (j, j)
+            pair_block_k_nb(kb, t11[m], t12[m], factors, dx, dy, blk)
+            a = i if kb == 0 else j
+            for p in range(3):
+                acc = s * blk[3 + p, 4]
+                for q in range(3):
+                    acc -= blk[3 + p, q] * v[3 * a + q]
+                out[a, p] += acc
         pair_block_k_nb(2, t11[m], t12[m], factors, dx, dy, blk)
         for p in range(3):
             acc_i = s * blk[3 + p, 4]
