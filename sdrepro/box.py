@@ -199,12 +199,7 @@ class LeesEdwardsBox:
         Returns:
             ``(..., 2)`` array of minimum-image separations [a] (a new array).
         """
-        arr = _as_xy(dr, "dr")
-        delta = self.offset(strain)
-        flat = np.ascontiguousarray(arr.reshape(-1, 2))
-        out = np.empty_like(flat)
-        _minimum_image_array_nb(flat, self.hx, self.hy, delta, out)
-        return out.reshape(arr.shape)
+        return self._apply(_minimum_image_array_nb, _as_xy(dr, "dr"), strain)
 
     def wrap(self, positions: np.ndarray, strain: float) -> np.ndarray:
         """Positions mapped into ``[0, hx) × [0, hy)`` with Lees–Edwards shifts.
@@ -216,11 +211,14 @@ class LeesEdwardsBox:
         Returns:
             ``(..., 2)`` wrapped positions [a] (a new array; the input is unchanged).
         """
-        arr = _as_xy(positions, "positions")
+        return self._apply(wrap_nb, _as_xy(positions, "positions"), strain)
+
+    def _apply(self, kernel, arr: np.ndarray, strain: float) -> np.ndarray:
+        """``kernel(flat, hx, hy, delta, out)`` over the rows of ``arr`` (..., 2); a new array."""
         delta = self.offset(strain)
         flat = np.ascontiguousarray(arr.reshape(-1, 2))
         out = np.empty_like(flat)
-        wrap_nb(flat, self.hx, self.hy, delta, out)
+        kernel(flat, self.hx, self.hy, delta, out)
         return out.reshape(arr.shape)
 
     @property

@@ -250,20 +250,13 @@ def build_resistance(
     return ResistanceMatrix(R, i, j, dr, int(n_floored), far_field, lubrication, c)
 
 
-def assemble_resistance(
-    positions: np.ndarray,
-    box: LeesEdwardsBox,
-    strain: float,
-    far_field: str = "none",
-    lubrication: str = "exact",
-    cutoff: float = 4.0,
-    r_inf: np.ndarray | None = None,
-) -> np.ndarray:
+def assemble_resistance(*args, **kwargs) -> np.ndarray:
     """Dense ``(6N, 6N)`` monolayer resistance (see the module docstring).
 
-    Same arguments as :func:`build_resistance`; returns only the matrix.
+    Same arguments as :func:`build_resistance` (positions, box, strain, far_field,
+    lubrication, cutoff, r_inf); returns only the matrix.
     """
-    return build_resistance(positions, box, strain, far_field, lubrication, cutoff, r_inf).matrix
+    return build_resistance(*args, **kwargs).matrix
 
 
 def split_blocks(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
