@@ -10,7 +10,7 @@ conventions of :mod:`sdrepro.hydro.far_field`), applied to a load vector without
 the reciprocal part:
 
 * reciprocal part: with all centres at z = 0 the k_z sum is done once per in-plane wave
-  vector (``_ewald.kz_presum``); the pair sum Σ_β Σ_k [C_k cos k·r + S_k sin k·r] L_β is
+  vector (``ewald_sums.kz_presum``); the pair sum Σ_β Σ_k [C_k cos k·r + S_k sin k·r] L_β is
   Σ_k (C_k − i S_k) e^{ik·x_α} L̂_k with the load structure factor
   L̂_k = Σ_β L_β e^{−ik·x_β}. In the fractional coordinates of the sheared cell,
   s = (x − δ y/h_y)/h_x, t = y/h_y, the wave vectors k = n1 b1 + n2 b2 give
@@ -18,13 +18,13 @@ the reciprocal part:
   non-uniform FFT on a regular mode grid (FINUFFT, Barnett, Magland & af Klinteberg 2019):
   O(N log N + K) instead of O(N K);
 * real-space part: the erfc-screened kernels within r_c. Here it is still built densely
-  (``_ewald.real_space_sum``) — this prototype checks the reciprocal route; with λ fixed
+  (``ewald_sums.real_space_sum``) — this prototype checks the reciprocal route; with λ fixed
   (independent of the cell) r_c is fixed and a cell-list build gives O(N) non-zero blocks;
 * self terms: :func:`sdrepro.hydro.far_field.self_block`.
 
 The mean-field k_∥ = 0, k_z ≠ 0 terms of the tall cell are kept, as in the dense
 mobility, so the product is the same operator to the Ewald tolerance and the NUFFT
-tolerance (checked against the dense matrix at N = 100 in ``tests/test_spectral_ewald.py``).
+tolerance (checked against the dense matrix at N = 100 in ``tests/test_spectralewald_sums.py``).
 """
 from __future__ import annotations
 
@@ -33,7 +33,7 @@ import math
 import numpy as np
 
 from sdrepro.box import LeesEdwardsBox
-from sdrepro.hydro import _ewald
+from sdrepro.hydro import ewald_sums
 from sdrepro.hydro.far_field import Z_CELL_FACTOR, ewald_parameters, self_block
 
 __all__ = ["SpectralEwaldMobility"]
@@ -80,9 +80,9 @@ class SpectralEwaldMobility:
         self.kernel, self.n_modes = self._kernel()
         self._plans = None
         # real space (dense in this prototype) and self terms
-        c, p = _ewald.erfc_iterate_coefficients(self.lam)
+        c, p = ewald_sums.erfc_iterate_coefficients(self.lam)
         real = np.zeros((6 * self.n, 6 * self.n))
-        _ewald.real_space_sum(pos, hx, hy, self.delta, zc, self.lam, self.r_cut, c, p, False, 0, real)
+        ewald_sums.real_space_sum(pos, hx, hy, self.delta, zc, self.lam, self.r_cut, c, p, False, 0, real)
         blk = self_block(self.lam)
         for a in range(self.n):
             real[6 * a:6 * a + 6, 6 * a:6 * a + 6] += blk
@@ -103,7 +103,7 @@ class SpectralEwaldMobility:
         weight = np.full(kpar.shape[0], 1.0 / (hx * hy * self.zc))
         C = np.zeros((kpar.shape[0], 6, 6))
         S = np.zeros((kpar.shape[0], 6, 6))
-        _ewald.kz_presum(kpar, weight, self.zc, self.lam, self.k_cut, C, S)
+        ewald_sums.kz_presum(kpar, weight, self.zc, self.lam, self.k_cut, C, S)
         kern = np.zeros((6, 6, m1, m2), dtype=np.complex128)
         kern[:, :, inside] = np.transpose(C - 1j * S, (1, 2, 0))
         return kern, (m1, m2)
