@@ -46,12 +46,14 @@ bench: install
 ## The main job: stability analysis + figure 3 at quick fidelity (~1 min on 2 cores), then the report.
 quick: install
 	$(VPY) reproductions/stability.py
+	$(VPY) reproductions/parameters.py
 	$(VPY) reproductions/figure3.py --fidelity quick
 	$(MAKE) --no-print-directory report
 
 ## Linear stability analysis of paper section 3.3 (figures 12, 13).
 stability: install
 	$(VPY) reproductions/stability.py
+	$(VPY) reproductions/parameters.py
 
 stability-map: install
 	$(VPY) -m sdrepro stability map
@@ -102,3 +104,9 @@ clean-cache:
 
 clean: clean-cache
 	rm -rf results .pytest_cache .benchmarks
+
+## The parameter claims of section 2 / Table 1 (R0, tau, tau1, phi_a, gdot*/gdot, Pe) and N3
+## (~1 s; also run by quick and stability).
+.PHONY: parameters
+parameters: install
+	$(VPY) reproductions/parameters.py

@@ -1,6 +1,7 @@
 """Reproduce paper figure 5: configurations at 10 s^-1 (t = T_s) and at max eta at 15 s^-1 (G4).
 
-Uses figure 3's runs through the run store (as figure 4 does). Panel (a): the
+Uses figure 3's runs through the run store, as figure 4 does
+(:func:`sdrepro.protocols.sequential.figure3_spec` up to 15 s^-1). Panel (a): the
 last sample of the 10 s^-1 run (the paper: t = 500 = T_s); panel (b): the
 sample of the largest instantaneous eta of the 15 s^-1 run (the paper:
 t = 89.1). Both with the cell replicated 3 x 3 (the paper: "the
@@ -9,69 +10,66 @@ computational domain has been replicated 9 times"), flow left to right
 
 Claim G4 (clusters aligned with the compressive axis at the eta maximum at
 15 s^-1): the orientation histogram of near-contact pairs (surface gap
-< 0.01 a) over the samples within 1 strain unit of that maximum,
+< 0.01 a) over the samples within ``[evaluators.g4_half_window]`` (1 strain
+unit) of that maximum,
 :func:`sdrepro.analysis.evaluate.evaluate_microstructure`. The compressive
 axis of u = (y, 0, 0) is at 135 degrees from +x.
 
-Outputs (``--out``, default ``results/figure5``): ``figure5.png`` (two
-configurations and the orientation histogram), ``figure5.csv`` (histogram),
-``verdicts.json``.
+Outputs (``--results DIR`` / ``figure5[-<fidelity>]``, or ``--out``): ``figure5.png``
+(two configurations and the orientation histogram), ``figure5.csv`` (histogram),
+``verdicts.json``. Exit status 1 when a claim misses.
 """
 from __future__ import annotations
 
 import os
 
-# One BLAS thread unless the user says otherwise (as `sdrepro` and the Makefile do): the
-# matrices are small (6N <= 600) and threaded BLAS is ~5x slower for them on 2 busy cores.
-# Must happen before numpy is imported.
-os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, busy cores
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-import argparse
-import csv
-import io
-import math
-import sys
-import time
-from pathlib import Path
+import argparse  # noqa: E402
+import csv  # noqa: E402
+import io  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
-import numpy as np
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import figure4  # noqa: E402  (run discovery shared with figure 4)
+import numpy as np  # noqa: E402
 
 from sdrepro import runs as rs  # noqa: E402
 from sdrepro.analysis import microstructure as micro  # noqa: E402
 from sdrepro.analysis.evaluate import evaluate_microstructure  # noqa: E402
 from sdrepro.analysis.plots import plot_configuration  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
-from sdrepro.validation import VerdictTable, atomic_write_text  # noqa: E402
-
-G4_HALF_WINDOW = 1.0  # [strain] around the eta maximum
+from sdrepro.paths import figure_dir  # noqa: E402
+from sdrepro.protocols import sequential as sq  # noqa: E402
+from sdrepro.validation import VerdictTable, atomic_write_text, load_rules  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="figure5.py", description=__doc__.splitlines()[0])
     p.add_argument("--fidelity", default="standard", choices=rs.FIDELITY_NAMES)
-    p.add_argument("--out", default=None,
-                   help="output folder (default results/figure5[-<fidelity>])")
-    p.add_argument("--runs-from", default=None, help="figure 3's output folder (its runs/)")
+    p.add_argument("--results", default=None, help="results root (default: sdrepro.paths)")
+    p.add_argument("--out", default=None, help="this figure's folder (overrides --results)")
+    p.add_argument("--runs-from", default=None, help="figure 3's folder (its runs/)")
     p.add_argument("--quiet", action="store_true")
     args = p.parse_args(argv)
     t0 = time.perf_counter()
-    runs_from = Path(args.runs_from) if args.runs_from else figure4.default_runs_dir(args.fidelity)
+    runs_from = Path(args.runs_from).resolve() if args.runs_from else \
+        figure_dir("figure3", args.fidelity, args.results)
+    half = float(load_rules()["evaluators"]["g4_half_window"].value)  # [strain] around max eta
     try:
-        res = figure4.figure3_runs(args.fidelity, runs_from, 15.0, progress=not args.quiet)
+        res = sq.run_sequential(sq.figure3_spec(args.fidelity, upto=15.0), runs_from,
+                                progress=not args.quiet).runs
     except rs.RunFailed as exc:
         print(f"figure5.py: {exc}\nfigure5.py: rerun the same command to resume.", file=sys.stderr)
         return 1
     tr10, tr15 = res[10.0].trajectory, res[15.0].trajectory
     r0 = res[10.0].scene.cell_size / 5.0
     verdict_list = [v for v in evaluate_microstructure({15.0: tr15}, layer_spacing=r0, n_layers=5,
-                                                       g4_half_window=G4_HALF_WINDOW)
+                                                       g4_half_window=half)
                     if v.claim_id.startswith("G4")]
     k = int(np.argmax(tr15.eta))
-    idx = tr15.index_range(tr15.t[k] - G4_HALF_WINDOW, tr15.t[k] + G4_HALF_WINDOW)
+    idx = tr15.index_range(tr15.t[k] - half, tr15.t[k] + half)
     ori = micro.orientation_histogram(micro.near_contact_angles(tr15, idx))
     t_a = float(tr10.t[-1] - res[10.0].start_strain)
     t_b = float(tr15.t[k] - res[15.0].start_strain)
@@ -81,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
             "wall_s_total_runs": float(sum(r.wall_s for r in res.values())),
             "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision()}
     table = VerdictTable("figure5", verdict_list, meta=meta)
-    out = Path(args.out) if args.out else figure4.figure3.default_out("figure5", args.fidelity)
+    out = Path(args.out).resolve() if args.out else figure_dir("figure5", args.fidelity, args.results)
     out.mkdir(parents=True, exist_ok=True)
     buf = io.StringIO()
     w = csv.writer(buf)
@@ -106,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
                  label="compressive axis")
     ax_h.set_xlabel("near-contact pair angle [deg]")
     ax_h.set_ylabel("pairs")
-    ax_h.set_title(f"(c) 15 s$^{{-1}}$, |t - t_max| <= {G4_HALF_WINDOW:g}", fontsize=9)
+    ax_h.set_title(f"(c) 15 s$^{{-1}}$, |t - t_max| <= {half:g}", fontsize=9)
     ax_h.legend(fontsize=8)
     fig.suptitle(f"figure 5, N = 25, fidelity {args.fidelity}", fontsize=9)
     fig.tight_layout()
@@ -115,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     table.write_json(out / "verdicts.json")
     print(table.format())
     print(f"outputs in {out}/")
-    return 0
+    return table.exit_code
 
 
 if __name__ == "__main__":

@@ -47,9 +47,11 @@ were subjected to an additional repulsive force"; figure 3 caption: "For
 gdot >= 12 s^-1, additional repulsion ..."). The rule is decided before the
 run from the shear rate (:func:`is_disordered_rate`), not from the run's
 outcome, because the scene, and so the run's identity, must be fixed before
-it starts. Scripts may pass ``disordered=`` explicitly (figure 14 does, per
-N; the paper's caption has N = 36 without repulsion at 12 and 15 1/s, where
-its runs stayed ordered and ours does not: see ``reproductions/figure14.py``).
+it starts; its threshold is ``[sequential.ordered_rate_limit]`` of
+``reference_data/rules.toml``. Protocols may pass ``disordered=`` explicitly
+(figure 14's does, ``[system_size.repulsion_from]``; the paper's caption has
+N = 36 without repulsion at 12 and 15 1/s, where its runs stayed ordered and ours
+does not: see :mod:`sdrepro.protocols.system_size`).
 
 Units: SD units (lengths in a, time = strain); shear rates in 1/s.
 """
@@ -65,6 +67,7 @@ import numpy as np
 
 from sdrepro import io as sio
 from sdrepro.scene import Scene, SceneError, load_scene
+from sdrepro.validation import load_rules
 
 __all__ = [
     "Fidelity",
@@ -90,8 +93,9 @@ PAPER_RATES: tuple[float, ...] = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 15.0
                                   50.0, 100.0, 200.0)
 
 #: Highest shear rate [1/s] run without overlap repulsion (paper section 3.1:
-#: "For gdot > 10 s^-1 ... an additional repulsive force").
-ORDERED_RATE_LIMIT = 10.0
+#: "For gdot > 10 s^-1 ... an additional repulsive force"), the rule
+#: ``[sequential.ordered_rate_limit]`` of ``reference_data/rules.toml``.
+ORDERED_RATE_LIMIT = float(load_rules()["sequential"]["ordered_rate_limit"].value)
 
 #: Observers every reproduction run declares.
 _OBSERVERS = ["positions", "velocities", "viscosity", "gaps", "steps"]

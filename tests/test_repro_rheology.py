@@ -1,4 +1,5 @@
-"""Run store (``sdrepro.runs``) and the figure 3 reproduction: plumbing and quick physics.
+"""Run store (``sdrepro.runs``), the sequential and system-size protocols
+(``sdrepro.protocols``) and the figure 3/4/5/14 scripts: plumbing and quick physics.
 
 Two kinds of test:
 
@@ -6,6 +7,8 @@ Two kinds of test:
   trip, fidelity levels) with a small deterministic stand-in engine routed
   in through ``sdrepro.cli_run._engine_module`` (fast; also runs with
   NUMBA_DISABLE_JIT=1);
+* the scripts (loaded from their files, never imported from each other): outputs,
+  exit codes, and one results root from any working directory;
 * quick physics with the real engine (marked ``reproduction``): ordered eta at
   5 and 10 s^-1 from a lattice start in claim V3's band, hard spheres far more
   viscous than sliding layers, g(y) layered at 10 s^-1, and the sequential
@@ -29,7 +32,12 @@ import pytest
 
 from sdrepro import cli_run
 from sdrepro import io as sio
+from sdrepro import paths
 from sdrepro import runs as rs
+from sdrepro.analysis.evaluate import evaluate_viscosity
+from sdrepro.protocols import accuracy
+from sdrepro.protocols import sequential as sq
+from sdrepro.protocols import system_size as zs
 from sdrepro.scene import Scene, SceneError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -58,7 +66,11 @@ G1_BAND = (0.0, 0.01)
 # plateau, i.e. about five-fold.
 
 
+INF = math.inf
+
+
 def load_script(name: str):
+    """A reproduction script as a module, from its file (for its ``main``; no sys.path)."""
     path = ROOT / "reproductions" / f"{name}.py"
     spec = importlib.util.spec_from_file_location(f"repro_{name}", path)
     mod = importlib.util.module_from_spec(spec)
@@ -146,6 +158,14 @@ def stub(monkeypatch):
     monkeypatch.setattr(sio, "TRUSTED_MODULES", trusted)
     StubEngine.calls = 0
     return StubEngine
+
+
+def run_protocol(folder, fidelity, rates, *, hard_spheres=True, durations=(None, None),
+                 progress=False, log=lambda s: None, jobs=1):
+    """:func:`sq.run_sequential` on a spec built from these arguments; rate -> run."""
+    spec = sq.SequentialSpec(fidelity, tuple(rates), hard_spheres=hard_spheres,
+                             duration_ordered=durations[0], duration_disordered=durations[1])
+    return sq.run_sequential(spec, folder, progress=progress, log=log, jobs=jobs).runs
 
 
 def tiny(rate, **kw):
@@ -308,8 +328,7 @@ def test_store_needs_a_complete_source(tmp_path, stub):
 
 
 def test_protocol_chains_rates_and_resumes(tmp_path, stub):
-    fig3 = load_script("figure3")
-    res = fig3.run_protocol(tmp_path, "quick", (1.0, 2.0, 5.0), hard_spheres=False,
+    res = run_protocol(tmp_path, "quick", (1.0, 2.0, 5.0), hard_spheres=False,
                             durations=(1.0, 1.0), progress=False, log=lambda s: None)
     assert [r.action for r in res.values()] == ["started"] * 3
     assert res[1.0].scene.particles.init == "random"
@@ -319,7 +338,7 @@ def test_protocol_chains_rates_and_resumes(tmp_path, stub):
     # an interrupted script: the last run lost its summary
     (res[5.0].run_dir / "summary.json").unlink()
     calls = stub.calls
-    again = fig3.run_protocol(tmp_path, "quick", (1.0, 2.0, 5.0), hard_spheres=False,
+    again = run_protocol(tmp_path, "quick", (1.0, 2.0, 5.0), hard_spheres=False,
                               durations=(1.0, 1.0), progress=False, log=lambda s: None)
     assert [r.action for r in again.values()] == ["reused", "reused", "resumed"]
     assert stub.calls == calls  # the resumed run was already at its end: nothing recomputed
@@ -328,17 +347,16 @@ def test_protocol_chains_rates_and_resumes(tmp_path, stub):
 def test_protocol_runs_hard_spheres_in_a_second_process(tmp_path):
     """jobs=2: the gdot* = inf run goes to a second process beside the sequence; its scene
     is the sequential loop's (a jobs=1 rerun reuses it)."""
-    fig3 = load_script("figure3")
     lines = []
-    res = fig3.run_protocol(tmp_path, "quick", (5.0,), hard_spheres=True, durations=(0.3, 0.3),
+    res = run_protocol(tmp_path, "quick", (5.0,), hard_spheres=True, durations=(0.3, 0.3),
                             progress=False, log=lines.append, jobs=2)
-    assert sorted(res) == [5.0, fig3.INF]
-    assert res[fig3.INF].action == "started" and res[fig3.INF].scene.particles.init == "random"
-    assert res[fig3.INF].scene.particles.seed == fig3.SEED_HARD_SPHERE
+    assert sorted(res) == [5.0, INF]
+    assert res[INF].action == "started" and res[INF].scene.particles.init == "random"
+    assert res[INF].scene.particles.seed == sq.SEED_HARD_SPHERE
     assert any("second process" in line for line in lines)
-    again = fig3.run_protocol(tmp_path, "quick", (5.0,), hard_spheres=True, durations=(0.3, 0.3),
+    again = run_protocol(tmp_path, "quick", (5.0,), hard_spheres=True, durations=(0.3, 0.3),
                               progress=False, log=lines.append, jobs=1)
-    assert [again[g].action for g in (5.0, fig3.INF)] == ["reused", "reused"]
+    assert [again[g].action for g in (5.0, INF)] == ["reused", "reused"]
 
 
 # ---------------------------------------------------------------------------
@@ -352,23 +370,27 @@ def _rows(eta: dict, disordered=lambda g: g > 10):
 
 
 def test_figure3_verdicts_pass_on_the_papers_numbers_and_miss_otherwise():
-    fig3 = load_script("figure3")
     # the paper's statements (section 3.1): ~10 at 0.1, ~4 from 1 to 10, ~20 from 20 to 200,
     # hard spheres agreeing with 20..200
     paper = {0.1: 10.0, 0.5: 6.0, 1.0: 4.0, 5.0: 4.0, 10.0: 4.0, 12.0: 10.0, 15.0: 15.0,
              20.0: 20.0, 100.0: 20.0, math.inf: 20.0}
-    t = fig3.verdicts(_rows(paper), {})
-    got = {v.claim_id: v.verdict for v in t.verdicts}
+    t, missing = evaluate_viscosity(_rows(paper))
+    got = {v.claim_id: v.verdict for v in t}
+    assert missing == []
     assert set(got) == {"V1_eta_0p1", "V2_eta_1", "V3_eta_plateau", "V4_critical_shear_rate_N25",
                         "V5_thickening_ratio", "V6_eta_high", "V7_eta_hard_sphere",
                         "V8_shear_thinning"}
     assert all(v == "pass" for v in got.values()), got
     bad = {**paper, 0.5: 12.0, 20.0: 5.0}  # thinning broken, no thickening
-    got = {v.claim_id: v.verdict for v in fig3.verdicts(_rows(bad, lambda g: g > 50), {}).verdicts}
+    got = {v.claim_id: v.verdict for v in evaluate_viscosity(_rows(bad, lambda g: g > 50))[0]}
     assert got["V8_shear_thinning"] != "pass" and got["V5_thickening_ratio"] != "pass"
     assert got["V4_critical_shear_rate_N25"] != "pass" and got["V6_eta_high"] != "pass"
-    few = fig3.verdicts(_rows({5.0: 4.0, 10.0: 4.0}), {})
-    assert "V1_eta_0p1" in few.meta["not_evaluated"]
+    few, missing = evaluate_viscosity(_rows({5.0: 4.0, 10.0: 4.0}))
+    assert "V1_eta_0p1" in missing
+    # a claim whose rates were not run is "not run", neither a pass nor a miss
+    got = {v.claim_id: v.verdict for v in few}
+    assert got["V1_eta_0p1"] == got["V5_thickening_ratio"] == "not run"
+    assert got["V3_eta_plateau"] == "pass" and len(got) == 8
 
 
 # ---------------------------------------------------------------------------
@@ -429,7 +451,6 @@ def test_hard_spheres_are_far_more_viscous_than_sliding_layers(ordered_runs, tmp
 @needs_jit
 @pytest.mark.reproduction
 def test_sequential_protocol_on_three_rates_resumes_and_reuses(tmp_path, monkeypatch):
-    fig3 = load_script("figure3")
     fid = dataclasses.replace(rs.FIDELITY["quick"], checkpoint_every=0.5, sample_every=0.1)
     rates = (0.1, 0.2, 0.5)
     real = cli_run.RunDriver.save_checkpoint
@@ -445,11 +466,11 @@ def test_sequential_protocol_on_three_rates_resumes_and_reuses(tmp_path, monkeyp
     monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", flaky)
     kw = dict(hard_spheres=False, durations=(1.0, 1.0), progress=False, log=lambda s: None)
     with pytest.raises(rs.RunFailed):
-        fig3.run_protocol(tmp_path, fid, rates, **kw)
+        run_protocol(tmp_path, fid, rates, **kw)
     monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", real)
     assert (tmp_path / "runs" / "gdot_0p1" / "summary.json").is_file()
     assert not (tmp_path / "runs" / "gdot_0p2" / "summary.json").exists()
-    res = fig3.run_protocol(tmp_path, fid, rates, **kw)
+    res = run_protocol(tmp_path, fid, rates, **kw)
     assert [r.action for r in res.values()] == ["reused", "resumed", "started"]
     assert res[0.2].metadata["resumes"] == 1
     for r in res.values():
@@ -457,9 +478,9 @@ def test_sequential_protocol_on_three_rates_resumes_and_reuses(tmp_path, monkeyp
         t, eta = r.eta
         assert t[-1] == pytest.approx(1.0) and np.all(np.isfinite(eta))
     np.testing.assert_array_equal(res[0.5].trajectory.positions[0], res[0.2].final_positions)
-    rows = {g: fig3.analyse(r) for g, r in res.items()}
+    rows = {g: sq.analyse_run(r) for g, r in res.items()}
     assert all(np.isfinite(rows[g]["eta_mean"]) for g in rates)
-    again = fig3.run_protocol(tmp_path, fid, rates, **kw)
+    again = run_protocol(tmp_path, fid, rates, **kw)
     assert [r.action for r in again.values()] == ["reused"] * 3
     assert json.loads((res[0.1].run_dir / "runstore.json").read_text())["complete"]
 
@@ -470,23 +491,34 @@ def short_quick(monkeypatch):
         rs.FIDELITY["quick"], duration_ordered=2.0, duration_disordered=1.0, checkpoint_every=1.0))
 
 
+def exit_code_of(verdicts_json: Path) -> int:
+    """What a script must exit with (``VerdictTable.exit_code``): 1 iff any claim misses."""
+    v = json.loads(verdicts_json.read_text())["verdicts"]
+    return int(any(x["verdict"] == "miss" for x in v.values()))
+
+
 def test_figure_scripts_write_their_outputs_and_share_runs(tmp_path, stub, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     short_quick(monkeypatch)
     fig3, fig4, fig5 = load_script("figure3"), load_script("figure4"), load_script("figure5")
     f3 = tmp_path / "f3"
-    assert fig3.main(["--fidelity", "quick", "--out", str(f3), "--quiet"]) == 0
+    # the stand-in's eta ~ 4 at every rate misses V1 (near 10 at 0.1 1/s): exit status 1
+    assert fig3.main(["--fidelity", "quick", "--out", str(f3), "--quiet"]) == 1
+    assert exit_code_of(f3 / "verdicts.json") == 1
     v3 = json.loads((f3 / "verdicts.json").read_text())
+    assert v3["verdicts"]["V1_eta_0p1"]["verdict"] == "miss"
     assert {k[:2] for k in v3["verdicts"]} == {f"V{i}" for i in range(1, 9)}
     assert v3["meta"]["fidelity"] == "quick" and "wall_s_runs" in v3["meta"]
     assert (f3 / "figure3.png").stat().st_size > 0
     with open(f3 / "figure3.csv") as fh:
-        assert len(fh.read().splitlines()) == 1 + len(fig3.QUICK_RATES) + 1
+        assert len(fh.read().splitlines()) == 1 + len(sq.QUICK_RATES) + 1
     calls = stub.calls
-    assert fig4.main(["--fidelity", "quick", "--runs-from", str(f3), "--out",
-                      str(tmp_path / "f4"), "--quiet"]) == 0
-    assert fig5.main(["--fidelity", "quick", "--runs-from", str(f3), "--out",
-                      str(tmp_path / "f5"), "--quiet"]) == 0
+    rc4 = fig4.main(["--fidelity", "quick", "--runs-from", str(f3), "--out",
+                     str(tmp_path / "f4"), "--quiet"])
+    rc5 = fig5.main(["--fidelity", "quick", "--runs-from", str(f3), "--out",
+                     str(tmp_path / "f5"), "--quiet"])
+    assert rc4 == exit_code_of(tmp_path / "f4" / "verdicts.json")
+    assert rc5 == exit_code_of(tmp_path / "f5" / "verdicts.json")
     assert stub.calls == calls  # figures 4 and 5 reused figure 3's runs
     v4 = json.loads((tmp_path / "f4" / "verdicts.json").read_text())["verdicts"]
     v5 = json.loads((tmp_path / "f5" / "verdicts.json").read_text())["verdicts"]
@@ -500,17 +532,21 @@ def test_figure14_runs_the_history_test_and_judges_z1_to_z4(tmp_path, stub, monk
     monkeypatch.chdir(tmp_path)
     short_quick(monkeypatch)
     fig14 = load_script("figure14")
-    assert fig14.main(["--fidelity", "quick", "--out", str(tmp_path / "f14"), "--sizes",
-                       "36,100", "--quiet"]) == 0
+    rc = fig14.main(["--fidelity", "quick", "--out", str(tmp_path / "f14"), "--sizes",
+                     "36,100", "--quiet"])
+    assert rc == exit_code_of(tmp_path / "f14" / "verdicts.json")
     v = json.loads((tmp_path / "f14" / "verdicts.json").read_text())
     assert set(v["verdicts"]) == {"Z1_eta_ordered_all_N", "Z2_eta_high_N36", "Z3_critical_N36",
                                   "Z4_metastability"}
+    # without N = 25 and 81, Z1 (every N) is not shown: "not run" when N = 36 and 100 hold
+    z1 = v["verdicts"]["Z1_eta_ordered_all_N"]
+    assert z1["verdict"] == "not run" and "N = 25, 81" in z1["reason"]
     z4 = v["verdicts"]["Z4_metastability"]["value"]
     assert set(z4) == {"N=36,from=1", "N=36,from=5", "N=100,from=1", "N=100,from=5"}
     src = json.loads((tmp_path / "f14" / "runs" / "n100_from1_gdot_10" / "metadata.json")
                      .read_text())["scene"]["particles"]
     assert src["init"] == "run" and src["path"].endswith("n100_gdot_1")
-    # overlap repulsion above 10 1/s for N = 36 too (figure14.REPULSION_FROM: ours disorders
+    # overlap repulsion above 10 1/s for N = 36 too ([system_size.repulsion_from]: ours disorders
     # at 12 1/s, where the paper's N = 36 stayed ordered), none at 10 1/s
     s15 = json.loads((tmp_path / "f14" / "runs" / "n36_gdot_15" / "metadata.json").read_text())
     assert "overlap_repulsion" in s15["scene"]["effects"]
@@ -522,14 +558,13 @@ def test_figure14_runs_the_history_test_and_judges_z1_to_z4(tmp_path, stub, monk
 
 def test_a_disordered_setup_that_stays_ordered_is_extended_and_then_reused(tmp_path, stub,
                                                                           monkeypatch):
-    fig3 = load_script("figure3")
     kw = dict(hard_spheres=False, durations=(3.0, 1.0), progress=False, log=lambda s: None)
-    res = fig3.run_protocol(tmp_path, "quick", (12.0,), **kw)[12.0]
+    res = run_protocol(tmp_path, "quick", (12.0,), **kw)[12.0]
     # the stand-in never disorders: the 1-strain disordered run became a 3-strain one
     assert res.scene.overlap_repulsion is not None
     assert res.eta[0][-1] == pytest.approx(3.0) and res.metadata["resumes"] == 1
     calls = stub.calls
-    again = fig3.run_protocol(tmp_path, "quick", (12.0,), **kw)[12.0]
+    again = run_protocol(tmp_path, "quick", (12.0,), **kw)[12.0]
     assert again.action == "reused" and stub.calls == calls
     # interrupted during an extension: the next call resumes it, not restarts it
     kw4 = dict(kw, durations=(4.0, 1.0))
@@ -544,10 +579,10 @@ def test_a_disordered_setup_that_stays_ordered_is_extended_and_then_reused(tmp_p
 
     monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", flaky)
     with pytest.raises(rs.RunFailed):
-        fig3.run_protocol(tmp_path, "quick", (12.0,), **kw4)
+        run_protocol(tmp_path, "quick", (12.0,), **kw4)
     monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", real)
     assert not (res.run_dir / "summary.json").exists()
-    done = fig3.run_protocol(tmp_path, "quick", (12.0,), **kw4)[12.0]
+    done = run_protocol(tmp_path, "quick", (12.0,), **kw4)[12.0]
     assert done.action == "resumed" and done.eta[0][-1] == pytest.approx(4.0)
     assert done.metadata["resumes"] == 3
 
@@ -560,10 +595,9 @@ def test_accuracy_sweep_error_falls_with_the_tolerance(tmp_path):
     atol is tightened. Judged against the atol = 1e-9 run (the paper-fidelity AB4 run the
     sweep reports against has an error of its own, ~1e-6 here): 1e-4 -> 1e-7 must cut the
     error at least 30-fold, and the tighter runs take more steps."""
-    fig3 = load_script("figure3")
     cases = {10.0: dict(init="perturbed", duration=1.0, t_e=0.0, sample_every=0.05)}
     settings = {"ordered": [(1e-4, 1e-2), (1e-7, 1e-2), (1e-9, 1e-2)], "disordered": []}
-    rows = fig3.accuracy_sweep(tmp_path, cases=cases, settings=settings, progress=False,
+    rows = accuracy.accuracy_sweep(tmp_path, cases=cases, settings=settings, progress=False,
                                log=lambda *a: None)
     loose, tight, ref = rows["10"]["points"]
     err = [abs(p["eta_mean"] - ref["eta_mean"]) for p in (loose, tight)]
@@ -577,9 +611,8 @@ def test_figure4_continues_a_run_and_joins_the_trajectories(tmp_path, stub):
     """G3's longer 12 s^-1 record: a figure-3 run continued with the same scene to a
     given total length, joined to one trajectory with strictly increasing strain and
     no repeated sample; reused on a second call."""
-    fig4 = load_script("figure4")
     src = rs.ensure_run(tiny(12.0, duration=2.0), tmp_path / "src", progress=False)
-    cont, joined = fig4.continued(src, 5.0, tmp_path / "cont", progress=False)
+    cont, joined = sq.continued(src, 5.0, tmp_path / "cont", progress=False)
     a = src.trajectory
     assert cont.scene.particles.init == "run" and cont.scene.duration == pytest.approx(3.0)
     a_d, c_d = src.scene.to_dict(), cont.scene.to_dict()
@@ -590,21 +623,20 @@ def test_figure4_continues_a_run_and_joins_the_trajectories(tmp_path, stub):
     assert joined.n_samples == a.n_samples + cont.trajectory.n_samples - 1
     assert np.array_equal(joined.positions[:a.n_samples], a.positions)
     calls = stub.calls
-    again, _ = fig4.continued(src, 5.0, tmp_path / "cont", progress=False)
+    again, _ = sq.continued(src, 5.0, tmp_path / "cont", progress=False)
     assert stub.calls == calls and again.action == "reused"
 
 
 def test_figure14_stored_prefix_stops_at_the_first_incomplete_run(tmp_path):
     """``figure14.py --stored-only`` analyses each N's protocol up to its first rate
     without a complete stored run (summary.json), and runs nothing."""
-    fig14 = load_script("figure14")
     for g, complete in ((0.1, True), (0.2, True), (0.5, False), (1.0, True)):
         d = tmp_path / "runs" / rs.rate_label(g, "n100_gdot")
         d.mkdir(parents=True)
         if complete:
             (d / "summary.json").write_text("{}")
-    assert fig14.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n100_gdot") == (0.1, 0.2)
-    assert fig14.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n81_gdot") == ()
+    assert zs.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n100_gdot") == (0.1, 0.2)
+    assert zs.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n81_gdot") == ()
 
 
 def test_run_failed_crosses_a_process_boundary():
@@ -616,3 +648,102 @@ def test_run_failed_crosses_a_process_boundary():
     back = pickle.loads(pickle.dumps(exc))
     assert isinstance(back, rs.RunFailed)
     assert (back.run_dir, back.exit_code, str(back)) == (exc.run_dir, 1, str(exc))
+
+
+def test_a_script_run_from_another_directory_writes_under_the_same_results_root(
+        tmp_path, stub, monkeypatch):
+    """The results root is one rule (:func:`sdrepro.paths.results_root`), not the working
+    directory: figure 3 run from two directories uses one run store (the second run reuses
+    the first's runs) and writes nothing where it was started; ``--results`` moves it."""
+    short_quick(monkeypatch)
+    repo = tmp_path / "checkout"
+    monkeypatch.setattr(paths, "checkout_root", lambda: repo)
+    monkeypatch.delenv(paths.RESULTS_ENV, raising=False)
+    fig3 = load_script("figure3")
+    argv = ["--fidelity", "quick", "--rates", "5", "--no-hard-spheres", "--quiet", "--no-plot"]
+    calls = []
+    for where in ("a", "b/c"):
+        cwd = tmp_path / where
+        cwd.mkdir(parents=True)
+        monkeypatch.chdir(cwd)
+        fig3.main(argv)
+        calls.append(stub.calls)
+        assert list(cwd.iterdir()) == []  # nothing where it was started
+        assert (repo / "results" / "figure3-quick" / "verdicts.json").is_file()
+    assert calls[0] > 0 and calls[1] == calls[0]  # the second start reused the first's run
+    assert rs.load_run(repo / "results" / "figure3-quick" / "runs" / "gdot_5").summary["complete"]
+    other = tmp_path / "elsewhere"
+    fig3.main(argv + ["--results", str(other)])
+    assert (other / "figure3-quick" / "verdicts.json").is_file()
+    assert stub.calls > calls[1]  # a new root: a new run store
+
+
+def test_rules_table_is_complete_and_read_by_the_protocols():
+    """Every rule has value, unit, meaning and source; the protocols and evaluators take
+    their parameters from it (the disorder rule of the run store, the analysis rule)."""
+    from sdrepro.analysis import evaluate
+    from sdrepro.validation import Rule, load_rules
+
+    rules = load_rules()
+    assert {"sequential", "system_size", "evaluators"} <= set(rules)
+    for table, entries in rules.items():
+        for name, r in entries.items():
+            assert isinstance(r, Rule) and r.meaning and r.source, (table, name)
+    assert rs.ORDERED_RATE_LIMIT == rules["sequential"]["ordered_rate_limit"].value
+    assert evaluate.MIN_GROWTH_DECADES == rules["evaluators"]["min_growth_decades"].value
+    spec = sq.SequentialSpec("quick", (10.0, 12.0))
+    assert [spec.is_disordered(g) for g in (10.0, 12.0, INF)] == [False, True, True]
+    n36 = sq.SequentialSpec("quick", (10.0, 12.0), n=36,
+                            disordered_from=rules["system_size"]["repulsion_from"].value)
+    assert [n36.is_disordered(g) for g in (10.0, 12.0)] == [False, True]
+
+
+def test_rules_loader_names_a_bad_entry(tmp_path):
+    from sdrepro.validation import load_rules
+
+    bad = tmp_path / "rules.toml"
+    bad.write_text('[sequential.x]\nvalue = 1.0\nunit = ""\nmeaning = "m"\n')
+    with pytest.raises(ValueError, match=r"\[sequential\.x\].*missing field\(s\) source"):
+        load_rules(bad)
+    bad.write_text('[sequential.x]\nvalue = 1.0\nunit = ""\nmeaning = "m"\nsource = "s"\n'
+                   'extra = 2\n')
+    with pytest.raises(ValueError, match="unknown field"):
+        load_rules(bad)
+
+
+def test_protocol_specs_reject_bad_input_naming_the_field():
+    with pytest.raises(ValueError, match="rates"):
+        sq.SequentialSpec("quick", (5.0, 1.0))
+    with pytest.raises(ValueError, match="^n:"):
+        sq.SequentialSpec("quick", (1.0,), n=30)
+    with pytest.raises(ValueError, match="first_path"):
+        sq.SequentialSpec("quick", (1.0,), first_init="run")
+    with pytest.raises(ValueError, match="fidelity"):
+        sq.SequentialSpec("fast", (1.0,))
+    with pytest.raises(ValueError, match="sizes"):
+        zs.SystemSizeSpec("quick", (25, 49))
+    with pytest.raises(ValueError, match="--sizes"):
+        zs.parse_sizes("25,x")
+    with pytest.raises(ValueError, match="--rates"):
+        sq.parse_rates("1,0.5", "quick")
+
+
+def test_thin_scripts():
+    """Figures 3, 4, 5, 14 and the parameter claims: under 150 lines, no sys.path, no
+    script imported by another (issue 13 item 2)."""
+    names = ("figure3", "figure4", "figure5", "figure14", "parameters")
+    for name in names:
+        text = (ROOT / "reproductions" / f"{name}.py").read_text()
+        assert len(text.splitlines()) < 150, name
+        assert "sys.path" not in text, name
+        assert not any(line.startswith(("import figure", "from figure", "import _"))
+                       for line in text.splitlines()), name
+
+
+def test_parameter_claims_are_judged_by_their_script(tmp_path):
+    params = load_script("parameters")
+    assert params.main(["--out", str(tmp_path)]) == 0
+    v = json.loads((tmp_path / "verdicts.json").read_text())["verdicts"]
+    assert set(v) == {"tau", "gdot_star_per_gdot", "phi_a", "R0", "peclet_critical", "tau1",
+                      "N3_protocol"}
+    assert all(x["verdict"] == "pass" for x in v.values()), v

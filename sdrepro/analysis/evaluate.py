@@ -11,9 +11,16 @@ band (e.g. O1 at four shear rates) the value is a mapping and the verdict
 passes only if every value is in the band (checked with
 :func:`sdrepro.validation.in_band`).
 
+Every rule parameter (psi thresholds, fit floors, growth decades, g(y) bins, the
+critical-rate rule, ...) comes from ``reference_data/rules.toml`` through
+:func:`sdrepro.validation.load_rules`; the defaults of these functions are the
+values the reproductions use.
+
 Which function computes each claim (see the individual docstrings for rules):
 
 =====================  ======================================================
+V1-V8                  :func:`evaluate_viscosity` on the rows of
+                       :func:`sdrepro.protocols.sequential.analyse_run`
 G1                     :func:`microstructure.between_layer_fraction` at 10 s^-1
 G2                     the same at 15 and inf, :func:`microstructure.l1_distance`
 G3                     between-layer fractions 10 < 12 < 15 and
@@ -28,7 +35,8 @@ D1, D2, D3, D4         :func:`growth.growth_window`, :func:`growth.rates_increas
                        :func:`growth.saturation`, :func:`growth.relative_difference`
 F1, F2, F3             :func:`fourier.window_spectra`, :func:`fourier.dominant_frequency`,
                        :func:`fourier.growing_peaks`, :func:`fourier.growth_at`
-Z1, Z2                 time averages (:func:`timeseries.time_average`) in band
+Z1, Z2                 time averages (:func:`timeseries.time_average`) in band;
+                       :func:`evaluate_size_study` on the rows of figure 14
 Z3                     :func:`critical_shear_rate`
 Z4                     run outcomes (disordered or not) from the four history runs
 Z5                     :func:`growth.growth_window` on Delta y_D for every N
@@ -47,11 +55,15 @@ from sdrepro.analysis import growth as _grow
 from sdrepro.analysis import microstructure as _micro
 from sdrepro.analysis import onset as _onset
 from sdrepro.analysis.trajectory import Trajectory
-from sdrepro.validation import Verdict, in_band, judge, load_claims
+from sdrepro.validation import (Verdict, in_band, judge, judge_all_in_band, load_claims,
+                                load_rules, not_run)
 
 __all__ = [
     "MIN_GROWTH_DECADES",
     "critical_shear_rate",
+    "critical_rate",
+    "evaluate_viscosity",
+    "evaluate_size_study",
     "evaluate_microstructure",
     "evaluate_onset",
     "evaluate_doublets",
@@ -59,11 +71,18 @@ __all__ = [
     "evaluate_system_size",
 ]
 
+#: The ``[evaluators]`` table of ``rules.toml`` (:func:`sdrepro.validation.load_rules`).
+_RULES = load_rules()["evaluators"]
+
+
+def _rule(name: str):
+    return _RULES[name].value
+
+
 #: Least growth of Delta y_D over the fitted window for claims D1 and Z5
-#: [decades]: an exponential fit over less than a factor 10 is not taken as
-#: evidence of exponential growth (the paper's growth spans many decades,
-#: figures 8 and 16).
-MIN_GROWTH_DECADES = 1.0
+#: [decades] (``[evaluators.min_growth_decades]``): an exponential fit over less
+#: than a factor 10 is not taken as evidence of exponential growth.
+MIN_GROWTH_DECADES = float(_rule("min_growth_decades"))
 
 INF = math.inf
 
@@ -109,10 +128,115 @@ def lowest_disordering_rate(disorders: Mapping[float, bool]) -> float:
     return float(rates[0]) if rates else INF
 
 
+#: The readings of "critical shear rate" ``[evaluators.critical_rate_rule]`` may name.
+CRITICAL_RATE_RULES = {"first_order_to_disorder": "critical_shear_rate",
+                       "lowest_disordering_rate": "lowest_disordering_rate"}
+
+
+def critical_rate(disorders: Mapping[float, bool],
+                  ordered: Mapping[float, bool] | None = None) -> float:
+    """The critical shear rate [s^-1] by the rule ``[evaluators.critical_rate_rule]``
+    (V4, Z3): :func:`critical_shear_rate` or :func:`lowest_disordering_rate`."""
+    name = _rule("critical_rate_rule")
+    if name == "first_order_to_disorder":
+        return critical_shear_rate(disorders, ordered)
+    if name == "lowest_disordering_rate":
+        return lowest_disordering_rate(disorders)
+    raise ValueError(f"rules.toml [evaluators.critical_rate_rule]: unknown rule {name!r}; "
+                     f"choose one of {', '.join(CRITICAL_RATE_RULES)}")
+
+
+def _disorder_rule_text() -> str:
+    return (f"a run disorders when psi < {float(_rule('psi_disordered')):g} for >= "
+            f"{float(_rule('min_disordered_strain')):g} strain ending after T_e; random starts "
+            f"that never order excluded")
+
+
+# ---------------------------------------------------------------- viscosity (figure 3)
+def evaluate_viscosity(rows: Mapping[float, Mapping], *, claims=None,
+                       deviations=None) -> tuple[list[Verdict], list[str]]:
+    """Claims V1-V8 from the sequential protocol's per-rate rows (figure 3).
+
+    Args:
+        rows: shear rate [s^-1] (inf = hard spheres) -> a row of
+            :func:`sdrepro.protocols.sequential.analyse_run` (``eta_mean``,
+            ``disordered``, ``ordered`` are used).
+
+    Returns:
+        (verdicts in claim order, ids of the claims whose rates were not run); a claim
+        without its rates is a :func:`sdrepro.validation.not_run` verdict.
+    """
+    claims = _claims(claims)
+    eta = {g: r["eta_mean"] for g, r in rows.items()}
+    out: list[Verdict] = []
+    missing: list[str] = []
+
+    def have(*gs):
+        return all(g in eta for g in gs)
+
+    def skip(cid, need):
+        missing.append(cid)
+        out.append(not_run(cid, f"needs {need}, not in this run set", claims=claims))
+
+    kw = dict(claims=claims, deviations=deviations)
+    if have(0.1):
+        out.append(judge("V1_eta_0p1", eta[0.1], reason="eta-bar at 0.1 s^-1", **kw))
+    else:
+        skip("V1_eta_0p1", "0.1 s^-1")
+    if have(1.0):
+        out.append(judge("V2_eta_1", eta[1.0], reason="eta-bar at 1 s^-1", **kw))
+    else:
+        skip("V2_eta_1", "1 s^-1")
+    plateau = {g: v for g, v in eta.items() if 1.0 <= g <= 10.0}
+    if plateau:
+        out.append(judge_all_in_band("V3_eta_plateau", plateau,
+                                     reason="every rate in [1, 10] s^-1", **kw))
+    else:
+        skip("V3_eta_plateau", "a rate in [1, 10] s^-1")
+    dis = {g: r["disordered"] for g, r in rows.items() if g != INF}
+    kept = {g: r["ordered"] for g, r in rows.items() if g != INF}
+    if dis:
+        out.append(judge("V4_critical_shear_rate_N25", critical_rate(dis, kept),
+                         reason="first order-to-disorder transition on increasing gdot (lowest "
+                                "disordering rate above one that kept its layers; "
+                                + _disorder_rule_text() + "); disordered: "
+                                + ", ".join(f"{g:g}" for g, d in sorted(dis.items()) if d)
+                                + f"; lowest disordering rate at all: "
+                                  f"{lowest_disordering_rate(dis):g}", **kw))
+    else:
+        skip("V4_critical_shear_rate_N25", "finite shear rates")
+    if have(10.0, 20.0):
+        out.append(judge("V5_thickening_ratio", eta[20.0] / eta[10.0],
+                         reason="eta-bar(20) / eta-bar(10)", **kw))
+    else:
+        skip("V5_thickening_ratio", "10 and 20 s^-1")
+    high = {g: v for g, v in eta.items() if 20.0 <= g <= 200.0}
+    if high:
+        out.append(judge_all_in_band("V6_eta_high", high, reason="every rate in [20, 200] s^-1",
+                                     **kw))
+    else:
+        skip("V6_eta_high", "a rate in [20, 200] s^-1")
+    if INF in eta and high:
+        out.append(judge("V7_eta_hard_sphere", eta[INF] / float(np.mean(list(high.values()))),
+                         reason="eta-bar(inf) / mean eta-bar over 20..200 s^-1", **kw))
+    else:
+        skip("V7_eta_hard_sphere", "gdot* = inf and a rate in [20, 200] s^-1")
+    thin = [(g, v) for g, v in sorted(eta.items()) if 0.1 <= g <= 1.0]
+    if len(thin) >= 2:
+        vals = [v for _, v in thin]
+        ok = all(b < a for a, b in zip(vals, vals[1:]))
+        out.append(judge("V8_shear_thinning", {f"{g:g}": v for g, v in thin}, passed=ok,
+                         reason="eta-bar strictly decreasing over 0.1..1 s^-1", **kw))
+    else:
+        skip("V8_shear_thinning", "two rates in [0.1, 1] s^-1")
+    return out, missing
+
+
 # ---------------------------------------------------------------- microstructure
 def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_layers: int,
-                            windows: Mapping | None = None, bin_width: float = 0.05,
-                            g4_half_window: float = 1.0, claims=None, deviations=None) -> list[Verdict]:
+                            windows: Mapping | None = None, bin_width: float | None = None,
+                            g4_half_window: float | None = None, claims=None,
+                            deviations=None) -> list[Verdict]:
     """Claims G1-G4 from trajectories keyed by shear rate (10, 12, 15, math.inf).
 
     Args:
@@ -120,35 +244,46 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
         layer_spacing: layer spacing [a] (R0 for N = 25).
         n_layers: layers in the cell (5 for N = 25).
         windows: shear rate -> (t_e, t_s) averaging interval; default whole run.
-        bin_width: g(y) bin width [a].
+        bin_width: g(y) bin width [a]; default ``[evaluators.g_bin_width]``.
         g4_half_window: G4 uses the samples within this many strain units of
             the eta maximum at 15 s^-1 (the paper's figure 5b is the
-            configuration at that maximum; a short window adds statistics).
+            configuration at that maximum; a short window adds statistics);
+            default ``[evaluators.g4_half_window]``.
+
+    The between-layer half-width (G1-G3), G2's fraction floor, G3's psi thresholds
+    and G4's angular tolerance are ``rules.toml [evaluators]`` entries.
     """
     claims = _claims(claims)
     windows = windows or {}
+    bin_width = float(_rule("g_bin_width")) if bin_width is None else bin_width
+    g4_half_window = float(_rule("g4_half_window")) if g4_half_window is None else g4_half_window
+    half_width = float(_rule("g1_peak_half_width"))
+    min_frac = float(_rule("g2_min_fraction"))
+    tol_deg = float(_rule("g4_tolerance_deg"))
     frac, gy = {}, {}
     y_max = min(tr.hy for tr in trajectories.values()) / 2.0
     for key, tr in trajectories.items():
         idx = tr.index_range(*windows.get(key, (None, None)))
-        frac[key] = _micro.layer_fraction(tr, layer_spacing, idx)
+        frac[key] = _micro.layer_fraction(tr, layer_spacing, idx, half_width=half_width)
         gy[key] = _micro.g_of_y(tr, idx, bin_width=bin_width, y_max=y_max)
     out = []
     if 10.0 in frac:
         out.append(judge("G1_layers_at_10", frac[10.0], claims=claims, deviations=deviations,
-                         reason="between-layer fraction of g(y), |y - k R0| > 0.5"))
+                         reason=f"between-layer fraction of g(y), |y - k R0| > {half_width:g}"))
     if all(k in frac for k in (10.0, 15.0, INF)):
         l1_inf = _micro.l1_distance(gy[15.0], gy[INF])
         l1_10 = _micro.l1_distance(gy[15.0], gy[10.0])
-        ok = frac[15.0] > 0.10 and frac[INF] > 0.10 and l1_inf < l1_10
+        ok = frac[15.0] > min_frac and frac[INF] > min_frac and l1_inf < l1_10
         out.append(judge("G2_disordered_at_15",
                          {"fraction_15": frac[15.0], "fraction_inf": frac[INF],
                           "L1_15_inf": l1_inf, "L1_15_10": l1_10},
                          passed=ok, claims=claims, deviations=deviations,
-                         reason="needs fractions > 0.10 and L1(15, inf) < L1(15, 10)"))
+                         reason=f"needs fractions > {min_frac:.2f} and L1(15, inf) < L1(15, 10)"))
     if all(k in frac for k in (10.0, 12.0, 15.0)):
         tr = trajectories[12.0]
-        inter = _micro.order_intermittency(tr, n_layers)
+        inter = _micro.order_intermittency(tr, n_layers, psi_ordered=float(_rule("psi_ordered")),
+                                           psi_disordered=float(_rule("psi_disordered")),
+                                           min_duration=float(_rule("min_disordered_strain")))
         ok = frac[10.0] < frac[12.0] < frac[15.0] and inter.alternates
         out.append(judge("G3_intermittent_at_12",
                          {"fraction_10": frac[10.0], "fraction_12": frac[12.0], "fraction_15": frac[15.0],
@@ -164,9 +299,11 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
         out.append(judge("G4_clusters",
                          {"t_eta_max": float(tr.t[k]), "peak_deg": ori.peak_deg,
                           "axial_mean_deg": ori.axial_mean_deg, "n_pairs": ori.n_pairs},
-                         passed=ori.peaks_near(), claims=claims, deviations=deviations,
-                         reason="near-contact (gap < 0.01) pair orientation: histogram peak and axial "
-                                "mean within 22.5 deg of the compressive axis (135 deg)"))
+                         passed=ori.peaks_near(tolerance_deg=tol_deg), claims=claims,
+                         deviations=deviations,
+                         reason=f"near-contact (gap < {_micro.NEAR_CONTACT_GAP:g}) pair orientation: "
+                                f"histogram peak and axial mean within {tol_deg:g} deg of the "
+                                f"compressive axis ({_micro.COMPRESSIVE_AXIS_DEG:g} deg)"))
     return out
 
 
@@ -370,9 +507,14 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
                          history: Mapping[tuple, bool] | None = None,
                          rate_before_thickening: Mapping[int, tuple] | None = None,
                          delta_y: Mapping[int, tuple] | None = None,
-                         r2_min: float = 0.95, min_points: int = 5, claims=None,
-                         deviations=None) -> list[Verdict]:
-    """Claims Z1-Z5 (``min_points`` as in :func:`evaluate_doublets`).
+                         r2_min: float | None = None, min_points: int | None = None,
+                         claims=None, deviations=None) -> list[Verdict]:
+    """Claims Z1-Z5 (``r2_min``, ``min_points``: default ``[evaluators.fit_r2_min]``,
+    ``[evaluators.min_fit_points]``, the window floor figure 16's Z5 uses).
+
+    A claim for every N (Z1; Z4 for N = 36 and 100) whose present values all hold
+    but whose run set lacks some N is "not run" (:func:`sdrepro.validation.not_run`):
+    it is not shown, and not failed; a present value that fails is a miss.
 
     Args:
         eta_before_thickening: N -> time-averaged eta at the highest ordered rate.
@@ -388,36 +530,51 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
         delta_y: N -> ``(t, Delta y_D)`` at 20 s^-1.
     """
     claims = _claims(claims)
+    r2_min = float(_rule("fit_r2_min")) if r2_min is None else r2_min
+    min_points = int(_rule("min_fit_points")) if min_points is None else min_points
     out = []
     if eta_before_thickening:
         band = claims["Z1_eta_ordered_all_N"].band
         missing = sorted({25, 36, 81, 100} - set(eta_before_thickening))
-        out.append(judge("Z1_eta_ordered_all_N", dict(eta_before_thickening),
-                         passed=_all_in_band(eta_before_thickening, band) and not missing,
-                         claims=claims, deviations=deviations,
-                         reason=f"every N in band {band}"
-                         + ("; rates: " + ", ".join(
-                             f"N = {n}: {g:g} 1/s ({'disorders above' if above else 'highest rate run'})"
-                             for n, (g, above) in sorted(rate_before_thickening.items()))
-                            if rate_before_thickening else "")
-                         + (f"; not run for N = {', '.join(map(str, missing))}, so the claim "
-                            "for all N is not shown" if missing else "")))
+        held = _all_in_band(eta_before_thickening, band)
+        reason = (f"every N in band {band}"
+                  + ("; rates: " + ", ".join(
+                      f"N = {n}: {g:g} 1/s ({'disorders above' if above else 'highest rate run'})"
+                      for n, (g, above) in sorted(rate_before_thickening.items()))
+                     if rate_before_thickening else "")
+                  + (f"; not run for N = {', '.join(map(str, missing))}, so the claim "
+                     "for all N is not shown" if missing else ""))
+        if held and missing:
+            out.append(not_run("Z1_eta_ordered_all_N", reason + "; measured: " + ", ".join(
+                f"N = {n}: {v:.4g}" for n, v in sorted(eta_before_thickening.items())),
+                claims=claims))
+        else:
+            out.append(judge("Z1_eta_ordered_all_N", dict(eta_before_thickening),
+                             passed=held and not missing, claims=claims, deviations=deviations,
+                             reason=reason))
     if eta_high_n36:
         band = claims["Z2_eta_high_N36"].band
         out.append(judge("Z2_eta_high_N36", dict(eta_high_n36), passed=_all_in_band(eta_high_n36, band),
                          claims=claims, deviations=deviations, reason=f"every rate >= 20 in band {band}"))
     if disorders_n36:
-        out.append(judge("Z3_critical_N36", critical_shear_rate(disorders_n36, ordered_n36), claims=claims,
+        out.append(judge("Z3_critical_N36", critical_rate(disorders_n36, ordered_n36), claims=claims,
                          deviations=deviations,
                          reason="first order-to-disorder transition on increasing gdot "
                                 "(lowest disordering rate above an ordered one)"))
     if history:
         expected = {(36, 1.0): True, (36, 5.0): False, (100, 1.0): True, (100, 5.0): False}
         got = {k: bool(history.get(k)) for k in expected if k in history}
-        ok = len(got) == 4 and all(got[k] == v for k, v in expected.items())
-        out.append(judge("Z4_metastability", {f"N={n},from={s:g}": v for (n, s), v in got.items()},
-                         passed=ok, claims=claims, deviations=deviations,
-                         reason="disorders from 1 s^-1 start, stays ordered from 5 s^-1 start, N = 36 and 100"))
+        held = all(got[k] == expected[k] for k in got)
+        value = {f"N={n},from={s:g}": v for (n, s), v in got.items()}
+        reason = "disorders from 1 s^-1 start, stays ordered from 5 s^-1 start, N = 36 and 100"
+        if held and len(got) < 4:
+            absent = ", ".join(f"N = {n} from {s:g}" for n, s in expected if (n, s) not in got)
+            out.append(not_run("Z4_metastability", f"{reason}; not run: {absent}; measured: "
+                               + ", ".join(f"{k}: {'disordered' if v else 'ordered'}"
+                                           for k, v in value.items()), claims=claims))
+        else:
+            out.append(judge("Z4_metastability", value, passed=held and len(got) == 4,
+                             claims=claims, deviations=deviations, reason=reason))
     if delta_y:
         res = {}
         for n, (t, y) in sorted(delta_y.items()):
@@ -428,6 +585,52 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
             except ValueError:
                 res[n] = {"initial": float(y[0]), "ok": False}
         out.append(judge("Z5_doublets_all_N", res, passed=all(v["ok"] for v in res.values()), claims=claims,
-                         deviations=deviations, reason="exponential growth (R^2 >= 0.95, >= 1 decade) for every N; "
-                                                       "initial Delta y_D reported"))
+                         deviations=deviations,
+                         reason=f"exponential growth (window >= {min_points} samples, R^2 >= {r2_min:g}, "
+                                f">= {MIN_GROWTH_DECADES:g} decade) for every N; initial Delta y_D reported"))
     return out
+
+
+def evaluate_size_study(rows: Mapping[int, Mapping[float, Mapping]],
+                        history_rows: Mapping[tuple, Mapping] | None = None, *,
+                        claims=None, deviations=None) -> list[Verdict]:
+    """Claims Z1-Z4 from figure 14's per-run rows (the system-size protocol, section 3.4).
+
+    Args:
+        rows: N -> {shear rate: row of :func:`sdrepro.protocols.sequential.analyse_run`}.
+        history_rows: ``(N, start_rate)`` -> the row of the 10 s^-1 run started from the
+            final state of the ``start_rate`` run (Z4).
+
+    Z1 takes each N's highest rate whose run kept its layers; Z2 the N = 36 rates
+    >= ``[system_size.z2_min_rate]``; Z3 the critical rate of N = 36
+    (:func:`critical_rate`); Z4 whether each history run disordered. Claims whose
+    runs are absent (no N = 36 for Z2, Z3; no history run for Z4) are "not run".
+    """
+    claims = _claims(claims)
+    z2_min = float(load_rules()["system_size"]["z2_min_rate"].value)
+    before, before_rate = {}, {}
+    for n, rr in rows.items():
+        ordered = [g for g, r in rr.items() if r["ordered"]]
+        if ordered:
+            g0 = max(ordered)
+            before[n] = rr[g0]["eta_mean"]
+            before_rate[n] = (g0, any(r["disordered"] for g, r in rr.items() if g > g0))
+    r36 = rows.get(36, {})
+    high36 = {g: r["eta_mean"] for g, r in r36.items() if g >= z2_min}
+    dis36 = {g: r["disordered"] for g, r in r36.items()}
+    kept36 = {g: r["ordered"] for g, r in r36.items()}
+    history = {k: r["disordered"] for k, r in (history_rows or {}).items()}
+    out = evaluate_system_size(
+        eta_before_thickening=before or None, eta_high_n36=high36 or None,
+        disorders_n36=dis36 or None, ordered_n36=kept36 or None, history=history or None,
+        rate_before_thickening=before_rate or None, claims=claims, deviations=deviations)
+    have = {v.claim_id for v in out}
+    absent = {"Z1_eta_ordered_all_N": "no N with a run that kept its layers",
+              "Z2_eta_high_N36": f"no N = 36 run at >= {z2_min:g} s^-1",
+              "Z3_critical_N36": "no N = 36 runs",
+              "Z4_metastability": "no history run (N = 36 or 100 at 10 s^-1 from the 1 s^-1 state)"}
+    for cid, why in absent.items():
+        if cid not in have:
+            out.append(not_run(cid, why + " in this run set", claims=claims))
+    order = list(absent)
+    return sorted(out, key=lambda v: order.index(v.claim_id))
