@@ -69,7 +69,7 @@ def highest_ordered_rate(n: int, fidelity: str) -> float:
     N = 25, 81; 15 s^-1 for N = 36, 100)."""
     if oc.store.FIDELITY[fidelity].quick:
         return START_RATE[n]
-    import figure3
+    from sdrepro.protocols.sequential import analyse_run  # figure 3's per-run rule
 
     from sdrepro.analysis.evaluate import critical_shear_rate
 
@@ -78,7 +78,7 @@ def highest_ordered_rate(n: int, fidelity: str) -> float:
         d = oc.sequential_run(n, g, fidelity)
         if not oc.store.is_complete(d):
             break
-        row = figure3.analyse(oc.store.load_run(d), n=n)
+        row = analyse_run(oc.store.load_run(d), n=n)
         dis[g], kept[g] = row["disordered"], row["ordered"]
     # with no transition among the stored runs (crit = inf), every stored rate that kept
     # its layers counts (the paper's rate once the protocol reaches it)

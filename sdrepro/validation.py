@@ -20,6 +20,12 @@ Verdicts:
   finding that has been investigated;
 * ``not run``: the runs this claim needs were not part of this run set (e.g. Z1
   without N = 81 and 100); neither a pass nor a miss (see :func:`not_run`).
+
+The rules that turn runs into measured values (the disorder and critical-rate
+rules, psi thresholds, T_e tolerance, fit floors, ...) live beside the claims in
+``reference_data/rules.toml``, one entry per parameter with its value, unit,
+meaning and source, read by :func:`load_rules` (the only loader) and used by the
+protocols (:mod:`sdrepro.protocols`) and the evaluators (:mod:`sdrepro.analysis.evaluate`).
 """
 from __future__ import annotations
 
