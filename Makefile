@@ -47,8 +47,8 @@ bench: install
 quick: install
 	$(VPY) reproductions/stability.py
 	$(VPY) reproductions/parameters.py
-	$(VPY) reproductions/figure3.py --fidelity quick
-	$(MAKE) --no-print-directory report
+	$(VPY) reproductions/figure3.py --fidelity quick; status=$$?; \
+	    $(MAKE) --no-print-directory report; exit $$status
 
 ## Linear stability analysis of paper section 3.3 (figures 12, 13).
 stability: install

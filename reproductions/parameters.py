@@ -22,7 +22,7 @@ from sdrepro import runs as rs
 from sdrepro.parameters import TABLE1, paper_values
 from sdrepro.paths import figure_dir
 from sdrepro.scene import Scene
-from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations
+from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations, load_rules
 
 
 def verdicts() -> VerdictTable:
@@ -32,7 +32,7 @@ def verdicts() -> VerdictTable:
     ordered = Scene.from_dict(rs.paper_scene(10.0, "paper"))
     disordered = rs.paper_scene(12.0, "paper")
     rep = disordered["effects"]["overlap_repulsion"]
-    g_c = 10.0  # [1/s] the critical rate the claim names (section 4: "about"; 3.1: 10 < gdot_c <= 12)
+    g_c = float(load_rules()["evaluators"]["peclet_shear_rate"].value)  # [1/s]
     paper = rs.FIDELITY["paper"]
     n3 = {"integrator_ordered": dict(paper.integrator_ordered),
           "integrator_disordered": dict(paper.integrator_disordered), "t_inv": paper.t_inv,
