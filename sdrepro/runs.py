@@ -78,6 +78,7 @@ __all__ = [
     "RunResult",
     "RunFailed",
     "is_disordered_rate",
+    "get_fidelity",
     "rate_label",
     "paper_scene",
     "scene_to_toml",
@@ -198,7 +199,8 @@ def rate_label(shear_rate: float, prefix: str = "gdot") -> str:
     return f"{prefix}_{text}"
 
 
-def _get_fidelity(fidelity) -> Fidelity:
+def get_fidelity(fidelity) -> Fidelity:
+    """The :class:`Fidelity` of a level name (or the level itself); names the field on a bad one."""
     if isinstance(fidelity, Fidelity):
         return fidelity
     if fidelity not in FIDELITY:
@@ -239,7 +241,7 @@ def paper_scene(shear_rate: float, fidelity="standard", *, n: int = 25, init: st
     """
     if not (shear_rate > 0):
         raise ValueError(f"shear_rate: must be > 0 [1/s] or math.inf, got {shear_rate!r}")
-    fid = _get_fidelity(fidelity)
+    fid = get_fidelity(fidelity)
     dis = is_disordered_rate(shear_rate) if disordered is None else bool(disordered)
     particles: dict[str, Any] = {"n": int(n), "phi_a": float(phi_a), "init": init}
     if seed is not None:

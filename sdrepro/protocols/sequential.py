@@ -87,7 +87,7 @@ _INITS = ("random", "lattice", "run")
 
 def rates_for(fidelity) -> tuple[float, ...]:
     """The sequential rates of a fidelity level [1/s] (figure 3's: all 14 or the quick 9)."""
-    return QUICK_RATES if rs._get_fidelity(fidelity).quick else rs.PAPER_RATES
+    return QUICK_RATES if rs.get_fidelity(fidelity).quick else rs.PAPER_RATES
 
 
 def figure3_spec(fidelity, upto: float | None = None, hard_spheres: bool = True) -> "SequentialSpec":
@@ -101,7 +101,7 @@ def figure3_spec(fidelity, upto: float | None = None, hard_spheres: bool = True)
 def g3_length(fidelity) -> float | None:
     """Total length [strain] of G3's 12 s^-1 record (``[sequential.g3_length]``) at paper
     and standard fidelity; None at the quick level (the sequence's own run)."""
-    if rs._get_fidelity(fidelity).quick:
+    if rs.get_fidelity(fidelity).quick:
         return None
     return float(load_rules()["sequential"]["g3_length"].value)
 
@@ -178,7 +178,7 @@ class SequentialSpec:
         default_factory=lambda: bool(load_rules()["sequential"]["extend_ordered"].value))
 
     def __post_init__(self):
-        rs._get_fidelity(self.fidelity)  # names the field on an unknown level
+        rs.get_fidelity(self.fidelity)  # names the field on an unknown level
         object.__setattr__(self, "rates", _check_rates(self.rates))
         if not (isinstance(self.n, int) and self.n > 0 and math.isqrt(self.n) ** 2 == self.n):
             raise ValueError(f"n: need a positive square number of particles (sqrt(N) layers), "
@@ -215,7 +215,7 @@ class SequentialSpec:
     def t_s(self, disordered: bool) -> float:
         """T_s [strain] of a run in the regime (override or the level's)."""
         v = self.duration_disordered if disordered else self.duration_ordered
-        return rs._get_fidelity(self.fidelity).duration(disordered) if v is None else float(v)
+        return rs.get_fidelity(self.fidelity).duration(disordered) if v is None else float(v)
 
 
 @dataclass

@@ -56,7 +56,7 @@ HISTORY_RATE = 10.0
 
 def plan(fidelity) -> dict[int, tuple[tuple[float, ...], str]]:
     """{N: (rates, first_init)} for N = 36, 81, 100 at a fidelity level."""
-    if rs._get_fidelity(fidelity).quick:
+    if rs.get_fidelity(fidelity).quick:
         return {36: ((0.1, 1.0, 5.0, 10.0, 15.0, 20.0), "random"), 81: ((5.0, 10.0), "lattice"),
                 100: ((1.0, 5.0, 10.0), "lattice")}
     full = rs.PAPER_RATES
@@ -102,7 +102,7 @@ class SystemSizeSpec:
     stored_only: bool = False
 
     def __post_init__(self):
-        rs._get_fidelity(self.fidelity)
+        rs.get_fidelity(self.fidelity)
         sizes = tuple(int(n) for n in self.sizes)
         if not sizes or not set(sizes) <= set(SIZES):
             raise ValueError(f"sizes: choose from {SIZES}, got {self.sizes!r}")
