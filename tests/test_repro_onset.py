@@ -21,13 +21,16 @@ Short real-engine runs (N = 25, the paper's system):
   up-down symmetry of the five layers its y response at f = 1 cancels.
 
 The runs are made once per module (fixtures). Under NUMBA_DISABLE_JIT the
-engine is far too slow for these runs: skipped there, with the reason. Two
-synthetic cases check the scripts' own rules (pair choice, window placement).
+engine is far too slow for these runs: skipped there, with the reason. Synthetic cases
+check the protocol's own rules (:mod:`sdrepro.protocols.onset`: pair choice, window
+placement, run extension, start rate, missing starts) and the onset evaluators' verdicts
+(O7 and Z5 "not run"), and that the rules table is where the parameters come from.
 """
 from __future__ import annotations
 
 import math
 import os
+import subprocess
 import sys
 from pathlib import Path
 
@@ -36,11 +39,15 @@ import pytest
 
 from sdrepro.analysis import Trajectory
 from sdrepro.analysis import doublets as doub
+from sdrepro.analysis import evaluate as ev
 from sdrepro.analysis import fourier as four
 from sdrepro.analysis import growth as grow
+from sdrepro.analysis import onset as onset_rule
 from sdrepro.analysis.trajectory import pair_separations
 from sdrepro.cli_run import build_initial_state, main_run
+from sdrepro.protocols import onset as po
 from sdrepro.scene import load_scene
+from sdrepro.validation import load_claims, load_rules
 
 REPO = Path(__file__).resolve().parents[1]
 SUPERCRITICAL = REPO / "scenes" / "paper-n25-12.toml"
@@ -54,11 +61,6 @@ pytestmark = pytest.mark.reproduction
 needs_jit = pytest.mark.skipif(
     os.environ.get("NUMBA_DISABLE_JIT") == "1",
     reason="real-engine runs of 12-22 strain units need the numba kernels")
-
-sys.path.insert(0, str(REPO / "reproductions"))
-import _onset_common as oc  # noqa: E402
-import figure9_10  # noqa: E402
-
 
 def _run(tmp: Path, scene: Path, sets: dict) -> Trajectory:
     args = [str(scene), "--out", str(tmp), "--quiet", "--force"]
@@ -148,7 +150,7 @@ def _synthetic(pairs_dy):
 
 def test_choose_doublet_without_onset_takes_the_pair_that_opened():
     traj = _synthetic(lambda t: -1e-6 * np.exp(0.5 * t))
-    track, how, found = oc.choose_doublet(traj, None)
+    track, how, found = po.choose_doublet(traj, None)
     assert how == "pre-onset pair" and found == []
     assert set(track.members) == {0, 1}
     fit = grow.growth_window(track.t, track.delta_y)
@@ -156,19 +158,19 @@ def test_choose_doublet_without_onset_takes_the_pair_that_opened():
 
 
 def test_fourier_windows_follow_the_onset_or_the_run_end():
-    w, _ = figure9_10.windows_for(500.0, 330.0)
+    w, _ = po.fourier_windows_for(500.0, 330.0)
     assert w == [(220.0 + 10 * i, 270.0 + 10 * i) for i in range(5)]       # eq. (9)
-    w, _ = figure9_10.windows_for(500.0, 400.0)
+    w, _ = po.fourier_windows_for(500.0, 400.0)
     assert w[0] == (290.0, 340.0)                                         # shifted by 70
-    w, note = figure9_10.windows_for(100.0, None)
+    w, note = po.fourier_windows_for(100.0, None)
     assert w[-1][1] == 100.0 and w[0] == (10.0, 60.0) and "no usable onset" in note
 
 
-def _fake_run(length: float):
+def _fake_run(length: float, path=Path("/nonexistent"), name="fake"):
     t = np.arange(0.0, length + 1e-9, 1.0)
     traj = Trajectory.from_arrays(t, np.zeros((t.size, 2, 2)), (10.0, 10.0), np.zeros(t.size),
                                   None, np.full(t.size, 4.0))
-    return oc.RunData("fake", Path("/nonexistent"), traj, 0.0, 0.0, False)
+    return po.RunData(name, path, traj, 0.0, 0.0, False)
 
 
 @pytest.mark.parametrize("onset_at,expected", [
@@ -179,7 +181,7 @@ def _fake_run(length: float):
 ])
 def test_supercritical_extends_until_onset_is_observed(monkeypatch, tmp_path, onset_at, expected):
     """Section 3.2 "run sufficiently long ... that the onset could be observed":
-    the extension rule of ``_onset_common.supercritical`` asks the run store
+    the extension rule of ``protocols.onset.supercritical`` asks the run store
     for these lengths (base 500 at 12 s^-1, cap 2 x 500)."""
     asked = []
 
@@ -190,29 +192,25 @@ def test_supercritical_extends_until_onset_is_observed(monkeypatch, tmp_path, on
     def fake_onset(run, eta0):
         return onset_at if onset_at is not None and run.traj.t[-1] >= onset_at else None
 
-    monkeypatch.setattr(oc, "ensure", fake_ensure)
-    monkeypatch.setattr(oc, "onset_of", fake_onset)
-    monkeypatch.setattr(oc.store, "stored_duration", lambda d: None)
-    start = _fake_run(10.0)
-    start = oc.RunData("start", tmp_path, start.traj, 0.0, 0.0, True)
-    oc.supercritical(tmp_path, "standard", 12.0, start)
+    monkeypatch.setattr(po, "ensure", fake_ensure)
+    monkeypatch.setattr(po, "onset_of", fake_onset)
+    monkeypatch.setattr(po.store, "stored_duration", lambda d: None)
+    start = _fake_run(10.0, tmp_path, "start")
+    po.supercritical(po.OnsetConfig("standard", runs=tmp_path), 12.0, start)
     assert asked == expected
     asked.clear()
-    oc.supercritical(tmp_path, "quick", 12.0, start)  # quick: never extended
-    assert asked == [oc.DURATIONS["quick"][12.0]]
+    po.supercritical(po.OnsetConfig("quick", runs=tmp_path), 12.0, start)  # quick: never extended
+    assert asked == [po.DURATIONS["quick"][12.0]]
 
 
 def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
     """Section 3.4: the supercritical runs start "at the highest shear rate for which the
     sliding layer microstructure was maintained": the rate just below the sequential
     protocol's order-to-disorder transition (the paper's 10 / 15 s^-1 when unknown)."""
-    import figure3
-    import figure15_16 as f15
-
     outcome = {0.1: True, 0.2: False, 0.5: False, 1.0: False, 2.0: False, 5.0: False,
                10.0: False, 12.0: True, 15.0: True}
 
-    def seq(n, g, fid):
+    def seq(n, g, fid, results=None):
         d = tmp_path / f"{n}_{g:g}"
         d.mkdir(exist_ok=True)
         if g in outcome:
@@ -221,53 +219,160 @@ def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
             (d / "summary.json").unlink(missing_ok=True)
         return d
 
-    monkeypatch.setattr(oc, "sequential_run", seq)
-    monkeypatch.setattr(oc.store, "load_run", lambda d: d)
-    def analyse(d, n=25):  # True: disordered, False: kept its layers, "never": never ordered
-        o = outcome[float(d.name.split("_")[1])]
-        return {"disordered": o is True, "ordered": o is False}
+    monkeypatch.setattr(po, "sequential_run", seq)
+    monkeypatch.setattr(po.store, "load_run", lambda d: d)
 
-    monkeypatch.setattr(figure3, "analyse", analyse)
-    assert f15.highest_ordered_rate(36, "standard") == 10.0
+    def rule(d, n=25):  # True: disordered, False: kept its layers, "never": never ordered
+        o = outcome[float(d.name.split("_")[1])]
+        return o is True, o is False
+
+    def start_rate(n, fidelity="standard"):
+        return po.highest_ordered_rate(n, fidelity, outcome=rule)
+
+    assert start_rate(36) == 10.0
     outcome[12.0] = False
-    assert f15.highest_ordered_rate(36, "standard") == 12.0
+    assert start_rate(36) == 12.0
     outcome.update({12.0: False, 15.0: False})
-    assert f15.highest_ordered_rate(36, "standard") == 15.0  # no transition: highest ordered
+    assert start_rate(36) == 15.0  # no transition: highest ordered
     del outcome[12.0], outcome[15.0]  # protocol stopped at 10 (figure14 --max-rate 10)
-    assert f15.highest_ordered_rate(36, "standard") == 10.0
+    assert start_rate(36) == 10.0
     outcome.clear()  # no stored runs: the paper's rate
-    assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]
+    assert start_rate(36) == po.SIZE_START_RATE[36]
     outcome.update({0.1: True, 0.2: True})  # only disordered runs stored: the paper's rate
-    assert f15.highest_ordered_rate(36, "standard") == f15.START_RATE[36]
+    assert start_rate(36) == po.SIZE_START_RATE[36]
     # N = 81's protocol: a random start that never orders (neither disordered nor ordered),
     # a disordered 0.2 1/s run, then layers from 0.5 to 10 1/s: not a transition at 0.2
     outcome.clear()
     outcome.update({0.1: "never", 0.2: True, 0.5: False, 1.0: False, 2.0: False, 5.0: False,
                     10.0: False})
-    assert f15.highest_ordered_rate(81, "standard") == 10.0
-    assert f15.highest_ordered_rate(36, "quick") == f15.START_RATE[36]
+    assert start_rate(81) == 10.0
+    assert start_rate(36, "quick") == po.SIZE_START_RATE[36]
 
 
-def test_onset_scripts_turn_an_interrupted_run_into_exit_1(capsys):
-    """An interrupted run (RunFailed, checkpoint kept) ends the script with exit code 1 and
-    the resume hint instead of a traceback."""
+def test_onset_scripts_turn_an_interrupted_run_or_a_missing_start_into_an_exit_code(capsys):
+    """An interrupted run (RunFailed, checkpoint kept) ends a script with exit code 1 and the
+    resume hint; a missing start (MissingStart) with exit code 2 and the make target."""
     def interrupted():
-        raise oc.store.RunFailed(Path("/tmp/run"), 1, "/tmp/run: sdrepro run exited with code 1")
+        raise po.store.RunFailed(Path("/tmp/run"), 1, "/tmp/run: sdrepro run exited with code 1")
 
-    assert oc.run_main(interrupted) == 1
+    assert po.run_main(interrupted) == 1
     assert "rerun the same command to resume" in capsys.readouterr().err
-    assert oc.run_main(lambda: 0) == 0
+
+    def missing():
+        raise po.MissingStart(Path("/r/figure3/runs/gdot_10"), "make figure3")
+
+    assert po.run_main(missing) == 2
+    assert "make figure3" in capsys.readouterr().err
+    assert po.run_main(lambda: 0) == 0
 
 
 @pytest.mark.parametrize("fig", ["figure6", "figure7", "figure8", "figure9", "figure15"])
-def test_onset_scripts_keep_each_fidelity_in_its_own_folders(fig):
-    """Standard writes results/<figure> and results/onset_runs (what the make targets use);
+def test_onset_scripts_keep_each_fidelity_in_its_own_folders(fig, tmp_path, monkeypatch):
+    """Standard writes <results>/<figure> and <results>/onset_runs (what the make targets use);
     quick and paper get their own folders, so a quick look never replaces standard verdicts
-    or runs; --out / --runs override both (``base_parser`` + ``output_dirs``, which every
-    onset script uses)."""
-    p = oc.base_parser("test", fig)
-    assert oc.output_dirs(p.parse_args([])) == (REPO / "results" / fig, oc.DEFAULT_RUNS)
-    out_q, runs_q = oc.output_dirs(p.parse_args(["--fidelity", "quick"]))
-    assert out_q == REPO / "results" / f"{fig}-quick" and runs_q == REPO / "results" / "onset_runs-quick"
-    given = p.parse_args(["--fidelity", "paper", "--out", "/tmp/o", "--runs", "/tmp/r"])
-    assert oc.output_dirs(given) == (Path("/tmp/o"), Path("/tmp/r"))
+    or runs; --results moves both, --out / --runs override each (``parser``, ``config``,
+    ``output_dir``, which every onset script uses)."""
+    monkeypatch.delenv("SDREPRO_RESULTS", raising=False)
+    p = po.parser("test", fig)
+    args = p.parse_args([])
+    assert po.output_dir(args) == REPO / "results" / fig
+    assert po.config(args).runs_dir == REPO / "results" / "onset_runs"
+    args = p.parse_args(["--fidelity", "quick", "--results", str(tmp_path)])
+    assert po.output_dir(args) == tmp_path / f"{fig}-quick"
+    assert po.config(args).runs_dir == tmp_path / "onset_runs-quick"
+    given = p.parse_args(["--fidelity", "paper", "--out", str(tmp_path / "o"), "--runs", "/tmp/r"])
+    assert po.output_dir(given) == tmp_path / "o" and po.config(given).runs_dir == Path("/tmp/r")
+
+
+def test_missing_figure3_start_is_an_error_or_a_recorded_fallback(tmp_path, monkeypatch, capsys):
+    """Issue 13: no quiet lattice fallback. Without figure 3's 10 1/s run the standard start
+    is an error naming the run and the make target; with lattice_fallback it is a lattice
+    run, announced on stderr and recorded in the start's record (the verdict meta)."""
+    cfg = po.OnsetConfig("standard", results=tmp_path)
+    with pytest.raises(po.MissingStart) as exc:
+        po.ordered_start(cfg)
+    want = tmp_path / "figure3" / "runs" / "gdot_10"
+    assert exc.value.run_dir == want and exc.value.target == "make figure3"
+    assert str(want) in str(exc.value)
+    with pytest.raises(po.MissingStart) as exc:
+        po.ordered_start(po.OnsetConfig("paper", results=tmp_path), rate=15.0, n=36)
+    assert exc.value.run_dir == tmp_path / "figure14-paper" / "runs" / "n36_gdot_15"
+    assert exc.value.target == "make figure14 FIG14_SIZES=25,36 FIDELITY=paper"
+
+    scenes = []
+    monkeypatch.setattr(po, "ensure", lambda runs, name, scene, quiet=True:
+                        scenes.append((runs, scene)) or _fake_run(50.0, tmp_path, name))
+    start = po.ordered_start(po.OnsetConfig("standard", results=tmp_path, lattice_fallback=True))
+    assert start.source == "lattice fallback" and str(want) in start.note
+    assert start.record()["source"] == "lattice fallback"
+    assert "warning" in capsys.readouterr().err
+    runs, scene = scenes[0]
+    assert runs == tmp_path / "onset_runs" and scene["particles"]["init"] == "lattice"
+    quick = po.ordered_start(po.OnsetConfig("quick", results=tmp_path))
+    assert quick.source == "lattice (quick fidelity)"
+
+
+@pytest.mark.parametrize("script,extra", [("figure6.py", []), ("figure7.py", []),
+                                          ("figure8.py", []), ("figure9_10.py", []),
+                                          ("figure15_16.py", ["--sizes", "25"])])
+def test_onset_scripts_without_figure3_start_exit_2_naming_it(script, extra, tmp_path):
+    """Each onset script, run from another directory on an empty results root at standard
+    fidelity, stops before any run with exit code 2 naming figure 3's missing run and
+    ``make figure3`` (no quiet lattice fallback), and runs nothing."""
+    proc = subprocess.run([sys.executable, str(REPO / "reproductions" / script), "--results",
+                           str(tmp_path), "--quiet", "--no-plot", *extra],
+                          cwd=tmp_path, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    assert proc.returncode == 2, proc.stderr
+    assert str(tmp_path / "figure3" / "runs" / "gdot_10") in proc.stderr
+    assert "make figure3" in proc.stderr
+    assert not (tmp_path / "onset_runs").exists()
+
+
+def test_rules_table_holds_the_onset_parameters_the_evaluators_use():
+    """Every [onset] entry has value, unit, meaning and source; the protocol reads them all;
+    the analysis defaults and the evaluators' defaults are these values."""
+    table = load_rules()["onset"]
+    for name, entry in table.items():
+        assert {"value", "unit", "meaning", "source"} <= set(entry), name
+        assert entry["meaning"] and entry["source"], name
+    r = po.rules()
+    assert set(table) == {f for f in po.OnsetRules.__dataclass_fields__}
+    assert r.criterion == onset_rule.OnsetCriterion() == ev.ONSET_CRITERION
+    assert r.doublet_criterion == doub.DoubletCriterion() == ev.DOUBLET_CRITERION
+    assert r.doublet_window == ev.DOUBLET_WINDOW
+    assert r.growth_min_decades == ev.MIN_GROWTH_DECADES
+
+
+def _growth(rate, t_end=60.0, y0=1e-10):
+    t = np.arange(0.0, t_end, 0.1)
+    return t, y0 * np.exp(rate * t) * (1 + 0.01 * np.sin(2 * np.pi * t))
+
+
+def test_z5_is_not_run_without_all_sizes_and_a_miss_when_a_run_size_does_not_grow():
+    claims = load_claims()
+    two = {25: _growth(0.4), 36: _growth(0.5)}
+    (v,) = ev.evaluate_doublets_all_n(two, claims=claims, deviations={})
+    assert v.verdict == "not run" and "not run for N = 81, 100" in v.reason
+    flat = dict(two)
+    flat[36] = (two[36][0], np.full(two[36][0].size, 1e-2))
+    (v,) = ev.evaluate_doublets_all_n(flat, claims=claims, deviations={})
+    assert v.verdict == "miss"
+    four = {n: _growth(0.3 + 0.05 * k) for k, n in enumerate((25, 36, 81, 100))}
+    (v,) = ev.evaluate_doublets_all_n(four, claims=claims, deviations={})
+    assert v.verdict == "pass"
+
+
+def test_o7_is_not_run_when_its_runs_are_absent_or_half_present():
+    t = np.arange(0.0, 200.0, 0.1)
+    eta = np.full(t.size, 4.0)
+    runs = {g: (t, eta) for g in (12.0, 15.0, 20.0, 100.0)}
+    got = {v.claim_id: v for v in ev.evaluate_onset(runs, o7_not_run="run `x`", deviations={})}
+    assert got["O7_order_is_preferred_at_10"].verdict == "not run"
+    assert "run `x`" in got["O7_order_is_preferred_at_10"].reason
+    got = {v.claim_id: v for v in ev.evaluate_onset(runs, o7_runs={"ordered_start": (t, eta)},
+                                                    deviations={})}
+    assert got["O7_order_is_preferred_at_10"].verdict == "not run"
+    both = {"ordered_start": (t, eta), "random_start": (t, eta)}
+    got = {v.claim_id: v for v in ev.evaluate_onset(runs, o7_runs=both, deviations={})}
+    assert got["O7_order_is_preferred_at_10"].verdict == "pass"

@@ -47,7 +47,7 @@ from sdrepro.analysis import growth as _grow
 from sdrepro.analysis import microstructure as _micro
 from sdrepro.analysis import onset as _onset
 from sdrepro.analysis.trajectory import Trajectory
-from sdrepro.validation import Verdict, in_band, judge, load_claims
+from sdrepro.validation import Verdict, in_band, judge, load_claims, load_rules, not_run
 
 __all__ = [
     "MIN_GROWTH_DECADES",
@@ -57,13 +57,28 @@ __all__ = [
     "evaluate_doublets",
     "evaluate_fourier",
     "evaluate_system_size",
+    "evaluate_doublet_rotation",
+    "evaluate_growth",
+    "evaluate_doublets_all_n",
 ]
 
+
+def _onset_rule(name: str):
+    """A value of ``reference_data/rules.toml`` ``[onset]`` (its unit, meaning, source there)."""
+    return load_rules()["onset"][name]["value"]
+
+
 #: Least growth of Delta y_D over the fitted window for claims D1 and Z5
-#: [decades]: an exponential fit over less than a factor 10 is not taken as
-#: evidence of exponential growth (the paper's growth spans many decades,
-#: figures 8 and 16).
-MIN_GROWTH_DECADES = 1.0
+#: [decades] (rules.toml ``[onset] growth_min_decades``).
+MIN_GROWTH_DECADES = float(_onset_rule("growth_min_decades"))
+#: The onset rule, the doublet rule and the doublet search window of the onset claims
+#: (rules.toml ``[onset]``): the defaults of the evaluators below.
+ONSET_CRITERION = _onset.OnsetCriterion(*(float(_onset_rule(k)) for k in (
+    "onset_high_factor", "onset_low_factor", "onset_min_duration", "onset_reference_duration")))
+DOUBLET_CRITERION = _doub.DoubletCriterion(*(float(_onset_rule(k)) for k in (
+    "doublet_neighbour_cutoff", "doublet_max_layer_dy", "doublet_break_distance",
+    "doublet_min_rotation_deg")))
+DOUBLET_WINDOW = tuple(float(x) for x in _onset_rule("doublet_window"))
 
 INF = math.inf
 
@@ -173,9 +188,10 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
 # ---------------------------------------------------------------- onset
 def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tuple] | None = None,
                    o7_eta_ordered: float | None = None, trajectory_12: Trajectory | None = None,
-                   doublet_window: tuple[float, float] = (-60.0, 20.0),
-                   criterion: _onset.OnsetCriterion = _onset.OnsetCriterion(),
+                   doublet_window: tuple[float, float] = DOUBLET_WINDOW,
+                   criterion: _onset.OnsetCriterion = ONSET_CRITERION,
                    eta_ordered: Mapping[float, float] | None = None,
+                   o7_not_run: str | None = None,
                    claims=None, deviations=None) -> list[Verdict]:
     """Claims O1-O8.
 
@@ -190,6 +206,8 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
         doublet_window: O8 looks for doublets in ``[onset + a, onset + b]``
             (paper: doublets visible at 315, onset ~330, disorder by 344.6).
         criterion: the onset rule.
+        o7_not_run: why O7's runs are absent (and how to run them): O7 is then
+            reported "not run"; with only one of its two runs, "not run" too.
         eta_ordered: shear rate -> ordered reference eta_0 for the onset rule
             (e.g. the time-averaged eta of the 10 s^-1 run every start was taken
             from); default: the median of each run's first
@@ -201,7 +219,8 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
            for g, (t, e) in eta_runs.items()}
     out = []
     if res:
-        o1 = {g: _onset.ordered_mean_before(eta_runs[g][0], eta_runs[g][1], r.onset)
+        o1 = {g: _onset.ordered_mean_before(eta_runs[g][0], eta_runs[g][1], r.onset,
+                                            margin=float(_onset_rule("o1_margin")))
               for g, r in res.items()}
         band = claims["O1_ordered_eta"].band
         out.append(judge("O1_ordered_eta", o1, passed=_all_in_band(o1, band), claims=claims,
@@ -231,11 +250,18 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
                          passed=r.reorder is not None, claims=claims, deviations=deviations,
                          reason=f"eta back below {criterion.low_factor} x ordered median for >= "
                                 f"{criterion.min_duration} strain after the onset"))
-    if o7_runs:
+    if o7_runs and len(o7_runs) < 2:
+        out.append(not_run("O7_order_is_preferred_at_10",
+                           f"only {', '.join(o7_runs)} was run (both are needed)"
+                           + (f"; {o7_not_run}" if o7_not_run else ""), claims=claims))
+    elif not o7_runs and o7_not_run:
+        out.append(not_run("O7_order_is_preferred_at_10", o7_not_run, claims=claims))
+    if o7_runs and len(o7_runs) >= 2:
         if o7_eta_ordered is None:
             t, e = o7_runs["ordered_start"]
             o7_eta_ordered = float(np.median(np.asarray(e)[np.asarray(t) <= t[0] + criterion.reference_duration]))
-        ends = {name: _onset.ends_ordered(t, e, o7_eta_ordered, criterion=criterion)
+        ends = {name: _onset.ends_ordered(t, e, o7_eta_ordered, criterion=criterion,
+                                          final_window=float(_onset_rule("o7_final_window")))
                 for name, (t, e) in o7_runs.items()}
         out.append(judge("O7_order_is_preferred_at_10",
                          {name: {"ends_ordered": ok, **d} for name, (ok, d) in ends.items()},
@@ -247,10 +273,12 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
                                    "; only " + ", ".join(ends) + " was run (both are needed)")))
     if trajectory_12 is not None and onsets.get(12.0) is not None:
         on = onsets[12.0]
-        found = _doub.find_doublets(trajectory_12, on + doublet_window[0], on + doublet_window[1])
+        found = _doub.find_doublets(trajectory_12, on + doublet_window[0], on + doublet_window[1],
+                                    DOUBLET_CRITERION)
         if found:
             best = _doub.select_doublet(found)
-            s90 = _doub.rotation_strain(best)
+            s90 = _doub.rotation_strain(best, float(_onset_rule("rotation_angle_deg")),
+                                        float(_onset_rule("rotation_start_deg")))
             out.append(judge("O8_doublet_rotation", s90, claims=claims, deviations=deviations,
                              reason=f"doublet {best.members}: strain from 10 to 100 deg clockwise; a free "
                                     f"sphere needs {_doub.SINGLE_PARTICLE_90_DEG_STRAIN:.3g}"))
@@ -329,6 +357,168 @@ def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float
     return out
 
 
+def evaluate_doublet_rotation(rate: float | None, rotation_strain: float, *, members=None,
+                              n_found: int = 0, window: tuple[float, float] | None = None,
+                              claims=None, deviations=None) -> list[Verdict]:
+    """Claim O8 (figure 7) from the rotation strain of the most rotated doublet.
+
+    Args:
+        rate: the rate [1/s] whose run showed the onset (12 for the claim; another rate
+            when 12 s^-1 had none: O8 is then not measured, value nan, with that rate's
+            number in the reason); None: no onset in any run.
+        rotation_strain: :func:`doublets.rotation_strain` of that doublet (nan if none).
+        members, n_found, window: the doublet, how many were found, and where [strain].
+    """
+    claims = _claims(claims)
+    if rate is None:
+        return [judge("O8_doublet_rotation", math.nan, claims=claims, deviations=deviations,
+                      reason="no onset in any of the 12, 15, 20, 100 1/s runs within their "
+                             "length")]
+    lo, hi = window
+    where = f"{rate:g} 1/s" + ("" if rate == 12.0 else " (12 1/s has no onset in its run)")
+    reason = (f"{where}: doublet {members} of {n_found} found in [{lo:.1f}, {hi:.1f}], strain "
+              f"from {_onset_rule('rotation_start_deg'):g} to "
+              f"{_onset_rule('rotation_start_deg') + _onset_rule('rotation_angle_deg'):g} deg "
+              f"clockwise; a free sphere needs {_doub.SINGLE_PARTICLE_90_DEG_STRAIN:.3g}; "
+              "rotation strain")
+    return [judge("O8_doublet_rotation", rotation_strain if rate == 12.0 else math.nan,
+                  claims=claims, deviations=deviations,
+                  reason=reason if rate == 12.0 else
+                  f"not measured at 12 1/s; at {reason} = {rotation_strain:.3g}")]
+
+
+def _fit_summary(fit) -> dict | None:
+    if fit is None:
+        return None
+    return {"rate": fit.rate, "stderr": fit.stderr, "r2": fit.r2,
+            "window": [fit.t_start, fit.t_stop], "decades": fit.decades}
+
+
+def _fit_or_none(t, y, r2_min: float, min_points: int):
+    try:
+        return _grow.growth_window(t, y, r2_min=r2_min, min_points=min_points)
+    except ValueError:
+        return None
+
+
+def evaluate_growth(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, tuple] | None = None,
+                    sigma_stability: Mapping[float, float] | None = None,
+                    r2_min: float | None = None, min_points: int | None = None,
+                    claims=None, deviations=None) -> list[Verdict]:
+    """Claims D1-D4 and S6 of figure 8 (rules.toml ``[onset]`` by default).
+
+    D1, D2 and S6 fit each series with the window floor ``growth_min_points`` (5 strain
+    units: round-off noise makes short spurious windows); D3 and D4 are
+    :func:`evaluate_doublets`' with ``d3_d4_min_points``. D1: a window with
+    ``growth_min_decades`` at every rate; D2: rates non-decreasing within
+    ``rate_tie_sigma`` combined standard errors, last > first, every rate with a window;
+    D4 without a growth window in its reference run: nan. S6: sigma_r > 0 and fitted /
+    sigma_r within a factor ``s6_factor`` at every rate, both increasing.
+
+    Args:
+        delta_y: rate -> (t, Delta y_D); dt_check: as in :func:`evaluate_doublets`;
+        sigma_stability: rate -> least-stable sigma_r [gdot] of the stability analysis
+            (S6 left out when None).
+    """
+    claims = _claims(claims)
+    r2_min = float(_onset_rule("growth_r2_min")) if r2_min is None else r2_min
+    min_points = int(_onset_rule("growth_min_points")) if min_points is None else min_points
+    n_sigma = float(_onset_rule("rate_tie_sigma"))
+    rates = list(delta_y)
+    try:
+        rest = evaluate_doublets(delta_y, dt_check=dt_check, claims=claims, deviations=deviations,
+                                 min_points=int(_onset_rule("d3_d4_min_points")))
+    except ValueError as exc:  # D4 reference without a growth window
+        rest = evaluate_doublets(delta_y, claims=claims, deviations=deviations,
+                                 min_points=int(_onset_rule("d3_d4_min_points")))
+        rest.append(judge("D4_dt_independence", math.nan, claims=claims, deviations=deviations,
+                          reason=f"reference run has no growth window: {exc}"))
+    fits = {g: _fit_or_none(*delta_y[g], r2_min, min_points) for g in rates}
+    ok = all(f is not None and f.decades >= MIN_GROWTH_DECADES for f in fits.values())
+    out = [judge("D1_exponential_growth", {g: _fit_summary(f) for g, f in fits.items()},
+                 passed=ok, claims=claims, deviations=deviations,
+                 reason=f"longest window of >= {min_points} samples (5 strain) with "
+                        f"R^2 >= {r2_min:g} before the saturation break, >= {MIN_GROWTH_DECADES} "
+                        f"decade(s), at every rate")]
+    good = {g: f for g, f in fits.items() if f is not None}
+    if len(good) >= 2:
+        gs = sorted(good)
+        inc, notes = _grow.rates_increasing([good[g].rate for g in gs],
+                                            [good[g].stderr for g in gs], n_sigma)
+        missing = [g for g in fits if fits[g] is None]
+        if missing:
+            notes.append(f"no growth window at {missing}")
+        out.append(judge("D2_rate_increasing", {g: good[g].rate for g in gs},
+                         passed=inc and not missing, claims=claims, deviations=deviations,
+                         reason="; ".join(notes) or "non-decreasing within 1 combined standard "
+                                                    "error, last > first"))
+    else:
+        out.append(judge("D2_rate_increasing", {g: _fit_summary(f) for g, f in fits.items()},
+                         passed=False, claims=claims, deviations=deviations,
+                         reason="fewer than two rates with a growth window"))
+    out += [v for v in rest if v.claim_id not in ("D1_exponential_growth", "D2_rate_increasing")]
+    if sigma_stability is not None:
+        factor, model = float(_onset_rule("s6_factor")), _onset_rule("s6_stability_model")
+        sigma = [float(sigma_stability[g]) for g in rates]
+        fitted = {g: (None if f is None else f.rate) for g, f in fits.items()}
+        ratios = {g: (fitted[g] / s if fitted[g] is not None and s > 0 else math.nan)
+                  for g, s in zip(rates, sigma)}
+        inc_fit = all(v is not None for v in fitted.values()) and _grow.rates_increasing(
+            [fits[g].rate for g in rates], [fits[g].stderr for g in rates], n_sigma)[0]
+        s6_ok = bool(inc_fit and np.all(np.diff(sigma) > 0)
+                     and all(math.isfinite(r) and 1 / factor <= r <= factor
+                             for r in ratios.values()))
+        s6 = {f"{g:g}": {"fitted": fitted[g], "sigma_r": s,
+                         "ratio": ratios[g] if math.isfinite(ratios[g]) else None}
+              for g, s in zip(rates, sigma)}
+        out.append(judge("S6_growth_vs_simulation", s6, passed=s6_ok, claims=claims,
+                         deviations=deviations,
+                         reason=f"sigma_r > 0 and fitted/sigma_r in [1/{factor:g}, "
+                                f"{factor:g}] at every rate, both increasing; stability "
+                                f"lubrication model {model}"))
+    return out
+
+
+def evaluate_doublets_all_n(delta_y: Mapping[int, tuple], *, sizes=(25, 36, 81, 100),
+                            r2_min: float | None = None, min_points: int | None = None,
+                            claims=None, deviations=None) -> list[Verdict]:
+    """Claim Z5 (figures 15-16): exponential growth of Delta y_D at 20 s^-1 for every N.
+
+    Each N's series is fitted with the rules' window floor (``growth_min_points``) and
+    needs ``growth_min_decades``; the initial Delta y_D (first nonzero sample) is
+    reported. A miss when a run N shows no such growth; "not run" when every run N does
+    but some of ``sizes`` were not run (the claim is for all N).
+
+    Args:
+        delta_y: N -> (t, Delta y_D) at 20 s^-1.
+    """
+    claims = _claims(claims)
+    r2_min = float(_onset_rule("growth_r2_min")) if r2_min is None else r2_min
+    min_points = int(_onset_rule("growth_min_points")) if min_points is None else min_points
+    run = list(delta_y)
+    fits = {n: _fit_or_none(*delta_y[n], r2_min, min_points) for n in run}
+    z5 = {n: {**(_fit_summary(fits[n]) or {}), "initial": float(delta_y[n][1][0]),
+              "ok": fits[n] is not None and fits[n].decades >= MIN_GROWTH_DECADES} for n in run}
+
+    def first_nonzero(y):
+        nz = np.flatnonzero(np.asarray(y) > 0)
+        return float(y[nz[0]]) if nz.size else 0.0
+
+    missing = sorted(set(sizes) - set(run))
+    reason = (f"exponential growth (window >= {min_points} samples, R^2 >= {r2_min:g}, >= "
+              f"{MIN_GROWTH_DECADES} decade) for every N; initial Delta y_D reported"
+              + "; initial Delta y_D (first nonzero sample) "
+              + ", ".join(f"N = {n}: {first_nonzero(delta_y[n][1]):.1e}" for n in run)
+              + " (paper: ~1e-10 for N = 25, 81, ~1e-2 for N = 36, 100)"
+              + (f"; not run for N = {', '.join(map(str, missing))} (--sizes), so the claim "
+                 "for all N is not shown" if missing else ""))
+    if missing and all(v["ok"] for v in z5.values()):
+        rates = ", ".join(f"N = {n}: {fits[n].rate:.3g}" for n in run)
+        return [not_run("Z5_doublets_all_N", f"{reason}; growth rates {rates}", claims=claims)]
+    return [judge("Z5_doublets_all_N", z5, passed=all(v["ok"] for v in z5.values())
+                  and not missing, claims=claims, deviations=deviations, reason=reason)]
+
+
 # ---------------------------------------------------------------- fourier
 def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=None,
                      deviations=None) -> list[Verdict]:
@@ -341,17 +531,28 @@ def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=N
     """
     claims = _claims(claims)
     windows = windows or _four.fourier_windows(onset=onset)
-    sp = _four.window_spectra(t, y, windows)
-    out = [judge("F1_dominant_frequency", _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=2.0),
+    try:
+        sp = _four.window_spectra(t, y, windows)
+    except ValueError as exc:  # a run shorter than the five windows cannot judge F1-F3
+        return [not_run(cid, f"run of {np.asarray(t)[-1]:.1f} strain units does not cover the "
+                             f"windows: {exc}", claims=claims)
+                for cid in ("F1_dominant_frequency", "F2_growing_peaks", "F3_harmonics_flat")]
+    f_max = float(_onset_rule("fourier_f_max"))
+    min_growth = float(_onset_rule("fourier_min_growth"))
+    rel = float(_onset_rule("fourier_min_relative_amplitude"))
+    bg = float(_onset_rule("fourier_background_factor"))
+    out = [judge("F1_dominant_frequency", _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=f_max),
                  claims=claims, deviations=deviations,
-                 reason=f"largest amplitude at 0 < f <= 2 in window {windows[0]}")]
-    peaks = _four.growing_peaks(sp)
+                 reason=f"largest amplitude at 0 < f <= {f_max:g} in window {windows[0]}")]
+    peaks = _four.growing_peaks(sp, f_max=f_max, min_growth=min_growth,
+                                min_relative_amplitude=rel, background_factor=bg)
     targets = claims["F2_growing_peaks"].paper
     halfwidth = float(claims["F2_growing_peaks"].extra.get("band_halfwidth", 0.1))
     matched = _four.match_frequencies([p.f for p in peaks], targets, halfwidth)
     out.append(judge("F2_growing_peaks", {"found": [p.f for p in peaks], "matched": matched},
                      passed=all(v is not None for v in matched.values()), claims=claims, deviations=deviations,
-                     reason=f"growing maxima (last/first >= 2, >= 5 x median and >= 1% of the largest) within +-{halfwidth}"))
+                     reason=f"growing maxima (last/first >= {min_growth:g}, >= {bg:g} x median and >= "
+                            f"{100 * rel:g}% of the largest) within +-{halfwidth}"))
     g1, g2 = _four.growth_at(sp, 1.0), _four.growth_at(sp, 2.0)
     grow_matched = [p.growth for p in peaks if any(v is not None and p.f == v for v in matched.values())]
     ok = bool(grow_matched) and max(g1, g2) < min(grow_matched)
