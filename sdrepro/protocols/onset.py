@@ -372,6 +372,7 @@ def ordered_start(cfg: OnsetConfig, rate: float = 10.0, n: int = 25) -> OrderedS
         source, note = "lattice (quick fidelity)", (
             f"quick fidelity: lattice start run {ORDERED_DURATION[cfg.fidelity]:g} strain at "
             f"{rate:g} 1/s (the sequential protocol's state is used at paper/standard)")
+        print(f"note: {note}", flush=True)
     else:
         seq = sequential_run(n, rate, cfg.fidelity, cfg.results)
         if store.is_complete(seq):
