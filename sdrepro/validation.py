@@ -272,30 +272,115 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
     return path
 
 
+#: Order of the verdict columns of the report's totals.
+REPORT_ORDER = ("pass", "deviation", "miss", "not run")
+
+#: Longest reason shown in the report's table (the full text stays in the verdict JSON).
+REPORT_REASON_CHARS = 90
+
+
 def collect_report(results_dir: str | Path) -> str:
     """Markdown report of every ``verdicts.json`` under ``results_dir``.
 
-    One row per claim: result, claim, paper value, band, ours, verdict, the
-    fidelity and wall time of the runs behind it (from the table's ``meta``:
-    ``fidelity`` and ``wall_s_total_runs`` or ``wall_s``), and the reason.
+    It opens with the totals: one row per result folder (a figure at one fidelity)
+    with its counts of pass / deviation / miss / not run, and a row of the grand
+    totals. Then one row per claim: result, claim, paper value, band, ours,
+    verdict, the fidelity and wall time of the runs behind it (from the table's
+    ``meta``: ``fidelity`` and ``wall_s_total_runs`` or ``wall_s``), and the
+    reason. Values are short numbers (:func:`short_value`: a mapping or list of
+    numbers as its min–max), reasons their first line cut to
+    :data:`REPORT_REASON_CHARS` (:func:`one_line`); the full values and reasons
+    are in each folder's ``verdicts.json``, named under the table.
     """
     results_dir = Path(results_dir)
     claims = load_claims()
-    rows = ["# sdrepro report", "",
-            "| result | claim | paper | band | ours | verdict | fidelity | wall [s] | reason |",
-            "|---|---|---|---|---|---|---|---|---|"]
+    tables = []
     for path in sorted(results_dir.glob("*/verdicts.json")):
         data = json.loads(path.read_text())
         meta = data.get("meta", {}) or {}
+        tables.append((path, meta, data.get("verdicts", {}) or {}))
+
+    totals_head = "| result | fidelity | " + " | ".join(REPORT_ORDER) + " | claims |"
+    rows = ["# sdrepro report", "", "## Totals", "", totals_head,
+            "|---|---|" + "---:|" * (len(REPORT_ORDER) + 1)]
+    grand = {k: 0 for k in REPORT_ORDER}
+    other = 0
+    for path, meta, verdicts in tables:
+        counts = {k: 0 for k in REPORT_ORDER}
+        for v in verdicts.values():
+            if v.get("verdict") in counts:
+                counts[v.get("verdict")] += 1
+            else:
+                other += 1
+        for k in REPORT_ORDER:
+            grand[k] += counts[k]
+        rows.append(f"| {path.parent.name} | {meta.get('fidelity', '')} | "
+                    + " | ".join(str(counts[k]) for k in REPORT_ORDER) + f" | {len(verdicts)} |")
+    rows.append("| **all** | | " + " | ".join(f"**{grand[k]}**" for k in REPORT_ORDER)
+                + f" | **{sum(grand.values()) + other}** |")
+    if other:
+        rows.append("")
+        rows.append(f"{other} verdict(s) with an unknown verdict string (not one of {', '.join(REPORT_ORDER)}).")
+    rows += ["", "## Claims", "",
+             "| result | claim | paper | band | ours | verdict | fidelity | wall [s] | reason |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for path, meta, verdicts in tables:
         fidelity = meta.get("fidelity", "")
         wall = meta.get("wall_s_total_runs", meta.get("wall_s", ""))
         wall = f"{wall:.0f}" if isinstance(wall, (int, float)) else str(wall)
-        for cid, v in data.get("verdicts", {}).items():
+        for cid, v in verdicts.items():
             paper = claims[cid].paper if cid in claims else "?"
             band = "" if v.get("band") is None else f"[{v['band'][0]:g}, {v['band'][1]:g}]"
-            rows.append(f"| {path.parent.name} | {cid} | {_short(paper)} | {band} | {_short(v.get('value'))} "
-                        f"| {v.get('verdict')} | {fidelity} | {wall} | {v.get('reason', '')} |")
+            rows.append(f"| {path.parent.name} | {cid} | {_cell(short_value(paper))} | {band} "
+                        f"| {_cell(short_value(v.get('value')))} | {v.get('verdict')} | {fidelity} | {wall} "
+                        f"| {_cell(one_line(v.get('reason', '')))} |")
+    rows += ["", "Values and reasons in full: "
+             + (", ".join(f"`{p.parent.name}/{p.name}`" for p, _, _ in tables) or "(no verdicts found)") + "."]
     return "\n".join(rows) + "\n"
+
+
+def short_value(value: Any, digits: int = 4) -> str:
+    """A value as a short string for a table cell.
+
+    A number: ``digits`` significant digits. A mapping or list whose values are
+    all numbers: ``min–max (n values)`` (one value: that number). Anything else:
+    its JSON text, cut to 40 characters with an ellipsis.
+    """
+    value = _jsonable(value)
+    if isinstance(value, bool) or value is None:
+        return json.dumps(value)
+    if isinstance(value, (int, float)):
+        return f"{value:.{digits}g}"
+    numbers = None
+    if isinstance(value, dict):
+        numbers = list(value.values())
+    elif isinstance(value, list):
+        numbers = value
+    if numbers and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in numbers):
+        lo, hi = min(numbers), max(numbers)
+        if len(numbers) == 1:
+            return f"{lo:.{digits}g}"
+        return f"{lo:.{digits}g}–{hi:.{digits}g} ({len(numbers)} values)"
+    text = value if isinstance(value, str) else json.dumps(value)
+    return one_line(text, 40)
+
+
+def one_line(text: Any, limit: int | None = None) -> str:
+    """The first line of ``text`` cut to ``limit`` characters (default
+    :data:`REPORT_REASON_CHARS`), ending in an ellipsis when anything was cut."""
+    limit = REPORT_REASON_CHARS if limit is None else limit
+    text = "" if text is None else str(text)
+    lines = text.strip().splitlines()
+    first = lines[0].strip() if lines else ""
+    cut = len(lines) > 1
+    if len(first) > limit:
+        first, cut = first[: limit - 1].rstrip(), True
+    return first + "…" if cut else first
+
+
+def _cell(text: str) -> str:
+    """Escape a markdown table cell (a '|' would split it)."""
+    return text.replace("|", "\\|")
 
 
 def _short(value: Any) -> str:

@@ -73,3 +73,65 @@ def test_judge_all_in_band():
     assert bad.verdict == "miss"
     with pytest.raises(ValueError, match="no band"):
         judge_all_in_band("S2_modes", {1: 1.0}, claims=CLAIMS, deviations={})
+
+
+# --- the report (collect_report): totals first, short values, one-line reasons ---
+
+def _report_fixture(tmp_path):
+    from sdrepro.validation import not_run
+
+    a = VerdictTable("figure3", meta={"fidelity": "standard", "wall_s_total_runs": 812.0})
+    a.add(judge("R0", 3.0, claims=CLAIMS, deviations={}, reason="ok"))  # miss
+    a.add(judge_all_in_band("V3_eta_plateau", {"1": 4.04, "2": 4.5, "10": 3.91}, claims=CLAIMS,
+                            deviations={}, reason="every rate in [1, 10] s^-1"))  # pass
+    long_reason = ("first order-to-disorder transition | on increasing gdot " + "x" * 200
+                   + "\nsecond line of detail")
+    a.add(judge("V4_critical_shear_rate_N25", 20.0, claims=CLAIMS,
+                deviations={"V4_critical_shear_rate_N25": {"reason": "documented"}}, reason=long_reason))
+    a.write_json(tmp_path / "figure3" / "verdicts.json")
+    b = VerdictTable("figure14", meta={"fidelity": "quick"})
+    b.add(not_run("Z1_eta_ordered_all_N", "needs N = 81 and 100", claims=CLAIMS))
+    b.add(judge("tau", 47.656, claims=CLAIMS, deviations={}))
+    b.write_json(tmp_path / "figure14-quick" / "verdicts.json")
+    return collect_report(tmp_path), long_reason
+
+
+def test_report_opens_with_totals_per_result_and_fidelity(tmp_path):
+    report, _ = _report_fixture(tmp_path)
+    lines = report.splitlines()
+    totals_at = lines.index("## Totals")
+    claims_at = lines.index("## Claims")
+    assert totals_at < claims_at
+    totals = lines[totals_at:claims_at]
+    assert "| result | fidelity | pass | deviation | miss | not run | claims |" in totals
+    # counts per folder: pass, deviation, miss, not run, all
+    assert "| figure14-quick | quick | 1 | 0 | 0 | 1 | 2 |" in totals
+    assert "| figure3 | standard | 1 | 1 | 1 | 0 | 3 |" in totals
+    assert "| **all** | | **2** | **1** | **1** | **1** | **5** |" in totals
+
+
+def test_report_values_short_and_reasons_one_line(tmp_path):
+    report, long_reason = _report_fixture(tmp_path)
+    row = next(ln for ln in report.splitlines() if "| V3_eta_plateau |" in ln)
+    assert "| 3.91–4.5 (3 values) |" in row          # a mapping as its min–max
+    v4 = next(ln for ln in report.splitlines() if "| V4_critical_shear_rate_N25 |" in ln)
+    assert "second line" not in v4 and "…" in v4 and "x" * 200 not in v4
+    assert "transition \\| on" in v4                  # a '|' in a reason does not split the cell
+    assert len(v4.split(" | ")[-1]) <= 100
+    # the full text stays in the verdict JSON the report names
+    data = json.loads((tmp_path / "figure3" / "verdicts.json").read_text())
+    assert data["verdicts"]["V4_critical_shear_rate_N25"]["reason"].startswith(long_reason)
+    assert "`figure3/verdicts.json`" in report
+
+
+def test_short_value_and_one_line():
+    from sdrepro.validation import one_line, short_value
+
+    assert short_value(21.345678) == "21.35"
+    assert short_value({"a": 2.0, "b": 1.0}) == "1–2 (2 values)"
+    assert short_value([5.0]) == "5"
+    assert short_value(None) == "null" and short_value(True) == "true"
+    assert short_value("four real modes") == "four real modes"
+    assert short_value({"a": "x"}) == '{"a": "x"}'
+    assert short_value("y" * 100).endswith("…") and len(short_value("y" * 100)) == 40
+    assert one_line("a\nb") == "a…" and one_line("short") == "short" and one_line(None) == ""
