@@ -56,6 +56,7 @@ import numpy as np
 from sdrepro import runs as rs
 from sdrepro.analysis import microstructure as micro
 from sdrepro.analysis.evaluate import critical_shear_rate, lowest_disordering_rate
+from sdrepro.analysis.plots import draw_claim_bands, extents_from_claims, plain_log_ticks
 from sdrepro.analysis.timeseries import equilibration_time, time_average
 from sdrepro.io import git_revision
 from sdrepro.validation import (VerdictTable, atomic_write_text, judge, judge_all_in_band,
@@ -329,7 +330,7 @@ def paper_markers() -> list[tuple[float, float, str]]:
     return out
 
 
-def plot(path: Path, rows: dict, title: str) -> None:
+def plot(path: Path, rows: dict, title: str, table: VerdictTable | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -351,6 +352,9 @@ def plot(path: Path, rows: dict, title: str) -> None:
     ax.plot([p[0] for p in pm], [p[1] for p in pm], "r+", markersize=9, label="paper (stated)")
     ax.set_xscale("log")
     ax.set_yscale("log")
+    if table is not None:  # each claim's band, coloured by its verdict (sdrepro.analysis.plots)
+        draw_claim_bands(ax, table, extents_from_claims(load_claims(), on_x=("V4_critical_shear_rate_N25",)))
+    plain_log_ticks(ax)
     ax.set_xlabel(r"$\dot\gamma$ [s$^{-1}$]")
     ax.set_ylabel(r"$\bar\eta$")
     ax.set_title(title, fontsize=9)
@@ -620,7 +624,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     write_csv(out / "figure3.csv", rows)
     if not args.no_plot:
-        plot(out / "figure3.png", rows, f"figure 3, N = 25, fidelity {args.fidelity}")
+        plot(out / "figure3.png", rows, f"figure 3, N = 25, fidelity {args.fidelity}", table)
     table.write_json(out / "verdicts.json")
     for g, r in rows.items():
         print(f"  gdot = {g:>6g}: eta-bar = {r['eta_mean']:.4g} +- {r['eta_err']:.2g} "

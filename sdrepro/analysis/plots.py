@@ -4,7 +4,11 @@
   replicated ``replicate x replicate`` times (3 x 3 as in figures 5, 7, 15),
   flow left to right, doublet members shaded;
 * :func:`plot_g_of_y`: a g(y) panel (figure 4);
-* :func:`plot_eta`: an eta(t) panel (figure 6), with the onset marked.
+* :func:`plot_eta`: an eta(t) panel (figure 6), with the onset marked;
+* :func:`plain_log_ticks`: plain numbers (0.1, 1, 10, 20) instead of powers of
+  ten on a log axis, for every script's log axes;
+* :func:`draw_claim_bands`: each claim's acceptance band on a panel, coloured by
+  its verdict (pass / deviation / miss / not run), as in figure 3.
 
 Lengths in radii a, time in strain units. Nothing here computes physics.
 """
@@ -14,7 +18,11 @@ import numpy as np
 
 from sdrepro.analysis.microstructure import PairDistribution
 
-__all__ = ["plot_configuration", "plot_g_of_y", "plot_eta"]
+__all__ = ["plot_configuration", "plot_g_of_y", "plot_eta", "plain_log_ticks", "draw_claim_bands",
+           "extents_from_claims", "VERDICT_COLORS"]
+
+#: Fill colour of a claim band by verdict (colour-blind-safe Okabe–Ito hues; grey = not run).
+VERDICT_COLORS = {"pass": "#009E73", "deviation": "#E69F00", "miss": "#D55E00", "not run": "#999999"}
 
 
 def plot_configuration(ax, positions, box, offset: float, shaded=(), replicate: int = 3,
@@ -84,6 +92,7 @@ def plot_g_of_y(ax, dist: PairDistribution, label: str | None = None, title: str
 def plot_eta(ax, t, eta, onset: float | None = None, label: str | None = None, title: str | None = None):
     """eta(t) on a log axis, with an optional vertical line at the onset."""
     line = ax.semilogy(t, eta, linewidth=0.7, label=label)
+    plain_log_ticks(ax, "y")
     if onset is not None:
         ax.axvline(onset, color="grey", linestyle=":", linewidth=0.8)
     ax.set_xlabel("t")
@@ -91,3 +100,145 @@ def plot_eta(ax, t, eta, onset: float | None = None, label: str | None = None, t
     if title:
         ax.set_title(title)
     return line
+
+
+def _plain(value: float, _pos=None) -> str:
+    return f"{value:g}"
+
+
+def plain_log_ticks(ax, axis: str = "both") -> None:
+    """Label the log-scaled ``axis`` ("x", "y" or "both") of ``ax`` with plain numbers.
+
+    Major ticks (the decades) read 0.1, 1, 10, 100 instead of 10^-1 ... 10^2. When
+    the axis spans less than a decade at draw time (so that at most one decade
+    is labelled), the minor ticks at 2 and 5 times a decade are labelled too
+    (e.g. 4, 5, 10, 20 on an eta axis from 3 to 25). Linear axes are left alone.
+    """
+    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+
+    if axis not in ("x", "y", "both"):
+        raise ValueError(f"axis: must be 'x', 'y' or 'both', got {axis!r}")
+    for name in ("x", "y") if axis == "both" else (axis,):
+        ax_obj = ax.xaxis if name == "x" else ax.yaxis
+        if ax_obj.get_scale() != "log":
+            continue
+        ax_obj.set_major_formatter(FuncFormatter(_plain))
+        lo, hi = sorted(ax.get_xlim() if name == "x" else ax.get_ylim())
+        if lo > 0 and np.log10(hi / lo) < 1.5:
+            ax_obj.set_minor_locator(LogLocator(base=10.0, subs=(2.0, 5.0)))
+            ax_obj.set_minor_formatter(FuncFormatter(_plain))
+        else:
+            ax_obj.set_minor_formatter(NullFormatter())
+
+
+def _verdict_items(verdicts) -> list[tuple[str, dict]]:
+    """(claim id, {"band", "verdict", "value"}) from a VerdictTable, Verdicts or a verdicts.json dict."""
+    if hasattr(verdicts, "verdicts") and not isinstance(verdicts, dict):
+        verdicts = verdicts.verdicts
+    if isinstance(verdicts, dict):
+        verdicts = verdicts.get("verdicts", verdicts)
+        return [(cid, dict(v)) for cid, v in verdicts.items()]
+    return [(v.claim_id, {"band": v.band, "verdict": v.verdict, "value": v.value}) for v in verdicts]
+
+
+def extents_from_claims(claims: dict, key: str = "gdot", on_x=()) -> dict:
+    """:func:`draw_claim_bands`'s ``extents`` from the claims' own abscissae.
+
+    A claim with ``extra[key]`` (claims.toml, e.g. ``gdot = 0.1`` or
+    ``gdot = [20.0, 200.0]``) is drawn at that abscissa or over that range; the ids
+    in ``on_x`` (claims whose value is itself an abscissa, e.g. a critical shear
+    rate) as a strip on x. Other claims are left to the text box.
+    """
+    out = {}
+    for cid, c in claims.items():
+        x = c.extra.get(key)
+        if isinstance(x, (int, float)) and not isinstance(x, bool):
+            out[cid] = float(x)
+        elif isinstance(x, (list, tuple)) and len(x) == 2:
+            out[cid] = (float(x[0]), float(x[1]))
+    for cid in on_x:
+        if cid not in claims:
+            raise KeyError(f"on_x: unknown claim id {cid!r}; see reference_data/claims.toml")
+        out[cid] = "x"
+    return out
+
+
+def draw_claim_bands(ax, verdicts, extents: dict, *, point_width: float = 1.25, box_loc: str = "lower right"):
+    """Draw each claim's acceptance band on ``ax``, coloured and labelled by its verdict.
+
+    Args:
+        ax: a matplotlib Axes (data coordinates: x the claim's abscissa, y its value).
+        verdicts: a :class:`~sdrepro.validation.VerdictTable`, a list of
+            :class:`~sdrepro.validation.Verdict`, or a ``verdicts.json`` dict.
+        extents: claim id -> where its band goes:
+            ``(x0, x1)``: the band is a range of y over x0..x1 (a rectangle);
+            a number x: a range of y at one abscissa (a rectangle from
+            x / point_width to x * point_width, for a log x axis);
+            ``"x"``: the band is a range of x (a vertical strip over the panel).
+            Claims without an entry (ratios, qualitative rules) or without a band
+            are listed with their verdicts in a text box instead.
+        point_width: half-width factor of a one-abscissa band.
+        box_loc: corner of that text box: "lower right", "lower left", "upper right", "upper left".
+
+    Returns:
+        dict claim id -> the artist drawn for it (patch or the text box).
+
+    The band is filled in :data:`VERDICT_COLORS` of the verdict, and its label
+    reads "<claim> <verdict>" (the claim's short name: the id up to its first
+    underscore). Nothing is computed: the verdicts come from
+    :func:`sdrepro.validation.judge`.
+    """
+    from matplotlib.patches import Rectangle
+
+    drawn = {}
+    listed = []
+    for cid, v in _verdict_items(verdicts):
+        verdict = v.get("verdict", "")
+        if verdict not in VERDICT_COLORS:
+            raise ValueError(f"claim {cid}: unknown verdict {verdict!r} (expected one of {sorted(VERDICT_COLORS)})")
+        color = VERDICT_COLORS[verdict]
+        short = cid.split("_")[0]
+        band = v.get("band")
+        where = extents.get(cid)
+        if band is None or where is None:
+            value = v.get("value")
+            text = f"{short} {verdict}"
+            if isinstance(value, (int, float)) and not isinstance(value, bool):
+                text += f": {value:.3g}"
+                if band is not None:
+                    text += f" (band {float(band[0]):g}–{float(band[1]):g})"
+            listed.append(text)
+            continue
+        lo, hi = float(band[0]), float(band[1])
+        label = f"{short} {verdict}"
+        style = dict(facecolor=color, alpha=0.22, edgecolor=color, linewidth=1.0,
+                     hatch="//" if verdict == "not run" else None, zorder=0.5)
+        if where == "x":
+            patch = ax.axvspan(lo, hi, **style)
+            ax.text((lo * hi) ** 0.5 if ax.get_xscale() == "log" else 0.5 * (lo + hi), 0.98, label,
+                    transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=7, color=color)
+        else:
+            if isinstance(where, (int, float)):
+                x0, x1 = float(where) / point_width, float(where) * point_width
+            else:
+                x0, x1 = float(where[0]), float(where[1])
+                if not x0 < x1:
+                    raise ValueError(f"extents[{cid!r}]: need x0 < x1, got {where!r}")
+            patch = Rectangle((x0, lo), x1 - x0, hi - lo, **style)
+            ax.add_patch(patch)
+            if isinstance(where, (int, float)):   # a one-abscissa band: label above its left edge
+                ax.text(x0, hi, label, ha="left", va="bottom", fontsize=7, color=color)
+            else:                                 # a range: label inside its upper right corner
+                ax.text(x1, hi, label, ha="right", va="top", fontsize=7, color=color)
+        drawn[cid] = patch
+    ax.autoscale_view()  # add_patch extends the data limits but does not rescale
+    if listed:
+        corners = {"lower right": (0.98, 0.02, "right", "bottom"), "lower left": (0.02, 0.02, "left", "bottom"),
+                   "upper right": (0.98, 0.98, "right", "top"), "upper left": (0.02, 0.98, "left", "top")}
+        if box_loc not in corners:
+            raise ValueError(f"box_loc: must be one of {sorted(corners)}, got {box_loc!r}")
+        bx, by, ha, va = corners[box_loc]
+        drawn["_listed"] = ax.text(bx, by, "\n".join(listed), transform=ax.transAxes,
+                                   ha=ha, va=va, fontsize=7,
+                                   bbox=dict(boxstyle="round", facecolor="white", alpha=0.8, edgecolor="0.7"))
+    return drawn
