@@ -102,3 +102,25 @@ clean-cache:
 
 clean: clean-cache
 	rm -rf results .pytest_cache .benchmarks
+
+## Benchmark tracking (issue 16 item 4). `make bench-compare` runs the benchmarks as `make bench`
+## does (and saves them), compares each with the committed baseline $(BENCH_BASELINE) and fails
+## when any benchmark's minimum over its rounds is more than BENCH_FAIL slower (the threshold and
+## its justification from the measured run-to-run noise: benchmarks/baseline/MACHINE.md).
+## `make bench-readme` renders the README's per-step table from the baseline (tools/bench_table.py);
+## `make bench-baseline` makes the latest saved run (`make bench`) the new baseline.
+BENCH_BASELINE ?= benchmarks/baseline/baseline.json
+BENCH_FAIL ?= min:100%
+.PHONY: bench-compare bench-readme bench-baseline
+bench-compare: install
+	$(VPY) -m pytest benchmarks -q -o python_files='bench_*.py' --benchmark-only --benchmark-autosave \
+	    --benchmark-columns=min,median,mean,rounds \
+	    --benchmark-compare=$(BENCH_BASELINE) --benchmark-compare-fail=$(BENCH_FAIL)
+
+bench-readme: install
+	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --readme README.md
+
+bench-baseline: install
+	cp "$$(ls -t .benchmarks/*/*.json | head -1)" $(BENCH_BASELINE)
+	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --machine benchmarks/baseline/MACHINE.md
+	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --readme README.md
