@@ -8,7 +8,8 @@
   the near-field forms (cutoff 2.1), overlap repulsion on. Floor: SuperLU of the same
   3N x 3N sparse kinematic block.
 * Memory: peak resident memory of a short N = 100 full-SD run (one Ewald build and 20
-  steps) in a fresh interpreter; target <= 300 MB.
+  steps) in a fresh interpreter (its VmHWM: ru_maxrss of a child carries the parent's
+  peak across fork + exec, which made this read pytest's 310-370 MB); target <= 300 MB.
 
 Run with ``make bench``; ``extra_info`` of each benchmark holds the floor (us) and ratio.
 On a shared 2-core machine set OPENBLAS_NUM_THREADS=1 (BLAS threads on small matrices
@@ -125,7 +126,14 @@ sc = full_scene(100)
 sim = Simulation(sc)
 obs = build_observers(("positions", "velocities", "gaps", "steps"))
 sim.run(0.02, observers=obs)
-print(json.dumps({{"maxrss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0}}))
+# VmHWM: this process's own peak. ru_maxrss is kept across fork + execve on Linux, so it would
+# report the parent's (pytest's) resident memory whenever that is larger.
+try:
+    with open("/proc/self/status") as fh:
+        peak = next(int(ln.split()[1]) for ln in fh if ln.startswith("VmHWM:")) / 1024.0
+except (OSError, StopIteration):
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+print(json.dumps({{"maxrss_mb": peak}}))
 """
 
 
