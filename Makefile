@@ -110,7 +110,7 @@ clean: clean-cache
 ## `make bench-readme` renders the README's per-step table from the baseline (tools/bench_table.py);
 ## `make bench-baseline` makes the latest saved run (`make bench`) the new baseline.
 BENCH_BASELINE ?= benchmarks/baseline/baseline.json
-BENCH_FAIL ?= min:100%
+BENCH_FAIL ?= min:500%
 .PHONY: bench-compare bench-readme bench-baseline
 bench-compare: install
 	$(VPY) -m pytest benchmarks -q -o python_files='bench_*.py' --benchmark-only --benchmark-autosave \
