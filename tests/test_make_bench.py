@@ -5,6 +5,7 @@ pattern collects none of them from the directory, and ``make bench`` then ran
 nothing (exit 5) until its recipe named the pattern. This runs the recipe's
 pytest command with ``--collect-only`` (no benchmark is timed).
 """
+import functools
 import os
 import re
 import shlex
@@ -24,9 +25,15 @@ def _bench_recipe() -> list[str]:
     return shlex.split(line.replace("$(VPY)", sys.executable))
 
 
-def test_make_bench_collects_every_benchmark_file():
+@functools.lru_cache(maxsize=1)
+def _collect_bench():
+    """The bench recipe's pytest with --collect-only (once per session: two tests read it)."""
     cmd = [a for a in _bench_recipe() if a != "--benchmark-autosave"] + ["--collect-only"]
-    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    return subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+
+
+def test_make_bench_collects_every_benchmark_file():
+    out = _collect_bench()
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-2000:]
     files = sorted(p.name for p in (REPO / "benchmarks").glob("bench_*.py"))
     collected = {ln.split("::")[0].split("/")[-1] for ln in out.stdout.splitlines() if "::" in ln}
@@ -123,8 +130,7 @@ def test_baseline_holds_every_benchmark_and_its_machine():
     import json
 
     data = json.loads((REPO / _make_vars()["BENCH_BASELINE"]).read_text())
-    cmd = [a for a in _bench_recipe() if a != "--benchmark-autosave"] + ["--collect-only"]
-    out = subprocess.run(cmd, cwd=REPO, capture_output=True, text=True, timeout=300)
+    out = _collect_bench()
     collected = {ln.strip() for ln in out.stdout.splitlines() if "::" in ln}
     assert collected and collected == {b["fullname"] for b in data["benchmarks"]}
     sd = data["machine_info"]["sdrepro"]
