@@ -90,6 +90,7 @@ def test_claim_bands_drawn_where_and_coloured_by_verdict():
     v1 = drawn["V1_eta_0p1"]
     assert v1.get_x() == pytest.approx(0.1 / 1.25) and v1.get_height() == pytest.approx(7.0)
     assert to_rgb(v1.get_facecolor()) == pytest.approx(to_rgb(VERDICT_COLORS["pass"]))
+    assert [ln.get_xdata()[0] for ln in ax.lines] == [12.0]       # V4's measured rate on its strip
     texts = [x.get_text() for x in ax.texts]
     assert "V6 miss" in texts and "V1 pass" in texts and "V4 pass" in texts
     listed = drawn["_listed"].get_text().splitlines()

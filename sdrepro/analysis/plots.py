@@ -14,6 +14,8 @@ Lengths in radii a, time in strain units. Nothing here computes physics.
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from sdrepro.analysis.microstructure import PairDistribution
@@ -174,7 +176,8 @@ def draw_claim_bands(ax, verdicts, extents: dict, *, point_width: float = 1.25, 
             ``(x0, x1)``: the band is a range of y over x0..x1 (a rectangle);
             a number x: a range of y at one abscissa (a rectangle from
             x / point_width to x * point_width, for a log x axis);
-            ``"x"``: the band is a range of x (a vertical strip over the panel).
+            ``"x"``: the band is a range of x (a vertical strip over the panel), the
+            measured value a dotted vertical line in the same colour.
             Claims without an entry (ratios, qualitative rules) or without a band
             are listed with their verdicts in a text box instead.
         point_width: half-width factor of a one-abscissa band.
@@ -215,6 +218,9 @@ def draw_claim_bands(ax, verdicts, extents: dict, *, point_width: float = 1.25, 
                      hatch="//" if verdict == "not run" else None, zorder=0.5)
         if where == "x":
             patch = ax.axvspan(lo, hi, **style)
+            value = v.get("value")
+            if isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value):
+                ax.axvline(float(value), color=color, linestyle=":", linewidth=1.2, zorder=0.6)  # the measured x
             ax.text((lo * hi) ** 0.5 if ax.get_xscale() == "log" else 0.5 * (lo + hi), 0.98, label,
                     transform=ax.get_xaxis_transform(), ha="center", va="top", fontsize=7, color=color)
         else:
