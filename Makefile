@@ -121,6 +121,8 @@ bench-readme: install
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --readme README.md
 
 bench-baseline: install
-	cp "$$(ls -t .benchmarks/*/*.json | head -1)" $(BENCH_BASELINE)
+	@f=$$(ls -t .benchmarks/*/*.json 2>/dev/null | head -1); \
+	    test -n "$$f" || { echo "bench-baseline: no saved run under .benchmarks/: run make bench first"; exit 2; }; \
+	    echo "bench-baseline: $$f -> $(BENCH_BASELINE)"; cp "$$f" $(BENCH_BASELINE)
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --machine benchmarks/baseline/MACHINE.md
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --readme README.md
