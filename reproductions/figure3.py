@@ -36,11 +36,12 @@ from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
 from sdrepro.protocols import accuracy, sequential as sq  # noqa: E402
 from sdrepro.validation import VerdictTable, load_claims  # noqa: E402
+from sdrepro.analysis.plots import draw_claim_bands, extents_from_claims, plain_log_ticks  # noqa: E402
 
 INF = math.inf
 
 
-def plot(path: Path, rows: dict, title: str) -> None:
+def plot(path: Path, rows: dict, title: str, table: VerdictTable | None = None) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -63,7 +64,13 @@ def plot(path: Path, rows: dict, title: str) -> None:
             ax.axhline(y, color="k", linestyle="--", linewidth=0.8)
         ax.plot([], [], "k--", linewidth=0.8, label=r"$\dot\gamma^*=\infty$ (95% interval)")
     ax.plot([p[0] for p in pm], [p[1] for p in pm], "r+", markersize=9, label="paper (stated)")
-    ax.set(xscale="log", yscale="log", xlabel=r"$\dot\gamma$ [s$^{-1}$]", ylabel=r"$\bar\eta$")
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    if table is not None:  # each claim's band, coloured by its verdict (sdrepro.analysis.plots)
+        draw_claim_bands(ax, table, extents_from_claims(load_claims(), on_x=("V4_critical_shear_rate_N25",)))
+    plain_log_ticks(ax)
+    ax.set_xlabel(r"$\dot\gamma$ [s$^{-1}$]")
+    ax.set_ylabel(r"$\bar\eta$")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
@@ -131,7 +138,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     sq.write_rows_csv(out / "figure3.csv", rows)
     if not args.no_plot:
-        plot(out / "figure3.png", rows, f"figure 3, N = 25, fidelity {args.fidelity}")
+        plot(out / "figure3.png", rows, f"figure 3, N = 25, fidelity {args.fidelity}", table)
     table.write_json(out / "verdicts.json")
     for g, r in rows.items():
         print(f"  gdot = {g:>6g}: eta-bar = {r['eta_mean']:.4g} +- {r['eta_err']:.2g} "
