@@ -128,7 +128,8 @@ def _report_fixture(tmp_path):
     long_reason = ("first order-to-disorder transition | on increasing gdot " + "x" * 200
                    + "\nsecond line of detail")
     a.add(judge("V4_critical_shear_rate_N25", 20.0, claims=CLAIMS,
-                deviations={"V4_critical_shear_rate_N25": {"reason": "documented"}}, reason=long_reason))
+                deviations={"V4_critical_shear_rate_N25": {"reason": "documented", "value": 20.0}},
+                reason=long_reason))
     a.write_json(tmp_path / "figure3" / "verdicts.json")
     b = VerdictTable("figure14", meta={"fidelity": "quick"})
     b.add(not_run("Z1_eta_ordered_all_N", "needs N = 81 and 100", claims=CLAIMS))
