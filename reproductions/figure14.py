@@ -4,7 +4,7 @@ The system-size protocol of paper section 3.4 (:mod:`sdrepro.protocols.system_si
 N = 25 from figure 3's runs in ``--runs-from``, N = 36 on every rate, N = 81 up to
 10 and N = 100 up to 15 s^-1, repulsion from ``[system_size.repulsion_from]``, the
 history runs of Z4) and the verdicts of
-:func:`sdrepro.analysis.evaluate.evaluate_size_study`: Z1 eta-bar at the highest
+:func:`sdrepro.evaluate.evaluate_size_study`: Z1 eta-bar at the highest
 rate whose run stays ordered, every N; Z2 eta-bar at >= 20 s^-1, N = 36; Z3 the
 critical rate, N = 36; Z4 the history test. A claim whose runs are not in the run
 set (Z1 without N = 81 and 100, the default ``make figure14`` sizes) is "not run".
@@ -28,7 +28,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sdrepro import runs as rs  # noqa: E402
-from sdrepro.analysis.evaluate import evaluate_size_study  # noqa: E402
+from sdrepro.evaluate import evaluate_size_study  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
 from sdrepro.protocols import sequential as sq, system_size as zs  # noqa: E402

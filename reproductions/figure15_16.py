@@ -9,7 +9,7 @@ is an error naming the make target, or, with ``--lattice-start``, a recorded lat
 start; quick fidelity: lattice starts) sheared at 20 s^-1 with the overlap repulsion on
 until the onset is observed. Figure 15: the configuration at the end of the growth window
 (or the last sample), doublet members shaded. Figure 16: Delta y_D(t) of the chosen pair.
-Claim Z5 (:func:`sdrepro.analysis.evaluate.evaluate_doublets_all_n`): exponential growth
+Claim Z5 (:func:`sdrepro.evaluate.evaluate_doublets_all_n`): exponential growth
 for every N, initial Delta y_D reported (paper: ~1e-10 for N = 25, 81, ~1e-2 for N = 36,
 100); "not run" when growth holds for every N run but not all four were run (``--sizes``;
 N = 81, 100 are costly).
@@ -25,7 +25,7 @@ import sys
 import numpy as np
 
 from sdrepro.analysis import doublets as doub
-from sdrepro.analysis.evaluate import evaluate_doublets_all_n
+from sdrepro.evaluate import evaluate_doublets_all_n
 from sdrepro.protocols import onset as po
 from sdrepro.validation import VerdictTable, load_claims, load_deviations
 

@@ -2,7 +2,7 @@
 
 The sequential protocol of paper section 3.1 (:mod:`sdrepro.protocols.sequential`:
 rates, starts, the disorder, T_s, extension and T_e rules, gdot* = inf) and the
-verdicts of :func:`sdrepro.analysis.evaluate.evaluate_viscosity`; every rule
+verdicts of :func:`sdrepro.evaluate.evaluate_viscosity`; every rule
 parameter is in ``reference_data/rules.toml``. Numerics follow ``--fidelity``
 (:data:`sdrepro.runs.FIDELITY`).
 
@@ -31,7 +31,7 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sdrepro import runs as rs  # noqa: E402
-from sdrepro.analysis.evaluate import evaluate_viscosity  # noqa: E402
+from sdrepro.evaluate import evaluate_viscosity  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
 from sdrepro.protocols import accuracy, sequential as sq  # noqa: E402

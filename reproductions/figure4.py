@@ -11,7 +11,7 @@ y_ref") is :func:`sdrepro.analysis.microstructure.g_of_y`, averaged over
 T_e <= t <= T_s of each run (T_e by the sequential protocol's rule). At paper and
 standard fidelity the 12 s^-1 record is figure 3's run continued to
 ``[sequential.g3_length]`` strain (:func:`sdrepro.protocols.sequential.continued`).
-Claims (:func:`sdrepro.analysis.evaluate.evaluate_microstructure`): G1 the
+Claims (:func:`sdrepro.evaluate.evaluate_microstructure`): G1 the
 between-layer fraction at 10 s^-1, G2 the fractions at 15 and inf and the L1
 distances, G3 the ordering 10 < 12 < 15 and the intermittency at 12 s^-1. G4 is
 figure 5's.
@@ -37,7 +37,7 @@ from pathlib import Path  # noqa: E402
 
 from sdrepro import runs as rs  # noqa: E402
 from sdrepro.analysis import microstructure as micro  # noqa: E402
-from sdrepro.analysis.evaluate import evaluate_microstructure  # noqa: E402
+from sdrepro.evaluate import evaluate_microstructure  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
 from sdrepro.protocols import sequential as sq  # noqa: E402

@@ -12,7 +12,7 @@ Claim G4 (clusters aligned with the compressive axis at the eta maximum at
 15 s^-1): the orientation histogram of near-contact pairs (surface gap
 < 0.01 a) over the samples within ``[evaluators.g4_half_window]`` (1 strain
 unit) of that maximum,
-:func:`sdrepro.analysis.evaluate.evaluate_microstructure`. The compressive
+:func:`sdrepro.evaluate.evaluate_microstructure`. The compressive
 axis of u = (y, 0, 0) is at 135 degrees from +x.
 
 Outputs (``--results DIR`` / ``figure5[-<fidelity>]``, or ``--out``): ``figure5.png``
@@ -37,7 +37,7 @@ import numpy as np  # noqa: E402
 
 from sdrepro import runs as rs  # noqa: E402
 from sdrepro.analysis import microstructure as micro  # noqa: E402
-from sdrepro.analysis.evaluate import evaluate_microstructure  # noqa: E402
+from sdrepro.evaluate import evaluate_microstructure  # noqa: E402
 from sdrepro.analysis.plots import plot_configuration  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402

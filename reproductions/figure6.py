@@ -19,7 +19,7 @@ import sys
 
 import numpy as np
 
-from sdrepro.analysis.evaluate import evaluate_onset
+from sdrepro.evaluate import evaluate_onset
 from sdrepro.protocols import onset as po
 from sdrepro.validation import VerdictTable, load_claims, load_deviations
 

@@ -5,7 +5,7 @@ The paper shows the 12 s^-1 run at t = 300, 315, 342 and 344.6 with the doublets
 instants relative to our onset, ``onset + (-30, -15, +12, +14.6)`` (clipped to the run);
 the doublets of :func:`sdrepro.analysis.doublets.find_doublets` present in
 ``[onset - 15, onset + 5]`` are shaded. Claim O8
-(:func:`sdrepro.analysis.evaluate.evaluate_doublet_rotation`): the most rotated doublet
+(:func:`sdrepro.evaluate.evaluate_doublet_rotation`): the most rotated doublet
 of ``onset + doublet_window`` (rules.toml ``[onset]``) and the strain it takes to turn
 from 10 to 100 degrees clockwise.
 
@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import sys
 
-from sdrepro.analysis.evaluate import evaluate_doublet_rotation
+from sdrepro.evaluate import evaluate_doublet_rotation
 from sdrepro.protocols import onset as po
 from sdrepro.validation import VerdictTable, load_claims, load_deviations
 

@@ -7,7 +7,7 @@ near the onset, or, without an onset in the run, the in-layer pair of largest fi
 |dy|); D4: 30 and 100 s^-1 rerun with AB4 dt = 1e-3 without overlap repulsion for 75 and
 40 strain units (``--no-d4`` skips them).
 
-Claims (:func:`sdrepro.analysis.evaluate.evaluate_growth`, parameters in
+Claims (:func:`sdrepro.evaluate.evaluate_growth`, parameters in
 ``reference_data/rules.toml`` ``[onset]``): D1 a growth window (R^2 >= 0.95, >= 5 strain,
 >= 1 decade) at every rate; D2 fitted rates increasing; D3 level of the saturation break
 for 20, 30, 100 s^-1; D4 relative rate difference of the dt = 1e-3 reruns; S6 the fitted
@@ -23,7 +23,7 @@ import sys
 
 import numpy as np
 
-from sdrepro.analysis.evaluate import evaluate_growth
+from sdrepro.evaluate import evaluate_growth
 from sdrepro.protocols import onset as po
 from sdrepro.validation import VerdictTable, load_claims, load_deviations
 

@@ -11,7 +11,7 @@ Figure 10: Hann-windowed amplitude spectra over the five windows of eq. (9),
 fidelity, or a 12 s^-1 run that stays ordered) placed so the last window ends at the
 run's end (stated in the meta). Claims F1 (dominant frequency 1 in the first window), F2
 (growing peaks near 0.2, 0.8, 1.2, 1.8) and F3 (f = 1, 2 grow less than those peaks), by
-:func:`sdrepro.analysis.evaluate.evaluate_fourier`; "not run" when the run does not cover
+:func:`sdrepro.evaluate.evaluate_fourier`; "not run" when the run does not cover
 the windows.
 
 Writes ``figure9.png``, ``figure10.png``, ``figure9.csv`` (t, y), ``figure10.csv`` (f,
@@ -24,7 +24,7 @@ import sys
 import numpy as np
 
 from sdrepro.analysis import fourier as four
-from sdrepro.analysis.evaluate import evaluate_fourier
+from sdrepro.evaluate import evaluate_fourier
 from sdrepro.protocols import onset as po
 from sdrepro.validation import VerdictTable, load_claims, load_deviations
 

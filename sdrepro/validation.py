@@ -25,7 +25,7 @@ The rules that turn runs into measured values (the disorder and critical-rate
 rules, psi thresholds, T_e tolerance, fit floors, ...) live beside the claims in
 ``reference_data/rules.toml``, one entry per parameter with its value, unit,
 meaning and source, read by :func:`load_rules` (the only loader) and used by the
-protocols (:mod:`sdrepro.protocols`) and the evaluators (:mod:`sdrepro.analysis.evaluate`).
+protocols (:mod:`sdrepro.protocols`) and the evaluators (:mod:`sdrepro.evaluate`).
 """
 from __future__ import annotations
 
@@ -192,7 +192,7 @@ def load_rules(path: str | Path | None = None) -> dict[str, dict[str, Rule]]:
     """Every rule of ``rules.toml``: table -> entry name -> :class:`Rule`.
 
     The protocols (:mod:`sdrepro.protocols`) and the evaluators
-    (:mod:`sdrepro.analysis.evaluate`) take their rule parameters from here and
+    (:mod:`sdrepro.evaluate`) take their rule parameters from here and
     nowhere else. Read once per path and cached (the file is reference data).
 
     Raises:

@@ -39,7 +39,7 @@ import pytest
 
 from sdrepro.analysis import Trajectory
 from sdrepro.analysis import doublets as doub
-from sdrepro.analysis import evaluate as ev
+from sdrepro import evaluate as ev
 from sdrepro.analysis import fourier as four
 from sdrepro.analysis import growth as grow
 from sdrepro.analysis import onset as onset_rule

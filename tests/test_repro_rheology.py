@@ -34,7 +34,7 @@ from sdrepro import driver as cli_run  # the run driver moved out of cli_run (is
 from sdrepro import io as sio
 from sdrepro import paths
 from sdrepro import runs as rs
-from sdrepro.analysis.evaluate import evaluate_viscosity
+from sdrepro.evaluate import evaluate_viscosity
 from sdrepro.protocols import accuracy
 from sdrepro.protocols import sequential as sq
 from sdrepro.protocols import system_size as zs
@@ -681,7 +681,7 @@ def test_a_script_run_from_another_directory_writes_under_the_same_results_root(
 def test_rules_table_is_complete_and_read_by_the_protocols():
     """Every rule has value, unit, meaning and source; the protocols and evaluators take
     their parameters from it (the disorder rule of the run store, the analysis rule)."""
-    from sdrepro.analysis import evaluate
+    from sdrepro import evaluate
     from sdrepro.validation import Rule, load_rules
 
     rules = load_rules()

@@ -17,10 +17,12 @@ Modules (each tested on synthetic trajectories in ``tests/test_analysis_*.py``):
   rate comparisons (D1-D4, Z5);
 * :mod:`~sdrepro.analysis.fourier`: cross-stream spectra over the eq. (9)
   windows (F1-F3);
-* :mod:`~sdrepro.analysis.evaluate`: ``evaluate_<group>`` -> verdicts for the
-  claim groups microstructure, onset, doublets, fourier, system_size;
 * :mod:`~sdrepro.analysis.plots`: configuration (3 x 3 cells, doublets
   shaded), g(y) and eta(t) panels for the figure scripts.
+
+The evaluators that turn these observables into verdicts on the claims sit beside
+:mod:`sdrepro.validation`, in :mod:`sdrepro.evaluate`: this package imports neither
+the validation layer nor the engine.
 
 Units: lengths in radii a, time in strain units (time = strain), flow
 ``u = (y, 0, 0)``.

@@ -742,7 +742,7 @@ def highest_ordered_rate(n: int, fidelity: str, results=None,
     :data:`SIZE_START_RATE`. ``outcome(run, n) -> (disordered, kept_layers)``."""
     if store.FIDELITY[fidelity].quick:
         return SIZE_START_RATE[n]
-    from sdrepro.analysis.evaluate import critical_shear_rate
+    from sdrepro.evaluate import critical_shear_rate
 
     dis, kept = {}, {}
     for g in store.PAPER_RATES:

@@ -32,7 +32,7 @@ The rules, all from ``reference_data/rules.toml`` (:func:`sdrepro.validation.loa
 
 :func:`run_sequential` runs (or reuses, or resumes) the protocol through the
 run store (:mod:`sdrepro.runs`) and returns a :class:`SequentialResult`; the
-verdicts come from :func:`sdrepro.analysis.evaluate.evaluate_viscosity`.
+verdicts come from :func:`sdrepro.evaluate.evaluate_viscosity`.
 With ``jobs >= 2`` the gdot* = inf run, independent of the sequence, runs in a
 second (spawned) process while the sequence runs in this one.
 

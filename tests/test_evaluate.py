@@ -1,4 +1,4 @@
-"""Tests of sdrepro.analysis.evaluate: synthetic inputs built to satisfy (or to
+"""Tests of sdrepro.evaluate: synthetic inputs built to satisfy (or to
 break) each claim give pass (or miss) verdicts with the bands of
 reference_data/claims.toml.
 
@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from sdrepro.analysis.evaluate import (critical_shear_rate, lowest_disordering_rate, evaluate_doublets, evaluate_fourier,
+from sdrepro.evaluate import (critical_shear_rate, lowest_disordering_rate, evaluate_doublets, evaluate_fourier,
                                        evaluate_microstructure, evaluate_onset, evaluate_system_size)
 from sdrepro.analysis.trajectory import Trajectory
 
@@ -252,7 +252,7 @@ def test_system_size_claims():
 
 def test_round_off_noise_is_neither_growth_nor_saturation():
     # Delta y_D that never grows: round-off noise around 1e-13, 10 samples per strain.
-    from sdrepro.analysis.evaluate import evaluate_doublets
+    from sdrepro.evaluate import evaluate_doublets
     rng = np.random.default_rng(3)
     t = np.arange(0.0, 60.0, 0.1)
     noise = 1e-13 * np.exp(rng.normal(0.0, 1.0, t.size))
