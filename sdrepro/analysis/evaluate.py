@@ -401,7 +401,8 @@ def _fit_or_none(t, y, r2_min: float, min_points: int):
         return None
 
 
-def evaluate_growth(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, tuple] | None = None,
+def evaluate_growth(delta_y: Mapping[float, tuple], *,
+                    dt_check: Mapping[float, tuple] | None = None,
                     sigma_stability: Mapping[float, float] | None = None,
                     r2_min: float | None = None, min_points: int | None = None,
                     claims=None, deviations=None) -> list[Verdict]:
@@ -541,7 +542,8 @@ def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=N
     min_growth = float(_onset_rule("fourier_min_growth"))
     rel = float(_onset_rule("fourier_min_relative_amplitude"))
     bg = float(_onset_rule("fourier_background_factor"))
-    out = [judge("F1_dominant_frequency", _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=f_max),
+    out = [judge("F1_dominant_frequency",
+                 _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=f_max),
                  claims=claims, deviations=deviations,
                  reason=f"largest amplitude at 0 < f <= {f_max:g} in window {windows[0]}")]
     peaks = _four.growing_peaks(sp, f_max=f_max, min_growth=min_growth,
@@ -551,8 +553,8 @@ def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=N
     matched = _four.match_frequencies([p.f for p in peaks], targets, halfwidth)
     out.append(judge("F2_growing_peaks", {"found": [p.f for p in peaks], "matched": matched},
                      passed=all(v is not None for v in matched.values()), claims=claims, deviations=deviations,
-                     reason=f"growing maxima (last/first >= {min_growth:g}, >= {bg:g} x median and >= "
-                            f"{100 * rel:g}% of the largest) within +-{halfwidth}"))
+                     reason=f"growing maxima (last/first >= {min_growth:g}, >= {bg:g} x median "
+                            f"and >= {100 * rel:g}% of the largest) within +-{halfwidth}"))
     g1, g2 = _four.growth_at(sp, 1.0), _four.growth_at(sp, 2.0)
     grow_matched = [p.growth for p in peaks if any(v is not None and p.f == v for v in matched.values())]
     ok = bool(grow_matched) and max(g1, g2) < min(grow_matched)
