@@ -23,6 +23,7 @@ Verdicts:
 """
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -104,14 +105,6 @@ def load_claims(path: str | Path | None = None) -> dict[str, Claim]:
     return claims
 
 
-def load_rules(path: str | Path | None = None) -> dict:
-    """The claim-rule parameters of ``reference_data/rules.toml``: table -> name ->
-    ``{"value", "unit", "meaning", "source"}`` (thresholds, fit windows, floors)."""
-    path = Path(path) if path is not None else reference_dir() / "rules.toml"
-    with open(path, "rb") as fh:
-        return tomllib.load(fh)
-
-
 def load_deviations(path: str | Path | None = None) -> dict[str, dict]:
     """Documented deviations: claim id -> {"reason": ..., "evidence": ...}."""
     path = Path(path) if path is not None else reference_dir() / "deviations.toml"
@@ -119,6 +112,80 @@ def load_deviations(path: str | Path | None = None) -> dict[str, dict]:
         return {}
     with open(path, "rb") as fh:
         return tomllib.load(fh)
+
+
+@dataclass(frozen=True)
+class Rule:
+    """One rule parameter of ``reference_data/rules.toml``: how a value is measured.
+
+    Attributes:
+        id: entry name, e.g. ``"psi_disordered"``.
+        table: the table it belongs to (``"sequential"``, ``"system_size"``,
+            ``"evaluators"``, ``"onset"``).
+        value: the parameter (number, string, bool or list).
+        unit: its unit ("" if dimensionless).
+        meaning: what it controls.
+        source: the paper section it comes from, or the project's reason.
+    """
+
+    id: str
+    table: str
+    value: Any
+    unit: str
+    meaning: str
+    source: str
+
+
+_RULE_FIELDS = ("value", "unit", "meaning", "source")
+
+
+def load_rules(path: str | Path | None = None) -> dict[str, dict[str, Rule]]:
+    """Every rule of ``rules.toml``: table -> entry name -> :class:`Rule`.
+
+    The protocols (:mod:`sdrepro.protocols`) and the evaluators
+    (:mod:`sdrepro.analysis.evaluate`) take their rule parameters from here and
+    nowhere else. Read once per path and cached (the file is reference data).
+
+    Raises:
+        ValueError: naming the entry when a field is missing or unknown.
+    """
+    path = Path(path) if path is not None else reference_dir() / "rules.toml"
+    return _load_rules_cached(str(path.resolve()))
+
+
+@functools.lru_cache(maxsize=8)
+def _load_rules_cached(path: str) -> dict[str, dict[str, Rule]]:
+    with open(path, "rb") as fh:
+        data = tomllib.load(fh)
+    rules: dict[str, dict[str, Rule]] = {}
+    for table, entries in data.items():
+        if not isinstance(entries, dict):
+            raise ValueError(f"{path}: {table}: expected a table of rule entries, got "
+                             f"{type(entries).__name__}")
+        rules[table] = {}
+        for name, entry in entries.items():
+            if not isinstance(entry, dict):
+                raise ValueError(f"{path}: [{table}.{name}]: expected a table with fields "
+                                 f"{', '.join(_RULE_FIELDS)}")
+            missing = [f for f in _RULE_FIELDS if f not in entry]
+            extra = sorted(set(entry) - set(_RULE_FIELDS))
+            if missing or extra:
+                raise ValueError(f"{path}: [{table}.{name}]: "
+                                 + (f"missing field(s) {', '.join(missing)}" if missing else "")
+                                 + ("; " if missing and extra else "")
+                                 + (f"unknown field(s) {', '.join(extra)}" if extra else "")
+                                 + f"; each rule has exactly {', '.join(_RULE_FIELDS)}")
+            rules[table][name] = Rule(name, table, entry["value"], str(entry["unit"]),
+                                      str(entry["meaning"]), str(entry["source"]))
+    return rules
+
+
+def rule(table: str, name: str) -> Any:
+    """The value of rule ``[table.name]`` of ``rules.toml`` (:func:`load_rules`)."""
+    rules = load_rules()
+    if table not in rules or name not in rules[table]:
+        raise KeyError(f"unknown rule [{table}.{name}]; see reference_data/rules.toml")
+    return rules[table][name].value
 
 
 @dataclass(frozen=True)

@@ -330,14 +330,17 @@ def test_onset_scripts_without_figure3_start_exit_2_naming_it(script, extra, tmp
 
 
 def test_rules_table_holds_the_onset_parameters_the_evaluators_use():
-    """Every [onset] entry has value, unit, meaning and source; the protocol reads them all;
+    """Every [onset] entry has a meaning and a source; the protocol reads them all (and four
+    shared [evaluators] entries);
     the analysis defaults and the evaluators' defaults are these values."""
-    table = load_rules()["onset"]
-    for name, entry in table.items():
-        assert {"value", "unit", "meaning", "source"} <= set(entry), name
-        assert entry["meaning"] and entry["source"], name
+    rules = load_rules()
+    for name, entry in rules["onset"].items():
+        assert entry.meaning and entry.source, name
     r = po.rules()
-    assert set(table) == {f for f in po.OnsetRules.__dataclass_fields__}
+    fields = set(po.OnsetRules.__dataclass_fields__)
+    assert set(rules["onset"]) == fields - set(po.FROM_EVALUATORS)
+    for table, name in po.FROM_EVALUATORS.values():
+        assert name in rules[table]
     assert r.criterion == onset_rule.OnsetCriterion() == ev.ONSET_CRITERION
     assert r.doublet_criterion == doub.DoubletCriterion() == ev.DOUBLET_CRITERION
     assert r.doublet_window == ev.DOUBLET_WINDOW

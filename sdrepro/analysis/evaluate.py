@@ -62,15 +62,23 @@ __all__ = [
     "evaluate_doublets_all_n",
 ]
 
+#: The ``[evaluators]`` table of ``rules.toml`` (:func:`sdrepro.validation.load_rules`).
+_RULES = load_rules()["evaluators"]
+
+
+def _rule(name: str):
+    return _RULES[name].value
+
 
 def _onset_rule(name: str):
     """A value of ``reference_data/rules.toml`` ``[onset]`` (its unit, meaning, source there)."""
-    return load_rules()["onset"][name]["value"]
+    return load_rules()["onset"][name].value
 
 
 #: Least growth of Delta y_D over the fitted window for claims D1 and Z5
-#: [decades] (rules.toml ``[onset] growth_min_decades``).
-MIN_GROWTH_DECADES = float(_onset_rule("growth_min_decades"))
+#: [decades] (``[evaluators.min_growth_decades]``): an exponential fit over less
+#: than a factor 10 is not taken as evidence of exponential growth.
+MIN_GROWTH_DECADES = float(_rule("min_growth_decades"))
 #: The onset rule, the doublet rule and the doublet search window of the onset claims
 #: (rules.toml ``[onset]``): the defaults of the evaluators below.
 ONSET_CRITERION = _onset.OnsetCriterion(*(float(_onset_rule(k)) for k in (
@@ -408,13 +416,13 @@ def evaluate_growth(delta_y: Mapping[float, tuple], *,
                     claims=None, deviations=None) -> list[Verdict]:
     """Claims D1-D4 and S6 of figure 8 (rules.toml ``[onset]`` by default).
 
-    D1, D2 and S6 fit each series with the window floor ``growth_min_points`` (5 strain
+    D1, D2 and S6 fit each series with the window floor ``[evaluators] min_fit_points`` (5 strain
     units: round-off noise makes short spurious windows); D3 and D4 are
     :func:`evaluate_doublets`' with ``d3_d4_min_points``. D1: a window with
-    ``growth_min_decades`` at every rate; D2: rates non-decreasing within
+    ``min_growth_decades`` at every rate; D2: rates non-decreasing within
     ``rate_tie_sigma`` combined standard errors, last > first, every rate with a window;
     D4 without a growth window in its reference run: nan. S6: sigma_r > 0 and fitted /
-    sigma_r within a factor ``s6_factor`` at every rate, both increasing.
+    sigma_r within a factor ``[evaluators] s6_factor`` at every rate, both increasing.
 
     Args:
         delta_y: rate -> (t, Delta y_D); dt_check: as in :func:`evaluate_doublets`;
@@ -422,8 +430,8 @@ def evaluate_growth(delta_y: Mapping[float, tuple], *,
             (S6 left out when None).
     """
     claims = _claims(claims)
-    r2_min = float(_onset_rule("growth_r2_min")) if r2_min is None else r2_min
-    min_points = int(_onset_rule("growth_min_points")) if min_points is None else min_points
+    r2_min = float(_rule("fit_r2_min")) if r2_min is None else r2_min
+    min_points = int(_rule("min_fit_points")) if min_points is None else min_points
     n_sigma = float(_onset_rule("rate_tie_sigma"))
     rates = list(delta_y)
     try:
@@ -459,7 +467,7 @@ def evaluate_growth(delta_y: Mapping[float, tuple], *,
                          reason="fewer than two rates with a growth window"))
     out += [v for v in rest if v.claim_id not in ("D1_exponential_growth", "D2_rate_increasing")]
     if sigma_stability is not None:
-        factor, model = float(_onset_rule("s6_factor")), _onset_rule("s6_stability_model")
+        factor, model = float(_rule("s6_factor")), _onset_rule("s6_stability_model")
         sigma = [float(sigma_stability[g]) for g in rates]
         fitted = {g: (None if f is None else f.rate) for g, f in fits.items()}
         ratios = {g: (fitted[g] / s if fitted[g] is not None and s > 0 else math.nan)
@@ -485,8 +493,8 @@ def evaluate_doublets_all_n(delta_y: Mapping[int, tuple], *, sizes=(25, 36, 81, 
                             claims=None, deviations=None) -> list[Verdict]:
     """Claim Z5 (figures 15-16): exponential growth of Delta y_D at 20 s^-1 for every N.
 
-    Each N's series is fitted with the rules' window floor (``growth_min_points``) and
-    needs ``growth_min_decades``; the initial Delta y_D (first nonzero sample) is
+    Each N's series is fitted with the rules' window floor (``[evaluators] min_fit_points``) and
+    needs ``min_growth_decades``; the initial Delta y_D (first nonzero sample) is
     reported. A miss when a run N shows no such growth; "not run" when every run N does
     but some of ``sizes`` were not run (the claim is for all N).
 
@@ -494,8 +502,8 @@ def evaluate_doublets_all_n(delta_y: Mapping[int, tuple], *, sizes=(25, 36, 81, 
         delta_y: N -> (t, Delta y_D) at 20 s^-1.
     """
     claims = _claims(claims)
-    r2_min = float(_onset_rule("growth_r2_min")) if r2_min is None else r2_min
-    min_points = int(_onset_rule("growth_min_points")) if min_points is None else min_points
+    r2_min = float(_rule("fit_r2_min")) if r2_min is None else r2_min
+    min_points = int(_rule("min_fit_points")) if min_points is None else min_points
     run = list(delta_y)
     fits = {n: _fit_or_none(*delta_y[n], r2_min, min_points) for n in run}
     z5 = {n: {**(_fit_summary(fits[n]) or {}), "initial": float(delta_y[n][1][0]),

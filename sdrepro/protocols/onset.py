@@ -104,10 +104,18 @@ SIZE_BASE_LENGTH = {81: 150.0, 100: 150.0}
 
 
 # ----------------------------------------------------------------------------- rules
+#: Fields of :class:`OnsetRules` read from the shared ``[evaluators]`` table.
+FROM_EVALUATORS = {"growth_r2_min": ("evaluators", "fit_r2_min"),
+                   "growth_min_points": ("evaluators", "min_fit_points"),
+                   "growth_min_decades": ("evaluators", "min_growth_decades"),
+                   "s6_factor": ("evaluators", "s6_factor")}
+
+
 @dataclass(frozen=True)
 class OnsetRules:
-    """The ``[onset]`` table of ``reference_data/rules.toml`` (meaning, unit and source of
-    each field are there)."""
+    """The onset protocol's rule parameters: the ``[onset]`` table of
+    ``reference_data/rules.toml`` and four shared ``[evaluators]`` entries
+    (:data:`FROM_EVALUATORS`); meaning, unit and source of each are there."""
 
     eta0_skip: float
     onset_high_factor: float
@@ -138,14 +146,20 @@ class OnsetRules:
     fourier_last_window_end: float
 
     @classmethod
-    def from_table(cls, table: Mapping) -> "OnsetRules":
-        missing = [f.name for f in fields(cls) if f.name not in table]
+    def from_rules(cls, rules: Mapping) -> "OnsetRules":
+        """From :func:`sdrepro.validation.load_rules`: ``[onset]``, and ``[evaluators]`` for
+        the fields of :data:`FROM_EVALUATORS` (shared with the other protocols)."""
+        where = {f.name: FROM_EVALUATORS.get(f.name, ("onset", f.name)) for f in fields(cls)}
+        missing = [f"[{t}.{n}]" for t, n in where.values() if n not in rules.get(t, {})]
         if missing:
-            raise KeyError(f"reference_data/rules.toml [onset]: missing {', '.join(missing)}; "
-                           "add them (value, unit, meaning, source)")
+            raise KeyError(f"reference_data/rules.toml: missing {', '.join(missing)}; add them "
+                           "(value, unit, meaning, source)")
         kind = {"int": int, "float": float, "str": str}
-        vals = {f.name: (tuple(float(x) for x in table[f.name]["value"]) if f.type == "tuple"
-                         else kind[f.type](table[f.name]["value"])) for f in fields(cls)}
+        vals = {}
+        for f in fields(cls):
+            t, n = where[f.name]
+            v = rules[t][n].value
+            vals[f.name] = tuple(float(x) for x in v) if f.type == "tuple" else kind[f.type](v)
         return cls(**vals)
 
     @property
@@ -164,7 +178,7 @@ class OnsetRules:
 @lru_cache(maxsize=1)
 def rules() -> OnsetRules:
     """:class:`OnsetRules` of the repository's ``rules.toml`` (read once)."""
-    return OnsetRules.from_table(load_rules()["onset"])
+    return OnsetRules.from_rules(load_rules())
 
 
 # ----------------------------------------------------------------------------- inputs
@@ -563,7 +577,7 @@ def growth_series(track) -> tuple[np.ndarray, np.ndarray]:
 
 def fit_growth(t, y):
     """:func:`sdrepro.analysis.growth.growth_window` with the rules' R^2 and window floor
-    (``growth_r2_min``, ``growth_min_points``); None if no window qualifies."""
+    (``[evaluators] fit_r2_min``, ``min_fit_points``); None if no window qualifies."""
     try:
         return _grow.growth_window(t, y, r2_min=rules().growth_r2_min,
                                    min_points=rules().growth_min_points)
@@ -714,30 +728,29 @@ def stability_growth_rates(rates) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 # ----------------------------------------------------------------------------- sizes
 # MERGE NOTE: the disorder rule of the sequential protocol (section 3.1) is that of
-# reproductions/figure3.py's ``analyse`` ("disordered", "ordered"); the 'seq' helper moves
-# it into sdrepro.protocols.sequential. Until then this is that rule, verbatim, with its
-# parameters, so that the start rule of figure 15 is unchanged; replace it by seq's.
-_SEQ_PSI_DISORDERED = 0.6
-_SEQ_PSI_ORDERED = 0.8
-_SEQ_MIN_DISORDERED_STRAIN = 5.0
-_SEQ_TE_REL_TOL = 0.02
-
-
+# reproductions/figure3.py's ``analyse`` ("disordered", "ordered"), which the 'seq' helper
+# moves to sdrepro.protocols.sequential.analyse_run. Until then this is that rule,
+# verbatim, with its parameters from rules.toml ([evaluators] psi_ordered, psi_disordered,
+# min_disordered_strain, [sequential] te_rel_tol); at the merge, replace the body by
+# ``row = analyse_run(res, n); return row["disordered"], row["ordered"]``.
 def sequential_outcome(res: store.RunResult, n: int) -> tuple[bool, bool]:
     """``(disordered, kept_layers)`` of a sequential run (figure 3's rule, see MERGE NOTE)."""
     from sdrepro.analysis import microstructure as micro
     from sdrepro.analysis.timeseries import equilibration_time
 
+    ev, seq = load_rules()["evaluators"], load_rules()["sequential"]
+    min_dis = float(ev["min_disordered_strain"].value)
     t, eta = res.eta
-    eq = equilibration_time(t, eta, method="running_average", rel_tol=_SEQ_TE_REL_TOL)
+    eq = equilibration_time(t, eta, method="running_average",
+                            rel_tol=float(seq["te_rel_tol"].value))
     inter = micro.order_intermittency(res.trajectory, math.isqrt(n),
-                                      psi_ordered=_SEQ_PSI_ORDERED,
-                                      psi_disordered=_SEQ_PSI_DISORDERED,
-                                      min_duration=_SEQ_MIN_DISORDERED_STRAIN)
+                                      psi_ordered=float(ev["psi_ordered"].value),
+                                      psi_disordered=float(ev["psi_disordered"].value),
+                                      min_duration=min_dis)
     t_e_abs = res.start_strain + eq.t_e
     never_ordered_random = res.scene.particles.init == "random" and not inter.ordered
     disordered = not never_ordered_random and any(
-        b - a >= _SEQ_MIN_DISORDERED_STRAIN - 1e-9 and b > t_e_abs for a, b in inter.disordered)
+        b - a >= min_dis - 1e-9 and b > t_e_abs for a, b in inter.disordered)
     return bool(disordered), bool(inter.ordered and not disordered)
 
 
