@@ -31,12 +31,12 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sdrepro import runs as rs  # noqa: E402
+from sdrepro.analysis.plots import draw_claim_bands, extents_from_claims, plain_log_ticks  # noqa: E402
 from sdrepro.evaluate import evaluate_viscosity  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
 from sdrepro.protocols import accuracy, sequential as sq  # noqa: E402
 from sdrepro.validation import VerdictTable, load_claims  # noqa: E402
-from sdrepro.analysis.plots import draw_claim_bands, extents_from_claims, plain_log_ticks  # noqa: E402
 
 INF = math.inf
 
@@ -64,13 +64,10 @@ def plot(path: Path, rows: dict, title: str, table: VerdictTable | None = None) 
             ax.axhline(y, color="k", linestyle="--", linewidth=0.8)
         ax.plot([], [], "k--", linewidth=0.8, label=r"$\dot\gamma^*=\infty$ (95% interval)")
     ax.plot([p[0] for p in pm], [p[1] for p in pm], "r+", markersize=9, label="paper (stated)")
-    ax.set_xscale("log")
-    ax.set_yscale("log")
+    ax.set(xscale="log", yscale="log", xlabel=r"$\dot\gamma$ [s$^{-1}$]", ylabel=r"$\bar\eta$")
     if table is not None:  # each claim's band, coloured by its verdict (sdrepro.analysis.plots)
         draw_claim_bands(ax, table, extents_from_claims(load_claims(), on_x=("V4_critical_shear_rate_N25",)))
     plain_log_ticks(ax)
-    ax.set_xlabel(r"$\dot\gamma$ [s$^{-1}$]")
-    ax.set_ylabel(r"$\bar\eta$")
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
