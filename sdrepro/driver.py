@@ -43,6 +43,7 @@ from pathlib import Path
 import numpy as np
 
 from sdrepro import gsd_io, io as sio
+from sdrepro.box import lees_edwards_offset
 from sdrepro.observers import build_observers
 from sdrepro.scene import Integrator, Scene, SceneError, SceneErrors, check_no_overlap
 
@@ -523,8 +524,7 @@ class RunDriver:
         if "eta" in cols:
             arrays["eta"] = cols["eta"]
         h = self.scene.cell_size
-        # Lees-Edwards offset of the layer at +h, in [-h/2, h/2) (REFERENCE.md section 6)
-        offsets = (t * h + h / 2.0) % h - h / 2.0
+        offsets = lees_edwards_offset(t, h, h)  # of the image layer at +h (docs/theory.md §6)
         sio.write_trajectory(self.out / sio.OUTPUT_FILES["trajectory"], t, arrays, (h, h), offsets)
         gsd_io.append(self.out / sio.OUTPUT_FILES["gsd"], t, arrays, cols, (h, h), offsets)
         sio.write_timeseries_csv(self.out / sio.OUTPUT_FILES["timeseries"], cols)
@@ -567,7 +567,7 @@ class RunDriver:
     def _latest(self, column: str):
         for obs in self.observers:
             if column in obs.columns and len(obs):
-                return obs._buffers[column][-1]
+                return obs.latest(column)
         return None
 
     def _progress(self, *args, **kwargs) -> None:

@@ -22,6 +22,7 @@ Tolerance tiers — pick the tier by *why* two numbers should agree, and say so:
 * :func:`printed_tolerance`: a published table, to half a unit of its last printed
   digit (or a relative floor, whichever is larger).
 """
+import dataclasses
 import math
 import os
 
@@ -149,3 +150,27 @@ def le_wrap(true_pos, strain, hx, hy):
     out[..., 0] -= n_up * (np.asarray(strain)[:, None] * hy)
     out[..., 0] -= hx * np.floor(out[..., 0] / hx)
     return out
+
+
+# ---------------------------------------------------------------------------
+# Stand-ins for the engine's state and kinematics (observer and run-driver tests)
+# ---------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class FakeState:
+    """The fields of ``sdrepro.engine.State`` an observer reads: positions (N, 2) [a], strain, step, dt."""
+
+    positions: "np.ndarray"
+    strain: float = 0.0
+    step: int = 0
+    dt: "float | None" = None
+
+
+@dataclasses.dataclass(frozen=True)
+class FakeKin:
+    """The fields of ``sdrepro.engine.Kinematics`` the observers read: U, omega, the parts of eq. (7)."""
+
+    U: "np.ndarray"
+    omega: "np.ndarray"
+    eta_hydro: float = 0.0
+    eta_interparticle: float = 0.0

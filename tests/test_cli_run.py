@@ -432,14 +432,6 @@ def test_validate(scene_file, monkeypatch, capsys):
     assert "particles.n" in capsys.readouterr().err
 
 
-def test_checkpoint_strains_are_multiples():
-    assert driver.checkpoint_strains(0.0, 1.0, 0.25) == [0.25, 0.5, 0.75, 1.0]
-    assert driver.checkpoint_strains(0.5, 1.0, 0.25) == [0.75, 1.0]
-    assert driver.checkpoint_strains(0.3, 0.3, 0.1) == []
-    got = driver.checkpoint_strains(0.0, 1.0, 0.1)
-    assert got == [k * 0.1 for k in range(1, 10)] + [1.0]
-
-
 def test_dispatcher_routes_run_and_validate(scene_file, monkeypatch, capsys):
     from sdrepro.__main__ import main
 

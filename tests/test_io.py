@@ -1,4 +1,4 @@
-"""I/O, checkpoints, observers and the sub-average error estimator.
+"""I/O, checkpoints and the sub-average error estimator (the observers: ``test_observers.py``).
 
 The block-average test uses an AR(1) process x_t = rho x_{t-1} + e_t (unit
 Gaussian e_t, stationary start), whose mean of n samples has the exact variance
@@ -11,7 +11,6 @@ here, not taken from the code under test.
 """
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import os
@@ -22,15 +21,8 @@ import pytest
 import scipy.signal
 
 from sdrepro import io as sio
-from sdrepro.observers import (
-    NEAR_CONTACT_GAP,
-    GapsObserver,
-    StepsObserver,
-    ViscosityObserver,
-    block_average,
-    block_average_detail,
-    build_observers,
-)
+from conftest import FakeKin, FakeState
+from sdrepro.observers import block_average, block_average_detail, build_observers
 from sdrepro.scene import Scene, SceneError
 
 
@@ -42,22 +34,6 @@ def small_scene(**over) -> Scene:
          "integrator": {"name": "ab4", "dt": 0.01}}
     d.update(over)
     return Scene.from_dict(d)
-
-
-@dataclasses.dataclass(frozen=True)
-class FakeState:
-    positions: np.ndarray
-    strain: float = 0.0
-    step: int = 0
-    dt: float | None = None
-
-
-@dataclasses.dataclass(frozen=True)
-class FakeKin:
-    U: np.ndarray
-    omega: np.ndarray
-    eta_hydro: float = 0.0
-    eta_interparticle: float = 0.0
 
 
 # --- atomic writes -----------------------------------------------------------------
@@ -227,46 +203,6 @@ def test_load_positions_text_npz_and_run(tmp_path):
     assert sio.load_final_strain(tmp_path) == 0.5
     with pytest.raises(SceneError, match=r"^particles\.path: .* holds no trajectory\.npz"):
         sio.load_final_positions(tmp_path / "p.txt")
-
-
-# --- observers ------------------------------------------------------------------------
-
-
-def test_gaps_observer_counts_by_hand():
-    scene = small_scene()
-    h = scene.cell_size
-    # pairs: (0,1) gap 0.005 (near contact); (2,3) overlap -0.01 across x = 0/h; others far
-    x = np.array([[3.0, 3.0], [5.005, 3.0], [0.995, 6.5], [h - 0.995, 6.5]])
-    obs = GapsObserver()
-    obs.sample(scene, FakeState(x), None)
-    s = obs.series()
-    assert s["min_gap"][0] == pytest.approx(-0.01, abs=1e-12)
-    assert s["n_near_contact"][0] == 2 and s["n_overlap"][0] == 1
-    assert NEAR_CONTACT_GAP == 0.01
-
-
-def test_steps_and_viscosity_observers():
-    scene = small_scene()
-    x = np.zeros((1, 2))
-    steps = StepsObserver()
-    steps.sample(scene, FakeState(x, 0.0, 0, None), None)
-    steps.sample(scene, FakeState(x, 0.1, 40, 0.0025), None)
-    s = steps.series()
-    assert math.isnan(s["dt_mean"][0]) and s["dt_mean"][1] == pytest.approx(0.1 / 40)
-    assert math.isnan(s["dt_last"][0]) and s["dt_last"][1] == 0.0025
-    vis = ViscosityObserver()
-    vis.sample(scene, None, FakeKin(None, None, 2.5, 0.75))
-    v = vis.series()
-    assert (v["eta"][0], v["eta_hydro"][0], v["eta_interparticle"][0]) == (4.25, 2.5, 0.75)
-    with pytest.raises(AttributeError, match="eta_hydro"):
-        vis.sample(scene, None, object())
-
-
-def test_only_declared_observers_are_built():
-    names = [o.name for o in build_observers(["gaps"])]
-    assert names == ["strain", "gaps"]
-    with pytest.raises(ValueError, match="unknown observer"):
-        build_observers(["nope"])
 
 
 # --- sub-average (block-average) error ------------------------------------------------------
