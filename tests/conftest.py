@@ -29,6 +29,9 @@ import os
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import numpy as np  # noqa: E402 - after the thread settings
+import pytest  # noqa: E402
+
 #: Algebraic identity evaluated in floating point (relative).
 IDENTITY = 1e-14
 #: Same quantity by two floating-point routes (relative).
@@ -174,3 +177,84 @@ class FakeKin:
     omega: "np.ndarray"
     eta_hydro: float = 0.0
     eta_interparticle: float = 0.0
+
+
+# ---------------------------------------------------------------------------
+# A deterministic stand-in engine (interface of sdrepro.engine), routed in through
+# sdrepro.driver._engine_module by the `stub` fixture (run-store and script tests)
+# ---------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class StubState:
+    positions: np.ndarray
+    strain: float = 0.0
+    step: int = 0
+    next_sample: int = 0
+    dt: float = math.nan
+
+
+class StubEngine:
+    """Moves particles affinely with the shear; eta depends on strain and positions."""
+
+    calls = 0  # Simulation.run calls (counts computation)
+
+    @staticmethod
+    def initial_state(scene, rng):
+        from sdrepro import io as sio
+
+        n = scene.particles.n
+        if scene.particles.init == "run":
+            x = sio.load_final_positions(scene.particles.path, n)
+            t0 = sio.load_final_strain(scene.particles.path) % 1.0
+            return StubState(positions=x, strain=t0)
+        m = math.isqrt(n)
+        s = scene.cell_size / m
+        g = (np.arange(m) + 0.5) * s
+        xx, yy = np.meshgrid(g, g)
+        x = np.column_stack([xx.ravel(), yy.ravel()])
+        if scene.particles.init == "random":
+            x[:, 0] += rng.uniform(-0.02, 0.02, n)  # rows stay rows: no overlap under shear
+        return StubState(positions=x)
+
+    class Simulation:
+        def __init__(self, scene, state):
+            self.scene, self.state = scene, state
+
+        def run(self, until_strain, observers=(), checkpoint_cb=None, progress_cb=None):
+            StubEngine.calls += 1
+            se = self.scene.sample_every
+            tol = 1e-9
+            while True:
+                st = self.state
+                t_sample = st.next_sample * se
+                if st.strain >= t_sample - tol and t_sample <= until_strain + tol:
+                    u = np.column_stack([st.positions[:, 1], 0.01 * np.sin(st.positions[:, 0])])
+                    wobble = float(np.mean(np.cos(st.positions[:, 0])))
+                    eta = 4.0 + 0.1 * math.sin(st.strain) + 0.01 * wobble
+                    kin = FakeKin(u, np.full(len(u), -0.5), eta - 1.0, 0.0)
+                    for ob in observers:
+                        ob.sample(self.scene, st, kin)
+                    self.state = st = dataclasses.replace(st, next_sample=st.next_sample + 1)
+                if st.strain >= until_strain - tol:
+                    return self.state
+                target = min(until_strain, st.next_sample * se)
+                dt = target - st.strain
+                x = st.positions.copy()
+                x[:, 0] += dt * x[:, 1]
+                x = self.scene.box.wrap(x, target)
+                self.state = dataclasses.replace(st, positions=x, strain=float(target),
+                                                 step=st.step + 1, dt=dt)
+
+
+@pytest.fixture
+def stub(monkeypatch):
+    """The run driver runs :class:`StubEngine` (fast, deterministic; works with NUMBA_DISABLE_JIT=1)."""
+    from sdrepro import driver
+    from sdrepro import io as sio
+
+    trusted = sio.TRUSTED_MODULES + (StubState.__module__.split(".")[0],)
+    monkeypatch.setattr(driver, "_engine_module", lambda: StubEngine)
+    monkeypatch.setattr(sio, "TRUSTED_MODULES", trusted)
+    StubEngine.calls = 0
+    return StubEngine

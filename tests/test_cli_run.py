@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import FakeKin
 from sdrepro import cli_run, driver
 from sdrepro import io as sio
 from sdrepro.scene import load_scene
@@ -45,14 +46,6 @@ class StandInState:
     rng: np.random.Generator | None = None
     next_sample: int = 0
     dt: float = math.nan
-
-
-@dataclasses.dataclass(frozen=True)
-class StandInKin:
-    U: np.ndarray
-    omega: np.ndarray
-    eta_hydro: float
-    eta_interparticle: float
 
 
 class StandInEngine:
@@ -119,7 +112,7 @@ class StandInEngine:
                 t_sample = st.next_sample * se
                 if st.strain >= t_sample - tol and t_sample <= until_strain + tol:
                     u, vir = self.velocities(st.positions, st.strain)
-                    kin = StandInKin(u, -0.5 + 0 * u[:, 0], 0.1 * float(np.mean(u[:, 1] ** 2)), vir)
+                    kin = FakeKin(u, -0.5 + 0 * u[:, 0], 0.1 * float(np.mean(u[:, 1] ** 2)), vir)
                     for ob in observers:
                         ob.sample(self.scene, st, kin)
                     self.state = st = dataclasses.replace(st, next_sample=st.next_sample + 1)
@@ -309,10 +302,9 @@ def test_killed_process_resumes_to_the_uninterrupted_result(tmp_path, scene_file
     assert run([scene_file, "--out", ref, "--quiet"]) == 0
     out = tmp_path / "killed"
     driver = tmp_path / "driver.py"
-    driver.write_text(textwrap.dedent(f"""
+    driver.write_text(textwrap.dedent("""
         import sys
-        sys.path.insert(0, {str(HERE)!r})
-        import test_cli_run as t
+        import test_cli_run as t  # tests/ is on PYTHONPATH (no sys.path edits)
         t.install_stand_in()
         t.StandInEngine.sleep_per_step = 0.02
         from sdrepro import cli_run
@@ -320,7 +312,8 @@ def test_killed_process_resumes_to_the_uninterrupted_result(tmp_path, scene_file
     """))
     proc = subprocess.Popen([sys.executable, str(driver), str(scene_file), "--out", str(out),
                              "--quiet"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            env={**os.environ, "PYTHONPATH": str(HERE)})
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
