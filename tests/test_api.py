@@ -1,4 +1,4 @@
-"""The Python API (``import sdrepro``), ``sdrepro --version`` and the README's code.
+"""The Python API (``import sdrepro``) and the README's code (the command line: ``test_main.py``).
 
 The README's Python blocks of "Python API" and "Output files and schema" are
 extracted from README.md and executed as written, with one change: the run's
@@ -17,7 +17,6 @@ from pathlib import Path
 import pytest
 
 import sdrepro
-from sdrepro.__main__ import main as sdrepro_main
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -45,16 +44,6 @@ def test_import_is_light_and_names_resolve_lazily():
     assert {"load_scene", "Scene", "run", "load_run", "judge"} <= set(dir(sdrepro))
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         sdrepro.nope  # noqa: B018
-
-
-def test_version_and_usage(capsys):
-    assert sdrepro_main(["--version"]) == 0
-    assert capsys.readouterr().out == f"sdrepro {sdrepro.__version__}\n"
-    assert sdrepro_main([]) == 0
-    out = capsys.readouterr().out
-    assert out.startswith("usage: sdrepro ") and "export" in out
-    assert sdrepro_main(["nope"]) == 2
-    assert "usage: sdrepro " in capsys.readouterr().err
 
 
 def test_readme_examples_run_as_written(tmp_path, monkeypatch):
