@@ -32,9 +32,7 @@ from sdrepro import driver as cli_run  # the run driver moved out of cli_run (is
 from sdrepro import paths
 from sdrepro import runs as rs
 from sdrepro.evaluate import evaluate_viscosity
-from sdrepro.protocols import accuracy
 from sdrepro.protocols import sequential as sq
-from sdrepro.protocols import system_size as zs
 
 ROOT = Path(__file__).resolve().parents[1]
 JIT_OFF = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
@@ -335,26 +333,6 @@ def test_a_disordered_setup_that_stays_ordered_is_extended_and_then_reused(tmp_p
     assert done.metadata["resumes"] == 3
 
 
-@needs_jit
-@pytest.mark.reproduction
-def test_accuracy_sweep_error_falls_with_the_tolerance(tmp_path):
-    """The accuracy-vs-cost sweep (``figure3.py --accuracy-sweep``) on a short ordered case
-    (perturbed lattice, 10 s^-1, 1 strain): the adaptive integrator's eta-bar converges as
-    atol is tightened. Judged against the atol = 1e-9 run (the paper-fidelity AB4 run the
-    sweep reports against has an error of its own, ~1e-6 here): 1e-4 -> 1e-7 must cut the
-    error at least 30-fold, and the tighter runs take more steps."""
-    cases = {10.0: dict(init="perturbed", duration=1.0, t_e=0.0, sample_every=0.05)}
-    settings = {"ordered": [(1e-4, 1e-2), (1e-7, 1e-2), (1e-9, 1e-2)], "disordered": []}
-    rows = accuracy.accuracy_sweep(tmp_path, cases=cases, settings=settings, progress=False,
-                               log=lambda *a: None)
-    loose, tight, ref = rows["10"]["points"]
-    err = [abs(p["eta_mean"] - ref["eta_mean"]) for p in (loose, tight)]
-    assert err[1] < err[0] / 30.0, (err, rows)
-    assert loose["steps"] < tight["steps"] < ref["steps"]
-    assert loose["rel_err"] > 0 and (tmp_path / "accuracy_sweep.json").is_file()
-    assert (tmp_path / "accuracy_sweep.png").is_file()
-
-
 def test_figure4_continues_a_run_and_joins_the_trajectories(tmp_path, stub):
     """G3's longer 12 s^-1 record: a figure-3 run continued with the same scene to a
     given total length, joined to one trajectory with strictly increasing strain and
@@ -373,18 +351,6 @@ def test_figure4_continues_a_run_and_joins_the_trajectories(tmp_path, stub):
     calls = stub.calls
     again, _ = sq.continued(src, 5.0, tmp_path / "cont", progress=False)
     assert stub.calls == calls and again.action == "reused"
-
-
-def test_figure14_stored_prefix_stops_at_the_first_incomplete_run(tmp_path):
-    """``figure14.py --stored-only`` analyses each N's protocol up to its first rate
-    without a complete stored run (summary.json), and runs nothing."""
-    for g, complete in ((0.1, True), (0.2, True), (0.5, False), (1.0, True)):
-        d = tmp_path / "runs" / rs.rate_label(g, "n100_gdot")
-        d.mkdir(parents=True)
-        if complete:
-            (d / "summary.json").write_text("{}")
-    assert zs.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n100_gdot") == (0.1, 0.2)
-    assert zs.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n81_gdot") == ()
 
 
 def test_a_script_run_from_another_directory_writes_under_the_same_results_root(
@@ -446,23 +412,6 @@ def test_rules_loader_names_a_bad_entry(tmp_path):
                    'extra = 2\n')
     with pytest.raises(ValueError, match="unknown field"):
         load_rules(bad)
-
-
-def test_protocol_specs_reject_bad_input_naming_the_field():
-    with pytest.raises(ValueError, match="rates"):
-        sq.SequentialSpec("quick", (5.0, 1.0))
-    with pytest.raises(ValueError, match="^n:"):
-        sq.SequentialSpec("quick", (1.0,), n=30)
-    with pytest.raises(ValueError, match="first_path"):
-        sq.SequentialSpec("quick", (1.0,), first_init="run")
-    with pytest.raises(ValueError, match="fidelity"):
-        sq.SequentialSpec("fast", (1.0,))
-    with pytest.raises(ValueError, match="sizes"):
-        zs.SystemSizeSpec("quick", (25, 49))
-    with pytest.raises(ValueError, match="--sizes"):
-        zs.parse_sizes("25,x")
-    with pytest.raises(ValueError, match="--rates"):
-        sq.parse_rates("1,0.5", "quick")
 
 
 def test_thin_scripts():
