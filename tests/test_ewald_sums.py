@@ -6,7 +6,7 @@ Independent expectations:
   F_3 = 3/r^5, ...) and of ``f = r erfc(lam r)`` by numerical differentiation of the
   previous iterate (a 4th-order central difference, written here);
 * with ``f = r`` the scalars x^a, y^a are the Rotne-Prager mobility of two equal spheres
-  (Batchelor 1976, J. Fluid Mech. 74, eq. 3.4 at lambda = 1):
+  (Rotne & Prager 1969, J. Chem. Phys. 50, 4831):
   x^a_12 = 3/(2r) - 1/r^3, y^a_12 = 3/(4r) + 1/(2 r^3), in units 1/(6 pi eta a);
 * the Ewald split: the erfc iterates tend to the free ones as lam -> 0 and vanish
   (faster than any power) as lam r grows.
