@@ -4,7 +4,7 @@ Independent expectations:
 
 * the leading series coefficients of X^A and Y^A from the method of reflections,
   derived here: the two-sphere mobility of equal spheres to O(r^-4) (Batchelor 1976,
-  J. Fluid Mech. 74, eqs. 3.3-3.4 at lambda = 1: x^a_11 = 1 - 15/(4 r^4),
+  J. Fluid Mech. 74, 1, far-field forms at lambda = 1: x^a_11 = 1 - 15/(4 r^4),
   x^a_12 = 3/(2r) - 1/r^3, y^a_11 = 1 + O(r^-6), y^a_12 = 3/(4r) + 1/(2 r^3)) inverted as a
   2x2 matrix: X^A_11 = 1 + 9/(4r^2) + 93/(16r^4), X^A_12 = -3/(2r) - 19/(8r^3),
   Y^A_11 = 1 + 9/(16r^2), Y^A_12 = -3/(4r) - 59/(64 r^3); with t = 2/r;
