@@ -9,7 +9,15 @@ Shared helpers (defined once here; a test module imports them with
 ``from conftest import make_scene, ROUNDOFF``: pytest puts ``tests/`` on the import
 path for its rootdir conftest in its default "prepend" import mode). The package is
 imported lazily inside the factories, so collecting a test that needs none of them
-costs nothing.
+costs nothing:
+
+* scenes and runs: :func:`make_scene`, :func:`pair_state`, :func:`run_scene`,
+  :func:`dense_hard_sphere_scene`;
+* engine stand-ins: :class:`FakeState` / :class:`FakeKin` (what observers read),
+  :class:`StubEngine` with the ``stub`` fixture (the run driver on a deterministic
+  affine-shear engine), :class:`interrupt_after_checkpoints` (Ctrl-C after the n-th
+  checkpoint);
+* independent geometry: :func:`le_wrap` (the Lees-Edwards wrap), :func:`traceless_basis5`.
 
 Tolerance tiers — pick the tier by *why* two numbers should agree, and say so:
 
@@ -258,3 +266,58 @@ def stub(monkeypatch):
     monkeypatch.setattr(sio, "TRUSTED_MODULES", trusted)
     StubEngine.calls = 0
     return StubEngine
+
+
+class interrupt_after_checkpoints:
+    """Ctrl-C in a run right after its ``n``-th checkpoint (of runs in a folder named ``only``).
+
+    A context manager: ``with interrupt_after_checkpoints(3): ...`` patches
+    :meth:`sdrepro.driver.RunDriver.save_checkpoint` to save and then raise
+    ``KeyboardInterrupt`` once, and restores it on exit.
+    """
+
+    def __init__(self, n: int, only: str | None = None):
+        self.n, self.only, self.count = n, only, 0
+
+    def __enter__(self):
+        from sdrepro import driver
+
+        self._real = real = driver.RunDriver.save_checkpoint
+        outer = self
+
+        def flaky(drv):
+            real(drv)
+            if outer.only is None or drv.out.name == outer.only:
+                outer.count += 1
+                if outer.count == outer.n:
+                    raise KeyboardInterrupt
+
+        driver.RunDriver.save_checkpoint = flaky
+        return self
+
+    def __exit__(self, *exc):
+        from sdrepro import driver
+
+        driver.RunDriver.save_checkpoint = self._real
+        return False
+
+
+# ---------------------------------------------------------------------------
+# The orthonormal symmetric traceless basis (far-field and pair-block tests)
+# ---------------------------------------------------------------------------
+
+def traceless_basis5():
+    """Orthonormal symmetric traceless basis e1..e5 of 3x3 tensors, (5, 3, 3) (docs/theory.md §1.6).
+
+    e1 = (xx - yy)/sqrt2, e2 = (xy + yx)/sqrt2, e3 = (xx + yy - 2 zz)/sqrt6,
+    e4 = (xz + zx)/sqrt2, e5 = (yz + zy)/sqrt2; written here, not taken from the package.
+    """
+    e = np.zeros((5, 3, 3))
+    s2, s6 = math.sqrt(2.0), math.sqrt(6.0)
+    e[0, 0, 0], e[0, 1, 1] = 1 / s2, -1 / s2
+    e[1, 0, 1] = e[1, 1, 0] = 1 / s2
+    e[2, 0, 0] = e[2, 1, 1] = 1 / s6
+    e[2, 2, 2] = -2 / s6
+    e[3, 0, 2] = e[3, 2, 0] = 1 / s2
+    e[4, 1, 2] = e[4, 2, 1] = 1 / s2
+    return e

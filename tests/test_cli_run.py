@@ -202,6 +202,26 @@ def assert_same_run(a: Path, b: Path):
         assert sa[k] == sb[k], k
 
 
+def kill_after_strain(proc, out: Path, strain: float, *, timeout: float, poll: float) -> None:
+    """SIGKILL the run in ``proc`` once its ``metadata.json`` reports ``final_strain >= strain``."""
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            meta = out / "metadata.json"
+            if meta.exists() and json.loads(meta.read_text())["final_strain"] >= strain:
+                break
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(poll)
+        else:
+            pytest.fail(f"no checkpoint at strain {strain} within {timeout} s")
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
 # --- a complete run ---------------------------------------------------------------------
 
 
@@ -314,22 +334,7 @@ def test_killed_process_resumes_to_the_uninterrupted_result(tmp_path, scene_file
                              "--quiet"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env={**os.environ, "PYTHONPATH": str(HERE)})
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            meta = out / "metadata.json"
-            if meta.exists() and json.loads(meta.read_text())["final_strain"] >= 0.25:
-                break
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.05)
-        else:
-            pytest.fail("the subprocess wrote no checkpoint within 60 s")
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    kill_after_strain(proc, out, 0.25, timeout=60, poll=0.05)
     assert proc.returncode == -signal.SIGKILL
     assert not (out / "summary.json").exists()
     assert run([scene_file, "--out", out, "--quiet", "--resume"]) == 0
@@ -553,22 +558,7 @@ def test_real_engine_sigkill_and_resume_equals_uninterrupted(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "sdrepro", "run", str(f), "--out", str(out),
                              "--quiet"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline:
-            meta = out / "metadata.json"
-            if meta.exists() and json.loads(meta.read_text())["final_strain"] >= 0.5:
-                break
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.02)
-        else:
-            pytest.fail("no checkpoint at strain 0.5 within 300 s")
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    kill_after_strain(proc, out, 0.5, timeout=300, poll=0.02)
     assert proc.returncode == -signal.SIGKILL and not (out / "summary.json").exists()
     assert run([f, "--out", out, "--quiet", "--resume"]) == 0
     assert_same_run(tmp_path / "ref", out)

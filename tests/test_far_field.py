@@ -26,6 +26,7 @@ from collections import defaultdict
 import numpy as np
 import pytest
 
+from conftest import traceless_basis5
 from sdrepro.hydro import ewald_sums, far_field
 from sdrepro.hydro.far_field import mobility, resistance
 from sdrepro.hydro.pair_blocks import pair_block_nb
@@ -47,20 +48,7 @@ for _i, _j, _k in itertools.permutations(range(3)):
     _EPS[_i, _j, _k] = np.linalg.det(np.eye(3)[[_i, _j, _k]])
 
 
-def _basis5() -> np.ndarray:
-    """Orthonormal symmetric traceless basis e1…e5 (REFERENCE.md §1.6)."""
-    e = np.zeros((5, 3, 3))
-    s2, s6 = math.sqrt(2.0), math.sqrt(6.0)
-    e[0, 0, 0], e[0, 1, 1] = 1 / s2, -1 / s2
-    e[1, 0, 1] = e[1, 1, 0] = 1 / s2
-    e[2, 0, 0] = e[2, 1, 1] = 1 / s6
-    e[2, 2, 2] = -2 / s6
-    e[3, 0, 2] = e[3, 2, 0] = 1 / s2
-    e[4, 1, 2] = e[4, 2, 1] = 1 / s2
-    return e
-
-
-_E5 = _basis5()
+_E5 = traceless_basis5()
 #: Even-sector rows/columns of the 11-vector (U3, Ω3, E5) / (F3, T3, S5).
 _EVEN = [0, 1, 5, 6, 7, 8]
 

@@ -15,6 +15,7 @@ import math
 import numpy as np
 import pytest
 
+from conftest import traceless_basis5
 from sdrepro.hydro.pair_correction import ISOLATED_SCALARS11
 from sdrepro.hydro.pair_blocks import (
     KK_TO_SD,
@@ -23,25 +24,13 @@ from sdrepro.hydro.pair_blocks import (
     pair_resistance_blocks,
 )
 
-S2, S6 = math.sqrt(2.0), math.sqrt(6.0)
 EVEN = [0, 1, 5, 6, 7, 8]  # U_x, U_y, Omega_z, E1, E2, E3 in the 11-vector (U3, Omega3, E5)
 ODD_SIGN = {"YB": -1.0, "XG": -1.0, "YG": -1.0}  # lambda = 1 relations for 21 / 22
 SD_FACTOR = {"A": 1.0, "B": 2 / 3, "C": 4 / 3, "G": 2 / 3, "H": 4 / 3, "M": 10 / 9}
 NAMES = ("XA", "YA", "YB", "XC", "YC", "XG", "YG", "YH", "XM", "YM", "ZM")
 
 
-def basis5():
-    e = np.zeros((5, 3, 3))
-    e[0, 0, 0], e[0, 1, 1] = 1 / S2, -1 / S2
-    e[1, 0, 1] = e[1, 1, 0] = 1 / S2
-    e[2, 0, 0] = e[2, 1, 1] = 1 / S6
-    e[2, 2, 2] = -2 / S6
-    e[3, 0, 2] = e[3, 2, 0] = 1 / S2
-    e[4, 1, 2] = e[4, 2, 1] = 1 / S2
-    return e
-
-
-E5 = basis5()
+E5 = traceless_basis5()
 EPS = np.zeros((3, 3, 3))
 EPS[0, 1, 2] = EPS[1, 2, 0] = EPS[2, 0, 1] = 1
 EPS[0, 2, 1] = EPS[2, 1, 0] = EPS[1, 0, 2] = -1

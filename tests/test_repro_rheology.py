@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdrepro import driver as cli_run  # the run driver moved out of cli_run (issue 13 item 4)
+from conftest import interrupt_after_checkpoints
 from sdrepro import paths
 from sdrepro import runs as rs
 from sdrepro.evaluate import evaluate_viscosity
@@ -199,21 +199,9 @@ def test_hard_spheres_are_far_more_viscous_than_sliding_layers(ordered_runs, tmp
 def test_sequential_protocol_on_three_rates_resumes_and_reuses(tmp_path, monkeypatch):
     fid = dataclasses.replace(rs.FIDELITY["quick"], checkpoint_every=0.5, sample_every=0.1)
     rates = (0.1, 0.2, 0.5)
-    real = cli_run.RunDriver.save_checkpoint
-    count = {"n": 0}
-
-    def flaky(self):
-        real(self)
-        if self.out.name == "gdot_0p2":
-            count["n"] += 1
-            if count["n"] == 2:
-                raise KeyboardInterrupt
-
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", flaky)
     kw = dict(hard_spheres=False, durations=(1.0, 1.0), progress=False, log=lambda s: None)
-    with pytest.raises(rs.RunFailed):
+    with interrupt_after_checkpoints(2, only="gdot_0p2"), pytest.raises(rs.RunFailed):
         run_protocol(tmp_path, fid, rates, **kw)
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", real)
     assert (tmp_path / "runs" / "gdot_0p1" / "summary.json").is_file()
     assert not (tmp_path / "runs" / "gdot_0p2" / "summary.json").exists()
     res = run_protocol(tmp_path, fid, rates, **kw)
@@ -314,19 +302,8 @@ def test_a_disordered_setup_that_stays_ordered_is_extended_and_then_reused(tmp_p
     assert again.action == "reused" and stub.calls == calls
     # interrupted during an extension: the next call resumes it, not restarts it
     kw4 = dict(kw, durations=(4.0, 1.0))
-    real = cli_run.RunDriver.save_checkpoint
-    count = {"n": 0}
-
-    def flaky(self):
-        real(self)
-        count["n"] += 1
-        if count["n"] == 2:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", flaky)
-    with pytest.raises(rs.RunFailed):
+    with interrupt_after_checkpoints(2), pytest.raises(rs.RunFailed):
         run_protocol(tmp_path, "quick", (12.0,), **kw4)
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", real)
     assert not (res.run_dir / "summary.json").exists()
     done = run_protocol(tmp_path, "quick", (12.0,), **kw4)[12.0]
     assert done.action == "resumed" and done.eta[0][-1] == pytest.approx(4.0)

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from sdrepro import driver
+from conftest import interrupt_after_checkpoints
 from sdrepro import runs as rs
 from sdrepro.scene import Scene, SceneError
 
@@ -145,27 +145,15 @@ def test_store_extends_a_complete_run_to_the_same_result(tmp_path, stub):
     np.testing.assert_array_equal(longer.timeseries["eta"], straight.timeseries["eta"])
 
 
-def test_store_resumes_an_interrupted_run_and_rejects_a_changed_upstream(tmp_path, stub,
-                                                                        monkeypatch):
+def test_store_resumes_an_interrupted_run_and_rejects_a_changed_upstream(tmp_path, stub):
     up = rs.ensure_run(tiny(5.0), tmp_path / "up", progress=False)
     down = tiny(10.0, init="run", path="../up", duration=2.0)
     down["checkpoint_every"] = 0.5
     # interrupt the downstream run after its second checkpoint (Ctrl-C in the engine)
-    real = driver.RunDriver.save_checkpoint
-    count = {"n": 0}
-
-    def flaky(self):
-        real(self)
-        count["n"] += 1
-        if count["n"] == 3:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(driver.RunDriver, "save_checkpoint", flaky)
-    with pytest.raises(rs.RunFailed) as info:
+    with interrupt_after_checkpoints(3), pytest.raises(rs.RunFailed) as info:
         rs.ensure_run(down, tmp_path / "down", progress=False)
     assert info.value.exit_code == 1
     assert not (tmp_path / "down" / "summary.json").exists()
-    monkeypatch.setattr(driver.RunDriver, "save_checkpoint", real)
     assert rs.plan_run(down, tmp_path / "down") == "resume"
     res = rs.ensure_run(down, tmp_path / "down", progress=False)
     assert res.action == "resumed" and res.metadata["resumes"] == 1
