@@ -34,12 +34,12 @@ import functools
 import json
 import math
 import os
-import tempfile
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+from sdrepro.io import atomic_write_text  # the one atomic writer (0666 less the umask); re-exported
 from sdrepro.paths import checkout_root
 
 VERDICTS = ("pass", "miss", "deviation", "not run")
@@ -453,22 +453,6 @@ class VerdictTable:
             band = "" if v.band is None else f"[{v.band[0]:g}, {v.band[1]:g}]"
             lines.append(f"  {v.claim_id:32s} {v.verdict.upper():9s} value={_short(v.value):>14s} band={band:18s} {v.reason}")
         return "\n".join(lines)
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    """Write ``text`` to ``path`` atomically (temporary file + os.replace)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-    return path
 
 
 #: Order of the verdict columns of the report's totals.
