@@ -160,6 +160,17 @@ def _project(exx, eyy, ezz, exy, out, row0, col):
 
 
 @njit(cache=True)
+def _stresslet_basis(b):
+    """Components (xx, yy, zz, xy) of the even-sector basis tensor e1, e2, e3 (b = 0, 1, 2;
+    REFERENCE.md §1.6): e1 = (xx - yy)/sqrt2, e2 = (xy + yx)/sqrt2, e3 = (xx + yy - 2 zz)/sqrt6."""
+    if b == 0:
+        return 1.0 / _SQ2, -1.0 / _SQ2, 0.0, 0.0
+    if b == 1:
+        return 0.0, 0.0, 0.0, 1.0 / _SQ2
+    return 1.0 / _SQ6, 1.0 / _SQ6, -2.0 / _SQ6, 0.0
+
+
+@njit(cache=True)
 def add_block_3d(s, dx, dy, dz, out):
     """Add the even-sector 6 × 6 block of one receiver–source pair, any 3D d.
 
@@ -201,12 +212,7 @@ def add_block_3d(s, dx, dy, dz, out):
              yh * (wx * dy + dx * wy), out, 3, 2)
     # stresslets S = e_b
     for b in range(3):
-        if b == 0:
-            sxx, syy, szz, sxy = 1.0 / _SQ2, -1.0 / _SQ2, 0.0, 0.0
-        elif b == 1:
-            sxx, syy, szz, sxy = 0.0, 0.0, 0.0, 1.0 / _SQ2
-        else:
-            sxx, syy, szz, sxy = 1.0 / _SQ6, 1.0 / _SQ6, -2.0 / _SQ6, 0.0
+        sxx, syy, szz, sxy = _stresslet_basis(b)
         sdx = sxx * dx + sxy * dy
         sdy = sxy * dx + syy * dy
         sdz = szz * dz
@@ -349,12 +355,7 @@ def add_multipliers(kx, ky, kz, lam, w, C, S):
     G = 3.0 * math.pi * phi * (1.0 - 4.0 * k2 / 15.0) * ik2
     Mk = 3.0 * math.pi * phi * (1.0 - k2 / 5.0) * ik2
     for b in range(3):
-        if b == 0:
-            sxx, syy, szz, sxy = 1.0 / _SQ2, -1.0 / _SQ2, 0.0, 0.0
-        elif b == 1:
-            sxx, syy, szz, sxy = 0.0, 0.0, 0.0, 1.0 / _SQ2
-        else:
-            sxx, syy, szz, sxy = 1.0 / _SQ6, 1.0 / _SQ6, -2.0 / _SQ6, 0.0
+        sxx, syy, szz, sxy = _stresslet_basis(b)
         skx = sxx * kx + sxy * ky
         sky = sxy * kx + syy * ky
         skz = szz * kz
