@@ -153,3 +153,27 @@ def test_renaming_the_old_name_tree_wide_leaves_every_citation_resolved(tmp_path
     problems, citations = cdc.check(tmp_path, strict=True)
     assert problems == []
     assert not any(c.name == OLD for c in citations)
+
+
+def _github_slug(heading: str) -> str:
+    """GitHub's anchor of a Markdown heading: lower case, punctuation dropped, spaces to '-'."""
+    import re
+
+    return re.sub(r"[^\w\- ]", "", heading.strip().lower()).replace(" ", "-")
+
+
+def test_readme_findings_links_reach_a_heading_of_findings_md():
+    """Every ``docs/findings.md#anchor`` of the README's findings table names a heading there,
+    and every heading of findings.md is linked from the table (no finding left out)."""
+    import re
+
+    readme = (REPO / "README.md").read_text()
+    section = readme.split("## Findings and known deviations", 1)[1].split("\n## ", 1)[0]
+    anchors = re.findall(r"\(docs/findings\.md#([^)]+)\)", section)
+    headings = [line[3:] for line in (REPO / "docs" / "findings.md").read_text().splitlines()
+                if line.startswith("## ")]
+    slugs = {_github_slug(h) for h in headings}
+    assert anchors and set(anchors) <= slugs, set(anchors) - slugs
+    assert slugs <= set(anchors), slugs - set(anchors)
+    assert _github_slug("V4: the order-disorder transition of figure 3") == \
+        "v4-the-order-disorder-transition-of-figure-3"

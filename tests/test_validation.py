@@ -181,7 +181,7 @@ def test_short_value_and_one_line():
 
 @pytest.mark.parametrize("umask", [0o022, 0o077])
 def test_verdicts_and_report_files_follow_the_umask(tmp_path, umask):
-    """``verdicts.json`` and ``REPORT.md`` are written by the one atomic writer of
+    """``verdicts.json`` and ``results/REPORT.md`` are written by the one atomic writer of
     :mod:`sdrepro.io` (0666 less the umask, as ``open()``), not a 0600 ``mkstemp`` copy."""
     import os
     import stat
@@ -193,9 +193,9 @@ def test_verdicts_and_report_files_follow_the_umask(tmp_path, umask):
     old = os.umask(umask)
     try:
         VerdictTable("t").write_json(tmp_path / "verdicts.json")
-        validation.atomic_write_text(tmp_path / "REPORT.md", "# report\n")
+        validation.atomic_write_text(tmp_path / "results/REPORT.md", "# report\n")
     finally:
         os.umask(old)
-    for name in ("verdicts.json", "REPORT.md"):
+    for name in ("verdicts.json", "results/REPORT.md"):
         assert stat.S_IMODE(os.stat(tmp_path / name).st_mode) == 0o666 & ~umask, name
     assert json.loads((tmp_path / "verdicts.json").read_text())["name"] == "t"
