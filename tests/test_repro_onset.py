@@ -227,7 +227,7 @@ def test_figure15_starts_from_the_highest_ordered_rate(monkeypatch, tmp_path):
         o = outcome[float(d.name.split("_")[1])]
         return {"disordered": o is True, "ordered": o is False}
 
-    monkeypatch.setattr(figure3, "analyse", analyse)
+    monkeypatch.setattr("sdrepro.protocols.sequential.analyse_run", analyse)
     assert f15.highest_ordered_rate(36, "standard") == 10.0
     outcome[12.0] = False
     assert f15.highest_ordered_rate(36, "standard") == 12.0
