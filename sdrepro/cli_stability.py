@@ -2,7 +2,7 @@
 
 Usage::
 
-    python -m sdrepro stability [--json] [--lubrication NAME]
+    python -m sdrepro stability [--json] [--lubrication NAME] [--rotation translational|torque_free]
     python -m sdrepro stability map [--tau-min 10] [--tau-max 200] [--n-tau 20]
         [--phi-min 0.55] [--phi-max 0.78] [--n-phi 24] [--lubrication NAME]
         [--out results/stability] [--no-plot] [--json]
@@ -64,6 +64,8 @@ def dumps(data: dict) -> str:
 def _format_summary(s: dict) -> str:
     lines = [
         "Linear stability of a sliding layer (Dratler et al. 1997, section 3.3)",
+        f"  rotation reading       : {s['rotation_reading']['name']} "
+        f"({s['rotation_reading']['description']})",
         f"  lubrication model      : {s['lubrication_model']['name']} "
         f"({s['lubrication_model']['description']})",
         f"  integral (14) / R0     : {s['integral_over_R0']:.9f}  (check {s['integral_over_R0_check']:.9f};"
@@ -74,13 +76,15 @@ def _format_summary(s: dict) -> str:
         f"  eigenvector at 100 1/s : {np.round(s['most_unstable_eigenvector_at_100'], 6).tolist()}"
         f"  (sigma = {s['most_unstable_eigenvalue_at_100']:.6f})",
         f"  Jacobian vs 4th-order FD (h=1e-4): {s['jacobian_check']['max']}",
-        "  sensitivity (critical shear rate [1/s] per lubrication model):",
+        "  critical shear rate per rotation reading (this lubrication model): "
+        + ", ".join(f"{k} {v['critical_shear_rate']:.3f} 1/s" for k, v in s.get("readings", {}).items()),
+        "  sensitivity (critical shear rate [1/s] per rotation reading and lubrication model):",
     ]
     for row in s.get("sensitivity", []):
         mark = " (default)" if row["default"] else ""
         val = row["critical_shear_rate"]
         text = f"{val:9.3f}" if isinstance(val, float) and math.isfinite(val) else "      n/a"
-        lines.append(f"    {row['model']:22s} {text}  {row['status']}{mark}")
+        lines.append(f"    {row.get('rotation', ''):14s} {row['model']:22s} {text}  {row['status']}{mark}")
     return "\n".join(lines)
 
 
@@ -88,6 +92,8 @@ def _parser_summary() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="sdrepro stability", description="linear stability, paper 3.3")
     p.add_argument("--json", action="store_true", help="print the full summary as JSON")
     p.add_argument("--lubrication", default=None, help="lubrication model (default: near_field)")
+    p.add_argument("--rotation", default=None,
+                   help="rotation reading: translational (default, the 4 x 4 of eqs. 15-17) or torque_free")
     return p
 
 
@@ -123,7 +129,8 @@ def main(argv: list[str] | None = None) -> int:
     from sdrepro import stability as st
 
     try:
-        summary = st.stability_summary(args.lubrication or st.DEFAULT_LUBRICATION)
+        summary = st.stability_summary(args.lubrication or st.DEFAULT_LUBRICATION,
+                                       rotation=args.rotation or st.DEFAULT_ROTATION)
     except ValueError as exc:
         return _bad(str(exc))
     print(dumps(summary) if args.json else _format_summary(summary))
@@ -190,6 +197,7 @@ def _main_map(argv: list[str]) -> int:
     atomic_write_text(out / "stability_map.csv", "\n".join(rows) + "\n")
     result = {
         "lubrication_model": smap.lubrication,
+        "rotation_reading": st.DEFAULT_ROTATION,
         "tau": taus.tolist(),
         "phi_a": phis.tolist(),
         "critical_gdot_star": smap.critical_gdot_star.tolist(),

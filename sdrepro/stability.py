@@ -18,8 +18,32 @@ forces by 6 pi eta a² gdot, torques by 6 pi eta a³ gdot). Resistance
 convention (REFERENCE.md §1.2, §5): loads on the fluid ``ℱ = R·𝒰`` with
 ``𝒰 = (U − U∞, Ω − Ω∞, −E∞)``, so force- and torque-free particles obey
 ``R_VV · V = R_VE · ℰ + F_p`` with ``V = (U − U∞, Ω − Ω∞)`` per particle and
-``ℰ = (0, 1/√2, 0)`` in the basis (e1, e2, e3) — the paper's eqs. (16)-(17),
-solved with the rotations eliminated (torque-free).
+``ℰ = (0, 1/√2, 0)`` in the basis (e1, e2, e3) — the paper's eqs. (16)-(17).
+
+Rotation readings (:data:`ROTATION_READINGS`). Eq. (11) is written with forces
+*and torques* on both particles, but eqs. (15)-(17) use 4-component vectors,
+``x̂ = (x1, y1, x2, y2)``, ``û``, ``F̂_h`` and a 4 × 4 ``R_ij`` (i = 1…4), with
+"angular positions are neglected". Two readings follow:
+
+* ``"translational"`` (default): the literal 4 × 4 of eqs. (15)-(17). Only the
+  translational (A) block of the resistance and the translational part of B
+  (the G̃ couplings) enter; the particles' rotation is not solved for and is
+  taken as the flow's, ``ω = ω∞`` (so the B̃ columns multiply zero and the
+  torque rows are not imposed): ``û = û∞ + A⁻¹(B_F + F̂_p)``;
+* ``"torque_free"``: the rotations are unknowns and eliminated by the torque
+  balance ("as in the simulations, particles are assumed to be force- and
+  torque-free"), a 6 × 6 solve per pair whose translational part is returned.
+
+Which reading is the default, and why: the text of eqs. (15)-(17) writes
+every vector and R with four components (i = 1…4), which is only the
+translational block, and the numbers decide between the two: with every
+lubrication form of the sensitivity table, the translational reading gives
+critical rates of 38.8 (near-field forms, the default), 40.3 (exact minus
+isolated) and 46.0 1/s (singular terms), the paper's "≈ 40 1/s (γ̇* ≈ 26.3)"
+within its band, against 64.4, 67.7 and 80.4 1/s torque-free (none in band);
+R2B − R2B∞ gives 74.9 and 87.4. The lubrication default was chosen before
+this comparison, on the text alone (below), and is not changed by it; the
+numbers are measured (``make stability``, tests), not fitted.
 
 Electrostatics:
 
@@ -116,6 +140,8 @@ __all__ = [
     "FunctionProvider",
     "LUBRICATION_MODELS",
     "DEFAULT_LUBRICATION",
+    "ROTATION_READINGS",
+    "DEFAULT_ROTATION",
     "lubrication_provider",
     "adjacent_layer_integral",
     "adjacent_layer_integral_check",
@@ -352,6 +378,17 @@ LUBRICATION_MODELS: dict[str, Callable[[], ScalarProvider]] = {
 #: The reading that follows the paper's text most closely (module docstring).
 DEFAULT_LUBRICATION = "near_field"
 
+#: The two readings of the particles' rotation in eqs. (15)-(17) (section 3.3):
+#: name -> description. See the module docstring, "Rotation readings".
+ROTATION_READINGS: dict[str, str] = {
+    "torque_free": "rotations solved for and eliminated (6 x 6 per pair: U and Omega, torque-free)",
+    "translational": "literal 4 x 4 of eqs. (15)-(17): translational blocks of R and B only, "
+                     "omega = omega_inf (rotation not solved for)",
+}
+
+#: The rotation reading of the default model (module docstring, "Which reading").
+DEFAULT_ROTATION = "translational"
+
 
 def lubrication_provider(model: str | ScalarProvider = DEFAULT_LUBRICATION) -> ScalarProvider:
     """A :class:`ScalarProvider` from a name of :data:`LUBRICATION_MODELS` (or itself)."""
@@ -479,6 +516,10 @@ class SlidingLayer:
         lubrication: a name of :data:`LUBRICATION_MODELS` or a provider.
         include_in_layer_force: eq. (6) first term between neighbours (paper: yes).
         include_adjacent_layers: eqs. (12)-(14) (paper: yes).
+        rotation: a name of :data:`ROTATION_READINGS`: ``"torque_free"``
+            (rotations solved for and eliminated, 6 unknowns) or
+            ``"translational"`` (the literal 4 × 4 reading of eqs. 15-17,
+            ω = ω∞, translational blocks only).
 
     Derived (set at construction): ``R0``, ``provider``, ``integral``
     (eq. 14, [a]) and ``adjacent_stiffness = 2 I/R0`` (the y-force per unit
@@ -490,6 +531,7 @@ class SlidingLayer:
     lubrication: str | ScalarProvider = DEFAULT_LUBRICATION
     include_in_layer_force: bool = True
     include_adjacent_layers: bool = True
+    rotation: str = DEFAULT_ROTATION
     R0: float = field(init=False)
     provider: ScalarProvider = field(init=False, repr=False)
     integral: float = field(init=False)
@@ -502,6 +544,9 @@ class SlidingLayer:
                 f"phi_a must be in (0, pi/4) so that neighbours in the layer do not touch "
                 f"(R0 = (pi/phi_a)^0.5 > 2); got {self.phi_a!r}"
             )
+        if self.rotation not in ROTATION_READINGS:
+            raise ValueError(f"rotation reading {self.rotation!r} is not known; use one of "
+                             f"{sorted(ROTATION_READINGS)}")
         R0 = lattice_spacing(self.phi_a)
         object.__setattr__(self, "R0", R0)
         object.__setattr__(self, "provider", lubrication_provider(self.lubrication))
@@ -586,13 +631,25 @@ class SlidingLayer:
                 dforce[1, 1] += self.adjacent_stiffness
                 dforce[3, 4] += self.adjacent_stiffness
         strain = np.concatenate([STRAIN_VECTOR, STRAIN_VECTOR])
-        R_vv = R_full[np.ix_(_KIN12, _KIN12)]
-        b_h = R_full[np.ix_(_KIN12, _STRAIN12)] @ strain
+        # Unknowns: (U, Ω) of both particles (torque-free), or U only with
+        # Ω − Ω∞ = 0 (translational reading: the Ω columns multiply zero and the
+        # torque rows are not imposed, so both are dropped).
+        kin = _KIN12 if self.rotation == "torque_free" else _KIN12[_TRANS]
+        R_vv = R_full[np.ix_(kin, kin)]
+        b_h = R_full[np.ix_(kin, _STRAIN12)] @ strain
+        if self.rotation != "torque_free":
+            force = force[_TRANS]
+            dforce = dforce[:, _TRANS]
         if not with_derivatives:
             return R_vv, b_h, force, None
-        dR_vv = dR_full[:, _KIN12][:, :, _KIN12]
-        db_h = dR_full[:, _KIN12][:, :, _STRAIN12] @ strain
+        dR_vv = dR_full[:, kin][:, :, kin]
+        db_h = dR_full[:, kin][:, :, _STRAIN12] @ strain
         return R_vv, b_h, force, (dR_vv, db_h, dforce)
+
+    @property
+    def _out(self) -> np.ndarray:
+        """Indices of (U1x, U1y, U2x, U2y) in the unknown vector of :meth:`_system`."""
+        return _TRANS if self.rotation == "torque_free" else np.arange(4)
 
     def velocities(self, xhat: np.ndarray, gdot_star: float) -> np.ndarray:
         """``û = û∞ + R⁻¹(B + F̂_p)`` (eq. 17): translational velocities (4,) [gdot a].
@@ -605,7 +662,7 @@ class SlidingLayer:
         xhat = np.asarray(xhat, dtype=float)
         R_vv, b_h, force, _ = self._system(xhat)
         V = np.linalg.solve(R_vv, b_h + force / gdot_star)
-        return np.array([xhat[1], 0.0, xhat[3], 0.0]) + V[_TRANS]
+        return np.array([xhat[1], 0.0, xhat[3], 0.0]) + V[self._out]
 
     def jacobian(self, xhat: np.ndarray | None = None) -> "LayerJacobian":
         """Exact coefficient matrix of eq. (18), split as ``J_h + J_f/gdot*``.
@@ -625,12 +682,12 @@ class SlidingLayer:
         J_h = np.zeros((4, 4))
         J_f = np.zeros((4, 4))
         for j in range(4):
-            J_h[:, j] = np.linalg.solve(R_vv, db_h[j] - dR[j] @ V_h)[_TRANS]
-            J_f[:, j] = np.linalg.solve(R_vv, dforce[j] - dR[j] @ V_f)[_TRANS]
+            J_h[:, j] = np.linalg.solve(R_vv, db_h[j] - dR[j] @ V_h)[self._out]
+            J_f[:, j] = np.linalg.solve(R_vv, dforce[j] - dR[j] @ V_f)[self._out]
         J_h[0, 1] += 1.0  # û∞ = (y1, 0, y2, 0)
         J_h[2, 3] += 1.0
-        return LayerJacobian(hydro=J_h, force=J_f, method=f"analytic; scalar derivatives: "
-                             f"{self.provider.derivative_method}")
+        return LayerJacobian(hydro=J_h, force=J_f, method=f"analytic ({self.rotation}); scalar "
+                             f"derivatives: {self.provider.derivative_method}")
 
 
 @dataclass(frozen=True)
@@ -861,7 +918,8 @@ class StabilityMap:
 
 
 def stability_map(taus: np.ndarray, phis: np.ndarray,
-                  lubrication: str | ScalarProvider = DEFAULT_LUBRICATION) -> StabilityMap:
+                  lubrication: str | ScalarProvider = DEFAULT_LUBRICATION,
+                  rotation: str = DEFAULT_ROTATION) -> StabilityMap:
     """Critical dimensionless shear rate ``gdot_c*(tau, phi_a)``.
 
     The paper (section 3.3) notes that the problem depends on tau, phi_a and
@@ -881,13 +939,14 @@ def stability_map(taus: np.ndarray, phis: np.ndarray,
     status = np.empty((taus.size, phis.size), dtype=object)
     for i, tau in enumerate(taus):
         for j, phi in enumerate(phis):
-            layer = SlidingLayer(tau=float(tau), phi_a=float(phi), lubrication=provider)
+            layer = SlidingLayer(tau=float(tau), phi_a=float(phi), lubrication=provider,
+                                 rotation=rotation)
             out[i, j], status[i, j] = critical_gdot_star(layer.jacobian(), return_status=True)
     return StabilityMap(taus, phis, out, status, provider.name)
 
 
 def critical_shear_rate_si(params, lubrication: str | ScalarProvider = DEFAULT_LUBRICATION,
-                           use_table_tau: bool = True) -> dict:
+                           use_table_tau: bool = True, rotation: str = DEFAULT_ROTATION) -> dict:
     """Critical shear rate [1/s] of a suspension given in SI units (Table-1 style).
 
     Args:
@@ -900,7 +959,8 @@ def critical_shear_rate_si(params, lubrication: str | ScalarProvider = DEFAULT_L
         dict with tau, phi_a, gdot_star_per_gdot [s], critical_gdot_star,
         critical_shear_rate [1/s], status.
     """
-    layer = SlidingLayer(tau=params.tau, phi_a=params.phi_a, lubrication=lubrication)
+    layer = SlidingLayer(tau=params.tau, phi_a=params.phi_a, lubrication=lubrication,
+                         rotation=rotation)
     gc, status = critical_gdot_star(layer.jacobian(), return_status=True)
     ratio = params.gdot_star_per_gdot
     return {"tau": params.tau, "phi_a": params.phi_a, "gdot_star_per_gdot": ratio,
@@ -942,12 +1002,13 @@ def pair_block(jac: LayerJacobian) -> dict:
 
 
 def sensitivity_table(models=None, tau: float | None = None, phi_a: float | None = None,
-                      gdot_star_per_gdot: float | None = None) -> list[dict]:
-    """Critical shear rate for each reading of the lubrication model (issue item 4).
+                      gdot_star_per_gdot: float | None = None, rotations=None) -> list[dict]:
+    """Critical shear rate for each reading of the lubrication model and of the rotation.
 
-    Returns one row per model: ``model``, ``description``, ``status`` (``"ok"``
-    or why it could not be computed), ``critical_gdot_star``,
-    ``critical_shear_rate`` [1/s] and ``default`` (bool). A model whose scalar
+    Returns one row per (rotation reading, lubrication model): ``rotation``,
+    ``model``, ``description``, ``status`` (``"ok"`` or why it could not be
+    computed), ``critical_gdot_star``, ``critical_shear_rate`` [1/s] and
+    ``default`` (bool: both defaults), then the paper's row. A model whose scalar
     functions are not available yet (e.g. the exact two-sphere series) is
     reported with its reason rather than dropped.
     """
@@ -956,66 +1017,38 @@ def sensitivity_table(models=None, tau: float | None = None, phi_a: float | None
     phi_a = pv.phi_a if phi_a is None else phi_a
     ratio = pv.gdot_star_per_gdot if gdot_star_per_gdot is None else gdot_star_per_gdot
     rows = []
-    for name in (LUBRICATION_MODELS if models is None else models):
-        provider = lubrication_provider(name)
-        row = {"model": provider.name, "description": provider.description,
-               "default": provider.name == DEFAULT_LUBRICATION,
-               "derivative_method": provider.derivative_method}
-        try:
-            layer = SlidingLayer(tau=tau, phi_a=phi_a, lubrication=provider)
-            jac = layer.jacobian()
-            gc = critical_gdot_star(jac)
-            row.update(status="ok", critical_gdot_star=gc, critical_shear_rate=gc / ratio,
-                       pair_block=pair_block(jac))
-        except (NotImplementedError, ImportError, OSError) as exc:
-            row.update(status=f"unavailable: {type(exc).__name__}: {exc}",
-                       critical_gdot_star=float("nan"), critical_shear_rate=float("nan"))
-        rows.append(row)
-    rows.append({"model": "paper", "description": "Dratler et al. (1997) section 3.3",
+    for rotation in (ROTATION_READINGS if rotations is None else rotations):
+        for name in (LUBRICATION_MODELS if models is None else models):
+            provider = lubrication_provider(name)
+            row = {"rotation": rotation, "model": provider.name, "description": provider.description,
+                   "default": provider.name == DEFAULT_LUBRICATION and rotation == DEFAULT_ROTATION,
+                   "derivative_method": provider.derivative_method}
+            try:
+                layer = SlidingLayer(tau=tau, phi_a=phi_a, lubrication=provider, rotation=rotation)
+                jac = layer.jacobian()
+                gc = critical_gdot_star(jac)
+                row.update(status="ok", critical_gdot_star=gc, critical_shear_rate=gc / ratio,
+                           pair_block=pair_block(jac))
+            except (NotImplementedError, ImportError, OSError) as exc:
+                row.update(status=f"unavailable: {type(exc).__name__}: {exc}",
+                           critical_gdot_star=float("nan"), critical_shear_rate=float("nan"))
+            rows.append(row)
+    rows.append({"rotation": "", "model": "paper", "description": "Dratler et al. (1997) section 3.3",
                  "default": False, "derivative_method": "", "status": "paper",
                  "critical_gdot_star": 26.3, "critical_shear_rate": PAPER_CRITICAL_SHEAR_RATE})
     return rows
 
 
-def stability_summary(lubrication: str | ScalarProvider = DEFAULT_LUBRICATION,
-                      with_sensitivity: bool = True) -> dict:
-    """Everything the CLI prints and ``make stability`` writes (issue item 6).
-
-    Keys: ``integral_over_R0``, ``integral_over_R0_check``,
-    ``critical_shear_rate`` [1/s], ``critical_gdot_star``, ``shear_rates``
-    [1/s], ``gdot_star``, ``eigenvalues`` (list of 4 per rate, in
-    ``mode_labels`` order) [gdot], ``max_imag``, ``min_separation``,
-    ``neutral_mode_max_abs``, ``neutral_mode_vector``,
-    ``most_unstable_eigenvector_at_100`` (x1, y1, x2, y2; unit norm),
-    ``most_unstable_eigenvalue_at_100``, ``jacobian_check`` (S5),
-    ``lubrication_model``, ``sensitivity``, parameters.
-    """
-    pv = paper_values()
-    layer = SlidingLayer(tau=pv.tau, phi_a=pv.phi_a, lubrication=lubrication)
+def _reading_summary(layer: SlidingLayer, rates: np.ndarray, ratio: float) -> dict:
+    """Sweep, critical rate and figure-13 modes of one model (rotation + lubrication reading)."""
     jac = layer.jacobian()
-    gc_star = critical_gdot_star(jac)
-    rates = PAPER_SHEAR_RATES
-    if math.isfinite(gc_star) and gc_star / pv.gdot_star_per_gdot > rates[-1]:
-        beyond = np.linspace(rates[-1], 1.25 * gc_star / pv.gdot_star_per_gdot, 41)[1:]
-        rates = np.concatenate([rates, beyond])
-    result = sweep(layer, rates, pv.gdot_star_per_gdot, jac=jac)
-    gs100 = pv.gdot_star_per_gdot * FIGURE13_SHEAR_RATE
-    m100 = modes(jac.at(gs100))
-    checks = {}
-    for rate in (1.0, 40.0, FIGURE13_SHEAR_RATE):
-        gs = pv.gdot_star_per_gdot * rate
-        checks[f"{rate:g}"] = compare_jacobians(jac.at(gs), fd_jacobian(layer, gs, 1e-4))
-    worst = {k: max(c[k] for c in checks.values()) for k in ("matrix", "eigenvalues", "eigenvectors")}
-    out = {
-        "parameters": {"tau": pv.tau, "phi_a": pv.phi_a, "R0": layer.R0,
-                       "gdot_star_per_gdot": pv.gdot_star_per_gdot},
-        "integral_over_R0": layer.integral / layer.R0,
-        "integral_over_R0_check": adjacent_layer_integral_check(pv.tau, layer.R0) / layer.R0,
+    result = sweep(layer, rates, ratio, jac=jac)
+    m100 = modes(jac.at(ratio * FIGURE13_SHEAR_RATE))
+    return {
+        "rotation": layer.rotation,
+        "lubrication": layer.provider.name,
         "critical_shear_rate": result.critical_shear_rate,
         "critical_gdot_star": result.critical_gdot_star,
-        "mode_labels": list(MODE_LABELS),
-        "shear_rates": result.shear_rates.tolist(),
-        "gdot_star": result.gdot_star.tolist(),
         "eigenvalues": result.eigenvalues.tolist(),
         "max_imag": result.max_imag,
         "min_separation": result.min_separation,
@@ -1025,12 +1058,67 @@ def stability_summary(lubrication: str | ScalarProvider = DEFAULT_LUBRICATION,
         "most_unstable_eigenvalue_at_100": float(m100.eigenvalues[2]),
         "jacobian_method": jac.method,
         "pair_block": pair_block(jac),
+        "_jac": jac,
+    }
+
+
+def stability_summary(lubrication: str | ScalarProvider = DEFAULT_LUBRICATION,
+                      with_sensitivity: bool = True, rotation: str = DEFAULT_ROTATION) -> dict:
+    """Everything the CLI prints and ``make stability`` writes.
+
+    Top-level keys describe the chosen model (``rotation`` and
+    ``lubrication``): ``integral_over_R0``, ``integral_over_R0_check``,
+    ``critical_shear_rate`` [1/s], ``critical_gdot_star``, ``shear_rates``
+    [1/s], ``gdot_star``, ``eigenvalues`` (list of 4 per rate, in
+    ``mode_labels`` order) [gdot], ``max_imag``, ``min_separation``,
+    ``neutral_mode_max_abs``, ``neutral_mode_vector``,
+    ``most_unstable_eigenvector_at_100`` (x1, y1, x2, y2; unit norm),
+    ``most_unstable_eigenvalue_at_100``, ``jacobian_check`` (S5),
+    ``rotation_reading``, ``lubrication_model``, ``sensitivity``, parameters.
+    ``readings`` holds the same sweep keys for every rotation reading (same
+    lubrication, same rate grid), so that figure 12 can show both.
+    """
+    pv = paper_values()
+    ratio = pv.gdot_star_per_gdot
+    if rotation not in ROTATION_READINGS:
+        raise ValueError(f"rotation reading {rotation!r} is not known; use one of "
+                         f"{sorted(ROTATION_READINGS)}")
+    layers = {rot: SlidingLayer(tau=pv.tau, phi_a=pv.phi_a, lubrication=lubrication, rotation=rot)
+              for rot in ROTATION_READINGS}
+    layer = layers[rotation]
+    rates = PAPER_SHEAR_RATES
+    crit = [critical_gdot_star(lay.jacobian()) / ratio for lay in layers.values()]
+    top = max([c for c in crit if math.isfinite(c)], default=0.0)
+    if top > rates[-1]:
+        beyond = np.linspace(rates[-1], 1.25 * top, 41)[1:]
+        rates = np.concatenate([rates, beyond])
+    readings = {rot: _reading_summary(lay, rates, ratio) for rot, lay in layers.items()}
+    chosen = readings[rotation]
+    jac = chosen.pop("_jac")
+    for r in readings.values():
+        r.pop("_jac", None)
+    checks = {}
+    for rate in (1.0, 40.0, FIGURE13_SHEAR_RATE):
+        gs = ratio * rate
+        checks[f"{rate:g}"] = compare_jacobians(jac.at(gs), fd_jacobian(layer, gs, 1e-4))
+    worst = {k: max(c[k] for c in checks.values()) for k in ("matrix", "eigenvalues", "eigenvectors")}
+    out = {
+        "parameters": {"tau": pv.tau, "phi_a": pv.phi_a, "R0": layer.R0,
+                       "gdot_star_per_gdot": ratio},
+        "integral_over_R0": layer.integral / layer.R0,
+        "integral_over_R0_check": adjacent_layer_integral_check(pv.tau, layer.R0) / layer.R0,
+        "mode_labels": list(MODE_LABELS),
+        "shear_rates": rates.tolist(),
+        "gdot_star": (ratio * rates).tolist(),
+        **{k: v for k, v in chosen.items() if k not in ("rotation", "lubrication")},
         "jacobian_check": {"step": 1e-4, "per_rate": checks, "max": worst},
+        "rotation_reading": {"name": rotation, "description": ROTATION_READINGS[rotation],
+                             "default": DEFAULT_ROTATION},
         "lubrication_model": {"name": layer.provider.name, "description": layer.provider.description},
+        "readings": readings,
     }
     if with_sensitivity:
-        out["sensitivity"] = sensitivity_table(tau=pv.tau, phi_a=pv.phi_a,
-                                               gdot_star_per_gdot=pv.gdot_star_per_gdot)
+        out["sensitivity"] = sensitivity_table(tau=pv.tau, phi_a=pv.phi_a, gdot_star_per_gdot=ratio)
     return out
 
 

@@ -344,22 +344,65 @@ def test_critical_rate_is_a_root_of_the_least_stable_eigenvalue(jac):
 
 
 @pytest.mark.reproduction
-@pytest.mark.xfail(strict=True, reason=(
-    "documented deviation: the default near-field lubrication model gives a critical rate of "
-    "64.4 1/s (gdot* = 42.3); the other readings give 80.4 (singular terms), 87.4 (exact - R2Binf) "
-    "and 67.7 1/s (exact - isolated), against the paper's ~40; the paper's own tensors were never "
-    "published (see the sensitivity table)"))
 def test_s3_critical_shear_rate_in_band(jac):
+    """The default, the 4 x 4 translational reading of eqs. (15)-(17), is in S3's band."""
+    assert st.DEFAULT_ROTATION == "translational"
     gc = st.critical_gdot_star(jac) / PV.gdot_star_per_gdot
     assert S3_BAND[0] <= gc <= S3_BAND[1]
+
+
+def test_translational_reading_is_the_translational_block():
+    """ω = ω∞: the velocities solve A·(U − U∞) = B_F + F_p with the A block alone.
+
+    Built here from the public pair blocks (isolated sphere + both pairs),
+    independently of ``SlidingLayer._system``: the 6 x 6 per-particle blocks
+    are summed, the (U_x, U_y) rows and columns kept.
+    """
+    from sdrepro.hydro.pair_blocks import pair_resistance_blocks
+
+    layer = st.SlidingLayer(rotation="translational")
+    x = layer.base_state + np.array([0.01, 0.02, -0.015, -0.005])
+    R = np.zeros((12, 12))
+    iso = pair_resistance_blocks(st.ISOLATED_SCALARS[0::2], st.ISOLATED_SCALARS[1::2], np.array([1.0, 0]))
+    R[:6, :6] += iso[0]
+    R[6:, 6:] += iso[3]
+    for delta in layer.pair_separations(x):
+        r = np.hypot(*delta)
+        v = layer.provider.values(r)
+        b = pair_resistance_blocks(v[0::2], v[1::2], delta / r)
+        R[:6, :6] += b[0]
+        R[:6, 6:] += b[1]
+        R[6:, :6] += b[2]
+        R[6:, 6:] += b[3]
+    u = [0, 1, 6, 7]
+    e = [3, 4, 5, 9, 10, 11]
+    _, _, force, _ = layer._system(x)
+    gs = 20.0
+    V = np.linalg.solve(R[np.ix_(u, u)], R[np.ix_(u, e)] @ np.tile(st.STRAIN_VECTOR, 2) + force / gs)
+    np.testing.assert_allclose(layer.velocities(x, gs), V + np.array([x[1], 0, x[3], 0]),
+                               rtol=1e-12, atol=1e-14)
+    # and differs from the torque-free reading away from symmetry
+    tf = st.SlidingLayer(rotation="torque_free").velocities(x, gs)
+    assert np.max(np.abs(tf - layer.velocities(x, gs))) > 1e-4
+
+
+@pytest.mark.reproduction
+def test_both_rotation_readings_reported():
+    """Both readings' critical rates (the torque-free one is the former default, 64.4 1/s)."""
+    rows = st.sensitivity_table(models=["near_field"])
+    by = {r["rotation"]: r for r in rows if r["rotation"]}
+    assert set(by) == set(st.ROTATION_READINGS)
+    assert by["translational"]["default"] and not by["torque_free"]["default"]
+    assert S3_BAND[0] <= by["translational"]["critical_shear_rate"] <= S3_BAND[1]
+    assert by["torque_free"]["critical_shear_rate"] > S3_BAND[1]
 
 
 @pytest.mark.reproduction
 def test_s3_sensitivity_table_covers_every_reading():
     rows = st.sensitivity_table()
     names = [r["model"] for r in rows]
-    assert names == list(st.LUBRICATION_MODELS) + ["paper"]
-    by_name = {r["model"]: r for r in rows}
+    assert names == list(st.LUBRICATION_MODELS) * len(st.ROTATION_READINGS) + ["paper"]
+    by_name = {r["model"]: r for r in rows if r["rotation"] == st.DEFAULT_ROTATION}
     assert by_name["near_field"]["default"]
     for r in rows[:-1]:
         assert r["status"] == "ok" or r["status"].startswith("unavailable"), r
@@ -433,7 +476,7 @@ def test_reproduction_script_verdicts(tmp_path):
     verdicts = json.loads((tmp_path / "verdicts.json").read_text())["verdicts"]
     for cid in ("S1_adjacent_layer_integral", "S2_modes", "S4_unstable_mode_shape", "S5_jacobian_check"):
         assert verdicts[cid]["verdict"] == "pass", (cid, verdicts[cid])
-    assert verdicts["S3_critical_shear_rate"]["verdict"] in ("miss", "deviation")
+    assert verdicts["S3_critical_shear_rate"]["verdict"] == "pass"
     misses = [c for c, v in verdicts.items() if v["verdict"] == "miss"]
     assert rc == (1 if misses else 0)
 
@@ -450,21 +493,28 @@ def _four_particle_velocities(layer, xhat, gdot_star, lubrication):
                   [xhat[0] + 2 * R0, xhat[1]], [xhat[2] + 2 * R0, xhat[3]]])
     R = assemble_resistance(p, LeesEdwardsBox(4 * R0, 20.0), 0.0, far_field="none",
                             lubrication=lubrication, cutoff=3.0)
-    kin = np.concatenate([np.arange(6 * k, 6 * k + 3) for k in range(4)])
+    # torque-free: (U, Omega) unknowns; translational reading: U only (Omega = Omega_inf)
+    per = 3 if layer.rotation == "torque_free" else 2
+    kin = np.concatenate([np.arange(6 * k, 6 * k + per) for k in range(4)])
     strain = np.concatenate([np.arange(6 * k + 3, 6 * k + 6) for k in range(4)])
-    _, _, force2, _ = layer._system(xhat)  # unit-strength forces of particles 1, 2
+    torque_free = st.SlidingLayer(tau=layer.tau, phi_a=layer.phi_a, rotation="torque_free")
+    _, _, force2, _ = torque_free._system(xhat)  # unit-strength (F, T) of particles 1, 2
+    force2 = np.concatenate([force2[0:per], force2[3:3 + per]])
     force = np.concatenate([force2, force2]) / gdot_star
     V = np.linalg.solve(R[np.ix_(kin, kin)], R[np.ix_(kin, strain)] @ np.tile(st.STRAIN_VECTOR, 4) + force)
-    return np.array([xhat[1] + V[0], V[1], xhat[3] + V[3], V[4]]), V
+    return np.array([xhat[1] + V[0], V[1], xhat[3] + V[per], V[per + 1]]), V
 
 
-def test_velocities_match_the_periodic_resistance_assembly(layer):
+@pytest.mark.parametrize("rotation", sorted(st.ROTATION_READINGS))
+def test_velocities_match_the_periodic_resistance_assembly(rotation):
+    layer = st.SlidingLayer(rotation=rotation)
     x = layer.base_state + np.array([0.012, -0.008, -0.01, 0.015])
     mine = layer.velocities(x, 30.0)
     theirs, V = _four_particle_velocities(layer, x, 30.0, "lubrication")
     np.testing.assert_allclose(mine, theirs, rtol=1e-11, atol=1e-13)
     # periodicity of eq. (10): particles 3, 4 move like 1, 2
-    np.testing.assert_allclose(V[6:12], V[0:6], atol=1e-12)
+    half = len(V) // 2
+    np.testing.assert_allclose(V[half:], V[:half], atol=1e-12)
 
 
 def test_numerical_scalar_derivative_path_gives_the_same_jacobian(jac):
