@@ -21,6 +21,7 @@ COMMANDS = {
     "run": ("sdrepro.cli_run", "main_run", "run a scene: sdrepro run SCENE.toml --out DIR [--set k=v ...] [--resume]"),
     "validate": ("sdrepro.cli_run", "main_validate", "check a scene without running it"),
     "stability": ("sdrepro.cli_stability", "main", "linear stability of a sliding layer (paper 3.3); 'stability map' for gdot_c*(tau, phi_a)"),
+    "floquet": ("sdrepro.cli_floquet", "main", "Floquet exponents of layered states with the full SD model: floquet --n N --rates R1,R2 [--base lattice|layered[:RUN]] [--json]"),
 }
 
 
