@@ -102,3 +102,9 @@ clean-cache:
 
 clean: clean-cache
 	rm -rf results .pytest_cache .benchmarks
+
+.PHONY: floquet
+## Floquet exponents of layered states with the full SD model (beyond the paper, issue 15):
+## lattice N = 25, 36, 81, 100 and the layered-state FTLE (N = 25), claims X1-X3; results/floquet/.
+floquet: install
+	$(VPY) reproductions/floquet.py

@@ -504,14 +504,17 @@ def _dominant_sector(delta: np.ndarray, labels: np.ndarray, x: np.ndarray, hx: f
 
 
 def layered_ftle(shear_rate: float, n: int, *, start: np.ndarray | None = None,
-                 start_strain: float = 0.0, relax: float = 5.0, base_noise: float = 1e-6,
+                 start_strain: float = 0.0, relax: float = 20.0, base_noise: float = 1e-2,
                  periods: int = 30, eps: Sequence[float] = (1e-7, 1e-6), seed: int = 15,
                  dt: float = 1e-3, t_inv: float = 0.1, base_label: str | None = None) -> LayeredResult:
     """Leading exponent of the in-layer sector along a layered base trajectory (FTLE).
 
     The base: ``start`` (e.g. a run's final configuration) at ``start_strain``,
-    or, if None, the lattice displaced by Gaussian noise of rms ``base_noise``
-    [a] (seeded), relaxed for ``relax`` strain at the rate under study. From
+    or, if None, the lattice with each layer displaced rigidly by Gaussian noise
+    of rms ``base_noise`` [a] (seeded; the layer modes of the lattice, sector
+    p = 0, are unstable from ~7 1/s, so the base moves towards the layered
+    state they lead to, while its rows stay perfect), relaxed for ``relax``
+    strain at the rate under study. From
     there, every period T = 1 strain: the base is advanced, each perturbation
     (one per ``eps``, the same seeded in-layer direction at the start) is
     advanced by finite differences of the flow map, projected on the in-layer
@@ -529,12 +532,17 @@ def layered_ftle(shear_rate: float, n: int, *, start: np.ndarray | None = None,
     counter: dict = {}
     rng = np.random.default_rng(seed)
     if start is None:
-        x = engine.lattice_positions(n, scene.box.hx) + base_noise * rng.standard_normal((n, 2))
+        # rigid displacements of whole layers keep each layer's translation symmetry, so the
+        # in-layer sector is not seeded and the base stays a state of perfect rows
+        x = engine.lattice_positions(n, scene.box.hx)
+        rows = layer_labels(x, scene.box.hy, m)
+        x = x + base_noise * rng.standard_normal((m, 2))[rows]
         s0 = 0.0
         if relax > 0:
             x = flow_map(scene, x, s0, relax, counter)
             s0 += relax
-        label = base_label or f"lattice + {base_noise:g} a noise (seed {seed}), relaxed {relax:g} strain at the rate"
+        label = base_label or (f"lattice with each layer displaced rigidly by Gaussian {base_noise:g} a "
+                               f"(seed {seed}), relaxed {relax:g} strain at the rate")
     else:
         x, s0 = np.asarray(start, dtype=float), float(start_strain)
         label = base_label or "given configuration"
@@ -599,6 +607,68 @@ def parse_base(text: str) -> tuple[str, str | None]:
     return kind, (run or None)
 
 
+LATTICE_METHOD = ("monodromy of the sheared lattice over T = 1 strain: DPhi_T by one-sided finite "
+                  "differences (eps = {eps:g} a) of the engine's flow map for particle 0, the rest by "
+                  "the label translations; exponents ln|mu|/T per along-layer sector p; the neutral "
+                  "(0, 0) Jordan pair removed")
+LAYERED_METHOD = ("finite-time Lyapunov exponent of the in-layer sector (each layer's mean displacement "
+                  "removed), renormalised every strain unit over {periods} periods, exponent from the "
+                  "second half; error: max difference to the first half and to a 10x larger eps "
+                  "(eps = {eps:g} a)")
+
+
+def lattice_point(n: int, rate: float, *, dt: float = 1e-3, t_inv: float = 0.1,
+                  eps: float = DEFAULT_EPS) -> dict:
+    """One rate of the lattice analysis as a JSON-ready dict (:func:`lattice_floquet`)."""
+    res = lattice_floquet(rate, n, eps=eps, dt=dt, t_inv=t_inv)
+    m = math.isqrt(n)
+    return {"kind": "lattice", "n": int(n), "rate": float(rate), "leading_exponent": res.leading_exponent,
+            "leading_sector": res.leading_sector, "leading_exponent_all": res.leading_exponent_all,
+            "sectors": {f"p={p}": float(np.max(res.sectors[p])) for p in range(m // 2 + 1)},
+            "sector_exponents": {f"p={p}": [float(v) for v in res.sectors[p]] for p in range(m)},
+            "neutral_max_abs": res.neutral_max_abs, "neutral_block": res.neutral_block,
+            "relabel_residual": res.relabel_residual, "base_disturbance": res.base_disturbance,
+            "error": None, "counts": res.counts, "wall_s": res.wall_s}
+
+
+def layered_point(n: int, rate: float, *, start: np.ndarray | None = None, start_strain: float = 0.0,
+                  run: str | None = None, dt: float = 1e-3, t_inv: float = 0.1,
+                  eps: float = DEFAULT_EPS, periods: int = 30) -> dict:
+    """One rate of the layered-state FTLE as a JSON-ready dict (:func:`layered_ftle`)."""
+    res = layered_ftle(rate, n, start=start, start_strain=start_strain, periods=periods,
+                       eps=(eps, 10 * eps), dt=dt, t_inv=t_inv,
+                       base_label=(f"final configuration of run {run}" if run else None))
+    return {"kind": "layered", "n": int(n), "rate": float(rate), "leading_exponent": res.exponent,
+            "leading_sector": res.leading_sector, "sectors": {"in_layer": res.exponent},
+            "neutral_max_abs": None, "error": res.error, "windows": res.windows,
+            "by_eps": {f"{k:g}": v for k, v in res.by_eps.items()}, "base": res.base,
+            "base_drift": res.base_drift, "growth": res.growth, "counts": res.counts,
+            "wall_s": res.wall_s}
+
+
+def summarise(points: Sequence[dict], base: str, *, dt: float, t_inv: float, eps: float,
+              periods: int = 30) -> dict:
+    """The ``sdrepro floquet --json`` keys from per-rate points of one base state and N."""
+    points = sorted(points, key=lambda d: d["rate"])
+    kind = parse_base(base)[0]
+    out: dict = {"n": points[0]["n"] if points else None, "rates": [d["rate"] for d in points],
+                 "base": base, "dt": dt, "t_inv": t_inv,
+                 "method": (LATTICE_METHOD.format(eps=eps) if kind == "lattice"
+                            else LAYERED_METHOD.format(eps=eps, periods=periods)),
+                 "leading_exponent": [d["leading_exponent"] for d in points],
+                 "leading_sector": [d["leading_sector"] for d in points],
+                 "neutral_max_abs": [d["neutral_max_abs"] for d in points],
+                 "error": [d["error"] for d in points],
+                 "sectors": {}, "wall_s_per_rate": [d["wall_s"] for d in points], "points": list(points)}
+    for d in points:
+        for label, v in d["sectors"].items():
+            out["sectors"].setdefault(label, []).append(v)
+    rate, status = critical_rate(out["rates"], out["leading_exponent"])
+    out["critical_rate"] = {"rate": rate, "status": status}
+    out["wall_s"] = float(sum(out["wall_s_per_rate"]))
+    return out
+
+
 def floquet_summary(n: int, rates: Sequence[float], base: str = "lattice", *, dt: float = 1e-3,
                     t_inv: float = 0.1, eps: float = DEFAULT_EPS, periods: int = 30,
                     progress=None) -> dict:
@@ -610,8 +680,8 @@ def floquet_summary(n: int, rates: Sequence[float], base: str = "lattice", *, dt
     lattice; "in_layer": the FTLE, layered), ``neutral_max_abs`` (per rate,
     lattice), ``critical_rate`` {rate, status} (zero crossing of the leading
     exponent, :func:`critical_rate`), ``base``, ``method``, ``n``, ``dt``,
-    ``t_inv``, ``wall_s`` (total) and ``wall_s_per_rate``; layered bases add
-    ``error`` and ``details``.
+    ``t_inv``, ``error`` (layered), ``wall_s`` (total), ``wall_s_per_rate``
+    and ``points`` (everything per rate).
     """
     kind, run = parse_base(base)
     rates = [float(r) for r in rates]
@@ -624,52 +694,16 @@ def floquet_summary(n: int, rates: Sequence[float], base: str = "lattice", *, dt
 
         start = np.asarray(sdio.load_final_positions(run, n), dtype=float)
         start_strain = float(sdio.load_final_strain(run)) % LATTICE_PERIOD
-    t0 = time.perf_counter()
-    out: dict = {"n": int(n), "rates": rates, "base": base, "dt": dt, "t_inv": t_inv,
-                 "leading_exponent": [], "leading_sector": [], "sectors": {}, "neutral_max_abs": [],
-                 "wall_s_per_rate": []}
-    m = math.isqrt(n)
-    if kind == "lattice":
-        out["method"] = (f"monodromy of the sheared lattice over T = 1 strain: DPhi_T by one-sided "
-                         f"finite differences (eps = {eps:g} a) of the engine's flow map for particle 0, "
-                         f"the rest by the label translations; exponents ln|mu|/T per along-layer "
-                         f"sector p; the neutral (0, 0) Jordan pair removed")
-        for r in rates:
-            res = lattice_floquet(r, n, eps=eps, dt=dt, t_inv=t_inv)
-            out["leading_exponent"].append(res.leading_exponent)
-            out["leading_sector"].append(res.leading_sector)
-            for p in range(m // 2 + 1):
-                out["sectors"].setdefault(f"p={p}", []).append(float(np.max(res.sectors[p])))
-            out["neutral_max_abs"].append(res.neutral_max_abs)
-            out.setdefault("relabel_residual", []).append(res.relabel_residual)
-            out.setdefault("base_disturbance", []).append(res.base_disturbance)
-            out["wall_s_per_rate"].append(res.wall_s)
-            if progress:
-                progress(f"lattice N={n} {r:g} 1/s: sigma = {res.leading_exponent:+.5f} (p = "
-                         f"{res.leading_sector}), {res.wall_s:.1f} s")
-    else:
-        out["method"] = (f"finite-time Lyapunov exponent of the in-layer sector (each layer's mean "
-                         f"displacement removed), renormalised every strain unit over {periods} periods, "
-                         f"exponent from the second half; error: max difference to the first half and "
-                         f"to eps = 1e-6 a (eps = {eps:g} a)")
-        out["error"], out["details"] = [], []
-        for r in rates:
-            res = layered_ftle(r, n, start=start, start_strain=start_strain, periods=periods,
-                               eps=(eps, 10 * eps), dt=dt, t_inv=t_inv,
-                               base_label=(f"final configuration of run {run}" if run else None))
-            out["leading_exponent"].append(res.exponent)
-            out["leading_sector"].append(res.leading_sector)
-            out["sectors"].setdefault("in_layer", []).append(res.exponent)
-            out["neutral_max_abs"].append(None)
-            out["error"].append(res.error)
-            out["details"].append({"windows": res.windows, "by_eps": res.by_eps, "base": res.base,
-                                   "base_drift": res.base_drift, "growth": res.growth,
-                                   "counts": res.counts})
-            out["wall_s_per_rate"].append(res.wall_s)
-            if progress:
-                progress(f"layered N={n} {r:g} 1/s: sigma = {res.exponent:+.5f} +- {res.error:.5f} "
-                         f"(p = {res.leading_sector}), {res.wall_s:.1f} s")
-    rate, status = critical_rate(rates, out["leading_exponent"])
-    out["critical_rate"] = {"rate": rate, "status": status}
-    out["wall_s"] = time.perf_counter() - t0
-    return out
+    points = []
+    for r in rates:
+        if kind == "lattice":
+            d = lattice_point(n, r, dt=dt, t_inv=t_inv, eps=eps)
+        else:
+            d = layered_point(n, r, start=start, start_strain=start_strain, run=run, dt=dt,
+                              t_inv=t_inv, eps=eps, periods=periods)
+        points.append(d)
+        if progress:
+            err = "" if d["error"] is None else f" +- {d['error']:.5f}"
+            progress(f"{kind} N={n} {r:g} 1/s: sigma = {d['leading_exponent']:+.5f}{err} "
+                     f"(p = {d['leading_sector']}), {d['wall_s']:.1f} s")
+    return summarise(points, base, dt=dt, t_inv=t_inv, eps=eps, periods=periods)

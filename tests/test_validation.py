@@ -11,8 +11,8 @@ CLAIMS = load_claims()
 def test_every_group_loaded():
     groups = {c.group for c in CLAIMS.values()}
     assert groups == {"parameters", "stability", "viscosity", "numerics", "microstructure",
-                      "onset", "doublets", "fourier", "system_size"}
-    assert len(CLAIMS) == 47
+                      "onset", "doublets", "fourier", "system_size", "extension"}
+    assert len(CLAIMS) == 50
 
 
 def test_every_claim_has_source_and_quote():
