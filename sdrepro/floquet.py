@@ -462,9 +462,10 @@ class LayeredResult:
 
     Attributes:
         shear_rate [1/s], n, periods (renormalisations), period [strain].
-        exponent: mean growth per strain over the second half of the periods, at eps[0].
-        error: max difference to the other estimates (first-half window, second eps).
-        windows: {"first": σ, "second": σ} at eps[0]; by_eps: {eps: σ second window}.
+        exponent: mean growth per strain after the transient (first third), at eps[0].
+        error: max difference to the other estimates (two windows, second eps).
+        windows: {"first": σ, "second": σ} (the two halves after the transient) at
+            eps[0]; by_eps: {eps: σ after the transient}.
         growth: per-period log growth / T at eps[0].
         leading_sector: dominant along-layer wavenumber p of the final
             perturbation (largest share of its squared norm).
@@ -519,9 +520,10 @@ def layered_ftle(shear_rate: float, n: int, *, start: np.ndarray | None = None,
     (one per ``eps``, the same seeded in-layer direction at the start) is
     advanced by finite differences of the flow map, projected on the in-layer
     sector (each layer's mean displacement removed), its log growth recorded
-    and its norm reset to 1. The exponent is the mean growth per strain over
-    the second half of the ``periods`` (>= 30); the error is the largest
-    difference to the first-half mean and to the second ``eps``.
+    and its norm reset to 1. The first third of the ``periods`` (>= 30) is
+    the transient (alignment with the leading direction); the exponent is the
+    mean growth per strain over the rest, the error the largest difference to
+    the means of its two halves (two windows) and to the second ``eps``.
     """
     t0 = time.perf_counter()
     if periods < 2:
@@ -562,11 +564,12 @@ def layered_ftle(shear_rate: float, n: int, *, start: np.ndarray | None = None,
             deltas[e] = d / g
         x, s0 = x_end, s0 + T
     e0 = eps[0]
-    half = periods // 2
-    windows = {"first": float(np.mean(logs[e0][:half])), "second": float(np.mean(logs[e0][half:]))}
-    by_eps = {float(e): float(np.mean(logs[e][half:])) for e in eps}
-    est = windows["second"]
-    err = max([abs(windows["first"] - est)] + [abs(v - est) for v in by_eps.values()])
+    skip = periods // 3
+    mid = skip + (periods - skip) // 2
+    windows = {"first": float(np.mean(logs[e0][skip:mid])), "second": float(np.mean(logs[e0][mid:]))}
+    by_eps = {float(e): float(np.mean(logs[e][skip:])) for e in eps}
+    est = by_eps[float(e0)]
+    err = max([abs(w - est) for w in windows.values()] + [abs(v - est) for v in by_eps.values()])
     centres = (np.arange(m) + 0.5) * scene.box.hy / m
     drift = float(np.max(np.abs((x[:, 1] % scene.box.hy) - centres[labels])))
     return LayeredResult(
@@ -612,9 +615,9 @@ LATTICE_METHOD = ("monodromy of the sheared lattice over T = 1 strain: DPhi_T by
                   "the label translations; exponents ln|mu|/T per along-layer sector p; the neutral "
                   "(0, 0) Jordan pair removed")
 LAYERED_METHOD = ("finite-time Lyapunov exponent of the in-layer sector (each layer's mean displacement "
-                  "removed), renormalised every strain unit over {periods} periods, exponent from the "
-                  "second half; error: max difference to the first half and to a 10x larger eps "
-                  "(eps = {eps:g} a)")
+                  "removed), renormalised every strain unit over {periods} periods, the first third "
+                  "discarded; error: max difference to the two windows of the rest and to a 10x larger "
+                  "eps (eps = {eps:g} a)")
 
 
 def lattice_point(n: int, rate: float, *, dt: float = 1e-3, t_inv: float = 0.1,
