@@ -53,8 +53,8 @@ LATTICE_RATES = {
     81: (10.0, 15.0, 20.0, 30.0),
     100: (10.0, 15.0, 20.0, 30.0),
 }
-#: Layered-state FTLE rates per N [1/s] (the claims' rates; the rest for cost only at N = 25).
-LAYERED_RATES = {25: (20.0, 30.0, 100.0)}
+#: Layered-state FTLE rates per N [1/s]: the claims' rates and 12, 15 for the zero crossing (N = 25 only, for cost).
+LAYERED_RATES = {25: (12.0, 15.0, 20.0, 30.0, 100.0)}
 #: The rates of claim X1 (N = 25) and X2 (20 1/s, N = 36, 81, 100).
 X1_RATES = (20.0, 30.0, 100.0)
 X2_SIZES = (36, 81, 100)
@@ -132,6 +132,13 @@ def verdicts(summaries: dict, measured: dict, sim_crit: dict) -> VerdictTable:
             return None
         return s["leading_exponent"][s["rates"].index(rate)]
 
+    def layered(n, rate):
+        s = summaries.get(("layered", n))
+        if s is None or rate not in s["rates"]:
+            return None
+        k = s["rates"].index(rate)
+        return f"{s['leading_exponent'][k]:.4f} +- {s['error'][k]:.4f}"
+
     f8 = measured["figure8"]
     if not f8:
         table.add(not_run("X1_floquet_vs_growth_N25", f"measured growth rates {measured['sources']['figure8']}",
@@ -142,7 +149,9 @@ def verdicts(summaries: dict, measured: dict, sim_crit: dict) -> VerdictTable:
         table.add(judge_all_in_band("X1_floquet_vs_growth_N25", vals, claims=claims, deviations=deviations,
                                     reason="lattice leading in-layer exponent / fitted Delta y_D growth "
                                            "(figure 8); " + ", ".join(
-                                        f"{g:g}: {sigma(25, g)} vs {f8.get(g)}" for g in X1_RATES)))
+                                        f"{g:g}: {sigma(25, g)} vs {f8.get(g)}" for g in X1_RATES)
+                                    + "; beside it (not judged) the layered-state FTLE: " + ", ".join(
+                                        f"{g:g}: {layered(25, g)}" for g in X1_RATES)))
     f16 = measured["figure16"]
     missing = [n for n in X2_SIZES if n not in f16 or sigma(n, 20.0) is None]
     if missing:

@@ -131,3 +131,54 @@ def test_cli_json_keys_and_bad_input(capsys):
     assert "--n" in capsys.readouterr().err
     assert main(["--n", "16", "--rates", "20,x"]) == 2
     assert "--rates" in capsys.readouterr().err
+
+
+def _load_script():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "reproductions" / "floquet.py"
+    spec = importlib.util.spec_from_file_location("repro_floquet", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_make_floquet_reads_measured_rates_and_judges_the_extension_claims(tmp_path):
+    """The claims read the simulations' numbers from results/ and are 'not run' without them."""
+    mod = _load_script()
+    empty = mod.measured_growth(tmp_path)
+    assert not empty["figure8"] and empty["sources"]["figure8"].startswith("absent")
+    (tmp_path / "figure8").mkdir()
+    (tmp_path / "figure8" / "growth_rates.csv").write_text(
+        "shear_rate_1_per_s,fitted_rate,stderr\n20,0.2,0.01\n30,0.3,0.01\n100,0.5,0.01\n")
+    (tmp_path / "figure15").mkdir()
+    (tmp_path / "figure15" / "verdicts.json").write_text(json.dumps(
+        {"verdicts": {"Z5_doublets_all_N": {"value": {"36": {"rate": 0.2}, "81": {"rate": 0.2},
+                                                         "100": {"rate": 0.2}}}}}))
+    (tmp_path / "figure3").mkdir()
+    (tmp_path / "figure3" / "verdicts.json").write_text(json.dumps(
+        {"verdicts": {"V4_critical_shear_rate_N25": {"value": 12.0}}}))
+    measured = mod.measured_growth(tmp_path)
+    assert measured["figure8"] == {20.0: 0.2, 30.0: 0.3, 100.0: 0.5}
+    assert measured["figure16"] == {36: 0.2, 81: 0.2, 100: 0.2}
+    crit = mod.simulated_critical_rates(tmp_path)
+    assert crit["rates"] == {25: 12.0}
+
+    def lattice(n, sig):  # synthetic summaries: exponents = ratio x measured
+        pts = [{"kind": "lattice", "n": n, "rate": r, "leading_exponent": s, "leading_sector": 1,
+                "sectors": {"p=0": 0.0}, "neutral_max_abs": 0.0, "error": None, "wall_s": 0.0}
+               for r, s in sig.items()]
+        return fl.summarise(pts, "lattice", dt=1e-3, t_inv=0.1, eps=1e-7)
+
+    good = {("lattice", 25): lattice(25, {10.0: -0.1, 20.0: 0.2, 30.0: 0.3, 100.0: 0.5}),
+            **{("lattice", n): lattice(n, {20.0: 0.2}) for n in (36, 81, 100)}}
+    v = {x.claim_id: x.verdict for x in mod.verdicts(good, measured, crit).verdicts}
+    assert v["X1_floquet_vs_growth_N25"] == "pass" and v["X2_floquet_vs_growth_sizes"] == "pass"
+    assert v["X3_floquet_critical_rate"] == "pass"  # crossing 12.6 1/s (log interpolation) vs 12
+    bad = dict(good)
+    bad[("lattice", 25)] = lattice(25, {10.0: -0.4, 20.0: -0.01, 30.0: 0.15, 100.0: 0.5})
+    v = {x.claim_id: x.verdict for x in mod.verdicts(bad, measured, crit).verdicts}
+    assert v["X1_floquet_vs_growth_N25"] == "miss" and v["X3_floquet_critical_rate"] == "miss"
+    v = {x.claim_id: x.verdict for x in mod.verdicts(good, empty, {"rates": {}, "sources": {}}).verdicts}
+    assert set(v.values()) == {"not run"}
