@@ -286,8 +286,23 @@ def main(argv: list[str] | None = None) -> int:
                          d["wall_s"]])
     atomic_write_text(out / "floquet.csv", "\n".join(",".join(str(v) for v in row) for row in rows) + "\n")
     wall = time.perf_counter() - t0
+    s6_rates = np.array([12.0, 15.0, 20.0, 30.0, 100.0])
+    s6_model = string_model(s6_rates)
+
+    def at(kind, n, r):
+        sm = summaries.get((kind, n))
+        return sm["leading_exponent"][sm["rates"].index(r)] if sm and r in sm["rates"] else None
+
+    s6 = {f"{r:g}": {"string_model_translational": s6_model["translational"]["sigma"][k],
+                     "string_model_torque_free": s6_model["torque_free"]["sigma"][k],
+                     "lattice_n25": at("lattice", 25, r), "layered_n25": at("layered", 25, r),
+                     "measured_figure8": measured["figure8"].get(r)}
+          for k, r in enumerate(s6_rates)}
     doc = {
         "note": "beyond the paper: Floquet exponents of layered states with the full SD model (issue 15)",
+        "S6_beside": {"note": "S6 (judged by make figure8 with the string model as the paper states it, "
+                              "the 4 x 4 translational reading) beside the Floquet exponents [1/strain]",
+                      "per_rate": s6},
         "summaries": {f"{kind}_n{n}": {k: v for k, v in s.items() if k != "points"} | {
             "points": [{k: v for k, v in d.items() if k != "growth"} for d in s["points"]]}
             for (kind, n), s in summaries.items()},
