@@ -507,7 +507,8 @@ def _dominant_sector(delta: np.ndarray, labels: np.ndarray, x: np.ndarray, hx: f
 def layered_ftle(shear_rate: float, n: int, *, start: np.ndarray | None = None,
                  start_strain: float = 0.0, relax: float = 20.0, base_noise: float = 1e-2,
                  periods: int = 30, eps: Sequence[float] = (1e-7, 1e-6), seed: int = 15,
-                 dt: float = 1e-3, t_inv: float = 0.1, base_label: str | None = None) -> LayeredResult:
+                 dt: float = 1e-3, t_inv: float = 0.1, base_label: str | None = None,
+                 direction: np.ndarray | None = None) -> LayeredResult:
     """Leading exponent of the in-layer sector along a layered base trajectory (FTLE).
 
     The base: ``start`` (e.g. a run's final configuration) at ``start_strain``,
@@ -524,6 +525,7 @@ def layered_ftle(shear_rate: float, n: int, *, start: np.ndarray | None = None,
     the transient (alignment with the leading direction); the exponent is the
     mean growth per strain over the rest, the error the largest difference to
     the means of its two halves (two windows) and to the second ``eps``.
+    ``direction`` (N, 2) replaces the seeded random initial perturbation.
     """
     t0 = time.perf_counter()
     if periods < 2:
@@ -550,7 +552,8 @@ def layered_ftle(shear_rate: float, n: int, *, start: np.ndarray | None = None,
         label = base_label or "given configuration"
     x = scene.box.wrap(x, s0)
     labels = layer_labels(x, scene.box.hy, m)
-    d0 = _in_layer_projection(rng.standard_normal((n, 2)), labels)
+    d0 = _in_layer_projection(rng.standard_normal((n, 2)) if direction is None
+                              else np.asarray(direction, dtype=float).reshape(n, 2), labels)
     d0 /= np.linalg.norm(d0)
     deltas = {e: d0.copy() for e in eps}
     logs = {e: [] for e in eps}

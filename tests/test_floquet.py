@@ -112,6 +112,17 @@ def test_direct_integration_for_20_periods_grows_at_the_computed_multiplier(sym)
     assert abs(rate_direct - math.log(mu)) < 0.01 * math.log(mu)
 
 
+def test_ftle_on_the_lattice_along_its_leading_mode_gives_the_floquet_exponent(sym):
+    """The layered-state path (projection, renormalisation) on the exact lattice base."""
+    w, v = np.linalg.eig(sym.monodromy)
+    k = int(np.argmax(np.where(np.abs(w.imag) < 1e-9, w.real, -np.inf)))
+    scene = fl.floquet_scene(RATE, N, dt=DT)
+    x0 = engine.lattice_positions(N, scene.box.hx)
+    res = fl.layered_ftle(RATE, N, start=x0, periods=6, dt=DT, direction=np.real(v[:, k]))
+    assert abs(res.exponent - math.log(w[k].real)) < 1e-3
+    assert res.error < 1e-3 and res.base_drift < 1e-10 and res.leading_sector == 2
+
+
 def test_critical_rate_interpolation():
     assert fl.critical_rate([10, 20, 40], [-0.2, -0.1, 0.1])[0] == pytest.approx(math.sqrt(20 * 40))
     assert fl.critical_rate([10, 20], [0.1, 0.2])[1] == "unstable_at_all_rates"
