@@ -53,8 +53,8 @@ LATTICE_RATES = {
     81: (10.0, 15.0, 20.0, 30.0),
     100: (10.0, 15.0, 20.0, 30.0),
 }
-#: Layered-state FTLE rates per N [1/s]: the claims' rates and 12, 15 for the zero crossing (N = 25 only, for cost).
-LAYERED_RATES = {25: (12.0, 15.0, 20.0, 30.0, 100.0)}
+#: Layered-state FTLE rates per N [1/s]: the claims' rates and 12, 15 for the zero crossing (N = 25); 20 for N = 36 (N = 81, 100: cost).
+LAYERED_RATES = {25: (12.0, 15.0, 20.0, 30.0, 100.0), 36: (20.0,)}
 #: The rates of claim X1 (N = 25) and X2 (20 1/s, N = 36, 81, 100).
 X1_RATES = (20.0, 30.0, 100.0)
 X2_SIZES = (36, 81, 100)
@@ -229,7 +229,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--results", default=None, help="results root (default: sdrepro.paths rule)")
     parser.add_argument("--sizes", default="25,36,81,100", help="lattice N to analyse")
-    parser.add_argument("--layered-sizes", default="25", help="N of the layered-state FTLE")
+    parser.add_argument("--layered-sizes", default="25,36", help="N of the layered-state FTLE")
     parser.add_argument("--jobs", type=int, default=2, help="processes")
     parser.add_argument("--no-plot", action="store_true")
     args = parser.parse_args(argv)
