@@ -163,7 +163,9 @@ def verdicts(summaries: dict, measured: dict, sim_crit: dict) -> VerdictTable:
         table.add(judge_all_in_band("X2_floquet_vs_growth_sizes", vals, claims=claims, deviations=deviations,
                                     reason="lattice leading in-layer exponent at 20 1/s / fitted Delta y_D "
                                            "growth (figure 16); " + ", ".join(
-                                        f"N = {n}: {sigma(n, 20.0)} vs {f16[n]}" for n in X2_SIZES)))
+                                        f"N = {n}: {sigma(n, 20.0)} vs {f16[n]}" for n in X2_SIZES)
+                                    + "; beside it (not judged) the layered-state FTLE at 20 1/s: " + ", ".join(
+                                        f"N = {n}: {layered(n, 20.0)}" for n in X2_SIZES)))
     crit = sim_crit["rates"]
     if not crit:
         table.add(not_run("X3_floquet_critical_rate", f"no simulated critical rate: {sim_crit['sources']}",
