@@ -139,3 +139,9 @@ bench-baseline: install
 	    echo "bench-baseline: $$f -> $(BENCH_BASELINE)"; cp "$$f" $(BENCH_BASELINE)
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --machine benchmarks/baseline/MACHINE.md
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --readme README.md
+
+.PHONY: floquet
+## Floquet exponents of layered states with the full SD model (beyond the paper, issue 15):
+## lattice N = 25, 36, 81, 100 and the layered-state FTLE (N = 25), claims X1-X3; results/floquet/.
+floquet: install
+	$(VPY) reproductions/floquet.py

@@ -22,6 +22,7 @@ COMMANDS = {
     "validate": ("sdrepro.cli_run", "main_validate", "check a scene without running it"),
     "stability": ("sdrepro.cli_stability", "main", "linear stability of a sliding layer (paper 3.3); 'stability map' for gdot_c*(tau, phi_a)"),
     "export": ("sdrepro.cli_export", "main", "convert a run folder: sdrepro export RUN --gsd [--out FILE.gsd]"),
+    "floquet": ("sdrepro.cli_floquet", "main", "Floquet exponents of layered states with the full SD model: floquet --n N --rates R1,R2 [--base lattice|layered[:RUN]] [--json]"),
 }
 
 
