@@ -311,16 +311,17 @@ def test_killed_process_resumes_to_the_uninterrupted_result(tmp_path, scene_file
     driver = tmp_path / "driver.py"
     driver.write_text(textwrap.dedent(f"""
         import sys
-        sys.path.insert(0, {str(HERE)!r})
-        import test_cli_run as t
+        import test_cli_run as t  # found through PYTHONPATH (the tests folder)
         t.install_stand_in()
         t.StandInEngine.sleep_per_step = 0.02
         from sdrepro import cli_run
         sys.exit(cli_run.main_run(sys.argv[1:]))
     """))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(HERE)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
     proc = subprocess.Popen([sys.executable, str(driver), str(scene_file), "--out", str(out),
                              "--quiet"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline:
