@@ -161,7 +161,7 @@ def test_bench_table_renders_rows_and_refuses_a_file_without_them(tmp_path):
     bad = subprocess.run([sys.executable, str(REPO / "tools" / "bench_table.py"), str(tmp_path / "e.json")],
                          capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "none of the benchmarks" in bad.stderr
-    (tmp_path / "R.md").write_text("no markers\n")
+    (tmp_path / "R.txt").write_text("no markers\n")
     bad = subprocess.run([sys.executable, str(REPO / "tools" / "bench_table.py"), str(tmp_path / "b.json"),
-                          "--readme", str(tmp_path / "R.md")], capture_output=True, text=True, timeout=60)
+                          "--readme", str(tmp_path / "R.txt")], capture_output=True, text=True, timeout=60)
     assert bad.returncode == 2 and "exactly one block" in bad.stderr

@@ -169,7 +169,8 @@ def check(root: Path = REPO, strict: bool = False) -> tuple[list[str], list[Cita
     for rel, line, name in md_mentions:
         if name.startswith(GENERATED):
             continue
-        if not ((root / name).is_file() or (root / rel).parent.joinpath(name).is_file()):
+        if not ((root / name).is_file() or (root / rel).parent.joinpath(name).is_file()
+                or ("/" not in name and any(root.rglob(name)))):  # a bare name: any file of that name
             problems.append(f"{rel}:{line}: cites {name}, which is not in the repository")
     return problems, citations
 
