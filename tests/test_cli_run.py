@@ -324,16 +324,17 @@ def test_killed_process_resumes_to_the_uninterrupted_result(tmp_path, scene_file
     driver = tmp_path / "driver.py"
     driver.write_text(textwrap.dedent("""
         import sys
-        import test_cli_run as t  # tests/ is on PYTHONPATH (no sys.path edits)
+        import test_cli_run as t  # found through PYTHONPATH (the tests folder)
         t.install_stand_in()
         t.StandInEngine.sleep_per_step = 0.02
         from sdrepro import cli_run
         sys.exit(cli_run.main_run(sys.argv[1:]))
     """))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(HERE)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])))
     proc = subprocess.Popen([sys.executable, str(driver), str(scene_file), "--out", str(out),
                              "--quiet"],
-                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            env={**os.environ, "PYTHONPATH": str(HERE)})
+                            cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
     kill_after_strain(proc, out, 0.25, timeout=60, poll=0.05)
     assert proc.returncode == -signal.SIGKILL
     assert not (out / "summary.json").exists()
