@@ -1112,6 +1112,16 @@ def stability_summary(lubrication: str | ScalarProvider = DEFAULT_LUBRICATION,
     return out
 
 
+def paper_summary(lubrication: str | ScalarProvider = DEFAULT_LUBRICATION,
+                  rotation: str = DEFAULT_ROTATION) -> dict:
+    """What ``make stability`` writes to ``summary.json``: :func:`stability_summary`
+    (with the sensitivity table) and the paper's parameters (``paper_parameters``,
+    :func:`sdrepro.parameters.paper_values`) it was computed with."""
+    summary = stability_summary(lubrication, rotation=rotation)
+    summary["paper_parameters"] = vars(paper_values())
+    return summary
+
+
 def sign_pattern_ok(vector: np.ndarray, tol: float = 1e-12) -> bool:
     """Claim S4: upstream particle +x, +y; downstream −x, −y, by equal amounts.
 
