@@ -144,20 +144,11 @@ def test_cli_json_keys_and_bad_input(capsys):
     assert "--rates" in capsys.readouterr().err
 
 
-def _load_script():
-    import importlib.util
-    from pathlib import Path
-
-    path = Path(__file__).resolve().parents[1] / "reproductions" / "floquet.py"
-    spec = importlib.util.spec_from_file_location("repro_floquet", path)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def test_make_floquet_reads_measured_rates_and_judges_the_extension_claims(tmp_path):
     """The claims read the simulations' numbers from results/ and are 'not run' without them."""
-    mod = _load_script()
+    from sdrepro.evaluate_stability import floquet_verdicts
+    from sdrepro.protocols import floquet as mod
+
     empty = mod.measured_growth(tmp_path)
     assert not empty["figure8"] and empty["sources"]["figure8"].startswith("absent")
     (tmp_path / "figure8").mkdir()
@@ -184,12 +175,71 @@ def test_make_floquet_reads_measured_rates_and_judges_the_extension_claims(tmp_p
 
     good = {("lattice", 25): lattice(25, {10.0: -0.1, 20.0: 0.2, 30.0: 0.3, 100.0: 0.5}),
             **{("lattice", n): lattice(n, {20.0: 0.2}) for n in (36, 81, 100)}}
-    v = {x.claim_id: x.verdict for x in mod.verdicts(good, measured, crit).verdicts}
+    v = {x.claim_id: x.verdict for x in floquet_verdicts(good, measured, crit).verdicts}
     assert v["X1_floquet_vs_growth_N25"] == "pass" and v["X2_floquet_vs_growth_sizes"] == "pass"
     assert v["X3_floquet_critical_rate"] == "pass"  # crossing 12.6 1/s (log interpolation) vs 12
     bad = dict(good)
     bad[("lattice", 25)] = lattice(25, {10.0: -0.4, 20.0: -0.01, 30.0: 0.15, 100.0: 0.5})
-    v = {x.claim_id: x.verdict for x in mod.verdicts(bad, measured, crit).verdicts}
+    v = {x.claim_id: x.verdict for x in floquet_verdicts(bad, measured, crit).verdicts}
     assert v["X1_floquet_vs_growth_N25"] == "miss" and v["X3_floquet_critical_rate"] == "miss"
-    v = {x.claim_id: x.verdict for x in mod.verdicts(good, empty, {"rates": {}, "sources": {}}).verdicts}
+    v = {x.claim_id: x.verdict for x in floquet_verdicts(good, empty, {"rates": {}, "sources": {}}).verdicts}
     assert set(v.values()) == {"not run"}
+
+
+def test_floquet_rate_sets_come_from_the_rules_table_and_bad_sizes_are_refused():
+    from sdrepro.protocols import floquet as protocol
+    from sdrepro.validation import load_rules
+
+    table = load_rules()["floquet"]
+    assert protocol.lattice_rates()[25] == tuple(table["lattice_rates_n25"].value)
+    assert sorted(protocol.lattice_rates()) == [25, 36, 81, 100]
+    assert sorted(protocol.layered_rates()) == [25, 36]
+    # every claim rate of X1 is computed for N = 25, X2's rate for every X2 size
+    assert set(table["x1_rates"].value) <= set(protocol.lattice_rates()[25])
+    for n in table["x2_sizes"].value:
+        assert table["x2_rate"].value in protocol.lattice_rates()[n]
+    with pytest.raises(ValueError, match=r"sizes \[49\] have no rate set"):
+        protocol.check_request([25, 49], [25], 2)
+    with pytest.raises(ValueError, match="--jobs"):
+        protocol.check_request([25], [], 0)
+
+
+def test_floquet_script_refuses_bad_sizes_before_any_work(tmp_path, capsys):
+    import runpy
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parents[1] / "reproductions" / "floquet.py"
+    main = runpy.run_path(str(script), run_name="repro_floquet")["main"]
+    assert main(["--results", str(tmp_path), "--sizes", "25,x"]) == 2
+    assert "--sizes" in capsys.readouterr().err
+    assert main(["--results", str(tmp_path), "--sizes", "49"]) == 2
+    assert "[49]" in capsys.readouterr().err
+    assert not (tmp_path / "floquet").exists()
+
+
+def test_floquet_csv_and_document_from_a_run(tmp_path):
+    """csv_text / document of a FloquetRun from synthetic points (no engine)."""
+    from sdrepro.evaluate_stability import floquet_verdicts
+    from sdrepro.protocols import floquet as protocol
+
+    pts = [{"kind": "lattice", "n": 25, "rate": r, "leading_exponent": s, "leading_sector": 1,
+            "sectors": {"p=0": -0.5}, "neutral_max_abs": 1e-9, "error": None, "wall_s": 1.0}
+           for r, s in ((10.0, -0.2), (20.0, 0.1))]
+    summaries = {("lattice", 25): fl.summarise(pts, "lattice", dt=1e-3, t_inv=0.1, eps=1e-7)}
+    measured = protocol.measured_growth(tmp_path)
+    crit = protocol.simulated_critical_rates(tmp_path)
+    run = protocol.FloquetRun(out=tmp_path, summaries=summaries,
+                              points={("lattice", 25, p["rate"]): p for p in pts}, computed=0, jobs=1,
+                              measured=measured, sim_crit=crit, model={"translational": {}, "torque_free": {}},
+                              wall_s=0.0)
+    rows = protocol.csv_text(run).splitlines()
+    assert rows[0].startswith("base,n,shear_rate_1_per_s,leading_exponent")
+    assert rows[1:] == ["lattice,25,10.0,-0.2,1,,-0.5,1e-09,1.0", "lattice,25,20.0,0.1,1,,-0.5,1e-09,1.0"]
+    doc = protocol.document(run, floquet_verdicts(summaries, measured, crit))
+    assert doc["S6_beside"]["per_rate"]["20"]["lattice_n25"] == 0.1
+    assert doc["S6_beside"]["per_rate"]["12"]["lattice_n25"] is None
+    assert set(doc["verdicts"]) == {"X1_floquet_vs_growth_N25", "X2_floquet_vs_growth_sizes",
+                                    "X3_floquet_critical_rate"}
+    assert all(v["verdict"] == "not run" for v in doc["verdicts"].values())
+    # zero crossing between 10 and 20 1/s (log-rate interpolation of sdrepro.floquet.critical_rate)
+    assert 10.0 < summaries[("lattice", 25)]["critical_rate"]["rate"] < 20.0
