@@ -41,6 +41,8 @@ def plot(path: Path, rows: dict, title: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sdrepro.analysis.plots import plain_log_ticks
+
     fig, ax = plt.subplots(figsize=(5.5, 4.2))
     for (n, rr), marker in zip(rows.items(), ("o", "s", "+", "x")):
         g = np.array(sorted(rr))
@@ -48,6 +50,7 @@ def plot(path: Path, rows: dict, title: str) -> None:
         ax.errorbar(g, [rr[k]["eta_mean"] for k in g], yerr=np.where(np.isfinite(e), e, 0.0),
                     fmt=marker, mfc="none", capsize=2, label=f"N = {n}")
     ax.set(xscale="log", yscale="log", xlabel=r"$\dot\gamma$ [s$^{-1}$]", ylabel=r"$\bar\eta$")
+    plain_log_ticks(ax)
     ax.set_title(title, fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()

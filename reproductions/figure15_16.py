@@ -45,7 +45,7 @@ def plot(sizes: dict, snap: dict, out, fidelity: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sdrepro.analysis.plots import plot_configuration
+    from sdrepro.analysis.plots import plain_log_ticks, plot_configuration
 
     fig, axes = plt.subplots(1, len(sizes), figsize=(3.6 * len(sizes), 3.8), squeeze=False)
     for ax, n in zip(axes[0], sizes):
@@ -60,6 +60,7 @@ def plot(sizes: dict, snap: dict, out, fidelity: str) -> None:
     for n, sr in sizes.items():
         ax.semilogy(sr.pair.t, np.maximum(sr.pair.delta_y, 1e-300), lw=0.8,
                     label=f"N = {n} (from {sr.start.rate:g} 1/s)")
+    plain_log_ticks(ax)
     ax.set_xlabel("t")
     ax.set_ylabel(r"$\Delta y_D$")
     ax.set_title(f"Figure 16: Delta y_D at 20 1/s (fidelity {fidelity})", fontsize=9)

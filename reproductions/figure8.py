@@ -36,6 +36,8 @@ def plot(growth: po.GrowthRuns, fits: dict, curve, s_curve, out, fidelity: str) 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sdrepro.analysis.plots import plain_log_ticks
+
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     for k, g in enumerate(RATES):
         ps, f = growth.pairs[g], fits[g]
@@ -48,6 +50,7 @@ def plot(growth: po.GrowthRuns, fits: dict, curve, s_curve, out, fidelity: str) 
         ax.semilogy(t, np.maximum(y, 1e-300), ls=":", lw=1.5, color="k")
     ax.set_xlabel("t")
     ax.set_ylabel(r"$\Delta y_D$")
+    plain_log_ticks(ax)
     ax.set_title(f"Figure 8 (fidelity {fidelity}); dotted: D4 dt = 1e-3 reruns", fontsize=9)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -61,7 +64,8 @@ def plot(growth: po.GrowthRuns, fits: dict, curve, s_curve, out, fidelity: str) 
     ax.plot([], [], "o", color="C3", label=r"fitted $\Delta y_D$ growth rate")
     ax.axhline(0, color="0.5", lw=0.5)
     ax.set_xscale("log")
-    ax.set_yscale("symlog", linthresh=0.1)   # as figure 12 (reproductions/stability.py)
+    ax.set_yscale("symlog", linthresh=0.1)   # as figure 12 (sdrepro.analysis.stability_plots)
+    plain_log_ticks(ax)  # the log x axis; symlog y is left alone
     ax.set_xlabel(r"$\dot\gamma$ [s$^{-1}$]")
     ax.set_ylabel(r"growth rate [$\dot\gamma$]")
     ax.set_title("S6: simulated growth rates over the stability eigenvalue (figure-12 style)",

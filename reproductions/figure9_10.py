@@ -35,6 +35,8 @@ def plot(fr: po.FourierRun, sp, out, fidelity: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sdrepro.analysis.plots import plain_log_ticks
+
     fig, ax = plt.subplots(figsize=(7.0, 3.2))
     ax.plot(fr.t, fr.y, lw=0.6)
     if fr.onset is not None:
@@ -52,6 +54,7 @@ def plot(fr: po.FourierRun, sp, out, fidelity: str) -> None:
     for k, (a, b) in enumerate(fr.windows):
         ax.semilogy(sp.f[sel], np.maximum(sp.amplitude[k, sel], 1e-300), lw=0.8,
                     label=f"[{a:.0f}, {b:.0f})")
+    plain_log_ticks(ax)
     ax.set_xlabel("f [cycles per strain]")
     ax.set_ylabel("|c(f)|")
     ax.set_title(f"Figure 10: spectra, windows {fr.note}", fontsize=8)

@@ -235,6 +235,8 @@ def plot_map(smap, path: Path, point=None) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from sdrepro.analysis.plots import plain_log_ticks
+
     gc = smap.critical_gdot_star
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
     if smap.tau.size > 1 and smap.phi_a.size > 1:
@@ -249,6 +251,7 @@ def plot_map(smap, path: Path, point=None) -> Path:
         if below.any():
             ax.contourf(P, T, below, levels=[0.5, 1.5], colors="none", hatches=["//"])
         ax.set_yscale("log")
+        plain_log_ticks(ax)
     if point is not None:
         ax.plot([point[1]], [point[0]], "r*", ms=12, label="given suspension")
         ax.legend(loc="lower right")
