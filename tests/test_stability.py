@@ -544,3 +544,137 @@ def test_stability_and_floquet_scripts_are_thin():
                 imported.add((node.module or "").split(".")[0] if not node.level else "<relative>")
         assert not imported & (scripts | {"<relative>"}), (name, imported & scripts)
         assert not imported & {"numpy", "scipy"}, (name, imported)
+
+
+# ------------------------------------------------ cross-implementation
+def _four_particle_velocities(layer, xhat, gdot_star, lubrication):
+    """The same layer as 4 particles in a periodic cell hx = 4 R0, assembled by
+    ``sdrepro.hydro.resistance`` (Lees–Edwards box, pair search, pair-list lift)."""
+    from sdrepro.box import LeesEdwardsBox
+    from sdrepro.hydro.resistance import assemble_resistance
+
+    R0 = layer.R0
+    p = np.array([[xhat[0], xhat[1]], [xhat[2], xhat[3]],
+                  [xhat[0] + 2 * R0, xhat[1]], [xhat[2] + 2 * R0, xhat[3]]])
+    R = assemble_resistance(p, LeesEdwardsBox(4 * R0, 20.0), 0.0, far_field="none",
+                            lubrication=lubrication, cutoff=3.0)
+    # torque-free: (U, Omega) unknowns; translational reading: U only (Omega = Omega_inf)
+    per = 3 if layer.rotation == "torque_free" else 2
+    kin = np.concatenate([np.arange(6 * k, 6 * k + per) for k in range(4)])
+    strain = np.concatenate([np.arange(6 * k + 3, 6 * k + 6) for k in range(4)])
+    torque_free = st.SlidingLayer(tau=layer.tau, phi_a=layer.phi_a, rotation="torque_free")
+    _, _, force2, _ = torque_free._system(xhat)  # unit-strength (F, T) of particles 1, 2
+    force2 = np.concatenate([force2[0:per], force2[3:3 + per]])
+    force = np.concatenate([force2, force2]) / gdot_star
+    V = np.linalg.solve(R[np.ix_(kin, kin)], R[np.ix_(kin, strain)] @ np.tile(st.STRAIN_VECTOR, 4) + force)
+    return np.array([xhat[1] + V[0], V[1], xhat[3] + V[per], V[per + 1]]), V
+
+
+@pytest.mark.parametrize("rotation", sorted(st.ROTATION_READINGS))
+def test_velocities_match_the_periodic_resistance_assembly(rotation):
+    layer = st.SlidingLayer(rotation=rotation)
+    x = layer.base_state + np.array([0.012, -0.008, -0.01, 0.015])
+    mine = layer.velocities(x, 30.0)
+    theirs, V = _four_particle_velocities(layer, x, 30.0, "lubrication")
+    np.testing.assert_allclose(mine, theirs, rtol=1e-11, atol=1e-13)
+    # periodicity of eq. (10): particles 3, 4 move like 1, 2
+    half = len(V) // 2
+    np.testing.assert_allclose(V[half:], V[:half], atol=1e-12)
+
+
+def test_numerical_scalar_derivative_path_gives_the_same_jacobian(jac):
+    """FunctionProvider (Richardson derivatives) on the near-field forms == analytic path."""
+    from sdrepro.hydro.two_sphere import scalar_table
+
+    prov = st.FunctionProvider("near_field_numeric", "test", lambda r: scalar_table(np.array([r]), "lubrication")[0],
+                               lambda r: st.ISOLATED_SCALARS)
+    other = st.SlidingLayer(lubrication=prov).jacobian()
+    np.testing.assert_allclose(other.hydro, jac.hydro, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(other.force, jac.force, rtol=1e-8, atol=1e-8)
+
+
+class _CutoffNearField:
+    """Near-field pair part, switched off beyond r = 3 (isolates one pair of the layer)."""
+
+    name = "near_field_cut"
+    description = "test"
+    derivative_method = "analytic"
+
+    def __init__(self):
+        self._inner = st.NearFieldProvider()
+
+    def values(self, r):
+        return self._inner.values(r) if r < 3.0 else np.zeros(22)
+
+    def derivatives(self, r):
+        return self._inner.derivatives(r) if r < 3.0 else np.zeros(22)
+
+
+@pytest.mark.parametrize("gap", [0.01, 0.05])
+def test_single_pair_on_the_compressional_axis_follows_batchelor_green(gap):
+    """Force- and torque-free pair, d at −45°: (U2 − U1)·d = r (d·E∞·d)(1 − A(r)) with
+    A = (4/(3r)) (X^G_11 − X^G_12)/(X^A_11 − X^A_12) (Batchelor & Green 1972; physics
+    reference §7c) — checks the strain coupling G̃ of the model, sign and size."""
+    layer = st.SlidingLayer(phi_a=0.3, lubrication=_CutoffNearField(), include_in_layer_force=False,
+                            include_adjacent_layers=False)
+    r = 2.0 + gap
+    d = np.array([1.0, -1.0]) / math.sqrt(2.0)
+    x = np.array([0.0, 0.0, r * d[0], r * d[1]])
+    u = layer.velocities(x, 1.0)
+    s = resistance_scalars(r, "lubrication")
+    A = 4.0 / (3.0 * r) * (s["XG11"] - s["XG12"]) / (s["XA11"] - s["XA12"])
+    approach = (u[2:4] - u[0:2]) @ d
+    assert approach == pytest.approx(r * (d[0] * d[1]) * (1.0 - A), rel=1e-12)
+    assert approach < 0.0  # the pair closes along the compressional axis
+
+
+def test_critical_rate_closed_form_from_the_pair_block(jac):
+    """Mirror x -> −x reverses the shear (Stokes reversibility): the hydrodynamic pair block
+    is off-diagonal and the force block diagonal, [[f/g, c1], [c2, k/g]] with g = gdot*;
+    its determinant vanishes, and a mode crosses zero, at g = sqrt(f k / (c1 c2))."""
+    T = st.SYMMETRY_BASIS.T
+    H = (T @ jac.hydro @ T.T)[2:4, 2:4]
+    F = (T @ jac.force @ T.T)[2:4, 2:4]
+    assert abs(H[0, 0]) < 1e-13 and abs(H[1, 1]) < 1e-13
+    assert abs(F[0, 1]) < 1e-12 and abs(F[1, 0]) < 1e-12
+    closed = math.sqrt(F[0, 0] * F[1, 1] / (H[0, 1] * H[1, 0]))
+    assert st.critical_gdot_star(jac) == pytest.approx(closed, rel=1e-10)
+
+
+def test_pair_block_summary_matches_the_root(jac):
+    pb = st.pair_block(jac)
+    assert pb["symmetry_residual"] < 1e-12
+    assert pb["c1_dux_dy"] > 0 and pb["c2_duy_dx"] > 0 and pb["f_x_force"] < 0 and pb["k_y_force"] < 0
+    assert pb["critical_gdot_star_closed_form"] == pytest.approx(st.critical_gdot_star(jac), rel=1e-10)
+
+
+def test_without_in_layer_repulsion_the_layer_is_always_unstable():
+    layer = st.SlidingLayer(include_in_layer_force=False)
+    gc, status = st.critical_gdot_star(layer.jacobian(), return_status=True)
+    assert math.isnan(gc) and status == "unstable_below_range"
+
+
+class _CutoffExact(_CutoffNearField):
+    """Exact two-sphere pair part (minus the isolated sphere), switched off beyond r = 3."""
+
+    def __init__(self):
+        self._inner = st.lubrication_provider("exact_minus_isolated")
+
+
+#: Batchelor & Green (1972) A(r) for equal spheres from Lamb's-method scalar tables
+#: (Wilson 2013, via Townsend's tables), as tabulated in the project's physics reference §7c.
+BATCHELOR_GREEN_A = {2.05: 0.841839, 2.5: 0.347646}
+
+
+@pytest.mark.parametrize("r", sorted(BATCHELOR_GREEN_A))
+def test_single_pair_with_exact_functions_matches_the_tabulated_batchelor_green_a(r):
+    try:
+        layer = st.SlidingLayer(phi_a=0.3, lubrication=_CutoffExact(), include_in_layer_force=False,
+                                include_adjacent_layers=False)
+        d = np.array([1.0, -1.0]) / math.sqrt(2.0)
+        u = layer.velocities(np.array([0.0, 0.0, r * d[0], r * d[1]]), 1.0)
+    except (NotImplementedError, OSError) as exc:  # pragma: no cover - until two_sphere ships it
+        pytest.xfail(f"two_sphere form='exact' unavailable: {exc}")
+    approach = (u[2:4] - u[0:2]) @ d
+    A = 1.0 - approach / (r * d[0] * d[1])
+    assert A == pytest.approx(BATCHELOR_GREEN_A[r], abs=2e-6)
