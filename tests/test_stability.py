@@ -479,6 +479,71 @@ def test_reproduction_script_verdicts(tmp_path):
     assert verdicts["S3_critical_shear_rate"]["verdict"] == "pass"
     misses = [c for c, v in verdicts.items() if v["verdict"] == "miss"]
     assert rc == (1 if misses else 0)
+    assert not (tmp_path / "figure12.csv").exists()  # --no-plot: no figures, no figure tables
+    # the evaluator fails S2 on a complex pair and S4 on another mode shape
+    from sdrepro.evaluate_stability import stability_verdicts
+
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    summary["max_imag"] = 1e-6
+    summary["most_unstable_eigenvector_at_100"] = [0.5, 0.5, 0.5, 0.5]
+    bad = {v.claim_id: v.verdict for v in stability_verdicts(summary).verdicts}
+    assert bad["S2_modes"] == "miss" and bad["S4_unstable_mode_shape"] == "miss"
+    assert bad["S1_adjacent_layer_integral"] == "pass"
+
+
+def test_figure12_and_13_tables_from_a_summary(tmp_path):
+    """Figure tables and plots of sdrepro.analysis.stability_plots on a small sweep."""
+    from sdrepro.analysis import stability_plots as plots
+
+    pv = paper_values()
+    rates = np.array([1.0, 40.0, 100.0])
+    readings = {}
+    for rot in st.ROTATION_READINGS:
+        layer = st.SlidingLayer(rotation=rot)
+        res = st.sweep(layer, rates, pv.gdot_star_per_gdot)
+        m = st.modes(layer.jacobian().at(pv.gdot_star_per_gdot * 100.0))
+        readings[rot] = {"eigenvalues": res.eigenvalues.tolist(), "critical_shear_rate": res.critical_shear_rate,
+                         "most_unstable_eigenvector_at_100": m.eigenvectors[:, 2].tolist(),
+                         "most_unstable_eigenvalue_at_100": float(m.eigenvalues[2])}
+    layer = st.SlidingLayer()
+    summary = {"shear_rates": rates.tolist(), "gdot_star": (pv.gdot_star_per_gdot * rates).tolist(),
+               "readings": readings, "parameters": {"R0": layer.R0}, "mode_labels": list(st.MODE_LABELS),
+               "rotation_reading": {"name": "translational"}, "lubrication_model": {"name": "near_field"}}
+    f12 = plots.figure12_csv(summary).splitlines()
+    assert len(f12) == 1 + rates.size and len(f12[0].split(",")) == 2 + 4 * len(readings)
+    assert float(f12[2].split(",")[0]) == 40.0
+    pts = plots.figure13_points(summary)
+    assert len(pts) == len(readings) * 4 * 2  # copies -1..2, two particles
+    for rot, copy, p, xb, xp in pts:
+        v = np.array(readings[rot]["most_unstable_eigenvector_at_100"]).reshape(2, 2)[p - 1]
+        np.testing.assert_allclose(xp - xb, plots.FIGURE13_AMPLITUDE * v, atol=1e-15)
+        assert xb[0] == pytest.approx((2 * copy + p - 1) * layer.R0) and xb[1] == 0.0
+    assert len(plots.figure13_csv(summary).splitlines()) == 1 + len(pts)
+    plots.plot_figure12(summary, tmp_path / "f12.png")
+    plots.plot_figure13(summary, tmp_path / "f13.png")
+    assert (tmp_path / "f12.png").stat().st_size > 10_000 and (tmp_path / "f13.png").stat().st_size > 10_000
+
+
+def test_stability_and_floquet_scripts_are_thin():
+    """Issue 13 item 2: each under 150 lines, no sys.path, no other script imported, no
+    numerics of its own (numpy is the package's business)."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "reproductions"
+    scripts = {p.stem for p in root.glob("*.py")} | {"reproductions"}
+    for name in ("stability", "floquet"):
+        text = (root / f"{name}.py").read_text()
+        assert len(text.splitlines()) < 150, (name, len(text.splitlines()))
+        assert "sys.path" not in text, name
+        imported = set()
+        for node in ast.walk(ast.parse(text)):
+            if isinstance(node, ast.Import):
+                imported |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom):
+                imported.add((node.module or "").split(".")[0] if not node.level else "<relative>")
+        assert not imported & (scripts | {"<relative>"}), (name, imported & scripts)
+        assert not imported & {"numpy", "scipy"}, (name, imported)
 
 
 # ------------------------------------------------ cross-implementation
