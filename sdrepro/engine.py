@@ -49,6 +49,8 @@ from typing import Callable, Iterable
 
 import numpy as np
 from numba import njit
+from scipy.linalg.lapack import dpotrf as _dpotrf
+from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from sdrepro import integrate
 from sdrepro import rheology
@@ -453,6 +455,41 @@ def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0,
     return virial, ii.shape[0]
 
 
+@njit(cache=True)
+def _ab4_finish_nb(pos, v, p0, p1, p2, dt, hx, hy, t_new, U, x_new, wrapped):
+    """The rest of an AB4 step after the solve, in one call (:meth:`Simulation.step`'s fast path).
+
+    The same operations in the same order as the composed path (``_evaluate``'s
+    ``U = V[:, :2] + (y, 0)``, ``integrate.AdamsBashforth.step``'s
+    ``x + dt/24 (55 U - 59 p0 + 37 p1 - 9 p2)``, ``box.wrap_nb`` at ``t_new``), so bitwise equal
+    (tested). ``v``: the (3N,) solution (U_x - y, U_y, Omega_z + 1/2); ``p0..p2``: the history,
+    newest first. Writes ``U``, ``x_new`` and ``wrapped`` (N, 2); returns -1 if ``x_new`` is not
+    finite, else 1 if a particle crossed a y boundary (the history must be re-imaged), else 0.
+    """
+    n = pos.shape[0]
+    c0, c1, c2, c3 = _AB4_C
+    h = dt / 24.0
+    finite = True
+    for a in range(n):
+        U[a, 0] = v[3 * a] + pos[a, 1]
+        U[a, 1] = v[3 * a + 1]
+        for k in range(2):
+            x = pos[a, k] + h * (((c0 * U[a, k] + c1 * p0[a, k]) + c2 * p1[a, k]) + c3 * p2[a, k])
+            x_new[a, k] = x
+            if not math.isfinite(x):
+                finite = False
+    if not finite:
+        return -1
+    wrap_nb(x_new, hx, hy, offset_nb(t_new, hx, hy), wrapped)
+    for a in range(n):
+        if wrapped[a, 1] != x_new[a, 1]:
+            return 1
+    return 0
+
+
+_AB4_C = tuple(float(c) for c in integrate.AB4_COEFFS)
+
+
 def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
     """Velocities for far field + exact lubrication without the 6N x 6N matrix (the
     stepping evaluations, which need no stresslets).
@@ -467,12 +504,7 @@ def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache:
     not SPD (the caller's full path then raises its diagnosis).
     """
     n = len(positions)
-    if cache.kin_inf is None or cache.kin_inf[0] is not r_inf:
-        rvv0 = np.empty((3 * n, 3 * n), order="F")
-        rhs0 = np.empty(3 * n)
-        kinematic_system_nb(r_inf, np.zeros((n, 3)), rvv0, rhs0)
-        cache.kin_inf = (r_inf, rvv0, rhs0)
-    _, rvv0, rhs0 = cache.kin_inf
+    rvv0, rhs0 = _kin_inf(cache, r_inf, n)
     if n < CELL_MIN_N and (not params.active or cutoff >= params.range_cutoff):
         # one numba call: search, forces, system (bitwise the composed path below)
         rvv = np.empty((3 * n, 3 * n), order="F")
@@ -496,6 +528,16 @@ def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache:
     if v is None:
         return None
     return v.reshape(n, 3), fres
+
+
+def _kin_inf(cache: EngineCache, r_inf, n):
+    """``((R_VV)_inf, (R_VE.E)_inf)`` of the cached far field, taken out of ``r_inf`` once per anchor."""
+    if cache.kin_inf is None or cache.kin_inf[0] is not r_inf:
+        rvv0 = np.empty((3 * n, 3 * n), order="F")
+        rhs0 = np.empty(3 * n)
+        kinematic_system_nb(r_inf, np.zeros((n, 3)), rvv0, rhs0)
+        cache.kin_inf = (r_inf, rvv0, rhs0)
+    return cache.kin_inf[1], cache.kin_inf[2]
 
 
 def _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0):
@@ -916,6 +958,56 @@ class Simulation:
         self.state = initial_state(scene) if state is None else state
         self.cache = EngineCache(force_params=force_params(scene), box=scene.box)
         self.integrator = get_integrator(scene.integrator.name if integrator is None else integrator)
+        self._fast_ab4 = _fast_ab4_eligible(scene, self.integrator, len(self.state.positions), self.cache)
+        self._work = None
+
+    def _ab4_fast(self, state: SDState, dt: float):
+        """One AB4 step past the start-up in four calls (the fast path of :meth:`step`).
+
+        The system of :func:`kinematics_ewald_exact`'s one-call branch, LAPACK dpotrf/dpotrs
+        on it, and :func:`_ab4_finish_nb` (velocities, the AB4 combination, the wrap): the
+        same operations in the same order as the composed path (``integrator.step`` calling
+        ``_evaluate``), so the trajectory is bitwise the same (tested), without its ~15
+        Python-level calls per step. Returns the new state, or None when R_VV is not SPD (the
+        composed path then raises its diagnosis).
+        """
+        scene, cache = self.scene, self.cache
+        r_inf = r_inf_for(scene, state, cache)
+        params, box = cache.force_params, cache.box
+        pos = np.ascontiguousarray(state.positions, dtype=np.float64)
+        n = pos.shape[0]
+        rvv0, rhs0 = _kin_inf(cache, r_inf, n)
+        if self._work is None:
+            self._work = (np.empty((3 * n, 3 * n), order="F"), np.empty(3 * n), np.empty((n, 2)))
+        rvv, rhs, forces = self._work
+        _kinematic_system_nb(pos, box.hx, box.hy, float(state.strain), float(scene.lubrication.cutoff),
+                             params.kernel_constants, params.active, rvv0, rhs0, rvv, rhs, forces, MIN_GAP,
+                             *kinematic_tables(), KK_TO_SD)
+        c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
+        if info != 0 or not math.isfinite(c[-1, -1]):
+            return None
+        v, info = _dpotrs(c, rhs, lower=1)
+        if info != 0 or not np.all(np.isfinite(v)):
+            return None
+        cache.n_assemblies += 1
+        if params.active:
+            cache.n_force_evals += 1
+        hist = state.history
+        p0, p1, p2 = hist.derivs[0], hist.derivs[1], hist.derivs[2]
+        U = np.empty((n, 2))
+        x_new = np.empty((n, 2))
+        wrapped = np.empty((n, 2))
+        t_new = state.strain + dt
+        code = _ab4_finish_nb(pos, v, p0, p1, p2, dt, box.hx, box.hy, float(t_new), U, x_new, wrapped)
+        if code < 0:
+            raise FloatingPointError(f"non-finite positions after the step at strain {state.strain}")
+        new_hist = History(dt, (U, p0, p1))
+        if code == 1:
+            add = np.zeros_like(x_new)
+            add[:, 0] = wrapped[:, 1] - x_new[:, 1]
+            new_hist = new_hist.shifted(add)
+        return _evolve(state, positions=wrapped, strain=t_new, step=state.step + 1, history=new_hist,
+                       dt=dt, dt_next=scene.integrator.dt, n_evals=state.n_evals + 1)
 
     # -- pieces -------------------------------------------------------------
 
@@ -977,6 +1069,14 @@ class Simulation:
         """Take one integrator step (no sampling); returns and stores the new state."""
         scene = self.scene
         state = _with_anchor(scene, self.state)
+        if self._fast_ab4 and f0 is None:
+            dt = state.dt_next if math.isfinite(state.dt_next) else scene.integrator.dt
+            hist = state.history
+            if dt_cap >= dt * (1 - 1e-9) and hist.dt == dt and len(hist.derivs) >= 3:
+                new = self._ab4_fast(state, dt)
+                if new is not None:
+                    self.state = new
+                    return new
         x0 = state.positions
         f = self._rhs(state)
         controls = self._controls(state, x0)
@@ -1062,6 +1162,28 @@ class Simulation:
         if checkpoint_cb is not None and last_ck is not self.state:
             checkpoint_cb(self.state)
         return self.state
+
+
+def _fast_ab4_eligible(scene, integrator, n: int, cache: EngineCache) -> bool:
+    """Whether :meth:`Simulation.step` may take its AB4 fast path (``Simulation._ab4_fast``):
+    AB4, Ewald far field with exact lubrication, 1 < N < CELL_MIN_N (the one-call system of
+    :func:`kinematics_ewald_exact`) and the forces' range inside the pair cutoff."""
+    lub = scene.lubrication
+    if not (isinstance(integrator, integrate.AdamsBashforth) and integrator.order == 4):
+        return False
+    if scene.far_field is None or lub is None or lub.form != "exact" or not (1 < n < CELL_MIN_N):
+        return False
+    params, _ = _cached_params(scene, cache)
+    return (not params.active) or lub.cutoff >= params.range_cutoff
+
+
+def _evolve(state: SDState, **changes) -> SDState:
+    """``dataclasses.replace(state, **changes)`` without re-running ``SDState.__init__`` (it
+    only assigns the fields: no ``__post_init__``), ~10x cheaper; for the per-step state."""
+    new = object.__new__(SDState)
+    new.__dict__.update(state.__dict__)
+    new.__dict__.update(changes)
+    return new
 
 
 def _grid(strain: float) -> float:

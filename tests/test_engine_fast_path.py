@@ -173,3 +173,59 @@ def test_one_call_system_is_bitwise_the_composed_system(monkeypatch):
     ref = interparticle_forces(x, box, 0.37, soft)
     np.testing.assert_array_equal(f.forces, ref.forces)
     assert np.all(np.isfinite(v)) and f.n_pairs == ref.n_pairs > 0
+
+
+def _fast_path_scene(t_inv):
+    from sdrepro.scene import Electrostatic, FarField, Flow, Integrator, Lubrication, Particles, Scene
+
+    return Scene(name="ab4-fast", particles=Particles(n=25, phi_a=0.74, init="lattice"),
+                 flow=Flow(shear_rate=20.0), far_field=FarField(t_inv=t_inv),
+                 lubrication=Lubrication(form="exact", cutoff=4.0), electrostatic=Electrostatic(),
+                 integrator=Integrator(name="ab4", dt=1e-3), duration=1.0, sample_every=1.0)
+
+
+def test_ab4_fast_step_is_bitwise_the_composed_step(monkeypatch):
+    """``Simulation.step``'s AB4 fast path (``_ab4_fast``: one-call system, LAPACK, one-call
+    finish) gives bitwise the trajectory of the composed path (``integrator.step`` calling
+    ``_evaluate``): a jittered lattice whose bottom row straddles the y boundary (particles cross
+    it, so the history is re-imaged), with far-field refreshes every 10 steps."""
+    from dataclasses import replace
+
+    from sdrepro.engine import Simulation
+
+    sc = _fast_path_scene(t_inv=0.01)
+    rng = np.random.default_rng(11)
+    base = Simulation(sc)
+    box = sc.box
+    x0 = base.state.positions.copy()
+    x0[:, 1] -= x0[:, 1].min()  # the lattice moved down by half a spacing: a row on y = 0
+    x0 += rng.uniform(-0.02, 0.02, (25, 2))  # jitter: velocities with y components
+    bottom = np.abs(x0[:, 1]) < 0.5
+    x0[bottom, 1] = rng.uniform(-1e-8, 1e-8, int(bottom.sum()))  # that row straddles y = 0
+    x0 = box.wrap(x0, 0.0)
+    calls = {"fast": 0}
+    orig = Simulation._ab4_fast
+
+    def counting(self, state, dt):
+        calls["fast"] += 1
+        return orig(self, state, dt)
+
+    monkeypatch.setattr(Simulation, "_ab4_fast", counting)
+    runs = []
+    for fast in (True, False):
+        sim = Simulation(sc, replace(base.state, positions=x0.copy(), far_positions=None))
+        sim._fast_ab4 = fast
+        traj, crossed = [], 0
+        for _ in range(40):
+            prev = sim.state.positions
+            st = sim.step()
+            if st.step > 3:  # a crossing on a fast-path step
+                crossed += int(np.any(np.abs(st.positions[:, 1] - prev[:, 1]) > 0.5 * box.hy))
+            traj.append((st.positions, np.stack(st.history.derivs), st.strain, st.n_evals))
+        runs.append((traj, crossed, sim.cache.n_assemblies, sim.cache.n_force_evals, sim.cache.n_far_builds))
+    assert calls["fast"] == 40 - 3  # every step past the RK4 start-up took the fast path
+    (ta, ca, *cnt_a), (tb, cb, *cnt_b) = runs
+    assert ca == cb and ca >= 1  # the boundary was crossed (history re-imaged)
+    assert cnt_a == cnt_b and cnt_a[2] == 4  # the same evaluations; anchors at 0, 0.01, 0.02, 0.03
+    for (pa, ha, sa, ea), (pb, hb, sb, eb) in zip(ta, tb):
+        assert np.array_equal(pa, pb) and np.array_equal(ha, hb) and sa == sb and ea == eb
