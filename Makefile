@@ -107,3 +107,14 @@ clean: clean-cache
 ## Every docs/theory.md citation in the tree names a section that exists (also part of make test).
 check-docs: install
 	$(VPY) tools/check_doc_citations.py
+
+.PHONY: scaling
+## Full-SD cost against N = 25 ... 1600 (benchmarks/bench_scaling.py: step, far-field refresh, peak
+## memory; ~20-40 min on 2 cores, ~2 GB at N = 1600), then the fitted exponents and
+## results/scaling/scaling.{json,png} (tools/scaling_report.py). A plain `make bench` stops at
+## N = 400 (SDREPRO_SCALING_MAX_N, default 400).
+SCALING_MAX_N ?= 1600
+scaling: install
+	SDREPRO_SCALING_MAX_N=$(SCALING_MAX_N) $(VPY) -m pytest benchmarks/bench_scaling.py -q -o python_files='bench_*.py' \
+	    --benchmark-only --benchmark-autosave --benchmark-columns=min,rounds
+	$(VPY) tools/scaling_report.py
