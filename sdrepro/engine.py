@@ -464,9 +464,13 @@ def _ab4_finish_nb(pos, v, p0, p1, p2, dt, hx, hy, t_new, U, x_new, wrapped):
     ``x + dt/24 (55 U - 59 p0 + 37 p1 - 9 p2)``, ``box.wrap_nb`` at ``t_new``), so bitwise equal
     (tested). ``v``: the (3N,) solution (U_x - y, U_y, Omega_z + 1/2); ``p0..p2``: the history,
     newest first. Writes ``U``, ``x_new`` and ``wrapped`` (N, 2); returns -1 if ``x_new`` is not
-    finite, else 1 if a particle crossed a y boundary (the history must be re-imaged), else 0.
+    finite, -2 (nothing written) if ``v`` is not, else 1 if a particle crossed a y boundary (the
+    history must be re-imaged), else 0.
     """
     n = pos.shape[0]
+    for m in range(v.shape[0]):
+        if not math.isfinite(v[m]):
+            return -2
     c0, c1, c2, c3 = _AB4_C
     h = dt / 24.0
     finite = True
@@ -977,17 +981,18 @@ class Simulation:
         pos = np.ascontiguousarray(state.positions, dtype=np.float64)
         n = pos.shape[0]
         rvv0, rhs0 = _kin_inf(cache, r_inf, n)
-        if self._work is None:
-            self._work = (np.empty((3 * n, 3 * n), order="F"), np.empty(3 * n), np.empty((n, 2)))
-        rvv, rhs, forces = self._work
-        _kinematic_system_nb(pos, box.hx, box.hy, float(state.strain), float(scene.lubrication.cutoff),
-                             params.kernel_constants, params.active, rvv0, rhs0, rvv, rhs, forces, MIN_GAP,
-                             *kinematic_tables(), KK_TO_SD)
+        if self._work is None:  # work arrays and the constant arguments, made once
+            self._work = (np.empty((3 * n, 3 * n), order="F"), np.empty(3 * n), np.empty((n, 2)),
+                          params.kernel_constants, (MIN_GAP,) + tuple(kinematic_tables()) + (KK_TO_SD,),
+                          float(scene.lubrication.cutoff))
+        rvv, rhs, forces, fc, tables, cutoff = self._work
+        _kinematic_system_nb(pos, box.hx, box.hy, float(state.strain), cutoff, fc, params.active, rvv0, rhs0,
+                             rvv, rhs, forces, *tables)
         c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
         if info != 0 or not math.isfinite(c[-1, -1]):
             return None
         v, info = _dpotrs(c, rhs, lower=1)
-        if info != 0 or not np.all(np.isfinite(v)):
+        if info != 0:
             return None
         cache.n_assemblies += 1
         if params.active:
@@ -999,7 +1004,9 @@ class Simulation:
         wrapped = np.empty((n, 2))
         t_new = state.strain + dt
         code = _ab4_finish_nb(pos, v, p0, p1, p2, dt, box.hx, box.hy, float(t_new), U, x_new, wrapped)
-        if code < 0:
+        if code == -2:  # non-finite velocities: the composed path raises its diagnosis
+            return None
+        if code == -1:
             raise FloatingPointError(f"non-finite positions after the step at strain {state.strain}")
         new_hist = History(dt, (U, p0, p1))
         if code == 1:
