@@ -3,7 +3,9 @@
 * Full SD (the paper's ordered scene: Ewald far field cached between T_inv refreshes,
   exact lubrication, electrostatics, AB4): N = 25, 36, 100. Floor: LAPACK dpotrf of the
   same 6N x 6N resistance (``floor6N``) and of the 3N x 3N kinematic block the step
-  actually factorises (``floor3N``); ``ratio`` = step / floor6N.
+  actually factorises (``floor3N``), measured in the same run; ``ratio_to_floor3N`` = best
+  single step / floor3N, ``ratio20_to_floor3N`` = best mean of 20 consecutive steps / floor3N
+  (issue 17 item 3: target <= 2.5 at N = 25).
 * Lubrication only (no far field: sparse solve): N = 100, 400, 1000 at phi_a = 0.3 with
   the near-field forms (cutoff 2.1), overlap repulsion on. Floor: SuperLU of the same
   3N x 3N sparse kinematic block.
@@ -86,10 +88,12 @@ def test_step_full_sd(benchmark, n):
     rvv = np.asfortranarray(R[np.ix_(kin, kin)])
     floor6 = _best_us(lambda: dpotrf(R, lower=1, clean=0))
     floor3 = _best_us(lambda: dpotrf(rvv, lower=1, clean=0))
+    step20 = _best_us(sim.step, number=20, repeat=5 if n > 50 else 10)  # best mean of 20 consecutive steps
     benchmark.pedantic(sim.step, rounds=30 if n > 50 else 100, iterations=1, warmup_rounds=3)
     step_us = benchmark.stats.stats.min * 1e6
-    benchmark.extra_info.update(floor6N_us=floor6, floor3N_us=floor3, step_us=step_us,
-                                ratio_to_floor6N=step_us / floor6, ratio_to_floor3N=step_us / floor3)
+    benchmark.extra_info.update(floor6N_us=floor6, floor3N_us=floor3, step_us=step_us, step20_us=step20,
+                                ratio_to_floor6N=step_us / floor6, ratio_to_floor3N=step_us / floor3,
+                                ratio20_to_floor3N=step20 / floor3)
 
 
 @pytest.mark.parametrize("n", [100, 400, 1000])
