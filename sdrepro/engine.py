@@ -228,6 +228,7 @@ class EngineCache:
     force_params: PairForceParams | None = None
     box: object = field(default=None, repr=False)
     kin_inf: tuple | None = field(default=None, repr=False)
+    pcg: object = field(default=None, repr=False)
 
 
 # ---------------------------------------------------------------------------
@@ -525,6 +526,9 @@ def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache:
             fres = ForceResult(forces, 0.0, 0)
     else:
         rvv, rhs, fres = _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0)
+    if cache.pcg is not None:
+        v = cache.pcg.solve(rvv, rhs, r_inf)
+        return None if v is None else (v.reshape(n, 3), fres)
     c = cholesky(rvv, overwrite=True, check=False)
     if c is None:
         return None
@@ -532,6 +536,90 @@ def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache:
     if v is None:
         return None
     return v.reshape(n, 3), fres
+
+
+class PCGSolver:
+    """R_VV V = b by conjugate gradients preconditioned by the Cholesky factor of an earlier R_VV.
+
+    The opt-in stepping solve of :class:`Simulation` (``solver="pcg"``) for large N, where
+    the 3N x 3N Cholesky is most of a step (N = 400: dpotrf 38 ms against 0.9 ms for one
+    dpotrs and 0.2 ms for one R_VV product, one BLAS thread). The factor is refreshed
+    (the matrix of this evaluation factorised, this solve then direct) when there is none,
+    when the far-field anchor changed, or when CG needs more than ``max_iter``
+    iterations; otherwise CG (Hestenes & Stiefel 1952; preconditioned form, Saad 2003,
+    Iterative Methods for Sparse Linear Systems, alg. 9.1) starts from V = 0 and stops at
+    ``||b - R_VV V||_2 <= rtol ||b||_2``. With the factor of the same matrix it stops after
+    exactly one iteration (the preconditioned system is the identity).
+
+    Not bitwise the direct solve (it agrees to ``rtol`` times the condition number's effect,
+    tested against it), and a resumed run starts without the factor, so it is not bitwise
+    the uninterrupted run either: use it for production runs at large N, not for the
+    bitwise-resume guarantee.
+
+    Counters: ``n_factor`` (refreshes), ``n_pcg`` (CG solves that converged),
+    ``iterations`` (their total), ``last`` (iterations of the last solve, 0 after a refresh).
+    """
+
+    def __init__(self, rtol: float = 1e-10, max_iter: int = 12):
+        if not (0 < rtol < 1) or int(max_iter) < 1:
+            raise ValueError(f"PCGSolver: need 0 < rtol < 1 and max_iter >= 1, got rtol={rtol}, "
+                             f"max_iter={max_iter}")
+        self.rtol = float(rtol)
+        self.max_iter = int(max_iter)
+        self.factor = None
+        self._anchor = None
+        self.n_factor = 0
+        self.n_pcg = 0
+        self.iterations = 0
+        self.last = 0
+
+    def _cg(self, A, b):
+        c = self.factor
+        x = np.zeros_like(b)
+        r = b.copy()
+        bn = float(np.linalg.norm(b))
+        if bn == 0.0:
+            return x, 0
+        z = _dpotrs(c, r, lower=1)[0]
+        p = z.copy()
+        rz = float(r @ z)
+        for k in range(1, self.max_iter + 1):
+            Ap = A @ p
+            pAp = float(p @ Ap)
+            if not (pAp > 0.0 and math.isfinite(pAp)):
+                return None, k  # not SPD (or broken down): refresh
+            alpha = rz / pAp
+            x += alpha * p
+            r -= alpha * Ap
+            if float(np.linalg.norm(r)) <= self.rtol * bn:
+                return x, k
+            z = _dpotrs(c, r, lower=1)[0]
+            rz_new = float(r @ z)
+            p = z + (rz_new / rz) * p
+            rz = rz_new
+        return None, self.max_iter
+
+    def solve(self, rvv, rhs, anchor=None):
+        """V with R_VV V = rhs (``rvv`` (3N, 3N) full symmetric, Fortran order; overwritten on a
+        refresh); None when R_VV is not SPD. ``anchor``: the far field the matrix was built on
+        (a new one refreshes the factor)."""
+        if self.factor is not None and anchor is self._anchor:
+            x, k = self._cg(rvv, rhs)
+            if x is not None and np.all(np.isfinite(x)):
+                self.n_pcg += 1
+                self.iterations += k
+                self.last = k
+                return x
+        c = cholesky(rvv, overwrite=True, check=False)
+        if c is None:
+            return None
+        v = solve_cholesky(c, rhs, check=False)
+        if v is None:
+            return None
+        self.factor, self._anchor = c, anchor
+        self.n_factor += 1
+        self.last = 0
+        return v
 
 
 def _kin_inf(cache: EngineCache, r_inf, n):
@@ -956,13 +1044,24 @@ class Simulation:
     always the last completed step (safe to checkpoint after Ctrl-C).
     """
 
-    def __init__(self, scene, state: SDState | None = None, integrator: str | None = None):
-        """``integrator`` overrides ``scene.integrator.name`` (same controls), e.g. "rosenbrock"."""
+    def __init__(self, scene, state: SDState | None = None, integrator: str | None = None,
+                 solver: str = "direct", pcg_rtol: float = 1e-10, pcg_max_iter: int = 12):
+        """``integrator`` overrides ``scene.integrator.name`` (same controls), e.g. "rosenbrock".
+
+        ``solver``: the stepping solve of a far field + exact lubrication scene: "direct"
+        (Cholesky every evaluation; bitwise resumable) or "pcg" (:class:`PCGSolver` with
+        ``pcg_rtol``, ``pcg_max_iter``: faster at large N, not bitwise).
+        """
+        if solver not in ("direct", "pcg"):
+            raise ValueError(f"solver: {solver!r}; choose 'direct' or 'pcg'")
         self.scene = scene
         self.state = initial_state(scene) if state is None else state
         self.cache = EngineCache(force_params=force_params(scene), box=scene.box)
         self.integrator = get_integrator(scene.integrator.name if integrator is None else integrator)
-        self._fast_ab4 = _fast_ab4_eligible(scene, self.integrator, len(self.state.positions), self.cache)
+        if solver == "pcg":
+            self.cache.pcg = PCGSolver(pcg_rtol, pcg_max_iter)
+        self._fast_ab4 = (solver == "direct"
+                          and _fast_ab4_eligible(scene, self.integrator, len(self.state.positions), self.cache))
         self._work = None
 
     def _ab4_fast(self, state: SDState, dt: float):

@@ -1,0 +1,68 @@
+"""The opt-in stepping solve by preconditioned conjugate gradients (``engine.PCGSolver``)
+against the direct Cholesky solve: agreement to its tolerance and exact iteration counts."""
+import numpy as np
+import pytest
+
+from sdrepro.engine import PCGSolver, Simulation
+from sdrepro.scene import Electrostatic, FarField, Flow, Integrator, Lubrication, Particles, Scene
+
+
+def _scene(n=25, t_inv=0.1):
+    return Scene(name="pcg", particles=Particles(n=n, phi_a=0.74, init="random", seed=4),
+                 flow=Flow(shear_rate=20.0), far_field=FarField(t_inv=t_inv),
+                 lubrication=Lubrication(form="exact", cutoff=4.0), electrostatic=Electrostatic(),
+                 integrator=Integrator(name="ab4", dt=1e-4), duration=1.0, sample_every=1.0)
+
+
+def _spd(n, rng, scale=1.0):
+    a = rng.normal(size=(n, n))
+    return np.asfortranarray(a @ a.T / n + np.eye(n)) * scale
+
+
+def test_exact_preconditioner_takes_one_iteration_and_a_stale_one_more():
+    rng = np.random.default_rng(0)
+    A = _spd(60, rng)
+    b = rng.normal(size=60)
+    ref = np.linalg.solve(A, b)
+    s = PCGSolver(rtol=1e-12, max_iter=50)
+    v0 = s.solve(A.copy(order="F"), b, anchor="a")  # no factor yet: a refresh (direct)
+    assert (s.n_factor, s.n_pcg, s.last) == (1, 0, 0)
+    np.testing.assert_allclose(v0, ref, rtol=1e-12, atol=1e-13)
+    v1 = s.solve(A.copy(order="F"), b, anchor="a")  # the same matrix: exactly one CG iteration
+    assert (s.n_factor, s.n_pcg, s.last, s.iterations) == (1, 1, 1, 1)
+    np.testing.assert_allclose(v1, ref, rtol=1e-12, atol=1e-13)
+    B = A + 0.05 * _spd(60, rng)  # a perturbed matrix: more iterations, same tolerance
+    v2 = s.solve(np.asfortranarray(B), b, anchor="a")
+    assert s.n_pcg == 2 and 2 <= s.last <= 50 and s.iterations == 1 + s.last
+    assert np.linalg.norm(B @ v2 - b) <= 1e-12 * np.linalg.norm(b)
+    s.solve(np.asfortranarray(B), b, anchor="b")  # a new far-field anchor refreshes the factor
+    assert (s.n_factor, s.last) == (2, 0)
+    with pytest.raises(ValueError, match="rtol"):
+        PCGSolver(rtol=0.0)
+
+
+def test_pcg_run_agrees_with_the_direct_run_and_counts_every_solve():
+    """AB4 on a disordered N = 25 state (near contacts; far field refreshed every 30 steps):
+    positions within 1e-9 a of the direct run after 60 steps (the scenes' adaptive atol is 1e-6);
+    every stepping evaluation is either a refresh or a converged CG solve; with ``max_iter = 1``
+    no stale factor converges (each is refreshed), so the run is bitwise the direct run."""
+    sc = _scene(t_inv=0.003)
+    direct = Simulation(sc)
+    pcg = Simulation(sc, solver="pcg", pcg_rtol=1e-10, pcg_max_iter=12)
+    one = Simulation(sc, solver="pcg", pcg_max_iter=1)
+    for _ in range(60):
+        a, b, c = direct.step(), pcg.step(), one.step()
+    assert np.max(np.abs(b.positions - a.positions)) < 1e-9
+    assert b.n_evals == a.n_evals == 3 * 4 + 57  # RK4 start-up, then one evaluation per AB4 step
+    s = pcg.cache.pcg
+    assert s.n_factor + s.n_pcg == b.n_evals
+    assert s.n_factor >= 2 and s.n_pcg >= 40 and s.n_pcg <= s.iterations <= 12 * s.n_pcg
+    assert pcg.cache.n_far_builds == direct.cache.n_far_builds == 2  # the refresh at 0.003 refactors
+    t = one.cache.pcg
+    assert (t.n_factor, t.n_pcg) == (c.n_evals, 0)
+    assert np.array_equal(c.positions, a.positions)
+
+
+def test_solver_name_is_checked():
+    with pytest.raises(ValueError, match="solver"):
+        Simulation(_scene(), solver="gmres")
