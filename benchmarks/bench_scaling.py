@@ -12,6 +12,9 @@ lattice and a disordered state (``engine.random_positions``, seed 1), at 20 1/s
   ``step_mean_s`` their mean;
 * ``floor3N_s``: LAPACK dpotrf of a 3N x 3N SPD block of the size the step factorises
   (the cached far field's kinematic block; dense Cholesky costs the same for any SPD values);
+* ``pcg_step_s`` (``pcg_step_mean_s``): the best (mean) of as many steps continued with the
+  opt-in PCG solve (``Simulation(solver="pcg")``), after one step that makes its factor;
+  ``pcg_refreshes``, ``pcg_solves``, ``pcg_iterations``: its counters over those steps;
 * ``peak_rss_mb``: the peak resident memory of the process (far field, cache, steps).
 
 The pytest-benchmark time of each point is the whole measurement (one round), the
@@ -75,7 +78,7 @@ def measure(n: int, state: str, steps: int) -> dict:
     import numpy as np
     from scipy.linalg.lapack import dpotrf
 
-    from sdrepro.engine import Simulation, r_inf_for
+    from sdrepro.engine import PCGSolver, Simulation, r_inf_for
 
     t = time.perf_counter()
     sim = Simulation(scaling_scene(n, state))
@@ -90,6 +93,17 @@ def measure(n: int, state: str, steps: int) -> dict:
         t = time.perf_counter()
         sim.step()
         times.append(time.perf_counter() - t)
+    # the same run on with the opt-in PCG solve (engine.PCGSolver, defaults): its first
+    # evaluation factorises, the later ones iterate on that factor until it is refreshed
+    sim.cache.pcg = PCGSolver()
+    sim._fast_ab4 = False
+    sim.step()
+    pcg_times = []
+    for _ in range(steps):
+        t = time.perf_counter()
+        sim.step()
+        pcg_times.append(time.perf_counter() - t)
+    pcg = sim.cache.pcg
     rvv = np.asfortranarray(sim.cache.kin_inf[1])
     floor = math.inf
     for _ in range(3 if n >= 900 else 10):
@@ -99,6 +113,8 @@ def measure(n: int, state: str, steps: int) -> dict:
     return dict(n=n, state=state, init_s=init_s, far_field_s=far_s, step_s=min(times),
                 step_mean_s=sum(times) / len(times), steps=steps, floor3N_s=floor,
                 step_to_floor3N=min(times) / floor, n_far_builds=sim.cache.n_far_builds,
+                pcg_step_s=min(pcg_times), pcg_step_mean_s=sum(pcg_times) / len(pcg_times),
+                pcg_refreshes=pcg.n_factor, pcg_solves=pcg.n_pcg, pcg_iterations=pcg.iterations,
                 peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
 
 

@@ -40,7 +40,8 @@ def test_report_from_benchmark_json(tool, tmp_path):
         for n in (25, 100, 400):
             # the N = 25 step off the power law (per-call overheads): the asymptotic fit ignores it
             step = 1e-9 * n ** p_step * (10.0 if n == 25 else 1.0)
-            pts.append(dict(n=n, state=state, step_s=step, far_field_s=1e-8 * n ** 2.5, peak_rss_mb=200 + 0.1 * n))
+            pts.append(dict(n=n, state=state, step_s=step, far_field_s=1e-8 * n ** 2.5, peak_rss_mb=200 + 0.1 * n,
+                            pcg_step_s=2e-8 * n ** 2.0))
     src = _bench_json(tmp_path / "0001_bench.json", pts)
     assert tool.main([str(src), "--results", str(tmp_path / "res")]) == 0
     out = json.loads((tmp_path / "res" / "scaling" / "scaling.json").read_text())
@@ -49,6 +50,7 @@ def test_report_from_benchmark_json(tool, tmp_path):
     assert out["fits"]["disordered"]["step_s"]["asymptotic"]["exponent"] == pytest.approx(2.5, abs=1e-9)
     assert out["fits"]["ordered"]["step_s"]["all"]["exponent"] < 2.6  # pulled down by the N = 25 point
     assert out["fits"]["ordered"]["far_field_s"]["all"]["exponent"] == pytest.approx(2.5, abs=1e-9)
+    assert out["fits"]["disordered"]["pcg_step_s"]["all"]["exponent"] == pytest.approx(2.0, abs=1e-9)
     assert (tmp_path / "res" / "scaling" / "scaling.png").stat().st_size > 1000
 
 

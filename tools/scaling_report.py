@@ -27,6 +27,8 @@ QUANTITIES = {
     "far_field_s": ("far-field refresh", "s"),
     "peak_rss_mb": ("peak memory", "MB"),
 }
+#: fitted too when every point has it (benchmarks from before the PCG column lack it)
+OPTIONAL = {"pcg_step_s": ("AB4 step, PCG solve", "s")}
 ASYMPTOTIC_MIN_N = 100
 
 
@@ -74,10 +76,12 @@ def newest_benchmark_json(root: Path) -> Path | None:
 def fit_all(points: list[dict]) -> dict:
     """``{state: {quantity: {"all": fit, "asymptotic": fit or None, "n": [...], "y": [...]}}}``."""
     out: dict = {}
+    keys = dict(QUANTITIES)
+    keys.update({k: v for k, v in OPTIONAL.items() if all(k in p for p in points)})
     for state in sorted({p["state"] for p in points}):
         pts = sorted((p for p in points if p["state"] == state), key=lambda p: p["n"])
         out[state] = {}
-        for key in QUANTITIES:
+        for key in keys:
             n = [p["n"] for p in pts]
             y = [p[key] for p in pts]
             entry = {"n": n, "y": y, "all": fit_power_law(n, y) if len(n) >= 2 else None}
@@ -93,9 +97,12 @@ def plot(fits: dict, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, len(QUANTITIES), figsize=(4.2 * len(QUANTITIES), 3.6))
+    labels = {**QUANTITIES, **OPTIONAL}
+    keys = [k for k in labels if all(k in qs for qs in fits.values())]
+    fig, axes = plt.subplots(1, len(keys), figsize=(4.2 * len(keys), 3.6))
     markers = {"ordered": "o", "disordered": "s"}
-    for ax, (key, (label, unit)) in zip(axes, QUANTITIES.items()):
+    for ax, key in zip(axes, keys):
+        label, unit = labels[key]
         for state, qs in fits.items():
             e = qs[key]
             line = ax.loglog(e["n"], e["y"], markers.get(state, "^"), label=state)[0]
@@ -144,7 +151,8 @@ def main(argv=None) -> int:
     for state, qs in fits.items():
         for key, e in qs.items():
             a, s = e["all"], e["asymptotic"]
-            print(f"{state:10s} {QUANTITIES[key][0]:18s} N^{a['exponent']:.2f} (all N)"
+            label = {**QUANTITIES, **OPTIONAL}[key][0]
+            print(f"{state:10s} {label:22s} N^{a['exponent']:.2f} (all N)"
                   + (f", N^{s['exponent']:.2f} (N >= {ASYMPTOTIC_MIN_N})" if s else ""))
     print(f"wrote {out / 'scaling.json'} and {out / 'scaling.png'}")
     return 0
