@@ -542,11 +542,16 @@ class PCGSolver:
     """R_VV V = b by conjugate gradients preconditioned by the Cholesky factor of an earlier R_VV.
 
     The opt-in stepping solve of :class:`Simulation` (``solver="pcg"``) for large N, where
-    the 3N x 3N Cholesky is most of a step (N = 400: dpotrf 38 ms against 0.9 ms for one
-    dpotrs and 0.2 ms for one R_VV product, one BLAS thread). The factor is refreshed
+    the 3N x 3N Cholesky is most of a step (N = 400: dpotrf 38 ms against 0.84 ms for one
+    dpotrs and 0.24 ms for one R_VV product, one BLAS thread, best times on a busy 2-core
+    machine). The factor is refreshed
     (the matrix of this evaluation factorised, this solve then direct) when there is none,
-    when the far-field anchor changed, or when CG needs more than ``max_iter``
-    iterations; otherwise CG (Hestenes & Stiefel 1952; preconditioned form, Saad 2003,
+    when the far-field anchor changed, when CG needs more than ``max_iter`` iterations, or
+    when the iterations since the last refresh reach ``refresh_iterations`` (the
+    rent-or-buy rule: the iterations cost as much as one factorisation then, so the
+    amortised cost stays within 2x of the best refresh interval; default 3N/36, the
+    measured dpotrf / (dpotrs + R_VV product) time ratio at N = 400, floored at
+    ``max_iter``); otherwise CG (Hestenes & Stiefel 1952; preconditioned form, Saad 2003,
     Iterative Methods for Sparse Linear Systems, alg. 9.1) starts from V = 0 and stops at
     ``||b - R_VV V||_2 <= rtol ||b||_2``. With the factor of the same matrix it stops after
     exactly one iteration (the preconditioned system is the identity).
@@ -557,21 +562,35 @@ class PCGSolver:
     bitwise-resume guarantee.
 
     Counters: ``n_factor`` (refreshes), ``n_pcg`` (CG solves that converged),
-    ``iterations`` (their total), ``last`` (iterations of the last solve, 0 after a refresh).
+    ``iterations`` (their total), ``last`` (iterations of the last solve, 0 after a refresh),
+    ``since`` (iterations since the last refresh), ``n_failed`` (CG tries that did not
+    converge within ``max_iter``, each followed by a refresh), ``log`` (per try: its
+    iterations, 0 for a refresh, -1 for a failed try).
     """
 
-    def __init__(self, rtol: float = 1e-10, max_iter: int = 12):
-        if not (0 < rtol < 1) or int(max_iter) < 1:
-            raise ValueError(f"PCGSolver: need 0 < rtol < 1 and max_iter >= 1, got rtol={rtol}, "
-                             f"max_iter={max_iter}")
+    def __init__(self, rtol: float = 1e-10, max_iter: int = 20, refresh_iterations: int | None = None):
+        if not (0 < rtol < 1) or int(max_iter) < 1 or (refresh_iterations is not None
+                                                         and int(refresh_iterations) < 1):
+            raise ValueError(f"PCGSolver: need 0 < rtol < 1, max_iter >= 1 and refresh_iterations >= 1, "
+                             f"got rtol={rtol}, max_iter={max_iter}, refresh_iterations={refresh_iterations}")
         self.rtol = float(rtol)
         self.max_iter = int(max_iter)
+        self.refresh_iterations = None if refresh_iterations is None else int(refresh_iterations)
         self.factor = None
         self._anchor = None
         self.n_factor = 0
         self.n_pcg = 0
         self.iterations = 0
         self.last = 0
+        self.since = 0
+        self.n_failed = 0
+        self.log: list[int] = []
+
+    def budget(self, m: int) -> int:
+        """Iterations after which the factor of an m x m R_VV is refreshed."""
+        if self.refresh_iterations is not None:
+            return self.refresh_iterations
+        return max(self.max_iter, m // 36)
 
     def _cg(self, A, b):
         c = self.factor
@@ -603,13 +622,17 @@ class PCGSolver:
         """V with R_VV V = rhs (``rvv`` (3N, 3N) full symmetric, Fortran order; overwritten on a
         refresh); None when R_VV is not SPD. ``anchor``: the far field the matrix was built on
         (a new one refreshes the factor)."""
-        if self.factor is not None and anchor is self._anchor:
+        if self.factor is not None and anchor is self._anchor and self.since < self.budget(len(rhs)):
             x, k = self._cg(rvv, rhs)
             if x is not None and np.all(np.isfinite(x)):
                 self.n_pcg += 1
                 self.iterations += k
+                self.since += k
                 self.last = k
+                self.log.append(k)
                 return x
+            self.n_failed += 1
+            self.log.append(-1)
         c = cholesky(rvv, overwrite=True, check=False)
         if c is None:
             return None
@@ -618,7 +641,8 @@ class PCGSolver:
             return None
         self.factor, self._anchor = c, anchor
         self.n_factor += 1
-        self.last = 0
+        self.last = self.since = 0
+        self.log.append(0)
         return v
 
 
@@ -1045,12 +1069,13 @@ class Simulation:
     """
 
     def __init__(self, scene, state: SDState | None = None, integrator: str | None = None,
-                 solver: str = "direct", pcg_rtol: float = 1e-10, pcg_max_iter: int = 12):
+                 solver: str = "direct", pcg_rtol: float = 1e-10, pcg_max_iter: int = 20,
+                 pcg_refresh_iterations: int | None = None):
         """``integrator`` overrides ``scene.integrator.name`` (same controls), e.g. "rosenbrock".
 
         ``solver``: the stepping solve of a far field + exact lubrication scene: "direct"
         (Cholesky every evaluation; bitwise resumable) or "pcg" (:class:`PCGSolver` with
-        ``pcg_rtol``, ``pcg_max_iter``: faster at large N, not bitwise).
+        ``pcg_rtol``, ``pcg_max_iter``, ``pcg_refresh_iterations``: for large N, not bitwise).
         """
         if solver not in ("direct", "pcg"):
             raise ValueError(f"solver: {solver!r}; choose 'direct' or 'pcg'")
@@ -1059,7 +1084,7 @@ class Simulation:
         self.cache = EngineCache(force_params=force_params(scene), box=scene.box)
         self.integrator = get_integrator(scene.integrator.name if integrator is None else integrator)
         if solver == "pcg":
-            self.cache.pcg = PCGSolver(pcg_rtol, pcg_max_iter)
+            self.cache.pcg = PCGSolver(pcg_rtol, pcg_max_iter, pcg_refresh_iterations)
         self._fast_ab4 = (solver == "direct"
                           and _fast_ab4_eligible(scene, self.integrator, len(self.state.positions), self.cache))
         self._work = None

@@ -48,7 +48,7 @@ def test_pcg_run_agrees_with_the_direct_run_and_counts_every_solve():
     no stale factor converges (each is refreshed), so the run is bitwise the direct run."""
     sc = _scene(t_inv=0.003)
     direct = Simulation(sc)
-    pcg = Simulation(sc, solver="pcg", pcg_rtol=1e-10, pcg_max_iter=12)
+    pcg = Simulation(sc, solver="pcg", pcg_rtol=1e-10, pcg_max_iter=12, pcg_refresh_iterations=10**6)
     one = Simulation(sc, solver="pcg", pcg_max_iter=1)
     for _ in range(60):
         a, b, c = direct.step(), pcg.step(), one.step()
@@ -66,3 +66,30 @@ def test_pcg_run_agrees_with_the_direct_run_and_counts_every_solve():
 def test_solver_name_is_checked():
     with pytest.raises(ValueError, match="solver"):
         Simulation(_scene(), solver="gmres")
+
+
+def test_refresh_rule_counts_exactly():
+    """The rent-or-buy rule: a CG solve is tried only while the iterations since the last
+    refresh are below ``refresh_iterations``; once they reach it the next evaluation refreshes."""
+    sc = _scene(t_inv=1.0)  # one anchor: every refresh comes from the rule or a failed try
+    sim = Simulation(sc, solver="pcg", pcg_max_iter=20, pcg_refresh_iterations=25)
+    for _ in range(40):
+        sim.step()
+    s = sim.cache.pcg
+    assert s.budget(75) == 25 and PCGSolver(max_iter=20).budget(4800) == 133  # default 3N/36
+    log = s.log
+    assert log[0] == 0 and log.count(0) == s.n_factor and log.count(-1) == s.n_failed
+    assert sum(k for k in log if k > 0) == s.iterations and len([k for k in log if k > 0]) == s.n_pcg
+    assert s.n_factor + s.n_pcg == sim.state.n_evals
+    since, refreshes_by_rule = 0, 0
+    for prev, k in zip(log, log[1:]):
+        if k > 0:
+            assert since < 25  # tried only under the budget
+            since += k
+        elif k == -1:
+            assert since < 25
+        else:  # a refresh: the budget reached, or right after a failed try
+            assert since >= 25 or prev == -1
+            refreshes_by_rule += since >= 25
+            since = 0
+    assert refreshes_by_rule >= 2
