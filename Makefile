@@ -108,7 +108,7 @@ clean: clean-cache
 .PHONY: check-docs
 ## Every docs/theory.md citation in the tree names a section that exists (also part of make test).
 check-docs: install
-	$(VPY) tools/check_doc_citations.py
+	$(VPY) tools/check_doc_citations.py --strict
 
 ## The parameter claims of section 2 / Table 1 (R0, tau, tau1, phi_a, gdot*/gdot, Pe) and N3
 ## (~1 s; also run by quick and stability).

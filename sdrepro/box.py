@@ -1,6 +1,6 @@
 """Lees–Edwards (sheared periodic) geometry of the monolayer cell.
 
-Conventions (REFERENCE.md §6; paper §2, figure 2):
+Conventions (docs/theory.md §6; paper §2, figure 2):
 
 * Lengths in sphere radii ``a``. The cell is ``hx × hy`` in the (x, y) plane;
   flow along x, gradient along y, imposed flow ``u∞ = (y, 0, 0)``.
@@ -11,7 +11,7 @@ Conventions (REFERENCE.md §6; paper §2, figure 2):
   every function here.
 * Lattice vectors: ``ℓ₁ = (hx, 0)``, ``ℓ₂ = (δ, hy)``.
 
-The minimum-image rule is the one of REFERENCE.md §6:
+The minimum-image rule is the one of docs/theory.md §6:
 ``n_y = round(Δy/hy); Δy −= n_y·hy; Δx −= n_y·δ; Δx −= round(Δx/hx)·hx``
 (``round`` is ``floor(· + 1/2)``, so components land in ``[−h/2, h/2)``).
 It returns the shortest image whenever one shorter than ``min(hx, hy)/2``
@@ -33,7 +33,7 @@ __all__ = ["LeesEdwardsBox", "lees_edwards_offset", "minimum_image", "minimum_im
 
 
 def lees_edwards_offset(strain, hx: float, hy: float):
-    """Lees–Edwards offset ``δ = strain·hy`` wrapped into ``[−hx/2, hx/2)`` [a] (REFERENCE.md §6).
+    """Lees–Edwards offset ``δ = strain·hy`` wrapped into ``[−hx/2, hx/2)`` [a] (docs/theory.md §6).
 
     The one definition of the offset; :func:`offset_nb` is its numba kernel (the same
     operations). Vectorised: ``strain`` a scalar (returns a float) or an array of strains.
@@ -48,7 +48,7 @@ def lees_edwards_offset(strain, hx: float, hy: float):
 
 
 def minimum_image(dr, hx: float, hy: float, delta) -> np.ndarray:
-    """Lees–Edwards minimum image of separations ``dr = x_j − x_i`` (REFERENCE.md §6), vectorised.
+    """Lees–Edwards minimum image of separations ``dr = x_j − x_i`` (docs/theory.md §6), vectorised.
 
     ``n_y = round(dy/hy)``, ``dy −= n_y hy``, ``dx −= n_y δ``, then ``dx −= round(dx/hx) hx``:
     the operations of :func:`minimum_image_nb`, with ``delta`` a scalar or broadcastable to
@@ -82,7 +82,7 @@ def offset_nb(strain, hx, hy):
 
 @njit(cache=True)
 def minimum_image_nb(dx, dy, hx, hy, delta):
-    """Minimum-image separation of one pair (REFERENCE.md §6).
+    """Minimum-image separation of one pair (docs/theory.md §6).
 
     Args:
         dx, dy: separation ``x_j − x_i`` [a].
@@ -190,7 +190,7 @@ class LeesEdwardsBox:
         return float(offset_nb(s, self.hx, self.hy))
 
     def minimum_image(self, dr: np.ndarray, strain: float) -> np.ndarray:
-        """Minimum-image separations (REFERENCE.md §6); vectorised.
+        """Minimum-image separations (docs/theory.md §6); vectorised.
 
         Args:
             dr: ``(..., 2)`` separations ``x_j − x_i`` [a].

@@ -8,7 +8,7 @@ Conventions (SD units: lengths a, time 1/gdot = strain, velocities gdot a,
 forces 6 pi eta a^2 gdot, torques/stresslets 6 pi eta a^3 gdot). Per particle
 the resistance matrix R (6N x 6N, ``sdrepro.hydro.resistance.assemble_resistance``)
 is ordered (U_x, U_y, Omega_z, E1, E2, E3) <-> (F_x, F_y, T_z, S1, S2, S3), with
-loads exerted *on the fluid* (REFERENCE.md section 1.2). The solve (REFERENCE.md
+loads exerted *on the fluid* (docs/theory.md section 1.2). The solve (docs/theory.md
 section 5, "Solve, per time step"):
 
 * unknowns V_a = (U_x - y_a, U_y, Omega_z + 1/2) (velocities relative to
@@ -23,7 +23,7 @@ section 5, "Solve, per time step"):
 
 U_inf is evaluated at the particle's own y: positions are continuous during a
 step; after each step they are wrapped into the primary cell (Lees–Edwards,
-REFERENCE.md section 6) and every stored velocity of the integrator history is
+docs/theory.md section 6) and every stored velocity of the integrator history is
 re-imaged with them (U_x <- U_x + (y_new - y_old), exact because U - U_inf is
 image invariant), so multistep histories survive boundary crossings.
 

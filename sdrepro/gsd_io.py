@@ -17,7 +17,7 @@ Geometry (HOOMD's box convention, the one freud and OVITO use): the box is
 ``[L_x, L_y, L_z, xy, xz, yz] = [h_x, h_y, 0, delta/h_y, 0, 0]`` with
 ``configuration/dimensions = 2``: lattice vectors ``a1 = (L_x, 0)`` and
 ``a2 = (xy L_y, L_y) = (delta, h_y)``. sdrepro's Lees-Edwards cell
-(:mod:`sdrepro.box`, REFERENCE.md section 6) has lattice vectors
+(:mod:`sdrepro.box`, docs/theory.md section 6) has lattice vectors
 ``(h_x, 0)`` and ``(delta, h_y)``, the image layer at ``+h_y`` shifted by
 ``+delta`` in x (``delta = strain * h_y`` wrapped into ``[-h_x/2, h_x/2)``),
 so the tilt is ``xy = +delta / h_y`` and both describe the same periodic

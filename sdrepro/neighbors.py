@@ -1,7 +1,7 @@
 """Neighbour pairs within a cutoff in a Lees–Edwards cell.
 
 :func:`pairs_within` returns every unordered pair ``(i, j)``, ``i < j``, whose
-minimum-image separation (:mod:`sdrepro.box`, REFERENCE.md §6) is shorter
+minimum-image separation (:mod:`sdrepro.box`, docs/theory.md §6) is shorter
 than ``cutoff``. Lengths are in sphere radii ``a``.
 
 Algorithm: a cell list in the sheared frame. Particles are binned in rows of
@@ -135,7 +135,7 @@ def pairs_within(
     Args:
         positions: ``(N, 2)`` particle centres [a] (any cell; wrapped internally).
         box: the sheared periodic cell.
-        strain: shear strain ``γ`` (sets the offset ``δ``, REFERENCE.md §6).
+        strain: shear strain ``γ`` (sets the offset ``δ``, docs/theory.md §6).
         cutoff: centre–centre distance [a]; must satisfy
             ``0 < cutoff ≤ min(hx, hy)/2`` so that each pair has a unique
             minimum image.

@@ -175,7 +175,7 @@ class ViscosityObserver(Observer):
 
     ``eta = 1 + eta_hydro + eta_interparticle`` with ``eta_hydro = 3 phi_a <S_xy>``
     and ``eta_interparticle = 3 phi_a (1/N) sum_{a<b} F_x^{ab} (y_b - y_a)``
-    (paper eq. 7; REFERENCE.md section 5); relative to the solvent viscosity.
+    (paper eq. 7; docs/theory.md section 5); relative to the solvent viscosity.
     """
 
     name = "viscosity"

@@ -7,10 +7,10 @@ Dratler, Schowalter & Hoffman (1997), eq. (7) (after Bonnecaze & Brady 1992):
 
 relative to the solvent viscosity; S_h in 6 pi eta_s a^3 gdot (eq. 8), F_p in
 6 pi eta_s a^2 gdot, y in radii. The factor 3 phi_a is the monolayer treated as a
-slab one diameter thick (REFERENCE.md section 5). Each pair is counted once;
+slab one diameter thick (docs/theory.md section 5). Each pair is counted once;
 y_beta - y_alpha is the Lees–Edwards minimum-image separation.
 
-Stresslets are stored in the orthonormal basis of REFERENCE.md section 1.6,
+Stresslets are stored in the orthonormal basis of docs/theory.md section 1.6,
 (S1, S2, S3) with S_xy = S2/sqrt(2). Dilute limit: an isolated sphere has
 S2 = (10/9)(1/sqrt 2), S_xy = 5/9 and eta = 1 + (5/3) phi_a.
 """
@@ -43,7 +43,7 @@ def stresslet_xy(stresslets: np.ndarray) -> np.ndarray:
     """S_xy = S2/sqrt(2) of (N, 3) stresslets in the (e1, e2, e3) basis."""
     s = np.asarray(stresslets, dtype=float)
     if s.ndim != 2 or s.shape[1] != 3:
-        raise ValueError(f"stresslets must have shape (N, 3) (S1, S2, S3 of REFERENCE.md 1.6), got {s.shape}")
+        raise ValueError(f"stresslets must have shape (N, 3) (S1, S2, S3 of docs/theory.md 1.6), got {s.shape}")
     return s[:, 1] / SQRT2
 
 
@@ -68,5 +68,5 @@ def viscosity(stresslets: np.ndarray | None, virial: float, phi_a: float, n: int
 
 
 def dilute_viscosity(phi_a: float) -> float:
-    """1 + (5/3) phi_a: eq. (7) for non-interacting spheres (REFERENCE.md section 5 dilute check)."""
+    """1 + (5/3) phi_a: eq. (7) for non-interacting spheres (docs/theory.md section 5 dilute check)."""
     return 1.0 + 5.0 / 3.0 * phi_a

@@ -395,7 +395,7 @@ class FarField:
 
 @dataclass(frozen=True)
 class Lubrication:
-    """Pairwise near field R2B - R2B_inf (paper section 2; REFERENCE.md section 5).
+    """Pairwise near field R2B - R2B_inf (paper section 2; docs/theory.md section 5).
 
     Attributes:
         form: "exact" two-sphere functions, their "lubrication" asymptotic

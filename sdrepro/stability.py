@@ -15,7 +15,7 @@ Hydrodynamics (eq. 11): the isolated-sphere resistance plus the lubrication
 interaction of each pair, including the strain couplings G̃, H̃. Units are the
 SD units of the package (lengths by a, time by 1/gdot, velocities by gdot a,
 forces by 6 pi eta a² gdot, torques by 6 pi eta a³ gdot). Resistance
-convention (REFERENCE.md §1.2, §5): loads on the fluid ``ℱ = R·𝒰`` with
+convention (docs/theory.md §1.2, §5): loads on the fluid ``ℱ = R·𝒰`` with
 ``𝒰 = (U − U∞, Ω − Ω∞, −E∞)``, so force- and torque-free particles obey
 ``R_VV · V = R_VE · ℰ + F_p`` with ``V = (U − U∞, Ω − Ω∞)`` per particle and
 ``ℰ = (0, 1/√2, 0)`` in the basis (e1, e2, e3) — the paper's eqs. (16)-(17).
@@ -168,7 +168,7 @@ __all__ = [
 N_SCALARS = 22
 
 #: Imposed strain in the orthonormal basis (e1, e2, e3): E∞_xy = 1/2 gives
-#: E2 = e2:E∞ = 1/√2 (REFERENCE.md §1.6; package conventions).
+#: E2 = e2:E∞ = 1/√2 (docs/theory.md §1.6; package conventions).
 STRAIN_VECTOR = np.array([0.0, 1.0 / math.sqrt(2.0), 0.0])
 
 #: Generator of in-plane rotations acting on a per-particle 6-vector

@@ -2,7 +2,7 @@
 
 Independent references: a brute-force search over the sheared image lattice
 (minimum image) and a Lees–Edwards wrap written here from its definition
-(REFERENCE.md section 6: crossing y = hy moves x by -delta).
+(docs/theory.md section 6: crossing y = hy moves x by -delta).
 """
 import itertools
 import math

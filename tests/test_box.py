@@ -1,4 +1,4 @@
-"""Tests for sdrepro.box (Lees–Edwards geometry, REFERENCE.md §6).
+"""Tests for sdrepro.box (Lees–Edwards geometry, docs/theory.md §6).
 
 Independent reference: brute-force search over the lattice images
 ``Δ + n1·(hx, 0) + n2·(δ, hy)``, |n1|, |n2| ≤ 7, written here.

@@ -2,9 +2,9 @@
 
 Independent references used here:
 * isolated sphere in SD units: U = u_inf, Omega_z = -1/2, S_xy = 5/9, so eq. (7) gives
-  eta = 1 + (5/3) phi_a (REFERENCE.md sections 1.4 and 5);
+  eta = 1 + (5/3) phi_a (docs/theory.md sections 1.4 and 5);
 * Batchelor & Green (1972) relative velocity of two force- and torque-free spheres in a
-  straining flow, (U2 - U1).d = r (d.E.d)(1 - A(r)), with A(r) tabulated in REFERENCE.md
+  straining flow, (U2 - U1).d = r (d.E.d)(1 - A(r)), with A(r) tabulated in docs/theory.md
   section 7(c) from H. Wilson's Lamb's-method scalars (copied below);
 * invariances: bitwise determinism, resume = uninterrupted, image invariance of U - u_inf.
 """
@@ -98,7 +98,7 @@ def test_isolated_sphere_without_far_field_is_exact():
 
 @pytest.mark.parametrize("phi", [0.02, 0.005])
 def test_dilute_limit_with_ewald_far_field(phi):
-    """REFERENCE.md section 5 dilute check: eta -> 1 + (5/3) phi_a for one sphere in a large cell."""
+    """docs/theory.md section 5 dilute check: eta -> 1 + (5/3) phi_a for one sphere in a large cell."""
     sc = make_scene(n=1, phi=phi, far=True, lub=None)
     kin = velocities(sc, initial_state(sc))
     excess = (kin.eta - 1) / (5 / 3 * phi)
@@ -116,7 +116,7 @@ def test_dilute_excess_converges():
     assert vals[2] < 1e-3
 
 
-# Batchelor & Green A(r) from REFERENCE.md section 7(c) (Wilson 2013 Lamb's-method scalars,
+# Batchelor & Green A(r) from docs/theory.md section 7(c) (Wilson 2013 Lamb's-method scalars,
 # Pecnut/stokesian-dynamics scalars_general_resistance.txt)
 BG_A = {2.5: 0.347646, 3.0: 0.186663, 4.0: 0.076287}
 

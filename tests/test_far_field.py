@@ -3,12 +3,12 @@
 Independent references used here (nothing is read from ../shared at test time;
 the numbers are copied with their source):
 
-* REFERENCE.md §4.2 table of free-space equal-sphere mobility scalars (exact
+* docs/theory.md §4.2 table of free-space equal-sphere mobility scalars (exact
   rationals from the RPY/Faxén operator forms, Durlofsky, Brady & Bossis 1987).
 * Hasimoto (1959) simple-cubic self-mobility 1 − 2.837297 a/L + (4π/3)(a/L)³,
   and c_self = (3/4)(1 − 4πa³/3L³), exact for a cubic lattice.
-* REFERENCE.md §4.3 regression numbers (square monolayer h = 5, sheared cell
-  h = 6); per REFERENCE.md they were reproduced to the printed digits by an
+* docs/theory.md §4.3 regression numbers (square monolayer h = 5, sheared cell
+  h = 6); per docs/theory.md they were reproduced to the printed digits by an
   independent Ewald code, K. Ichiki's libstokes.
 * An independent Ewald implementation written in this file (plain numpy, full
   3D 11N FTS, generic derivative construction: F_k recursion and a sum over
@@ -104,7 +104,7 @@ _LETTERS = "abcdefgh"
 
 
 def _derivative_tensor(n: int, F: list, rv: np.ndarray, complete_only: bool = False):
-    """∂^n f(|r|) = Σ_pairings Π δ Π r_i · F_{n − #pairs}  (REFERENCE.md §4.3)."""
+    """∂^n f(|r|) = Σ_pairings Π δ Π r_i · F_{n − #pairs}  (docs/theory.md §4.3)."""
     M = rv.shape[0]
     D = np.zeros((M,) + (3,) * n)
     for pairs, singles in _partial_pairings(tuple(range(n))):
@@ -130,7 +130,7 @@ def _derivative_tensor(n: int, F: list, rv: np.ndarray, complete_only: bool = Fa
 def _fts_operators(D: dict) -> np.ndarray:
     """Upper-type 11 × 11 blocks (U,Ω,E ← F,T,S) from derivative tensors of f.
 
-    Operators of REFERENCE.md §4.1 in SD units (×6πη, a = 1, so c₀ → 3/4):
+    Operators of docs/theory.md §4.1 in SD units (×6πη, a = 1, so c₀ → 3/4):
     a = ¾[J + ⅓∇²J], b̃ = ¾R, c = ⅜ ε∂R, g̃ = −¾[K + (4/15)∇²K],
     h̃ = −⅜ ε∂K, m = −⅜[∂_jK_ikl + ∂_iK_jkl + ⅕∇²(…)], J = (δ∇² − ∇∇)f.
     Lower-type blocks (Ω ← F, E ← F, E ← T) are left zero.
@@ -180,7 +180,7 @@ def _real_blocks(kind: str, lam: float, rv: np.ndarray) -> np.ndarray:
 
 
 def _smooth_at_origin(lam: float) -> np.ndarray:
-    """O[J^k](0) for f = r erf(λr): complete pairings × F_m(0) (REFERENCE.md §4.3)."""
+    """O[J^k](0) for f = r erf(λr): complete pairings × F_m(0) (docs/theory.md §4.3)."""
     Fm0 = [0.0] + [(2 / SQPI) * (-1) ** (m - 1) * lam ** (2 * m - 1) * 2**m * m / (2 * m - 1)
                    for m in range(1, 7)]
     F = [np.array([Fm0[m]]) for m in range(7)]
@@ -193,7 +193,7 @@ def _recip_multipliers(lam: float, kv: np.ndarray) -> np.ndarray:
     """Ô(k): the operators applied to D^n = (ik)^{⊗n} f̂, f̂ = −8πφ/k⁴.
 
     f̂ is the transform of r erf(λr) for which Ĵ = 8πφ(δ − k̂k̂)/k²
-    (REFERENCE.md §4.3), φ = (1 + k²/4λ² + k⁴/8λ⁴) e^{−k²/4λ²}.
+    (docs/theory.md §4.3), φ = (1 + k²/4λ² + k⁴/8λ⁴) e^{−k²/4λ²}.
     """
     k2 = np.einsum("zi,zi->z", kv, kv)
     x = k2 / (4 * lam * lam)
@@ -319,7 +319,7 @@ def square_lattice(m: int, spacing: float) -> np.ndarray:
 # ---------------------------------------------------------------------------
 
 def free_space_table(r: float) -> np.ndarray:
-    """REFERENCE.md §4.2 pair scalars (SD units): x^a, y^a, y^b, x^c, y^c, x^g, y^g, y^h, x^m, y^m, z^m."""
+    """docs/theory.md §4.2 pair scalars (SD units): x^a, y^a, y^b, x^c, y^c, x^g, y^g, y^h, x^m, y^m, z^m."""
     return np.array([
         3 / (2 * r) - 1 / r**3, 3 / (4 * r) + 1 / (2 * r**3), -3 / (4 * r**2),
         3 / (4 * r**3), -3 / (8 * r**3), 9 / (4 * r**2) - 18 / (5 * r**4), 6 / (5 * r**4),
@@ -395,7 +395,7 @@ def test_simple_cubic_hasimoto_and_rotation(L):
 
 
 def test_simple_cubic_regression_L8():
-    """REFERENCE.md §4.3: a_self, c_self, m_self(e2), m_self(e1) at L = 8 (cross-checked by libstokes)."""
+    """docs/theory.md §4.3: a_self, c_self, m_self(e2), m_self(e1) at L = 8 (cross-checked by libstokes)."""
     M = mobility(np.zeros((1, 2)), (8.0, 8.0), z_cell=8.0)
     assert M[0, 0] == pytest.approx(0.653519046, abs=2e-9)
     assert M[2, 2] == pytest.approx(0.743864077, abs=2e-9)
@@ -404,7 +404,7 @@ def test_simple_cubic_regression_L8():
 
 
 def test_square_monolayer_regression_h5():
-    """REFERENCE.md §4.3 square monolayer lattice h = 5a (cross-checked by libstokes)."""
+    """docs/theory.md §4.3 square monolayer lattice h = 5a (cross-checked by libstokes)."""
     M = mobility(np.zeros((1, 2)), (5.0, 5.0))
     assert M[2, 2] == pytest.approx(0.7228991, abs=1e-7)
     assert M[3, 3] == pytest.approx(0.8044923, abs=1e-7)
@@ -414,7 +414,7 @@ def test_square_monolayer_regression_h5():
 
 
 def test_sheared_cell_regression_h6():
-    """REFERENCE.md §4.3 sheared square cell h = 6, z_cell = 10h, δ = 0.25h; source at (2.4, 1.0)."""
+    """docs/theory.md §4.3 sheared square cell h = 6, z_cell = 10h, δ = 0.25h; source at (2.4, 1.0)."""
     M = mobility(np.array([[0.0, 0.0], [2.4, 1.0]]), (6.0, 6.0), strain=0.25, z_cell=60.0)
     P = M[0:6, 6:12]  # receiver at the origin, source at (2.4, 1.0)
     S = M[0:6, 0:6]
@@ -527,7 +527,7 @@ def test_zero_sum_forces_independent_of_z_cell():
 
 
 def test_free_space_limit_two_spheres():
-    """h → ∞: the periodic pair reproduces REFERENCE.md §4.2 (via the independent operators)."""
+    """h → ∞: the periodic pair reproduces docs/theory.md §4.2 (via the independent operators)."""
     L = 2000.0
     for r, th in ((2.5, 0.3), (4.0, 2.0), (7.0, -1.1)):
         pos = np.array([[0.0, 0.0], [r * math.cos(th), r * math.sin(th)]])
@@ -608,7 +608,7 @@ def _compare_with_reference(pos, hx, hy, strain, zc, lam_ref, tol=1e-8):
     M = mobility(pos, (hx, hy), strain=strain, z_cell=zc)
     n = len(pos)
     blocks = reference_mobility_11(pos, hx, hy, delta, zc, lam_ref)
-    # the reference couples no even to odd components for in-plane centres (REFERENCE.md §3)
+    # the reference couples no even to odd components for in-plane centres (docs/theory.md §3)
     odd = [i for i in range(11) if i not in _EVEN]
     assert max(np.abs(b[np.ix_(_EVEN, odd)]).max() for b in blocks.values()) < 1e-12
     Mref = even_sector(blocks, n)

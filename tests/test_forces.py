@@ -94,7 +94,7 @@ def test_newton_third_law_and_zero_sum():
 
 
 def test_virial_sign_and_value():
-    """REFERENCE.md section 5: repulsion along the compressional axis (1,-1) increases eta."""
+    """docs/theory.md section 5: repulsion along the compressional axis (1,-1) increases eta."""
     d = np.array([[1.0, -1.0]]) / math.sqrt(2) * 2.05
     res = pair_forces(2, np.array([0]), np.array([1]), d, PAPER)
     assert res.virial > 0

@@ -5,7 +5,7 @@ References:
 * an independent published pair: Wilson's Lamb's-method two-sphere resistance
   (H. Wilson 2013, J. Comput. Phys. 245, 302, via Townsend's
   scalars_general_resistance.txt, Pecnut/stokesian-dynamics, MIT) minus the
-  R2B∞ table of REFERENCE.md §5 (equal to Townsend's general minus _d files),
+  R2B∞ table of docs/theory.md §5 (equal to Townsend's general minus _d files),
   both K&K normalisation, λ = 1, printed to ~6 digits; rows copied from
   tests/test_two_sphere.py and tests/test_two_body_far.py;
 * the functions the table is fitted to, each validated elsewhere against exact
@@ -29,7 +29,7 @@ _WILSON = {
     3.0: ("1.36848 1.09210 -0.0567465 1.00196 1.01799 0.325938 0.0162044 -0.00156236",
           "-0.670175 -0.297176 0.185388 -0.0371454 0.0216647 -0.530278 -0.0289983 0.0481558"),
 }
-# REFERENCE.md §5 R2B∞ (11 and 12 rows), same letters.
+# docs/theory.md §5 R2B∞ (11 and 12 rows), same letters.
 _R2B_INF = {
     2.5: ((1.592077, 1.156922, -0.116629, 1.004113, 1.040817, 0.573820, 0.038201, 0.001719),
           (-0.921661, -0.394993, 0.288728, -0.064263, 0.042966, -0.823815, -0.065582, 0.085122)),

@@ -2,11 +2,11 @@
 
 Independent reference: a full 3D Cartesian construction of the two-sphere
 grand resistance written here from the tensor forms of Kim & Karrila §11.3 /
-Jeffrey & Onishi (1984) eq. (1.6) as quoted in REFERENCE.md §1.3, using ONE
+Jeffrey & Onishi (1984) eq. (1.6) as quoted in docs/theory.md §1.3, using ONE
 unit vector d (sphere 1 → 2) for all four blocks and the λ = 1 symmetry
 relations (even functions X_22 = X_11, X_21 = X_12; odd Y^B, X^G, Y^G change
 sign; Y^H_21 = Y^H_12 with no sign), projected on the orthonormal basis of
-REFERENCE.md §1.6. The package instead uses the 2D formulas of §3 and the
+docs/theory.md §1.6. The package instead uses the 2D formulas of §3 and the
 "d → −d" equal-sphere rule, so agreement checks both.
 """
 
@@ -129,7 +129,7 @@ def test_matches_full_3d_contraction(random_scalars, theta):
 
 
 def test_3d_reference_has_no_even_odd_coupling(random_scalars):
-    """Parity (REFERENCE.md §3): the in-plane reduction drops nothing."""
+    """Parity (docs/theory.md §3): the in-plane reduction drops nothing."""
     s11, s12 = random_scalars
     R = grand_3d(s11, s12, np.array([math.cos(0.7), math.sin(0.7)]))
     even = EVEN + [11 + k for k in EVEN]

@@ -2,7 +2,7 @@
 
 Independent references: the two-sphere tables minus the *direct* R2B∞ (the 12 x 12
 inverse of ``two_body_far.r2b_inf_table``, not the interpolant the module uses), the
-isolated sphere of REFERENCE.md §1.4 (diag(1, 1, 4/3, 10/9, 10/9, 10/9) in SD units)
+isolated sphere of docs/theory.md §1.4 (diag(1, 1, 4/3, 10/9, 10/9, 10/9) in SD units)
 and the shifted singular form written out from ``two_sphere.SINGULAR_COEFFICIENTS``.
 """
 
@@ -20,7 +20,7 @@ ISOLATED_ONE = ("XA11", "YA11", "XC11", "YC11", "XM11", "YM11", "ZM11")
 
 
 def test_isolated_constants_are_one_sphere():
-    """The lift of the isolated "11" scalars is the isolated-sphere diagonal (REFERENCE.md §1.4)."""
+    """The lift of the isolated "11" scalars is the isolated-sphere diagonal (docs/theory.md §1.4)."""
     R11, R12, _, _ = pair_resistance_blocks(pc.ISOLATED_SCALARS11, np.zeros(11), np.array([0.6, 0.8]))
     np.testing.assert_allclose(R11, np.diag(pc.ISOLATED_DIAGONAL), rtol=0, atol=1e-15)
     assert pc.ISOLATED_DIAGONAL.tolist() == [1.0, 1.0, 4.0 / 3.0, 10.0 / 9.0, 10.0 / 9.0, 10.0 / 9.0]
@@ -110,7 +110,7 @@ def test_far_field_correction_kernel_rejects_bad_form():
 
 
 def test_far_field_correction_decays_faster_than_functions():
-    """R2B − R2B∞ falls off faster than the functions themselves (REFERENCE.md §5).
+    """R2B − R2B∞ falls off faster than the functions themselves (docs/theory.md §5).
 
     Exception: Z^M_11 − 1 ~ r⁻⁸ comes from multipoles beyond the FTS far field,
     which R2B∞ does not contain, so there the correction is the whole function;
@@ -126,5 +126,5 @@ def test_far_field_correction_decays_faster_than_functions():
             continue
         # ratio |d|/|f| shrinks by at least 2x when r doubles
         assert abs(d[1, k]) / abs(f[1]) < 0.5 * abs(d[0, k]) / abs(f[0]), name
-    # and the largest correction at r = 4 is small (about 2e-3 in X^A_11, REFERENCE.md §5)
+    # and the largest correction at r = 4 is small (about 2e-3 in X^A_11, docs/theory.md §5)
     assert np.max(np.abs(d[0])) < 0.05

@@ -2,12 +2,12 @@
 
 Independent pieces used here:
 
-* the free-space two-sphere far-field mobility of REFERENCE.md §4.2 (its pair
+* the free-space two-sphere far-field mobility of docs/theory.md §4.2 (its pair
   scalars typed in below), lifted with the pair kernel that
   tests/test_pair_blocks.py checks against a full 3D tensor contraction;
 * a brute-force image search and a plain Python sum over pairs;
 * the isolated-sphere limit: U = U∞, Ω = Ω∞ and S_xy = 5/9 (Einstein,
-  REFERENCE.md §5 "Dilute check").
+  docs/theory.md §5 "Dilute check").
 """
 
 import math
@@ -33,7 +33,7 @@ FORMS = ["exact", "lubrication"]
 
 
 def far_mobility_pair_scalars(r):
-    """REFERENCE.md §4.2 pair column, SD units, order XA YA YB XC YC XG YG YH XM YM ZM."""
+    """docs/theory.md §4.2 pair column, SD units, order XA YA YB XC YC XG YG YH XM YM ZM."""
     return np.array([
         3 / (2 * r) - 1 / r**3, 3 / (4 * r) + 1 / (2 * r**3), -3 / (4 * r**2),
         3 / (4 * r**3), -3 / (8 * r**3), 9 / (4 * r**2) - 18 / (5 * r**4), 6 / (5 * r**4),
@@ -74,7 +74,7 @@ def test_two_spheres_no_far_field_give_r2b(form, gap):
 
 @pytest.mark.parametrize("gap", [1e-8, 0.01, 0.5, 1.9])
 def test_two_spheres_with_far_field_give_r2b(gap):
-    """REFERENCE.md §5 "clean unit test": (M∞)⁻¹ + R2B − R2B∞ = R2B for two spheres."""
+    """docs/theory.md §5 "clean unit test": (M∞)⁻¹ + R2B − R2B∞ = R2B for two spheres."""
     d = np.array([math.cos(-1.1), math.sin(-1.1)])
     dr = (2.0 + gap) * d
     pos = np.array([[20.0, 3.0], [20.0, 3.0] + dr])

@@ -8,7 +8,7 @@ from sdrepro.rheology import dilute_viscosity, stresslet_xy, viscosity
 
 
 def test_isolated_sphere_gives_einstein_slab_value():
-    # REFERENCE.md section 5: S_xy = 5/9 (S2 = (10/9)/sqrt2) gives eta = 1 + (5/3) phi_a
+    # docs/theory.md section 5: S_xy = 5/9 (S2 = (10/9)/sqrt2) gives eta = 1 + (5/3) phi_a
     n, phi = 7, 0.1
     s = np.tile([0.0, 10.0 / 9.0 / math.sqrt(2.0), 0.0], (n, 1))
     v = viscosity(s, 0.0, phi, n)

@@ -2,7 +2,7 @@
 
 References used here (copied, with their sources):
 
-* REFERENCE.md §5 table "R2B∞ scalars in K&K normalisation, λ = 1", which
+* docs/theory.md §5 table "R2B∞ scalars in K&K normalisation, λ = 1", which
   equals Townsend's `scalars_general_resistance.txt` minus `_d.txt`
   (Pecnut/stokesian-dynamics, MIT) to 6 digits: s′ = 2.5, 3, 4.
 * Far-field limits of the resistance functions: for r → ∞ the inverse of the
@@ -26,7 +26,7 @@ from sdrepro.hydro.two_body_far import (
 )
 
 ORDER = ("XA", "YA", "YB", "XC", "YC", "XG", "YG", "YH", "XM", "YM", "ZM")
-# REFERENCE.md §5, rows "(11)" then "(12)" for each s'.
+# docs/theory.md §5, rows "(11)" then "(12)" for each s'.
 TABLE_R2B_INF = {
     2.5: (
         (1.592077, 1.156922, -0.116629, 1.004113, 1.040817, 0.573820, 0.038201, 0.001719,
@@ -97,7 +97,7 @@ def test_far_limit_leading_terms():
 
 
 def test_mobility_scalars_sign_of_rotlet():
-    """REFERENCE.md §4.2 sign check: F_y on β at +x spins α with Ω_z = +3F/(4r²)."""
+    """docs/theory.md §4.2 sign check: F_y on β at +x spins α with Ω_z = +3F/(4r²)."""
     r = 3.0
     m = mobility_scalars_sd(r)
     # Omega_z <- F_y = y^b * eps_{z y k} d_k with d = x (receiver -> source) = -y^b

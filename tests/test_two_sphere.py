@@ -184,7 +184,7 @@ def _bispherical_rotation(r):
 
 
 def test_bispherical_reference_reproduces_published_values():
-    """Guard the in-test series: REFERENCE.md 7a table (6 digits)."""
+    """Guard the in-test series: docs/theory.md 7a table (6 digits)."""
     assert _bispherical_translation(3.0) == pytest.approx((0.698305, 2.038655), abs=1e-6)
     assert _bispherical_translation(2.05)[1] == pytest.approx(12.71129, abs=1e-5)
     assert _bispherical_rotation(2.5) == pytest.approx((0.942169, 1.071862), abs=1e-6)
@@ -211,7 +211,7 @@ def test_exact_rotation_about_line_of_centres_vs_bispherical(r):
 
 
 # ---------------------------------------------------------------------------
-# Wilson's Lamb's-method tables, K&K normalisation, lambda = 1 (REFERENCE.md
+# Wilson's Lamb's-method tables, K&K normalisation, lambda = 1 (docs/theory.md
 # 7b). Source: Wilson 2013 via Townsend's scalars_general_resistance.txt
 # (Pecnut/stokesian-dynamics, MIT). Stored as printed strings so that the
 # tolerance can honour the printed precision.
@@ -308,7 +308,7 @@ def test_lubrication_constants_of_rotation_are_zeta3():
 
 
 def test_lubrication_constant_xa_matches_high_precision_bispherical():
-    """REFERENCE.md 2: 50-digit bispherical limits 0.9953608 and -0.3502194."""
+    """docs/theory.md 2: 50-digit bispherical limits 0.9953608 and -0.3502194."""
     assert ts.LUBRICATION_CONSTANTS["XA11"] == pytest.approx(0.9953608, abs=1e-7)
     assert ts.LUBRICATION_CONSTANTS["XA12"] == pytest.approx(-0.3502194, abs=1e-7)
 
@@ -341,7 +341,7 @@ def test_batchelor_green_A_far_field_series(r):
 # ---------------------------------------------------------------------------
 # Large r: isolated-sphere limits and method-of-reflections leading terms.
 # With the far-field mobilities x^a_12 = 3/(2r) - 1/r^3, y^a_12 = 3/(4r) +
-# 1/(2r^3) (Rotne-Prager, REFERENCE.md 4.2), A-A reflections alone fix the
+# 1/(2r^3) (Rotne-Prager, docs/theory.md 4.2), A-A reflections alone fix the
 # resistance to O(r^-3) (rotation and stresslet couple at O(r^-4)):
 # X^A_12 = -m - m^3 + ..., X^A_11 = 1 + m^2 + ..., with m = x^a_12 (same for Y).
 # K&K rotation mobility x^c_12 = 1/r^3, y^c_12 = -1/(2r^3): X^C_12 -> -1/r^3,

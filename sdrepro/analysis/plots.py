@@ -32,7 +32,7 @@ def plot_configuration(ax, positions, box, offset: float, shaded=(), replicate: 
     """Draw the particles of one configuration and its periodic images.
 
     Image (n1, n2) of a particle at x is ``x + n1 (hx, 0) + n2 (delta, hy)``
-    (the sheared lattice, REFERENCE.md section 6).
+    (the sheared lattice, docs/theory.md section 6).
 
     Args:
         ax: a matplotlib Axes.

@@ -14,7 +14,7 @@ Input format (fixed by the engine's observers, issue 6/7 brief):
 
 Imposed flow ``u = (y, 0, 0)``: particles at larger y move faster in +x.
 
-Geometry used here (REFERENCE.md section 6; defined in :mod:`sdrepro.box`, whose
+Geometry used here (docs/theory.md section 6; defined in :mod:`sdrepro.box`, whose
 ``lees_edwards_offset`` and ``minimum_image`` this module re-exports):
 
 * minimum image of ``dr = x_j - x_i``: ``n_y = round(dy/hy)``, ``dy -= n_y hy``,

@@ -1,20 +1,20 @@
 """Numba kernels of the Ewald-summed FTS far-field mobility (private).
 
-Everything here is in SD units (REFERENCE.md §1.1, a = 1): velocities by
+Everything here is in SD units (docs/theory.md §1.1, a = 1): velocities by
 γ̇a, rates by γ̇, forces by 6πηa²γ̇, torques and stresslets by 6πηa³γ̇, so a
 mobility entry is in units of 1/(6πηa^n). Even sector of the monolayer,
 per particle rows ``(U_x, U_y, Ω_z, E1, E2, E3)`` and columns
 ``(F_x, F_y, T_z, S1, S2, S3)``, orthonormal traceless basis of
-REFERENCE.md §1.6. The public wrapper, with all checking, is
+docs/theory.md §1.6. The public wrapper, with all checking, is
 :func:`sdrepro.hydro.far_field.mobility`.
 
-Derivation (REFERENCE.md §4.1, §4.3; re-derived for this module). Every block
+Derivation (docs/theory.md §4.1, §4.3; re-derived for this module). Every block
 is an operator of §4.1 applied to the Oseen tensor J[f] = (δ∇² − ∇∇) f with
 f = r. For any radial f write F_0 = f, F_{k+1} = r⁻¹ dF_k/dr, g = ∇²f and
 q = ∇⁴f, with iterates G_k, Q_k; then G_k = (2k + 3) F_{k+1} + r² F_{k+2}
 (same for Q from G). Contracting the derivative tensors (sums over pairings)
 with the loads gives, with r = |x_α − x_β| and the tensor forms of
-REFERENCE.md §4.2 (d from receiver α to source β):
+docs/theory.md §4.2 (d from receiver α to source β):
 
 * y^a = ¾[g − F1 + (q − G1)/3],  x^a = y^a − ¾ r² (F2 + G2/3)
 * y^b = ⅜ r G1
@@ -26,13 +26,13 @@ REFERENCE.md §4.2 (d from receiver α to source β):
   B1 = G1 − 2F2 + (Q1 − 2G2)/5,  B2 = G2 − 4F3 + (Q2 − 4G3)/5,
   B4 = F4 + G4/5.
 
-With f = r these reproduce every entry of the table in REFERENCE.md §4.2
+With f = r these reproduce every entry of the table in docs/theory.md §4.2
 (checked in tests/test_far_field.py). The Ewald real-space kernel is the same
 map with f = r·erfc(λr), whose iterates are
 F_k = c_k erfc(λr) r^{1−2k} + e^{−λ²r²} Σ_j p_{kj} r^{−2j} (coefficients from
 :func:`erfc_iterate_coefficients`). The Faxén Laplacians of U ← T and Ω ← S
 vanish in free space and are left out of both the real and the reciprocal sum
-(REFERENCE.md §4.3).
+(docs/theory.md §4.3).
 """
 
 from __future__ import annotations
@@ -153,7 +153,7 @@ def erfc_iterates(r, lam, c, p, F):
 
 @njit(cache=True)
 def _project(exx, eyy, ezz, exy, out, row0, col):
-    """Components on e1, e2, e3 of a symmetric tensor (REFERENCE.md §1.6)."""
+    """Components on e1, e2, e3 of a symmetric tensor (docs/theory.md §1.6)."""
     out[row0, col] += (exx - eyy) / _SQ2
     out[row0 + 1, col] += _SQ2 * exy
     out[row0 + 2, col] += (exx + eyy - 2.0 * ezz) / _SQ6
@@ -162,7 +162,7 @@ def _project(exx, eyy, ezz, exy, out, row0, col):
 @njit(cache=True)
 def _stresslet_basis(b):
     """Components (xx, yy, zz, xy) of the even-sector basis tensor e1, e2, e3 (b = 0, 1, 2;
-    REFERENCE.md §1.6): e1 = (xx - yy)/sqrt2, e2 = (xy + yx)/sqrt2, e3 = (xx + yy - 2 zz)/sqrt6."""
+    docs/theory.md §1.6): e1 = (xx - yy)/sqrt2, e2 = (xy + yx)/sqrt2, e3 = (xx + yy - 2 zz)/sqrt6."""
     if b == 0:
         return 1.0 / _SQ2, -1.0 / _SQ2, 0.0, 0.0
     if b == 1:
@@ -174,7 +174,7 @@ def _stresslet_basis(b):
 def add_block_3d(s, dx, dy, dz, out):
     """Add the even-sector 6 × 6 block of one receiver–source pair, any 3D d.
 
-    Applies the tensor forms of REFERENCE.md §4.2 (operator form, equivalent
+    Applies the tensor forms of docs/theory.md §4.2 (operator form, equivalent
     to §1.3) to each even load and keeps the even responses. Used for images
     that are out of the z = 0 plane (z images closer than the real-space
     cutoff); the in-plane case uses the 2D lift of
@@ -287,7 +287,7 @@ def real_space_sum(pos, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg, M):
                             _add_image(rx - i * hx - j * delta, ry - j * hy, -k * zc,
                                        lam, c, p, F, s, ones, blk, acc)
             else:
-                # minimum image first (REFERENCE.md §6), then all images in rc
+                # minimum image first (docs/theory.md §6), then all images in rc
                 rx, ry = minimum_image_nb(rx, ry, hx, hy, delta)
                 jmax = int(math.ceil(rc / hy)) + 1
                 kmax = int(math.floor(rc / zc))
@@ -320,7 +320,7 @@ def real_space_sum(pos, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg, M):
 def add_multipliers(kx, ky, kz, lam, w, C, S):
     """Add w × the even-sector Fourier multipliers of one wave vector k.
 
-    REFERENCE.md §4.3 (SD units, a = 1), with φ(k) =
+    docs/theory.md §4.3 (SD units, a = 1), with φ(k) =
     (1 + k²/4λ² + k⁴/8λ⁴) exp(−k²/4λ²):
     â = 6πφ(1 − k²/3)(δ − k̂k̂)/k²; U ← T: 3πφ (T × k)/k² (sine);
     ĉ = (3π/2)φ(δ − k̂k̂); U ← S: 3πφ(1 − 4k²/15)[2Sk − 2k(k·S·k)/k²]/k²

@@ -10,16 +10,16 @@ z = ±2z_cell, with z_cell = 100h_cell". Here the z periodicity is infinite
 the ``scheme="paper"`` option of :func:`mobility`.
 
 This module builds the grand mobility of that 3D lattice at FTS level with the
-RPY/Faxén operators of REFERENCE.md §4.1, Ewald split (Hasimoto/Beenakker) as
-in REFERENCE.md §4.3, and reduces it exactly to the monolayer even sector
-(REFERENCE.md §3): per particle
+RPY/Faxén operators of docs/theory.md §4.1, Ewald split (Hasimoto/Beenakker) as
+in docs/theory.md §4.3, and reduces it exactly to the monolayer even sector
+(docs/theory.md §3): per particle
 
     rows (U_x − U∞_x, U_y − U∞_y, Ω_z − Ω∞_z, −E1, −E2, −E3)
     columns (F_x, F_y, T_z, S1, S2, S3),
 
 the loads exerted by the particles on the fluid, in the orthonormal traceless
 basis e1 = (xx − yy)/√2, e2 = (xy + yx)/√2, e3 = (xx + yy − 2zz)/√6
-(REFERENCE.md §1.6). Units are SD units (REFERENCE.md §1.1, a = 1): an
+(docs/theory.md §1.6). Units are SD units (docs/theory.md §1.1, a = 1): an
 isolated sphere has the diagonal self block (1, 1, 3/4, 9/10, 9/10, 9/10).
 R∞ = (M∞)⁻¹ is the far-field resistance (:func:`resistance`).
 
@@ -131,7 +131,7 @@ def _wave_vectors(hx, hy, delta, k_cut):
     """In-plane reciprocal vectors of the sheared cell in a half plane, |k| ≤ k_cut.
 
     k = n1 b1 + n2 b2 with b1 = (2π/h_x)(1, −δ/h_y), b2 = (0, 2π/h_y)
-    (REFERENCE.md §6). Returns ``(kpar (K, 2), weight (K,))``: k = 0 first
+    (docs/theory.md §6). Returns ``(kpar (K, 2), weight (K,))``: k = 0 first
     (weight 1), then one of each ±k pair (weight 2).
     """
     out = [(0.0, 0.0, 1.0)]
@@ -158,7 +158,7 @@ def _wave_vectors(hx, hy, delta, k_cut):
 def self_block(lam: float) -> np.ndarray:
     """Isolated-sphere block minus the smooth Ewald part at the origin.
 
-    REFERENCE.md §4.3 "Self terms": translation 1 − 6λ/√π + (40/3)λ³/√π
+    docs/theory.md §4.3 "Self terms": translation 1 − 6λ/√π + (40/3)λ³/√π
     (Beenakker 1986), rotation 3/4 − 10λ³/√π, stresslet
     9/10 − [12λ³ − (756/25)λ⁵]/√π (SD units, a = 1).
     """
@@ -184,9 +184,9 @@ def mobility(
 
     The lattice is ℓ1 = (h_x, 0, 0), ℓ2 = (δ, h_y, 0), ℓ3 = (0, 0, z_cell)
     with δ = γ h_y wrapped into [−h_x/2, h_x/2) (the image cell at +h_y is
-    shifted by γ h_y in x; flow x, gradient y; REFERENCE.md §6). Operators:
+    shifted by γ h_y in x; flow x, gradient y; docs/theory.md §6). Operators:
     RPY translation, rotlet, and the Faxén-corrected stresslet couplings of
-    REFERENCE.md §4.1, summed by the Ewald split of REFERENCE.md §4.3: a
+    docs/theory.md §4.1, summed by the Ewald split of docs/theory.md §4.3: a
     real-space sum of the erfc-screened kernels (images within r_c), a
     reciprocal sum with the cosine parts (U ← F, Ω ← T, Ω ← S, E ← S) and the
     sine parts (U ← T, U ← S) of the smooth kernel, and self terms with the
@@ -198,7 +198,7 @@ def mobility(
     by a uniform back-force (pressure gradient) and the mean velocity of the
     lattice is zero. For a monolayer in a tall cell the k_∥ = 0, k_z ≠ 0
     terms then leave a mean-field constant K ≈ (π/2) z_cell/(h_x h_y), added
-    equally to every a_xx and a_yy entry, pair and self alike (REFERENCE.md
+    equally to every a_xx and a_yy entry, pair and self alike (docs/theory.md
     §4.3 "Monolayer in a tall cell"; ≈ 31.5 at h = 5, z_cell = 100h). It
     multiplies Σ_β F_β only, so loads whose forces sum to zero — force-free
     shear with pairwise interparticle forces — do not feel it and results do
@@ -283,7 +283,7 @@ def resistance(
         ``(6N, 6N)`` symmetric positive-definite matrix in SD units, rows
         (F_x, F_y, T_z, S1, S2, S3), columns
         (U_x − U∞_x, U_y − U∞_y, Ω_z − Ω∞_z, −E1, −E2, −E3) per particle
-        (REFERENCE.md §1.2, §5).
+        (docs/theory.md §1.2, §5).
 
     Raises:
         ValueError: as :func:`mobility`, or if M∞ is not positive definite

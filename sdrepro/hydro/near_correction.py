@@ -1,7 +1,7 @@
 """Fused near-field correction R2B − R2B∞ of the kinematic scalars (the engine's hot path).
 
 Stokesian Dynamics adds, per pair, the exact two-sphere resistance minus the
-part the far field already holds, ``R2B − R2B∞`` (REFERENCE.md §5). The
+part the far field already holds, ``R2B − R2B∞`` (docs/theory.md §5). The
 engine's stepping evaluations need only the 16 leading scalars of
 ``two_sphere.SCALAR_NAMES`` (X^A … Y^H, "11" and "12"; the M letters enter
 the stresslets alone). Evaluated as two Chebyshev sums, the exact remainder on
@@ -30,7 +30,7 @@ max(1, |R2B − R2B∞|) (measured 8e-15; tests/test_near_correction.py), agains
 R2B∞ interpolant the two-sum path carries. Gaps outside the range return
 ``False`` and the caller uses the two-sum path.
 
-Units: K&K normalisation (REFERENCE.md §1.5), as ``two_sphere`` returns them.
+Units: K&K normalisation (docs/theory.md §1.5), as ``two_sphere`` returns them.
 """
 
 from __future__ import annotations

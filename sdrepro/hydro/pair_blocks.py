@@ -6,23 +6,23 @@ every lift (the public :func:`pair_resistance_blocks`, the dense adder
 :func:`add_pair_blocks_nb`, and the pair-list backends of the system builder
 :mod:`sdrepro.hydro.system`) calls it. It serves resistance scalars (K&K normalisation, converted with
 :data:`KK_TO_SD`) and far-field mobility scalars already in SD units
-(REFERENCE.md §4.2, pass :data:`SD_UNIT_FACTORS`).
+(docs/theory.md §4.2, pass :data:`SD_UNIT_FACTORS`).
 
 Conventions:
 
 * Per-particle order, rows: ``(F_x, F_y, T_z, S1, S2, S3)``; columns:
   ``(U_x − U∞_x, U_y − U∞_y, Ω_z − Ω∞_z, −E1, −E2, −E3)``; orthonormal
   traceless basis ``e1 = (xx − yy)/√2, e2 = (xy + yx)/√2,
-  e3 = (xx + yy − 2zz)/√6`` (REFERENCE.md §1.6). For a mobility the roles of
+  e3 = (xx + yy − 2zz)/√6`` (docs/theory.md §1.6). For a mobility the roles of
   rows and columns swap; the algebra is identical.
 * Scalar order ``SCALAR11 = (XA, YA, YB, XC, YC, XG, YG, YH, XM, YM, ZM)``.
   X^C multiplies the rotation about the line of centres, which has no in-plane
-  component: it is accepted and ignored (REFERENCE.md §3).
+  component: it is accepted and ignored (docs/theory.md §3).
 * ``d`` is the unit vector from particle 1 (receiver α) to particle 2 (β).
-  Equal-sphere rule (REFERENCE.md §1.3): block ``R11`` uses the "11" functions
+  Equal-sphere rule (docs/theory.md §1.3): block ``R11`` uses the "11" functions
   with ``d``; ``R22`` the "11" functions with ``−d``; ``R12`` the "12"
   functions with ``d``; ``R21 = R12ᵀ``.
-* Explicit 2D formulas of REFERENCE.md §3 (A, B, C, G, H, M); the blocks
+* Explicit 2D formulas of docs/theory.md §3 (A, B, C, G, H, M); the blocks
   ``F ← Ω``, ``F ← E``, ``T ← E`` follow from the symmetry of R:
   ``R^{αβ}[F, Ω] = (R^{βα}[T, U])ᵀ`` where ``R^{βα}`` uses ``d_{βα} = −d``.
   Y^B, X^G, Y^G enter odd in ``d`` (sign flip in the off-diagonal mirror);
@@ -50,10 +50,10 @@ __all__ = [
 #: Order of the eleven scalars of one block (the 11 or the 12 functions).
 SCALAR11 = ("XA", "YA", "YB", "XC", "YC", "XG", "YG", "YH", "XM", "YM", "ZM")
 
-#: K&K → SD multipliers per block letter (A, B, C, G, H, M), REFERENCE.md §1.5.
+#: K&K → SD multipliers per block letter (A, B, C, G, H, M), docs/theory.md §1.5.
 KK_TO_SD = np.array([1.0, 2.0 / 3.0, 4.0 / 3.0, 2.0 / 3.0, 4.0 / 3.0, 10.0 / 9.0])
 
-#: Multipliers for scalars that are already in SD units (e.g. REFERENCE.md §4.2).
+#: Multipliers for scalars that are already in SD units (e.g. docs/theory.md §4.2).
 SD_UNIT_FACTORS = np.ones(6)
 
 # The isolated sphere's scalars (ISOLATED_SCALARS11) live in sdrepro.hydro.pair_correction.
@@ -159,7 +159,7 @@ def add_pair_blocks_nb(M, i, j, s11, s12, d, factors):
 
     ``M[6i:6i+6, 6i:6i+6] += R11``, ``M[6j:, 6j:] += R22``,
     ``M[6i:, 6j:] += R12``, ``M[6j:, 6i:] += R12ᵀ`` (equal-sphere rule,
-    REFERENCE.md §1.3).
+    docs/theory.md §1.3).
 
     For mobility use (e.g. the real-space Ewald part) pass SD-unit scalars and
     ``factors = ones(6)``; pass ``s11 = zeros(11)`` when only the cross blocks
@@ -211,7 +211,7 @@ def pair_resistance_blocks(
 
     Args:
         scalars11: ``(11,)`` "11" functions in :data:`SCALAR11` order, K&K
-            normalisation (REFERENCE.md §1.5).
+            normalisation (docs/theory.md §1.5).
         scalars12: ``(11,)`` "12" functions, same order and normalisation.
         d: ``(2,)`` unit vector from particle 1 to particle 2 (normalised here;
             must be non-zero).

@@ -2,7 +2,7 @@
 
 Per pair within the lubrication cutoff, SD adds to a *background* resistance the
 part of the two-sphere resistance that the background does not already hold
-(paper section 2; REFERENCE.md section 5; Durlofsky, Brady & Bossis 1987):
+(paper section 2; docs/theory.md section 5; Durlofsky, Brady & Bossis 1987):
 
 ==========================  ======================  ===============================================
 background                  form                    pair correction (this module)
@@ -20,12 +20,12 @@ pair, as :func:`sdrepro.hydro.resistance.build_resistance` documents them; the
 system builder :mod:`sdrepro.hydro.system` lifts the scalars into matrices.
 
 Conventions: the 22 scalars of ``two_sphere.SCALAR_NAMES`` ("11" and "12"
-functions interleaved, X^A_11, X^A_12, ...), K&K normalisation (REFERENCE.md
+functions interleaved, X^A_11, X^A_12, ...), K&K normalisation (docs/theory.md
 section 1.5); centre distances ``r`` in sphere radii a. Gaps below
 ``two_sphere.MIN_GAP`` (contact, overlap) are evaluated at ``r = 2 + MIN_GAP``
 for *both* terms of a difference, and counted.
 
-Isolated sphere (REFERENCE.md section 1.4): the resistance of one sphere alone is
+Isolated sphere (docs/theory.md section 1.4): the resistance of one sphere alone is
 ``diag(1, 1, 4/3, 10/9, 10/9, 10/9)`` in SD units (:data:`ISOLATED_DIAGONAL`); in
 K&K normalisation its "11" functions are X^A = Y^A = X^C = Y^C = X^M = Y^M = Z^M = 1
 and the rest 0 (:data:`ISOLATED_SCALARS11`, 22-column form :data:`ISOLATED_SCALARS`).

@@ -1,17 +1,17 @@
 """Grand resistance matrix of the sheared monolayer (Stokesian Dynamics).
 
 Assembles the dense ``6N × 6N`` resistance of the monolayer even sector
-(paper §2, eqs. 4–5 and 8; Durlofsky, Brady & Bossis 1987; REFERENCE.md §5).
+(paper §2, eqs. 4–5 and 8; Durlofsky, Brady & Bossis 1987; docs/theory.md §5).
 
 Conventions:
 
 * Per-particle order, rows ``(F_x, F_y, T_z, S1, S2, S3)``, columns
   ``(U_x − U∞_x, U_y − U∞_y, Ω_z − Ω∞_z, −E1, −E2, −E3)`` (basis of
-  REFERENCE.md §1.6); loads exerted by the particles **on the fluid**,
+  docs/theory.md §1.6); loads exerted by the particles **on the fluid**,
   ``ℱ = R·𝒰`` (§1.2). SD units: forces by ``6πηa²γ̇``, torques and
   stresslets by ``6πηa³γ̇``. An isolated sphere is
   ``diag(1, 1, 4/3, 10/9, 10/9, 10/9)``.
-* Pairs: every pair with minimum-image (Lees–Edwards, REFERENCE.md §6)
+* Pairs: every pair with minimum-image (Lees–Edwards, docs/theory.md §6)
   centre distance ``r < cutoff`` [a]; the pair term uses the two-sphere
   scalars at that ``r`` and the direction of that image, with the
   equal-sphere rule (§1.3) through :mod:`sdrepro.hydro.pair_blocks`.
@@ -106,7 +106,7 @@ __all__ = [
 FAR_FIELD_OPTIONS = ("none", "ewald")
 LUBRICATION_OPTIONS = ("exact", "lubrication", "singular", "none")
 
-# ISOLATED_DIAGONAL (isolated-sphere resistance per particle, SD units, REFERENCE.md §1.4)
+# ISOLATED_DIAGONAL (isolated-sphere resistance per particle, SD units, docs/theory.md §1.4)
 # is defined in sdrepro.hydro.pair_correction and re-exported here.
 
 _KINEMATIC = (0, 1, 2)
@@ -191,11 +191,11 @@ def build_resistance(
     Args:
         positions: ``(N, 2)`` centres [a] (``(N, 3)`` with ``z = 0`` accepted).
         box: the Lees–Edwards cell.
-        strain: shear strain ``γ`` (sets the image offset, REFERENCE.md §6).
+        strain: shear strain ``γ`` (sets the image offset, docs/theory.md §6).
         far_field: ``"none"`` or ``"ewald"`` (see the module table).
         lubrication: ``"exact"``, ``"lubrication"``, ``"singular"`` or ``"none"``.
         cutoff: pair cutoff on the centre distance [a]; ``2 < cutoff ≤
-            min(hx, hy)/2`` (default 4, Townsend's choice, REFERENCE.md §5).
+            min(hx, hy)/2`` (default 4, Townsend's choice, docs/theory.md §5).
         r_inf: precomputed ``(M∞)⁻¹``, ``(6N, 6N)``, for ``far_field="ewald"``;
             built with ``sdrepro.hydro.far_field.resistance`` when ``None``.
             Must be ``None`` for ``far_field="none"``.
@@ -263,7 +263,7 @@ def split_blocks(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.
     """Kinematic / strain sub-blocks of a ``(6N, 6N)`` resistance.
 
     With ``V_α = (U_x − y_α, U_y, Ω_z + 1/2)`` and ``ℰ_α = (0, 1/√2, 0)``
-    (imposed shear, REFERENCE.md §5), force and torque balance read
+    (imposed shear, docs/theory.md §5), force and torque balance read
     ``R_VV·V = R_VE·ℰ + F^P`` and the hydrodynamic stresslet is
     ``S^H = −R_SV·V + R_SE·ℰ`` (paper eqs. 5 and 8).
 

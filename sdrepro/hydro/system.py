@@ -2,7 +2,7 @@
 
 Every resistance the package solves is a background plus a sum over pairs of
 scalar tables (``sdrepro.hydro.pair_correction``), each pair placing four blocks
-(the *contract*, equal-sphere rule, REFERENCE.md section 1.3; ``pair_blocks``):
+(the *contract*, equal-sphere rule, docs/theory.md section 1.3; ``pair_blocks``):
 
     (i, i) += B(s11, d),  (j, j) += B(s11, −d),  (i, j) += B(s12, d),  (j, i) += B(s12, d)ᵀ,
 
@@ -22,7 +22,7 @@ contract). Three backends write them:
 They are tested equal to each other (``tests/test_system.py``). From a dense R,
 :func:`kinematic_system_nb` takes ``R_VV`` and ``rhs = R_VE·E + F_p`` out and
 :func:`stresslets_nb` the eq. (8) stresslets. E = (0, 1/√2, 0) per particle: the
-imposed shear u = (y, 0, 0) in the basis (e1, e2, e3) (REFERENCE.md sections 1.6, 5).
+imposed shear u = (y, 0, 0) in the basis (e1, e2, e3) (docs/theory.md sections 1.6, 5).
 
 Factorisation: :func:`cholesky` (LAPACK dpotrf, SPD checked through the factor) and
 :func:`solve_cholesky`; a failure raises :class:`ResistanceError` with the

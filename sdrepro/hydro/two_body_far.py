@@ -1,21 +1,21 @@
 """Two-body far-field resistance R2B∞ of two equal spheres in free space.
 
 R2B∞ is the inverse of the free-space two-sphere far-field FTS grand mobility
-(REFERENCE.md §4.1–4.2: RPY-consistent, Faxén Laplacian terms included). It is
+(docs/theory.md §4.1–4.2: RPY-consistent, Faxén Laplacian terms included). It is
 the part of the exact two-sphere resistance R2B that the many-body
 ``(M∞)⁻¹`` already contains, so Stokesian Dynamics adds only
-``R2B − R2B∞`` pairwise (Durlofsky, Brady & Bossis 1987; REFERENCE.md §5).
+``R2B − R2B∞`` pairwise (Durlofsky, Brady & Bossis 1987; docs/theory.md §5).
 
 Conventions:
 
 * Separation ``r`` in sphere radii ``a``; equal spheres (λ = 1).
 * Returned scalars use the 22 names of
   ``sdrepro.hydro.two_sphere.SCALAR_NAMES`` in **Kim & Karrila normalisation**
-  (REFERENCE.md §1.5), extracted from the inverse with the rules of §1.3 for
+  (docs/theory.md §1.5), extracted from the inverse with the rules of §1.3 for
   ``d = x̂``: ``X^A = A_xx, Y^A = A_yy, Y^B = B_yz, X^C = C_xx, Y^C = C_yy,
   X^G = (3/2) G_xxx, Y^G = G_xyy, Y^H = H_xyz, X^M = (3/2) M_xxxx,
   Y^M = 2 M_xyxy, Z^M = 2 M_yzyz``, then divided by the K&K → SD factors.
-* The mobility scalars (REFERENCE.md §4.2, SD units, ``d`` from receiver to
+* The mobility scalars (docs/theory.md §4.2, SD units, ``d`` from receiver to
   source): pair ``x^a = 3/(2r) − 1/r³``, ``y^a = 3/(4r) + 1/(2r³)``,
   ``y^b = −3/(4r²)``, ``x^c = 3/(4r³)``, ``y^c = −3/(8r³)``,
   ``x^g = 9/(4r²) − 18/(5r⁴)``, ``y^g = 6/(5r⁴)``, ``y^h = −9/(8r³)``,
@@ -29,7 +29,7 @@ Two independent evaluators are provided:
   inverted with NumPy; vectorised over ``r``.
 * :func:`r2b_inf_into` (``@njit``): the monolayer even sector (12 × 12, the
   θ = 0 layout of :func:`sdrepro.hydro.pair_blocks.pair_block_nb`, checked
-  against it in the tests) plus the 2 × 2 axial-rotation system for X^C. By parity (REFERENCE.md §3)
+  against it in the tests) plus the 2 × 2 axial-rotation system for X^C. By parity (docs/theory.md §3)
   the even-sector inverse equals the even part of the full inverse, so both
   agree to round-off; this is tested.
 
@@ -110,7 +110,7 @@ def _mobility_pair_sd(r, out):
 
 
 def mobility_scalars_sd(r: float) -> dict[str, float]:
-    """Far-field pair mobility scalars of REFERENCE.md §4.2 (SD units).
+    """Far-field pair mobility scalars of docs/theory.md §4.2 (SD units).
 
     Args:
         r: centre distance [a], ``r > 0``.
@@ -128,7 +128,7 @@ def mobility_scalars_sd(r: float) -> dict[str, float]:
 # Full 3D construction (NumPy)
 # ----------------------------------------------------------------------------
 def _basis5() -> np.ndarray:
-    """Orthonormal symmetric-traceless basis e1..e5 (REFERENCE.md §1.6), (5, 3, 3)."""
+    """Orthonormal symmetric-traceless basis e1..e5 (docs/theory.md §1.6), (5, 3, 3)."""
     e = np.zeros((5, 3, 3))
     e[0, 0, 0], e[0, 1, 1] = 1 / _SQ2, -1 / _SQ2
     e[1, 0, 1] = e[1, 1, 0] = 1 / _SQ2
@@ -147,7 +147,7 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
 
 
 def _tensors(s: np.ndarray, d: np.ndarray) -> tuple[np.ndarray, ...]:
-    """Cartesian A, B, C, G, H, M of REFERENCE.md §1.3 for scalars ``s`` (11,)."""
+    """Cartesian A, B, C, G, H, M of docs/theory.md §1.3 for scalars ``s`` (11,)."""
     xa, ya, yb, xc, yc, xg, yg, yh, xm, ym, zm = s
     dl = np.eye(3)
     dd = np.outer(d, d)
@@ -258,7 +258,7 @@ def check_distances(r: object) -> tuple[np.ndarray, bool]:
 def r2b_inf_scalars(r: float | np.ndarray) -> dict[str, float | np.ndarray]:
     """R2B∞ scalars: inverse of the free-space two-sphere far-field mobility.
 
-    Full 3D 22 × 22 FTS construction (REFERENCE.md §4.1–4.2), inverted, and the
+    Full 3D 22 × 22 FTS construction (docs/theory.md §4.1–4.2), inverted, and the
     scalars extracted with the §1.3 rules; K&K normalisation (§1.5).
 
     Args:
@@ -289,7 +289,7 @@ def r2b_inf_scalars(r: float | np.ndarray) -> dict[str, float | np.ndarray]:
 def _extract2d(R, oi, oj, out, k0):
     """Write the 10 in-plane K&K scalars of block R[oi:oi+6, oj:oj+6] (d = x̂).
 
-    Uses the explicit 2D forms of REFERENCE.md §3 at θ = 0; writes every
+    Uses the explicit 2D forms of docs/theory.md §3 at θ = 0; writes every
     letter except X^C into ``out[k0 + 2*letter]``.
     """
     xa = R[oi + 0, oj + 0]

@@ -6,11 +6,11 @@ functions of the centre-to-centre distance ``r`` in units of the sphere radius
 ``a`` (gap ``xi = r - 2``).
 
 Normalisation: Kim & Karrila (1991) section 11.3, which for equal spheres is
-the same as Jeffrey & Onishi (1984) (REFERENCE.md section 1.5). The
+the same as Jeffrey & Onishi (1984) (docs/theory.md section 1.5). The
 dimensional value is the scalar times 6 pi eta a (A), 4 pi eta a^2 (B, G),
 8 pi eta a^3 (C, H) or (20/3) pi eta a^3 (M). To convert to SD units (loads by
 6 pi eta a^n) multiply A by 1, B by 2/3, C by 4/3, G by 2/3, H by 4/3 and M by
-10/9. The scalars enter the tensors of REFERENCE.md section 1.3 with the
+10/9. The scalars enter the tensors of docs/theory.md section 1.3 with the
 unit vector d from sphere 1 to sphere 2, with the equal-sphere rule: the
 diagonal block of sphere alpha uses the "11" functions with d from alpha to
 its partner, the off-diagonal block uses the "12" functions.
@@ -212,7 +212,7 @@ def exact_kernel(xi, g, near, panels, far, out):
 #: (the constant of the near-contact expansion fitted in
 #: tools/generate_two_sphere_tables.py); X^C: the exact 7 zeta(3)/8 and
 #: -zeta(3)/8 (J&O 1984 section 6). They differ from Townsend's 100-term values
-#: (REFERENCE.md section 2) by up to ~1e-4, e.g. X^A_11: 0.995361 here (the
+#: (docs/theory.md section 2) by up to ~1e-4, e.g. X^A_11: 0.995361 here (the
 #: exact bispherical value is 0.9953608) against 0.995419 there.
 LUBRICATION_CONSTANTS = {name: float(EXACT_NEAR[k, 0]) for k, name in enumerate(SCALAR_NAMES)}
 
