@@ -431,6 +431,15 @@ class VerdictTable:
     def misses(self) -> list[Verdict]:
         return [v for v in self.verdicts if v.verdict == "miss"]
 
+    def finish(self, out: str | Path, note: str = "") -> int:
+        """The end of every reproduction script: write ``out/verdicts.json``, print the table
+        and where the outputs are (after ``note``), and return :attr:`exit_code`."""
+        out = Path(out)
+        self.write_json(out / "verdicts.json")
+        print(self.format())
+        print(f"{note}outputs in {out}/")
+        return self.exit_code
+
     @property
     def exit_code(self) -> int:
         """1 when any claim misses, else 0 (pass, deviation and not run are not misses)."""

@@ -248,3 +248,12 @@ def draw_claim_bands(ax, verdicts, extents: dict, *, point_width: float = 1.25, 
                                    ha=ha, va=va, fontsize=7,
                                    bbox=dict(boxstyle="round", facecolor="white", alpha=0.8, edgecolor="0.7"))
     return drawn
+
+
+def save_figure(fig, path, dpi: int = 150) -> None:
+    """Lay out, write and close a figure (the end of every figure function)."""
+    import matplotlib.pyplot as plt
+
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
