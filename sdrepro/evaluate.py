@@ -428,33 +428,43 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
 
 
 # ---------------------------------------------------------------- doublets
-def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, tuple] | None = None,
-                      r2_min: float = 0.95, min_points: int = 5, claims=None,
-                      deviations=None) -> list[Verdict]:
-    """Claims D1-D4.
+def _grew(fit) -> bool:
+    """D1's growth criterion: a growth window (``min_fit_points``, ``fit_r2_min``) over at
+    least ``[evaluators.min_growth_decades]``."""
+    return fit is not None and fit.decades >= MIN_GROWTH_DECADES
 
-    A saturation level (D3) counts only after a growth window was found at
-    that rate: round-off noise that never grows is not "growth that stops".
+
+def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, tuple] | None = None,
+                      r2_min: float | None = None, min_points: int | None = None,
+                      n_sigma: float | None = None, claims=None,
+                      deviations=None) -> list[Verdict]:
+    """Claims D1-D4 (defaults: ``[evaluators] fit_r2_min``, ``min_fit_points``, ``[onset]
+    rate_tie_sigma``, the values figure 8 uses through :func:`evaluate_growth`).
+
+    D1's growth criterion (a window of >= ``min_points`` samples with R^2 >= ``r2_min``
+    over >= ``[evaluators] min_growth_decades``) is also what D3 and D4 ask of a run
+    before they judge it: a saturation level (D3) counts only at a rate that grew by that
+    criterion (round-off noise that never grows is not "growth that stops"), and its
+    plateau must last ``min_points`` samples after the break; D4 compares rates only
+    where the reference run grew (else nan: no growth rate to compare).
 
     Args:
-        min_points: the fewest samples a growth window may have (pass the
-            number covering several strain units: with few samples a fit can
-            pass R^2 on round-off noise).
+        min_points: the fewest samples a growth window (and D3's plateau) may have; with
+            few samples a fit passes R^2 on round-off noise (rules.toml
+            ``[evaluators.min_fit_points]``).
         delta_y: shear rate (12, 15, 20, 30, 100) -> ``(t, Delta y_D)`` of the chosen doublet.
         dt_check: shear rate (30, 100) -> ``((t, y) reference run, (t, y) dt = 1e-3 run)``.
             Both are fitted over the same window: the reference's growth
             window clipped to the span of the check run.
     """
     claims = _claims(claims)
+    r2_min = float(_rule("fit_r2_min")) if r2_min is None else r2_min
+    min_points = int(_rule("min_fit_points")) if min_points is None else min_points
+    n_sigma = float(_onset_rule("rate_tie_sigma")) if n_sigma is None else n_sigma
     out = []
-    fits = {}
-    for g, (t, y) in sorted(delta_y.items()):
-        try:
-            fits[g] = _grow.growth_window(t, y, r2_min=r2_min, min_points=min_points)
-        except ValueError:
-            fits[g] = None
+    fits = {g: _fit_or_none(t, y, r2_min, min_points) for g, (t, y) in sorted(delta_y.items())}
     if fits:
-        ok = all(f is not None and f.r2 >= r2_min and f.decades >= MIN_GROWTH_DECADES for f in fits.values())
+        ok = all(_grew(f) for f in fits.values())
         out.append(judge("D1_exponential_growth",
                          {g: (None if f is None else {"rate": f.rate, "stderr": f.stderr, "r2": f.r2,
                                                       "window": [f.t_start, f.t_stop], "decades": f.decades})
@@ -465,34 +475,46 @@ def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float
     good = {g: f for g, f in fits.items() if f is not None}
     if len(good) >= 2:
         gs = sorted(good)
-        ok, notes = _grow.rates_increasing([good[g].rate for g in gs], [good[g].stderr for g in gs])
+        ok, notes = _grow.rates_increasing([good[g].rate for g in gs], [good[g].stderr for g in gs],
+                                           n_sigma)
         ok = ok and len(good) == len(fits)
         out.append(judge("D2_rate_increasing", {g: good[g].rate for g in gs}, passed=ok, claims=claims,
-                         deviations=deviations, reason="; ".join(notes) or "non-decreasing within 1 combined "
-                                                                           "standard error, last > first"))
+                         deviations=deviations, reason="; ".join(notes) or f"non-decreasing within "
+                                                       f"{n_sigma:g} combined standard error, last > first"))
     sat = {}
     for g in (20.0, 30.0, 100.0):
         if g in delta_y:
-            s = _grow.saturation(*delta_y[g])
-            grew = fits.get(g) is not None
-            sat[g] = s.level if (s.saturated and grew) else math.nan
+            t, y = delta_y[g]
+            if np.size(t) < 2 * min_points:      # too short to hold a window and a plateau
+                sat[g] = math.nan
+                continue
+            s = _grow.saturation(t, y, min_points)
+            sat[g] = s.level if (s.saturated and _grew(fits.get(g))) else math.nan
     if sat:
         band = claims["D3_saturation"].band
         out.append(judge("D3_saturation", sat, passed=_all_in_band(sat, band), claims=claims,
-                         deviations=deviations, reason="two-segment fit of ln Delta y_D; level at the break "
-                                                       "(nan: not saturated)"))
+                         deviations=deviations,
+                         reason=f"two-segment fit of ln Delta y_D; level at the break (nan: no "
+                                f"plateau of >= {min_points} samples after the break, or no growth "
+                                f"by D1's criterion before it)"))
     if dt_check:
-        rel = {}
+        rel, no_growth = {}, []
         for g, ((t_ref, y_ref), (t_chk, y_chk)) in dt_check.items():
-            w = _grow.growth_window(t_ref, y_ref, r2_min=r2_min, min_points=min_points)
+            w = _fit_or_none(t_ref, y_ref, r2_min, min_points)
+            if not _grew(w):
+                rel[g] = math.nan
+                no_growth.append(g)
+                continue
             a, b = w.t_start, min(w.t_stop, float(np.max(t_chk)))
             ref = _grow.fit_exponential(t_ref, y_ref, a, b)
             chk = _grow.fit_exponential(t_chk, y_chk, a, b)
             rel[g] = _grow.relative_difference(chk, ref)[0]
         band = claims["D4_dt_independence"].band
         out.append(judge("D4_dt_independence", rel, passed=_all_in_band(rel, band), claims=claims,
-                         deviations=deviations, reason="|sigma(dt=1e-3) - sigma(ref)| / sigma(ref) over "
-                                                       "the same window"))
+                         deviations=deviations,
+                         reason="|sigma(dt=1e-3) - sigma(ref)| / sigma(ref) over the same window"
+                                + (f"; nan: the reference run at {', '.join(f'{g:g}' for g in no_growth)}"
+                                   f" 1/s has no growth by D1's criterion" if no_growth else "")))
     return out
 
 
@@ -548,7 +570,7 @@ def evaluate_growth(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, 
 
     D1, D2 and S6 fit each series with the window floor ``[evaluators] min_fit_points`` (5 strain
     units: round-off noise makes short spurious windows); D3 and D4 are
-    :func:`evaluate_doublets`' with ``d3_d4_min_points``. D1: a window with
+    :func:`evaluate_doublets`' with the same floor and D1's growth criterion. D1: a window with
     ``[evaluators] min_growth_decades`` at every rate; D2: rates non-decreasing within
     ``rate_tie_sigma`` combined standard errors, last > first, every rate with a window;
     D4 without a growth window in its reference run: nan. S6: sigma_r > 0 and fitted /
@@ -564,14 +586,8 @@ def evaluate_growth(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, 
     min_points = int(_rule("min_fit_points")) if min_points is None else min_points
     n_sigma = float(_onset_rule("rate_tie_sigma"))
     rates = list(delta_y)
-    try:
-        rest = evaluate_doublets(delta_y, dt_check=dt_check, claims=claims, deviations=deviations,
-                                 min_points=int(_onset_rule("d3_d4_min_points")))
-    except ValueError as exc:  # D4 reference without a growth window
-        rest = evaluate_doublets(delta_y, claims=claims, deviations=deviations,
-                                 min_points=int(_onset_rule("d3_d4_min_points")))
-        rest.append(judge("D4_dt_independence", math.nan, claims=claims, deviations=deviations,
-                          reason=f"reference run has no growth window: {exc}"))
+    rest = evaluate_doublets(delta_y, dt_check=dt_check, r2_min=r2_min, min_points=min_points,
+                             n_sigma=n_sigma, claims=claims, deviations=deviations)
     fits = {g: _fit_or_none(*delta_y[g], r2_min, min_points) for g in rates}
     ok = all(f is not None and f.decades >= MIN_GROWTH_DECADES for f in fits.values())
     out = [judge("D1_exponential_growth", {g: _fit_summary(f) for g, f in fits.items()},
@@ -778,19 +794,9 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
         else:
             out.append(judge("Z4_metastability", value, passed=held and len(got) == 4,
                              claims=claims, deviations=deviations, reason=reason))
-    if delta_y:
-        res = {}
-        for n, (t, y) in sorted(delta_y.items()):
-            try:
-                f = _grow.growth_window(t, y, r2_min=r2_min, min_points=min_points)
-                res[n] = {"rate": f.rate, "r2": f.r2, "decades": f.decades, "initial": float(y[0]),
-                          "ok": f.decades >= MIN_GROWTH_DECADES}
-            except ValueError:
-                res[n] = {"initial": float(y[0]), "ok": False}
-        out.append(judge("Z5_doublets_all_N", res, passed=all(v["ok"] for v in res.values()), claims=claims,
-                         deviations=deviations,
-                         reason=f"exponential growth (window >= {min_points} samples, R^2 >= {r2_min:g}, "
-                                f">= {MIN_GROWTH_DECADES:g} decade) for every N; initial Delta y_D reported"))
+    if delta_y:  # Z5: the one rule of evaluate_doublets_all_n (figure 16)
+        out += evaluate_doublets_all_n(delta_y, r2_min=r2_min, min_points=min_points,
+                                       claims=claims, deviations=deviations)
     return out
 
 
