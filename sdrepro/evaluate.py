@@ -60,6 +60,7 @@ from sdrepro.validation import (Verdict, in_band, judge, judge_all_in_band, load
 
 __all__ = [
     "MIN_GROWTH_DECADES",
+    "rayleigh_axial_p",
     "critical_shear_rate",
     "critical_rate",
     "evaluate_viscosity",
@@ -240,16 +241,38 @@ def evaluate_viscosity(rows: Mapping[float, Mapping], *, claims=None,
         skip("V7_eta_hard_sphere", "gdot* = inf and a rate in [20, 200] s^-1")
     thin = [(g, v) for g, v in sorted(eta.items()) if 0.1 <= g <= 1.0]
     if len(thin) >= 2:
-        vals = [v for _, v in thin]
-        ok = all(b < a for a, b in zip(vals, vals[1:]))
+        n_sig = float(_rule("v8_min_step_sigma"))
+        err = {g: rows[g].get("eta_err") for g, _ in thin}
+        if any(e is None or not math.isfinite(float(e)) for e in err.values()):
+            raise ValueError("rows: V8 needs 'eta_err' (the standard error of eta-bar, "
+                             "sdrepro.protocols.sequential.analyse_run) for every rate in "
+                             f"[0.1, 1] s^-1; got {err}")
+        steps = [(a, b) for a, b in zip(thin, thin[1:])]
+        ok = all(vb < va - n_sig * math.hypot(float(err[ga]), float(err[gb]))
+                 for (ga, va), (gb, vb) in steps)
         out.append(judge("V8_shear_thinning", {f"{g:g}": v for g, v in thin}, passed=ok,
-                         reason="eta-bar strictly decreasing over 0.1..1 s^-1", **kw))
+                         reason=f"eta-bar decreasing over 0.1..1 s^-1, every step by more than "
+                                f"{n_sig:g} combined standard errors (eta_err: "
+                                + ", ".join(f"{g:g}: {float(e):.2g}" for g, e in err.items())
+                                + ")", **kw))
     else:
         skip("V8_shear_thinning", "two rates in [0.1, 1] s^-1")
     return out, missing
 
 
 # ---------------------------------------------------------------- microstructure
+def rayleigh_axial_p(alignment: float, n: int) -> float:
+    """Probability that ``n`` isotropic axial angles have a mean resultant length of the
+    doubled angles of at least ``alignment`` (Rayleigh test, large-n form ``exp(-n R^2)``;
+    Mardia & Jupp, Directional Statistics, 2000, section 6.3.1); 1 when ``n = 0``.
+
+    G4's guard against isotropic orientations: a uniform angle's histogram peak and axial
+    mean fall within 22.5 degrees of any axis with probability 1/4 each."""
+    if n <= 0 or not math.isfinite(alignment):
+        return 1.0
+    return float(math.exp(-n * alignment * alignment))
+
+
 def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_layers: int,
                             windows: Mapping | None = None, bin_width: float | None = None,
                             g4_half_window: float | None = None, claims=None,
@@ -290,12 +313,18 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
     if all(k in frac for k in (10.0, 15.0, INF)):
         l1_inf = _micro.l1_distance(gy[15.0], gy[INF])
         l1_10 = _micro.l1_distance(gy[15.0], gy[10.0])
-        ok = frac[15.0] > min_frac and frac[INF] > min_frac and l1_inf < l1_10
+        g1_band = claims["G1_layers_at_10"].band
+        layered_10 = in_band(frac[10.0], g1_band)
+        ok = (layered_10 and frac[15.0] > min_frac and frac[INF] > min_frac
+              and l1_inf < l1_10)
         out.append(judge("G2_disordered_at_15",
                          {"fraction_15": frac[15.0], "fraction_inf": frac[INF],
-                          "L1_15_inf": l1_inf, "L1_15_10": l1_10},
+                          "fraction_10": frac[10.0], "L1_15_inf": l1_inf, "L1_15_10": l1_10},
                          passed=ok, claims=claims, deviations=deviations,
-                         reason=f"needs fractions > {min_frac:.2f} and L1(15, inf) < L1(15, 10)"))
+                         reason=f"needs fractions > {min_frac:.2f}, L1(15, inf) < L1(15, 10) and "
+                                f"the 10 s^-1 reference layered (its fraction in G1's band "
+                                f"{g1_band}: the peaks at 15 are 'smaller and broader' than "
+                                f"layers only where there are layers)"))
     if all(k in frac for k in (10.0, 12.0, 15.0)):
         tr = trajectories[12.0]
         inter = _micro.order_intermittency(tr, n_layers, psi_ordered=float(_rule("psi_ordered")),
@@ -313,14 +342,18 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
         k = int(np.argmax(tr.eta))
         idx = tr.index_range(tr.t[k] - g4_half_window, tr.t[k] + g4_half_window)
         ori = _micro.orientation_histogram(_micro.near_contact_angles(tr, idx))
+        p_max = float(_rule("g4_rayleigh_p"))
+        p_iso = rayleigh_axial_p(ori.alignment, ori.n_pairs)
         out.append(judge("G4_clusters",
                          {"t_eta_max": float(tr.t[k]), "peak_deg": ori.peak_deg,
-                          "axial_mean_deg": ori.axial_mean_deg, "n_pairs": ori.n_pairs},
-                         passed=ori.peaks_near(tolerance_deg=tol_deg), claims=claims,
-                         deviations=deviations,
+                          "axial_mean_deg": ori.axial_mean_deg, "n_pairs": ori.n_pairs,
+                          "alignment": ori.alignment, "p_isotropic": p_iso},
+                         passed=ori.peaks_near(tolerance_deg=tol_deg) and p_iso < p_max,
+                         claims=claims, deviations=deviations,
                          reason=f"near-contact (gap < {_micro.NEAR_CONTACT_GAP:g}) pair orientation: "
                                 f"histogram peak and axial mean within {tol_deg:g} deg of the "
-                                f"compressive axis ({_micro.COMPRESSIVE_AXIS_DEG:g} deg)"))
+                                f"compressive axis ({_micro.COMPRESSIVE_AXIS_DEG:g} deg), and "
+                                f"anisotropic (Rayleigh test of the doubled angles, p < {p_max:g})"))
     return out
 
 
@@ -696,9 +729,18 @@ def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=N
     min_growth = float(_onset_rule("fourier_min_growth"))
     rel = float(_onset_rule("fourier_min_relative_amplitude"))
     bg = float(_onset_rule("fourier_background_factor"))
-    out = [judge("F1_dominant_frequency", _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=f_max),
+    f1 = _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=f_max)
+    sel = (sp.f > 0) & (sp.f <= f_max)
+    a0 = np.asarray(sp.amplitude[0])[sel]
+    f1_ratio = float(a0.max() / np.median(a0)) if a0.size and np.median(a0) > 0 else math.inf
+    pronounced = f1_ratio >= bg
+    out = [judge("F1_dominant_frequency", f1 if pronounced else math.nan,
                  claims=claims, deviations=deviations,
-                 reason=f"largest amplitude at 0 < f <= {f_max:g} in window {windows[0]}")]
+                 reason=f"largest amplitude at 0 < f <= {f_max:g} in window {windows[0]}, "
+                        f"{f1_ratio:.3g} x the median amplitude there (needs >= {bg:g}, the F2 "
+                        f"floor: a pronounced maximum, not the largest of a noise spectrum)"
+                        + ("" if pronounced else f"; nan: the largest maximum (at f = {f1:.3g}) "
+                           "is not pronounced"))]
     peaks = _four.growing_peaks(sp, f_max=f_max, min_growth=min_growth,
                                 min_relative_amplitude=rel, background_factor=bg)
     targets = claims["F2_growing_peaks"].paper
