@@ -260,3 +260,187 @@ def test_round_off_noise_is_neither_growth_nor_saturation():
                                                            min_points=51)}
     assert verdicts["D1_exponential_growth"].verdict != "pass"
     assert verdicts["D3_saturation"].verdict != "pass"
+
+
+# ---------------------------------------------------------------------------
+# noise alone misses (issue 14 item 1): each evaluator fed inputs with no physics in
+# them -- round-off-level Delta y_D, eta(t) white noise around one constant, uniform
+# random positions, white cross-stream noise -- over many seeds; every claim that
+# asserts a structure (growth, saturation, a transition, layers, clusters, a spectral
+# peak) misses, or is "not run" where that is the honest outcome, for every seed.
+# Claims that state a level (V1-V3, V6, V7, O1, Z2: "eta-bar ~ 4 / ~ 20") are met by
+# noise around that level by construction and are not tested here.
+# ---------------------------------------------------------------------------
+from sdrepro.analysis.timeseries import time_average
+from sdrepro.evaluate import (evaluate_doublets_all_n, evaluate_growth, evaluate_size_study,
+                              evaluate_viscosity)
+from sdrepro.validation import load_rules
+
+NOISE_SEEDS = range(40)
+PAPER_RATES = (0.1, 0.2, 0.5, 1.0, 2.0, 5.0, 10.0, 12.0, 15.0, 20.0, 30.0, 50.0, 100.0, 200.0)
+
+
+def roundoff_noise(rng, t, level=1e-13, sigma=1.0):
+    """Delta y_D of a pair that never grows: log-normal noise around ``level`` [a]."""
+    return level * np.exp(rng.normal(0.0, sigma, t.size))
+
+
+def noise_rows(rng, rates, level=4.0):
+    """Rows of a rate-independent eta(t): white noise around ``level``, eta-bar and its
+    error by the same time_average the protocol uses; no run orders or disorders."""
+    t = np.arange(0.0, 30.0, 0.1)
+    rows = {}
+    for g in rates:
+        ta = time_average(t, level + rng.normal(0.0, 0.5, t.size), t_e=0.0)
+        rows[g] = {"eta_mean": ta.mean, "eta_err": ta.std_error, "disordered": False,
+                   "ordered": True}
+    return rows
+
+
+@pytest.mark.parametrize("rates", [PAPER_RATES + (INF,), (0.1, 0.5, 1.0, 5.0, 10.0, 12.0, 15.0,
+                                                           20.0, 100.0, INF)],
+                         ids=["paper-rates", "quick-rates"])
+def test_viscosity_noise_shows_no_thinning_thickening_or_transition(rates):
+    for seed in NOISE_SEEDS:
+        got = verdicts(evaluate_viscosity(noise_rows(np.random.default_rng(seed), rates),
+                                          deviations=NO_DEVIATIONS)[0])
+        for cid in ("V4_critical_shear_rate_N25", "V5_thickening_ratio", "V8_shear_thinning"):
+            assert got[cid] == "miss", (seed, cid)
+
+
+def test_v8_without_its_error_guard_would_pass_on_noise():
+    # the guard is what makes the noise test above miss: 'strictly decreasing' alone holds
+    # for 1 / 3! of noise seeds over the 3 quick rates in [0.1, 1]
+    hits = 0
+    for seed in range(60):
+        rows = noise_rows(np.random.default_rng(seed), (0.1, 0.5, 1.0))
+        vals = [rows[g]["eta_mean"] for g in (0.1, 0.5, 1.0)]
+        hits += vals[0] > vals[1] > vals[2]
+        assert verdicts(evaluate_viscosity(rows, deviations=NO_DEVIATIONS)[0])[
+            "V8_shear_thinning"] == "miss"
+    assert hits >= 3
+
+
+def test_microstructure_noise_random_positions_have_no_layers_or_clusters():
+    t = np.arange(0.0, 40.0, 1.0)
+    for seed in NOISE_SEEDS:
+        rng = np.random.default_rng(seed)
+        runs = {g: Trajectory.from_arrays(t, rng.uniform(0, H, (t.size, 25, 2)), (H, H),
+                                          eta=4.0 + rng.normal(0, 1, t.size) if g == 15.0 else None)
+                for g in (10.0, 12.0, 15.0, INF)}
+        got = verdicts(evaluate_microstructure(runs, layer_spacing=R0, n_layers=NSIDE,
+                                               deviations=NO_DEVIATIONS))
+        assert got == {"G1_layers_at_10": "miss", "G2_disordered_at_15": "miss",
+                       "G3_intermittent_at_12": "miss", "G4_clusters": "miss"}, (seed, got)
+
+
+def test_onset_noise_eta_white_noise_has_no_onset_and_no_doublet():
+    t = np.arange(0.0, 300.0, 0.1)
+    for seed in range(12):
+        rng = np.random.default_rng(seed)
+        runs = {g: (t, 4.0 + rng.normal(0, 0.5, t.size)) for g in (12.0, 15.0, 20.0, 100.0)}
+        # O7: the random start's eta is white noise around a disordered level
+        o7 = {"ordered_start": (t, 4.0 + rng.normal(0, 0.5, t.size)),
+              "random_start": (t, 25.0 + rng.normal(0, 3.0, t.size))}
+        got = verdicts(evaluate_onset(runs, o7_runs=o7, deviations=NO_DEVIATIONS))
+        assert "O2_disordered_eta_peak" not in got          # no onset: no peak after it
+        for cid in ("O3_onset_12", "O4_onset_100", "O5_onset_monotone", "O6_reorder_12",
+                    "O7_order_is_preferred_at_10"):
+            assert got[cid] == "miss", (seed, cid)
+    # O8: a real onset at 12 s^-1 but random positions (no pair stays together to rotate)
+    rng = np.random.default_rng(60)
+    t = np.arange(0.0, 400.0, 0.1)
+    runs = {12.0: (t, eta_run(t, [(330.0, 360.0)], rng))}
+    tt = np.arange(270.0, 350.0, 0.1)
+    tr = Trajectory.from_arrays(tt, rng.uniform(0, H, (tt.size, 25, 2)), (H, H))
+    got = verdicts(evaluate_onset(runs, trajectory_12=tr, deviations=NO_DEVIATIONS))
+    assert got["O3_onset_12"] == "pass" and got["O8_doublet_rotation"] == "miss"
+
+
+def test_growth_noise_roundoff_delta_y_is_no_growth():
+    t = np.arange(0.0, 60.0, 0.1)
+    rates = (12.0, 15.0, 20.0, 30.0, 100.0)
+    sigma_r = {g: 0.01 * g for g in rates}          # a stability prediction that would fit
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        dy = {g: (t, roundoff_noise(rng, t)) for g in rates}
+        ref = {g: dy[g] for g in (30.0, 100.0)}
+        check = {g: (ref[g], (t, ref[g][1] * np.exp(rng.normal(0, 0.01, t.size)))) for g in ref}
+        got = verdicts(evaluate_growth(dy, dt_check=check, sigma_stability=sigma_r,
+                                       deviations=NO_DEVIATIONS))
+        assert got == {"D1_exponential_growth": "miss", "D2_rate_increasing": "miss",
+                       "D3_saturation": "miss", "D4_dt_independence": "miss",
+                       "S6_growth_vs_simulation": "miss"}, (seed, got)
+
+
+def test_d3_d4_noise_at_order_one_is_neither_saturation_nor_a_rate():
+    # a pair already apart (flat O(1) Delta y_D, log-normal noise) never grew: D3 and D4 miss
+    # for every seed (with the 5-sample windows of rules.toml [onset.d3_d4_min_points] before
+    # 2026-12-17, D3 passed on such input for 23 of 100 seeds and D4 for 24 of 100; see the
+    # entry's source)
+    t = np.arange(0.0, 60.0, 0.1)
+    for seed in NOISE_SEEDS:
+        rng = np.random.default_rng(seed)
+        y = roundoff_noise(rng, t, level=0.5, sigma=0.3)
+        chk = {30.0: ((t, y), (t, y * np.exp(rng.normal(0, 0.01, t.size))))}
+        got = verdicts(evaluate_doublets({30.0: (t, y)}, dt_check=chk, deviations=NO_DEVIATIONS))
+        assert got["D3_saturation"] == got["D4_dt_independence"] == "miss", seed
+
+
+def test_d3_needs_a_plateau_not_the_end_of_the_track():
+    # exponential growth up to the end of the series, no plateau: not "growth that stops"
+    t = np.arange(0.0, 60.0, 0.1)
+    for seed in NOISE_SEEDS:
+        rng = np.random.default_rng(seed)
+        y = np.exp(0.5 * (t - t[-1])) * np.exp(rng.normal(0, 0.3, t.size))
+        got = verdicts(evaluate_doublets({30.0: (t, y)}, deviations=NO_DEVIATIONS))
+        assert got["D1_exponential_growth"] == "pass" and got["D3_saturation"] == "miss", seed
+
+
+def test_doublet_evaluators_take_their_defaults_from_the_rules():
+    import inspect
+
+    ev = load_rules()["evaluators"]
+    assert load_rules()["onset"]["d3_d4_min_points"].value == ev["min_fit_points"].value
+    for fn in (evaluate_doublets, evaluate_growth, evaluate_system_size, evaluate_doublets_all_n):
+        sig = inspect.signature(fn).parameters
+        assert sig["min_points"].default is None and sig["r2_min"].default is None, fn
+    # the defaults are the rules' values: same verdicts and values as passing them explicitly
+    rng = np.random.default_rng(61)
+    t = np.arange(0.0, 60.0, 0.1)
+    dy = {g: (t, roundoff_noise(rng, t)) for g in (20.0, 30.0, 100.0)}
+    dy[100.0] = growth_series(0.4, rng)
+    a = evaluate_doublets(dy, deviations=NO_DEVIATIONS)
+    b = evaluate_doublets(dy, r2_min=ev["fit_r2_min"].value, min_points=ev["min_fit_points"].value,
+                          deviations=NO_DEVIATIONS)
+    assert [(v.claim_id, v.verdict, str(v.value)) for v in a] == \
+           [(v.claim_id, v.verdict, str(v.value)) for v in b]
+
+
+def test_fourier_noise_white_cross_stream_motion_has_no_peaks():
+    t = np.arange(0.0, 400.0, 0.05)
+    for seed in NOISE_SEEDS:
+        rng = np.random.default_rng(seed)
+        got = verdicts(evaluate_fourier(t, rng.normal(0, 1e-3, t.size), deviations=NO_DEVIATIONS))
+        assert got == {"F1_dominant_frequency": "miss", "F2_growing_peaks": "miss",
+                       "F3_harmonics_flat": "miss"}, (seed, got)
+
+
+def test_system_size_noise_never_ordered_runs_and_roundoff_delta_y():
+    # runs of random starts that never order (psi noise): no N kept its layers, so Z1 is
+    # "not run"; no order-to-disorder transition (Z3), no history effect (Z4); Z5 on
+    # round-off Delta y_D
+    t = np.arange(0.0, 60.0, 0.1)
+    for seed in range(20):
+        rng = np.random.default_rng(seed)
+        rows = {n: {g: {**r, "ordered": False, "disordered": False}
+                    for g, r in noise_rows(rng, (1.0, 5.0, 10.0, 12.0, 15.0, 20.0), 20.0).items()}
+                for n in (25, 36, 81, 100)}
+        hist = {(n, s): {"eta_mean": 20.0, "disordered": False, "ordered": False}
+                for n in (36, 100) for s in (1.0, 5.0)}
+        got = verdicts(evaluate_size_study(rows, hist, deviations=NO_DEVIATIONS))
+        assert got["Z1_eta_ordered_all_N"] == "not run"
+        assert got["Z3_critical_N36"] == got["Z4_metastability"] == "miss", (seed, got)
+        (z5,) = evaluate_doublets_all_n({n: (t, roundoff_noise(rng, t)) for n in (25, 36, 81, 100)},
+                                        deviations=NO_DEVIATIONS)
+        assert z5.verdict == "miss", seed
