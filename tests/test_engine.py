@@ -353,18 +353,41 @@ def test_random_dense_hard_spheres_no_overlap_n25():
 V3_BAND = (3.0, 5.5)  # claim V3 acceptance band, reference_data/paper_claims (copied, not read)
 
 
-def _ordered(duration):
+#: rms displacement [a] in y of the perturbed lattice start of the layering tests (seeded)
+LAYER_PERTURBATION, LAYER_SEED = 0.02, 5
+
+
+def _ordered(duration, perturb=0.0):
+    """ordered-n25 run from its lattice, each particle moved in y by ``perturb`` x N(0, 1)
+    [a]. Returns (scene, eta, positions (T, N, 2), least surface gap [a])."""
     from pathlib import Path
 
     from sdrepro.scene import load_scene
 
     path = Path(__file__).resolve().parents[1] / "scenes" / "ordered-n25.toml"
     sc = load_scene(path, {"duration": duration, "equilibration": 0.0})
-    sim, obs = run(sc)
-    pos = obs["positions"].stacked()["positions"]
-    h = sc.box.hy
-    dy = (pos[:, :, 1] - pos[0, :, 1] + h / 2) % h - h / 2
-    return sc, obs["viscosity"].series()["eta"], float(np.abs(dy).max())
+    state = initial_state(sc)
+    if perturb:
+        x = np.array(state.positions, dtype=float)
+        x[:, 1] += perturb * np.random.default_rng(LAYER_SEED).standard_normal(x.shape[0])
+        state = replace(state, positions=x)
+    sim, obs = run(sc, state)
+    return (sc, obs["viscosity"].series()["eta"], obs["positions"].stacked()["positions"],
+            float(np.min(obs["gaps"].series()["min_gap"])))
+
+
+def layer_offset(pos, hy, n_layers=5):
+    """Distance [a] of each particle from the nearest layer centre y = (k + 1/2) hy / n_layers."""
+    r0 = hy / n_layers
+    u = (np.asarray(pos)[..., 1] % hy) / r0 - 0.5
+    return np.abs(u - np.round(u)) * r0
+
+
+def layered(pos, hy, n_layers=5, max_offset=0.25):
+    """Every particle of every sample within ``max_offset`` [a] of a layer centre: a quarter
+    of the sliding layers' between-layer criterion ([evaluators.g1_peak_half_width] 0.5 a)
+    from the start's 0.035 a."""
+    return bool(np.max(layer_offset(pos, hy, n_layers)) < max_offset)
 
 
 @pytest.fixture(scope="module")
@@ -375,20 +398,49 @@ def ordered_quick():
 
 
 @pytest.mark.reproduction
-def test_ordered_n25_keeps_layers_and_viscosity_in_v3_band(ordered_quick):
-    sc, eta, dy = ordered_quick
-    assert dy < 0.05  # layers slide without leaving their rows
+def test_ordered_n25_viscosity_in_v3_band_and_periodic(ordered_quick):
+    # the perfect lattice stays in its rows by symmetry (|dy| ~ 1e-14 whatever the forces),
+    # so layering is tested from a perturbed start below, not here
+    sc, eta, _, _ = ordered_quick
     mean = float(np.mean(eta[:-1]))  # 20 samples = 2 whole periods
     assert V3_BAND[0] <= mean <= V3_BAND[1], mean
     # periodic: the second period repeats the first
     np.testing.assert_allclose(eta[10:20], eta[0:10], rtol=1e-3)
 
 
+def test_layered_check_fails_on_disordered_and_between_layer_states():
+    # the check of the perturbed-lattice tests can fail: random positions, or one particle
+    # moved half-way between two layers, are not layered; the perturbed start is
+    h = 5 * math.sqrt(math.pi / 0.74)
+    ix, iy = np.meshgrid(np.arange(5), np.arange(5), indexing="ij")
+    lat = np.stack([(ix.ravel() + 0.5) * h / 5, (iy.ravel() + 0.5) * h / 5], axis=-1)
+    start = lat.copy()
+    start[:, 1] += LAYER_PERTURBATION * np.random.default_rng(LAYER_SEED).standard_normal(25)
+    assert layered(start[None], h)
+    assert not layered(np.random.default_rng(1).uniform(0, h, (3, 25, 2)), h)
+    half = start.copy()
+    half[7, 1] += 0.5 * h / 5
+    assert not layered(np.stack([start, half]), h)
+
+
+@pytest.mark.reproduction
+def test_ordered_n25_perturbed_lattice_keeps_its_layers():
+    # layers of a lattice perturbed in y (rms 0.02 a, max 0.035 a) at 10 1/s: the
+    # perturbation stays O(0.03 a) over 1 strain unit (measured: rms 0.031 a, max 0.055 a;
+    # section 3.1: ordered sliding layers at gdot <= 10 1/s); no overlap
+    sc, eta, pos, gap = _ordered(1.0, perturb=LAYER_PERTURBATION)
+    assert gap > 0
+    off = layer_offset(pos, sc.box.hy)
+    assert 0.03 < float(np.max(off[0])) < 0.04                  # the perturbation is there
+    assert layered(pos, sc.box.hy), float(np.max(off))
+    assert V3_BAND[0] <= float(np.mean(eta)) <= V3_BAND[1]
+
+
 @pytest.mark.reproduction
 @pytest.mark.slow  # ~15 s with OPENBLAS_NUM_THREADS=1, ~60 s with BLAS threads on 2 busy cores
 def test_ordered_n25_20_strain_units():
-    sc, eta, dy = _ordered(20.0)
-    assert dy < 0.05
+    sc, eta, pos, gap = _ordered(20.0, perturb=LAYER_PERTURBATION)
+    assert gap > 0 and layered(pos, sc.box.hy), float(np.max(layer_offset(pos, sc.box.hy)))
     assert V3_BAND[0] <= float(np.mean(eta)) <= V3_BAND[1]
 
 
