@@ -403,12 +403,29 @@ needs_jit = pytest.mark.skipif(JIT_OFF, reason="real-engine runs take minutes wi
 ORDERED_T, ORDERED_TE = 8.0, 2.0
 
 
+#: the lattice start of the ordered runs is perturbed in y (rms [a], seed): a perfect
+#: lattice stays in its rows by symmetry (|dy| ~ 1e-14), so its layering cannot fail
+ORDERED_PERTURBATION, ORDERED_SEED = 0.02, 5
+
+
+def _perturbed_lattice_scene(g, base):
+    from sdrepro.driver import build_initial_state
+
+    scene = rs.paper_scene(g, "standard", init="lattice", duration=ORDERED_T,
+                           equilibration=ORDERED_TE)
+    x = np.array(build_initial_state(Scene.from_dict(scene)).positions, dtype=float)
+    x[:, 1] += ORDERED_PERTURBATION * np.random.default_rng(ORDERED_SEED).standard_normal(len(x))
+    start = base / f"start_{rs.rate_label(g)}.npz"
+    np.savez(start, positions=x)
+    scene["particles"] = {**scene["particles"], "init": "file", "path": str(start)}
+    return scene
+
+
 @pytest.fixture(scope="module")
 def ordered_runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("ordered")
-    return {g: rs.ensure_run(rs.paper_scene(g, "standard", init="lattice", duration=ORDERED_T,
-                                            equilibration=ORDERED_TE),
-                             base / rs.rate_label(g), progress=False) for g in (5.0, 10.0)}
+    return {g: rs.ensure_run(_perturbed_lattice_scene(g, base), base / rs.rate_label(g),
+                             progress=False) for g in (5.0, 10.0)}
 
 
 @needs_jit
@@ -430,6 +447,9 @@ def test_g_of_y_is_layered_at_10(ordered_runs):
     tr = r.trajectory
     idx = tr.index_range(ORDERED_TE, None)
     r0 = r.scene.cell_size / 5  # R0 = (pi / phi_a)^(1/2), 5 layers for N = 25
+    # the start is off its rows (a perfect lattice gives 0 here): the layering below is kept,
+    # not given by symmetry
+    assert micro.layer_fraction(tr, r0, [0], half_width=0.01) > 0.1
     frac = micro.layer_fraction(tr, r0, idx)
     assert G1_BAND[0] <= frac <= G1_BAND[1]
     assert float(np.min(micro.layer_order_parameter(tr, 5)[idx])) > 0.9
