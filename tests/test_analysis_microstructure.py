@@ -158,3 +158,24 @@ def test_chunked_histogram_and_fraction_match_unchunked(monkeypatch):
     np.testing.assert_allclose(g_of_y(tr, bin_width=0.3).g, whole[0], rtol=1e-12)
     np.testing.assert_allclose(g_of_y(tr, bin_width=0.3, folded=False).g, whole[1], rtol=1e-12)
     assert micro.layer_fraction(tr, R0) == whole[2] == between_layer_fraction(dy, R0)
+
+
+@pytest.mark.parametrize("sigma", [0.1, 0.3])
+def test_jittered_lattice_matches_gaussian_layer_statistics(sigma):
+    # a sheared lattice with independent Gaussian jitter N(0, sigma^2) in y per particle and
+    # sample: exact references (not the perfect lattice's 0 and 1, which hold by symmetry):
+    # psi -> |E exp(i k y)| = exp(-k^2 sigma^2 / 2), k = 2 pi / R0 (Gaussian characteristic
+    # function); a pair's dy - k R0 is N(0, 2 sigma^2), so the between-layer fraction is
+    # P(|N(0, 2 sigma^2)| > 1/2) = erfc(1 / (4 sigma)) (the next window is > 5 sd away)
+    rng = np.random.default_rng(25)
+    t = np.arange(0.0, 200.0, 1.0)
+    pos = lattice_positions(t).copy()
+    pos[..., 1] = (pos[..., 1] + sigma * rng.standard_normal(pos.shape[:2])) % H
+    tr = Trajectory.from_arrays(t, pos, (H, H))
+    k = 2 * math.pi / R0
+    assert float(np.mean(layer_order_parameter(tr, NSIDE))) == pytest.approx(
+        math.exp(-0.5 * (k * sigma) ** 2), abs=0.03)
+    frac = between_layer_fraction(pair_dy(tr), R0)
+    assert frac == pytest.approx(math.erfc(1.0 / (4.0 * sigma)), abs=0.01)
+    # a wrong layer spacing does not see these layers
+    assert between_layer_fraction(pair_dy(tr), 1.2 * R0) > frac + 0.2
