@@ -14,7 +14,12 @@ passes only if every value is in the band (checked with
 Every rule parameter (psi thresholds, fit floors, growth decades, g(y) bins, the
 critical-rate rule, ...) comes from ``reference_data/rules.toml`` through
 :func:`sdrepro.validation.load_rules`; the defaults of these functions are the
-values the reproductions use.
+values the reproductions use. Claims that assert a structure (growth, saturation,
+a transition, layers, clusters, a spectral peak, thinning) miss on noise alone
+(tests/test_evaluate.py, "noise alone misses"): D3 and D4 judge only runs that grew
+by D1's criterion, V8 asks each step to exceed ``v8_min_step_sigma`` standard
+errors, F1 a pronounced maximum (the F2 background floor), G2 a layered 10 s^-1
+reference, G4 anisotropic orientations.
 
 Which function computes each claim (see the individual docstrings for rules):
 
@@ -27,7 +32,8 @@ G3                     between-layer fractions 10 < 12 < 15 and
                        :func:`microstructure.order_intermittency` at 12
 G4                     :func:`microstructure.orientation_histogram` of
                        :func:`microstructure.near_contact_angles` around the
-                       eta maximum at 15 s^-1
+                       eta maximum at 15 s^-1, anisotropic by
+                       :func:`rayleigh_axial_p`
 O1-O6                  :func:`onset.detect_onset`, :func:`onset.ordered_mean_before`
 O7                     :func:`onset.ends_ordered`
 O8                     :func:`doublets.find_doublets`, :func:`doublets.rotation_strain`
@@ -291,7 +297,9 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
             default ``[evaluators.g4_half_window]``.
 
     The between-layer half-width (G1-G3), G2's fraction floor, G3's psi thresholds
-    and G4's angular tolerance are ``rules.toml [evaluators]`` entries.
+    and G4's angular tolerance and anisotropy level (``g4_rayleigh_p``) are
+    ``rules.toml [evaluators]`` entries. G2 also needs the 10 s^-1 reference layered
+    (G1's band); noise alone (uniform random positions) misses G1-G4.
     """
     claims = _claims(claims)
     windows = windows or {}
@@ -539,15 +547,21 @@ def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float
                 no_growth.append(g)
                 continue
             a, b = w.t_start, min(w.t_stop, float(np.max(t_chk)))
-            ref = _grow.fit_exponential(t_ref, y_ref, a, b)
-            chk = _grow.fit_exponential(t_chk, y_chk, a, b)
+            try:
+                ref = _grow.fit_exponential(t_ref, y_ref, a, b)
+                chk = _grow.fit_exponential(t_chk, y_chk, a, b)
+            except ValueError:      # the check run does not cover the window (< 3 samples)
+                rel[g] = math.nan
+                no_growth.append(g)
+                continue
             rel[g] = _grow.relative_difference(chk, ref)[0]
         band = claims["D4_dt_independence"].band
         out.append(judge("D4_dt_independence", rel, passed=_all_in_band(rel, band), claims=claims,
                          deviations=deviations,
                          reason="|sigma(dt=1e-3) - sigma(ref)| / sigma(ref) over the same window"
-                                + (f"; nan: the reference run at {', '.join(f'{g:g}' for g in no_growth)}"
-                                   f" 1/s has no growth by D1's criterion" if no_growth else "")))
+                                + (f"; nan at {', '.join(f'{g:g}' for g in no_growth)} 1/s: the reference "
+                                   f"run has no growth by D1's criterion, or the check run does "
+                                   f"not cover its window" if no_growth else "")))
     return out
 
 
