@@ -410,6 +410,11 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
         if peaks:
             out.append(judge("O2_disordered_eta_peak", max(peaks.values()), claims=claims, deviations=deviations,
                              reason=f"max instantaneous eta after onset over the runs; per rate {peaks}"))
+        else:   # the runs were run and none disordered: no disordered eta to peak
+            out.append(judge("O2_disordered_eta_peak", math.nan, claims=claims,
+                             deviations=deviations,
+                             reason="no onset of disorder in any run (" + ", ".join(
+                                 f"{g:g}" for g in sorted(res)) + " 1/s): no disordered eta"))
     onsets = {g: r.onset for g, r in res.items()}
     rule = (f"first sustained eta > {criterion.high_factor} x ordered median "
             f"(min {criterion.min_duration} strain)")

@@ -343,8 +343,7 @@ def test_onset_noise_eta_white_noise_has_no_onset_and_no_doublet():
         o7 = {"ordered_start": (t, 4.0 + rng.normal(0, 0.5, t.size)),
               "random_start": (t, 25.0 + rng.normal(0, 3.0, t.size))}
         got = verdicts(evaluate_onset(runs, o7_runs=o7, deviations=NO_DEVIATIONS))
-        assert "O2_disordered_eta_peak" not in got          # no onset: no peak after it
-        for cid in ("O3_onset_12", "O4_onset_100", "O5_onset_monotone", "O6_reorder_12",
+        for cid in ("O2_disordered_eta_peak", "O3_onset_12", "O4_onset_100", "O5_onset_monotone", "O6_reorder_12",
                     "O7_order_is_preferred_at_10"):
             assert got[cid] == "miss", (seed, cid)
     # O8: a real onset at 12 s^-1 but random positions (no pair stays together to rotate)
