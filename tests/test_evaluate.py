@@ -443,3 +443,30 @@ def test_system_size_noise_never_ordered_runs_and_roundoff_delta_y():
         (z5,) = evaluate_doublets_all_n({n: (t, roundoff_noise(rng, t)) for n in (25, 36, 81, 100)},
                                         deviations=NO_DEVIATIONS)
         assert z5.verdict == "miss", seed
+
+
+def test_g4_f1_guards_are_what_make_noise_miss():
+    # without the Rayleigh anisotropy test (G4) and the pronounced-maximum floor (F1) the
+    # rules alone pass on some noise seeds: an isotropic histogram's peak and axial mean fall
+    # within 22.5 deg of the axis with probability 1/4 each; white noise's largest spectral
+    # maximum lands in F1's band [0.95, 1.05] for about 1 seed in 20
+    from sdrepro.analysis import fourier as four
+    from sdrepro.analysis import microstructure as micro
+    from sdrepro.validation import load_claims
+
+    t = np.arange(0.0, 40.0, 1.0)
+    g4 = 0
+    for seed in NOISE_SEEDS:
+        rng = np.random.default_rng(seed)
+        tr = Trajectory.from_arrays(t, rng.uniform(0, H, (t.size, 25, 2)), (H, H))
+        ori = micro.orientation_histogram(micro.near_contact_angles(tr, [19, 20, 21]))
+        g4 += ori.peaks_near(tolerance_deg=22.5)
+    assert g4 > 0
+    band = load_claims()["F1_dominant_frequency"].band
+    tf = np.arange(0.0, 400.0, 0.05)
+    f1 = 0
+    for seed in range(100):
+        sp = four.window_spectra(tf, np.random.default_rng(seed).normal(0, 1e-3, tf.size),
+                                 four.fourier_windows())
+        f1 += band[0] <= four.dominant_frequency(sp.f, sp.amplitude[0], f_max=2.0) <= band[1]
+    assert f1 > 0
