@@ -31,48 +31,29 @@ from pathlib import Path  # noqa: E402
 import numpy as np  # noqa: E402
 
 from sdrepro import runs as rs  # noqa: E402
-from sdrepro.analysis.plots import draw_claim_bands, extents_from_claims, plain_log_ticks  # noqa: E402
+from sdrepro.analysis.plots import plot_viscosity_curve  # noqa: E402
+from sdrepro.ensemble import load_ensemble_rule  # noqa: E402
 from sdrepro.evaluate import evaluate_viscosity  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
-from sdrepro.protocols import accuracy, sequential as sq  # noqa: E402
+from sdrepro.protocols import accuracy, histories as hs, sequential as sq  # noqa: E402
 from sdrepro.validation import VerdictTable, load_claims  # noqa: E402
 
 INF = math.inf
 
 
-def plot(path: Path, rows: dict, title: str, table: VerdictTable | None = None) -> None:
-    import matplotlib
+def plot(path: Path, rows: dict, title: str, table=None, spread: dict | None = None) -> None:
+    plot_viscosity_curve(path, rows, title, load_claims(), table, spread,
+                         load_ensemble_rule().interval_percentiles)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    c = load_claims()  # the paper's stated values (claims V1, V2, V3, V6)
-    pm = [(c["V1_eta_0p1"].extra["gdot"], c["V1_eta_0p1"].paper),
-          (c["V2_eta_1"].extra["gdot"], c["V2_eta_1"].paper)]
-    pm += [(g, c["V3_eta_plateau"].paper) for g in (2.0, 5.0, 10.0)]
-    pm += [(g, c["V6_eta_high"].paper) for g in (20.0, 30.0, 50.0, 100.0, 200.0)]
-    fig, ax = plt.subplots(figsize=(7.2, 4.2))
-    g = np.array([k for k in rows if k != INF])
-    e = np.array([rows[k]["eta_err"] for k in g])
-    ax.errorbar(g, [rows[k]["eta_mean"] for k in g], yerr=np.where(np.isfinite(e), e, 0.0),
-                fmt="s", mfc="none", color="k", capsize=2, label="sdrepro")
-    if INF in rows:
-        hs, err = rows[INF]["eta_mean"], rows[INF]["eta_err"]
-        err = err if math.isfinite(err) else 0.0
-        for y in (hs - 1.96 * err, hs + 1.96 * err):
-            ax.axhline(y, color="k", linestyle="--", linewidth=0.8)
-        ax.plot([], [], "k--", linewidth=0.8, label=r"$\dot\gamma^*=\infty$ (95% interval)")
-    ax.plot([p[0] for p in pm], [p[1] for p in pm], "r+", markersize=9, label="paper (stated)")
-    ax.set(xscale="log", yscale="log", xlabel=r"$\dot\gamma$ [s$^{-1}$]", ylabel=r"$\bar\eta$")
-    if table is not None:  # each claim's band, coloured by its verdict (sdrepro.analysis.plots)
-        draw_claim_bands(ax, table, extents_from_claims(load_claims(), on_x=("V4_critical_shear_rate_N25",)))
-    plain_log_ticks(ax)
-    ax.set_title(title, fontsize=9)
-    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
+def finish_ensemble(ens, args) -> None:
+    """The ensemble's eta-bar spread, V4's distribution and its figure (ensemble folder)."""
+    spread = hs.sequential_ensemble_entries(ens)
+    if not args.no_plot:
+        plot(ens.folder / "figure3.png", hs.read_rows_csv(ens.history_dirs[0] / "figure3.csv"),
+             f"figure 3, N = 25, fidelity {args.fidelity}, {len(ens.history_dirs)} histories",
+             ens.table, spread)
 
 
 def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
@@ -92,20 +73,30 @@ def build_parser(prog: str = "figure3.py") -> argparse.ArgumentParser:
                    help="only the paper-vs-standard comparison -> OUT/accuracy_cost.json")
     p.add_argument("--accuracy-sweep", action="store_true",
                    help="only the (atol, dt_max) sweep -> OUT/accuracy_sweep.json, .png")
+    p.add_argument("--refine-critical", action="store_true",
+                   help="insert 10..15 1/s in steps of 1 (V4 on a refined grid; folder figure3-refined)")
+    hs.add_history_options(p)
     return p
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    figure = "figure3-refined" if args.refine_critical else "figure3"
     try:
-        spec = sq.SequentialSpec(args.fidelity, sq.parse_rates(args.rates, args.fidelity),
+        rates = sq.parse_rates(args.rates, args.fidelity)
+        spec = sq.SequentialSpec(args.fidelity, hs.refine_critical(rates) if args.refine_critical else rates,
                                  hard_spheres=not args.no_hard_spheres,
                                  duration_ordered=args.duration_ordered,
                                  duration_disordered=args.duration_disordered)
+        ens = hs.dispatch(args, argv, script=__file__, figure=figure, extra_argv=("--jobs", "1"),
+                          finish=lambda e: finish_ensemble(e, args))
     except ValueError as exc:
         print(f"figure3.py: error: {exc}", file=sys.stderr)
         return 2
-    out = Path(args.out).resolve() if args.out else figure_dir("figure3", args.fidelity, args.results)
+    if ens is not None:
+        return ens.exit_code
+    spec = hs.sequential_history_spec(spec, args.history or 0)
+    out = Path(args.out).resolve() if args.out else figure_dir(figure, args.fidelity, args.results)
     t0 = time.perf_counter()
     try:
         if args.accuracy_sweep:
@@ -130,12 +121,14 @@ def main(argv: list[str] | None = None) -> int:
             "wall_s_runs": {f"{g:g}": r["wall_s"] for g, r in rows.items()},
             "wall_s_total_runs": float(sum(r["wall_s"] for r in rows.values())),
             "wall_s_this_invocation": time.perf_counter() - t0, "git_revision": git_revision(),
-            "rules": sq.rules_in_use(), "not_evaluated": missing}
+            "rules": sq.rules_in_use(), "not_evaluated": missing, "history": args.history or 0,
+            "seeds": [spec.seed, spec.hs_seed]}
     table = VerdictTable("figure3", verdicts, meta=meta)
     out.mkdir(parents=True, exist_ok=True)
     sq.write_rows_csv(out / "figure3.csv", rows)
     if not args.no_plot:
-        plot(out / "figure3.png", rows, f"figure 3, N = 25, fidelity {args.fidelity}", table)
+        plot(out / "figure3.png", rows, f"figure 3, N = 25, fidelity {args.fidelity}", table,
+             None if args.history is not None else hs.stored_spread(figure, args.fidelity, args.results))
     table.write_json(out / "verdicts.json")
     for g, r in rows.items():
         print(f"  gdot = {g:>6g}: eta-bar = {r['eta_mean']:.4g} +- {r['eta_err']:.2g} "

@@ -121,7 +121,7 @@ def ensemble_verdict(claim_id: str, history_verdicts: Sequence[Mapping], *,
         rule, claims, deviations: preloaded tables (default: read reference_data/).
 
     Returns:
-        ``{values, median, interval, min, max, pass_fraction, histories, verdict,
+        ``{values, median, interval, min, max, band, pass_fraction, histories, verdict,
         history_dependent, reason}`` (``median``/``interval`` None for qualitative
         values; ``per_key`` statistics for mapping values). Histories whose verdict is
         "not run" do not count; all "not run" gives "not run".
@@ -138,7 +138,8 @@ def ensemble_verdict(claim_id: str, history_verdicts: Sequence[Mapping], *,
     claim = claims[claim_id]
     ran = [v for v in history_verdicts if v.get("verdict") != "not run"]
     out: dict[str, Any] = {"histories": len(ran), "values": [v.get("value") for v in ran],
-                           "median": None, "interval": None, "min": None, "max": None}
+                           "median": None, "interval": None, "min": None, "max": None,
+                           "band": None if claim.band is None else [float(b) for b in claim.band]}
     if not ran:
         out.update(pass_fraction=None, verdict="not run", history_dependent=False,
                    reason=f"not run in any of {len(history_verdicts)} histories")
@@ -259,12 +260,14 @@ class ClusterSpec:
 
 
 def run_tasks(fn: Callable, items: Sequence, *, cluster: ClusterSpec | None = None,
-              progress: bool = True, desc: str = "histories", log: Callable[[str], None] = print) -> list:
+              progress: bool = True, desc: str = "histories", log: Callable[[str], None] = print,
+              on_done: Callable[[int, Any], None] | None = None) -> list:
     """Run ``fn(item)`` for every item on a dask cluster; results in item order.
 
     ``fn`` must be resumable (a rerun after a crash continues from its checkpoint, as the
     run store's runs do) and importable by the workers (a module-level function of an
-    installed package). Prints the dashboard link; shows progress per finished task.
+    installed package). Prints the dashboard link; shows progress per finished task and
+    calls ``on_done(index, result)`` as each task finishes (in finishing order).
     """
     from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415 - ensembles only
 
@@ -292,7 +295,10 @@ def run_tasks(fn: Callable, items: Sequence, *, cluster: ClusterSpec | None = No
             bar = tqdm(total=len(futures), desc=desc, unit="task")
         try:
             for fut in as_completed(futures):
-                results[index[fut.key]] = fut.result()
+                i = index[fut.key]
+                results[i] = fut.result()
+                if on_done is not None:
+                    on_done(i, results[i])
                 if bar is not None:
                     bar.update(1)
         finally:

@@ -8,7 +8,11 @@
 * :func:`plain_log_ticks`: plain numbers (0.1, 1, 10, 20) instead of powers of
   ten on a log axis, for every script's log axes;
 * :func:`draw_claim_bands`: each claim's acceptance band on a panel, coloured by
-  its verdict (pass / deviation / miss / not run), as in figure 3.
+  its verdict (pass / deviation / miss / not run), as in figure 3;
+* :func:`draw_ensemble_spread`: the 16-84 % band and median of a quantity over an
+  ensemble's histories (figure 3's eta-bar per rate, issue 14);
+* :func:`plot_viscosity_curve`: figure 3 (eta-bar vs shear rate, the hard-sphere
+  interval, the paper's stated values, the claim bands, the ensemble spread).
 
 Lengths in radii a, time in strain units. Nothing here computes physics.
 """
@@ -21,7 +25,7 @@ import numpy as np
 from sdrepro.analysis.microstructure import PairDistribution
 
 __all__ = ["plot_configuration", "plot_g_of_y", "plot_eta", "plain_log_ticks", "draw_claim_bands",
-           "extents_from_claims", "VERDICT_COLORS"]
+           "extents_from_claims", "draw_ensemble_spread", "plot_viscosity_curve", "VERDICT_COLORS"]
 
 #: Fill colour of a claim band by verdict (colour-blind-safe Okabe–Ito hues; grey = not run).
 VERDICT_COLORS = {"pass": "#009E73", "deviation": "#E69F00", "miss": "#D55E00", "not run": "#999999"}
@@ -248,3 +252,79 @@ def draw_claim_bands(ax, verdicts, extents: dict, *, point_width: float = 1.25, 
                                    ha=ha, va=va, fontsize=7,
                                    bbox=dict(boxstyle="round", facecolor="white", alpha=0.8, edgecolor="0.7"))
     return drawn
+
+
+def draw_ensemble_spread(ax, spread: dict, percentiles=(16.0, 84.0), *, color: str = "C0",
+                         label: str | None = None):
+    """Shade the ``percentiles`` band of a quantity over histories and draw its median.
+
+    Args:
+        spread: abscissa -> the values of the histories there (non-finite ones dropped;
+            an abscissa with none is skipped).
+        percentiles: the band's percentiles (``reference_data/ensemble.toml``'s interval).
+
+    Returns the (fill, line) artists, or None when nothing is finite.
+    """
+    xs, lo, med, hi = [], [], [], []
+    for x in sorted(spread):
+        v = np.asarray([y for y in spread[x] if y is not None and math.isfinite(y)], dtype=float)
+        if v.size:
+            xs.append(float(x))
+            a, b = np.percentile(v, percentiles)
+            lo.append(a), hi.append(b), med.append(float(np.median(v)))
+    if not xs:
+        return None
+    n = max(len(v) for v in spread.values())
+    label = label or (f"ensemble of {n} histories: median, "
+                      f"{percentiles[0]:g}-{percentiles[1]:g} %")
+    fill = ax.fill_between(xs, lo, hi, color=color, alpha=0.25, linewidth=0, zorder=0.8)
+    line, = ax.plot(xs, med, "-", color=color, linewidth=1.0, label=label, zorder=0.9)
+    return fill, line
+
+
+def plot_viscosity_curve(path, rows: dict, title: str, claims: dict, table=None,
+                         spread: dict | None = None, percentiles=(16.0, 84.0)) -> None:
+    """Figure 3 as a PNG: eta-bar vs gdot (log-log) with error bars, the gdot* = inf
+    95 % interval (dashed), the paper's stated values of claims V1, V2, V3, V6 (red
+    crosses), each claim's band coloured by its verdict (``table``: a VerdictTable or
+    a verdicts.json dict, ensemble ones included) and, with ``spread`` (rate -> eta-bar
+    of each history), the ensemble's band (:func:`draw_ensemble_spread`).
+
+    ``rows``: rate [1/s] (inf: hard spheres) -> {"eta_mean", "eta_err"}; empty with an
+    ensemble-only plot.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    c = claims
+    pm = [(c["V1_eta_0p1"].extra["gdot"], c["V1_eta_0p1"].paper),
+          (c["V2_eta_1"].extra["gdot"], c["V2_eta_1"].paper)]
+    pm += [(g, c["V3_eta_plateau"].paper) for g in (2.0, 5.0, 10.0)]
+    pm += [(g, c["V6_eta_high"].paper) for g in (20.0, 30.0, 50.0, 100.0, 200.0)]
+    fig, ax = plt.subplots(figsize=(7.2, 4.2))
+    g = np.array([k for k in rows if k != math.inf])
+    if g.size:
+        e = np.array([rows[k]["eta_err"] for k in g], dtype=float)
+        ax.errorbar(g, [rows[k]["eta_mean"] for k in g], yerr=np.where(np.isfinite(e), e, 0.0),
+                    fmt="s", mfc="none", color="k", capsize=2, label="sdrepro (history 0)"
+                    if spread else "sdrepro")
+    if math.inf in rows:
+        hs, err = rows[math.inf]["eta_mean"], rows[math.inf]["eta_err"]
+        err = err if math.isfinite(err) else 0.0
+        for y in (hs - 1.96 * err, hs + 1.96 * err):
+            ax.axhline(y, color="k", linestyle="--", linewidth=0.8)
+        ax.plot([], [], "k--", linewidth=0.8, label=r"$\dot\gamma^*=\infty$ (95% interval)")
+    if spread:
+        draw_ensemble_spread(ax, {x: v for x, v in spread.items() if math.isfinite(x)}, percentiles)
+    ax.plot([p[0] for p in pm], [p[1] for p in pm], "r+", markersize=9, label="paper (stated)")
+    ax.set(xscale="log", yscale="log", xlabel=r"$\dot\gamma$ [s$^{-1}$]", ylabel=r"$\bar\eta$")
+    if table is not None:
+        draw_claim_bands(ax, table, extents_from_claims(claims, on_x=("V4_critical_shear_rate_N25",)))
+    plain_log_ticks(ax)
+    ax.set_title(title, fontsize=9)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)

@@ -66,6 +66,7 @@ __all__ = [
     "rules_in_use",
     "parse_rates",
     "run_sequential",
+    "planned_scenes",
     "analyse_run",
     "continued",
     "write_rows_csv",
@@ -272,6 +273,20 @@ def _rate_scene(spec: SequentialSpec, rate: float, prev_label: str | None) -> di
     return rs.paper_scene(rate, spec.fidelity, n=spec.n, name=f"figure-n{spec.n}-{spec.label(rate)}",
                           disordered=dis, duration=spec.durations[1] if dis else spec.durations[0],
                           **kw)
+
+
+def planned_scenes(spec: SequentialSpec) -> dict[str, dict]:
+    """The scene of every run of ``spec`` before any extension, ``label -> scene dict``
+    in the order run (what :func:`run_sequential` starts; for comparing protocols, e.g.
+    a history's with the single-history path's, by :meth:`sdrepro.scene.Scene.hash`)."""
+    out, prev = {}, None
+    for rate in spec.all_rates:
+        if rate == INF:
+            out[spec.label(INF)] = _hard_sphere_scene(spec)
+        else:
+            out[spec.label(rate)] = _rate_scene(spec, rate, prev)
+            prev = spec.label(rate)
+    return out
 
 
 def _ensure_with_extension(d: dict, run_dir: Path, extend: bool, n: int, t_ordered: float,
