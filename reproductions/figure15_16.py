@@ -76,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="N=rate[,N=rate]: the ordered start's rate [1/s] for these N instead of "
                         "the section 3.4 rule (highest_ordered_rate), e.g. 100=10")
     args = p.parse_args(argv)
+    if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
+        return ens.exit_code
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     bad = [n for n in sizes if n not in po.SIZE_START_RATE]
     if bad:

@@ -54,6 +54,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="which O7 runs to run (default: both with --with-o7, else none: O7 is "
                         "judged from stored runs when both are present)")
     args = p.parse_args(argv)
+    if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
+        return ens.exit_code
     clock, cfg, out = po.Clock(), po.config(args), po.output_dir(args)
     onset = po.run_onset(cfg)
     start, runs, eta0 = onset.start, dict(onset.runs), onset.start.eta0

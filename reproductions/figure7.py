@@ -50,6 +50,8 @@ def plot(rot: po.RotationRun, where: str, out, fidelity: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = po.parser(__doc__.splitlines()[0], "figure7").parse_args(argv)
+    if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
+        return ens.exit_code
     clock, cfg, out = po.Clock(), po.config(args), po.output_dir(args)
     rot = po.run_rotation(cfg)
     verdicts = evaluate_doublet_rotation(

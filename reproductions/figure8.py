@@ -76,6 +76,8 @@ def main(argv: list[str] | None = None) -> int:
     p = po.parser(__doc__.splitlines()[0], "figure8")
     p.add_argument("--no-d4", action="store_true", help="skip the dt = 1e-3 reruns of claim D4")
     args = p.parse_args(argv)
+    if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
+        return ens.exit_code
     clock, cfg, out = po.Clock(), po.config(args), po.output_dir(args)
     growth = po.run_growth(cfg, RATES, d4=not args.no_d4)
     series = {g: (ps.t, ps.delta_y) for g, ps in growth.pairs.items()}

@@ -63,6 +63,8 @@ def plot(fr: po.FourierRun, sp, out, fidelity: str) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     args = po.parser(__doc__.splitlines()[0], "figure9").parse_args(argv)
+    if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
+        return ens.exit_code
     clock, cfg, out = po.Clock(), po.config(args), po.output_dir(args)
     fr = po.run_fourier(cfg)
     verdicts = evaluate_fourier(fr.t, fr.y, windows=fr.windows, claims=load_claims(),

@@ -331,12 +331,16 @@ def canary_task(spec: Mapping) -> dict:
     return {"path": str(path), "started_at": started, "steps": count, "pid": os.getpid()}
 
 
-def history_seeds(base_seed: int, histories: int) -> list[int]:
-    """Seeds of ``histories`` random-start histories: history k uses ``base_seed + k``
-    (history 0 is the single-history path)."""
+def history_seeds(base_seed: int, histories: int, stride: int = 1) -> list[int]:
+    """Seeds of ``histories`` random-start histories: history k uses ``base_seed + stride k``
+    (history 0 is the single-history path). A protocol with m random starts whose base
+    seeds are consecutive (the sequential protocol's 1997 and 1998) uses ``stride = m``,
+    so that no two starts of the ensemble share a seed."""
     if int(histories) < 1:
         raise ValueError(f"histories = {histories}: give at least 1")
-    return [int(base_seed) + k for k in range(int(histories))]
+    if int(stride) < 1:
+        raise ValueError(f"stride = {stride}: give at least 1")
+    return [int(base_seed) + int(stride) * k for k in range(int(histories))]
 
 
 def iter_history_dirs(root: str | Path, histories: int) -> Iterable[Path]:

@@ -3,8 +3,9 @@
 A *history* is one complete protocol run with its own seed of chaos:
 
 * the sequential protocol (paper section 3.1, :mod:`sdrepro.protocols.sequential`):
-  its own random starts, seed = base seed + k for the 0.1 s^-1 start and for the
-  gdot* = inf start (:func:`sequential_history_spec`, :func:`sdrepro.ensemble.history_seeds`);
+  its own random starts, seed = base seed + 2k for the 0.1 s^-1 start (1997, 1999, ...)
+  and for the gdot* = inf start (1998, 2000, ...): every start of the ensemble distinct
+  (:func:`sequential_history_spec`, :func:`sdrepro.ensemble.history_seeds`);
 * the onset protocol (section 3.2, :mod:`sdrepro.protocols.onset`): its own small
   perturbation of the ordered start, normal displacements of the paper's ~1e-10 a
   (section 3.4; ``reference_data/ensemble.toml`` ``[histories] perturbation``) seeded by k
@@ -118,12 +119,16 @@ def refine_critical(rates: Sequence[float]) -> tuple[float, ...]:
 
 def sequential_history_spec(spec, k: int):
     """History k of a :class:`~sdrepro.protocols.sequential.SequentialSpec`: its random
-    starts with seed + k and hs_seed + k (k = 0: ``spec`` itself)."""
+    starts with seed + s k and hs_seed + s k (k = 0: ``spec`` itself). The stride s is
+    |hs_seed - seed| + 1 (2 for the protocol's 1997 and 1998) with hard spheres, else 1,
+    so that no two random starts of an ensemble share a seed (with s = 1 history k's
+    0.1 s^-1 start would be history k-1's gdot* = inf start)."""
     from sdrepro.ensemble import history_seeds
 
     k = _check_k(k)
-    return dataclasses.replace(spec, seed=history_seeds(spec.seed, k + 1)[k],
-                               hs_seed=history_seeds(spec.hs_seed, k + 1)[k])
+    stride = abs(spec.hs_seed - spec.seed) + 1 if spec.hard_spheres else 1
+    return dataclasses.replace(spec, seed=history_seeds(spec.seed, k + 1, stride)[k],
+                               hs_seed=history_seeds(spec.hs_seed, k + 1, stride)[k])
 
 
 def _check_k(k) -> int:

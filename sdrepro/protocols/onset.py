@@ -190,6 +190,9 @@ class OnsetConfig:
         lattice_fallback: at paper/standard fidelity, start from a lattice run when the
             sequential protocol's run is missing (printed and recorded) instead of
             raising :class:`MissingStart`.
+        history: the history (issue 14, :mod:`sdrepro.protocols.histories`): 0 is this
+            protocol as it stands; k >= 1 perturbs every ordered start by history k's
+            ~1e-10 a displacements (section 3.4) and seeds O7's random start O7_SEED + k.
     """
 
     fidelity: str = "standard"
@@ -197,11 +200,14 @@ class OnsetConfig:
     runs: Path | None = None
     quiet: bool = True
     lattice_fallback: bool = False
+    history: int = 0
 
     def __post_init__(self):
         if self.fidelity not in store.FIDELITY:
             raise ValueError(f"fidelity: unknown level {self.fidelity!r}; choose one of "
                              f"{', '.join(FIDELITIES)}")
+        if isinstance(self.history, bool) or not isinstance(self.history, int) or self.history < 0:
+            raise ValueError(f"history: need an integer >= 0, got {self.history!r}")
 
     @property
     def quick(self) -> bool:
@@ -370,8 +376,33 @@ def ordered_eta(run: RunData, skip: float | None = None) -> float:
     return float(np.mean(eta[t >= min(skip, t[-1] / 2)]))
 
 
+def _source(start: RunData) -> dict:
+    """``paper_scene`` keywords of a run starting from ``start``: its final state
+    (``init = "run"``), or a history's perturbed copy of it (an ``.npz``, ``init = "file"``)."""
+    init = "file" if start.path.is_file() else "run"
+    return {"init": init, "path": str(start.path.resolve())}
+
+
+def _for_history(cfg: OnsetConfig, start: OrderedStart) -> OrderedStart:
+    """``start`` for ``cfg.history``: itself for history 0, else its final state with
+    history k's perturbation (:func:`sdrepro.protocols.histories.perturbed_start_file`)."""
+    if cfg.history == 0:
+        return start
+    from sdrepro.protocols import histories
+
+    k = cfg.history
+    path = histories.perturbed_start_file(start.run.path, k, Path(cfg.runs_dir) / "starts", start.n)
+    run = RunData(f"{start.run.name}_h{k:02d}", path, start.run.traj, start.run.t_start,
+                  start.run.wall_s, start.run.reused)
+    scale = histories.history_config()["perturbation"]
+    note = f"{start.note}; history {k}: its final state perturbed by N(0, {scale:g} a) per component"
+    return OrderedStart(run, start.rate, start.n, f"{start.source} + history {k} perturbation",
+                        note, start.eta0)
+
+
 def ordered_start(cfg: OnsetConfig, rate: float = 10.0, n: int = 25) -> OrderedStart:
-    """The ordered start at ``rate`` [1/s] for N particles (module docstring, **Starts**).
+    """The ordered start at ``rate`` [1/s] for N particles (module docstring, **Starts**;
+    perturbed for a history k >= 1, :func:`_for_history`).
 
     Raises:
         MissingStart: paper/standard fidelity, the sequential run is not complete and
@@ -387,8 +418,8 @@ def ordered_start(cfg: OnsetConfig, rate: float = 10.0, n: int = 25) -> OrderedS
         seq = sequential_run(n, rate, cfg.fidelity, cfg.results)
         if store.is_complete(seq):
             run = _data(store.load_run(seq))
-            return OrderedStart(run, rate, n, "sequential", f"sequential protocol run {seq}",
-                                ordered_eta(run))
+            return _for_history(cfg, OrderedStart(run, rate, n, "sequential",
+                                                  f"sequential protocol run {seq}", ordered_eta(run)))
         if not cfg.lattice_fallback:
             raise MissingStart(seq, make_target(n, cfg.fidelity))
         source, note = "lattice fallback", (
@@ -398,7 +429,7 @@ def ordered_start(cfg: OnsetConfig, rate: float = 10.0, n: int = 25) -> OrderedS
     scene = store.paper_scene(rate, cfg.fidelity, n=n, init="lattice", disordered=False,
                               duration=ORDERED_DURATION[cfg.fidelity], name=name)
     run = ensure(cfg.runs_dir, name, scene, cfg.quiet)
-    return OrderedStart(run, rate, n, source, note, ordered_eta(run))
+    return _for_history(cfg, OrderedStart(run, rate, n, source, note, ordered_eta(run)))
 
 
 def onset_of(run: RunData, eta0: float):
@@ -423,9 +454,8 @@ def supercritical(cfg: OnsetConfig, rate: float, start: RunData, n: int = 25,
         extend = duration is None and not cfg.quick
 
     def scene_of(length: float) -> dict:
-        return store.paper_scene(rate, cfg.fidelity, n=n, init="run",
-                                 path=str(start.path.resolve()), disordered=True, name=name,
-                                 duration=length)
+        return store.paper_scene(rate, cfg.fidelity, n=n, **_source(start), disordered=True,
+                                 name=name, duration=length)
 
     length = base
     stored = store.stored_duration(Path(runs) / name)
@@ -453,7 +483,7 @@ def d4_check(cfg: OnsetConfig, rate: float, start: RunData) -> RunData:
     """D4 rerun: AB4 dt = 1e-3, no overlap repulsion, ``D4_DURATIONS`` strain units."""
     n = start.traj.n_particles
     name = f"n{n}_{store.rate_label(rate)}_d4_from_{start.name}"
-    scene = store.paper_scene(rate, cfg.fidelity, n=n, init="run", path=str(start.path.resolve()),
+    scene = store.paper_scene(rate, cfg.fidelity, n=n, **_source(start),
                               disordered=False, name=name,
                               duration=D4_DURATIONS[cfg.fidelity][rate])
     scene["integrator"] = {"name": "ab4", "dt": 1e-3}
@@ -479,16 +509,15 @@ def run_onset(cfg: OnsetConfig, rates: Sequence[float] = ONSET_RATES, *,
 def _o7_scenes(cfg: OnsetConfig, start5: RunData) -> dict:
     long_ordered, long_random = O7_DURATIONS[cfg.fidelity]
     name = f"n25_gdot_10_o7_from_{start5.name}"
-    ordered = (name, store.paper_scene(10.0, cfg.fidelity, init="run",
-                                       path=str(start5.path.resolve()), duration=long_ordered,
-                                       name=name))
+    ordered = (name, store.paper_scene(10.0, cfg.fidelity, **_source(start5),
+                                       duration=long_ordered, name=name))
     # random start with the overlap repulsion on. The paper's rate rule has none at 10 s^-1,
     # but without it our random start jams with overlapping pairs (gaps down to -3.6e-4 a,
     # eta 150-200) at 12-55 s per strain unit; the repulsion is the paper's device against
     # overlaps in disordered states (section 2) and negligible once the layers form (gaps >
     # 0.01, section 3.2 on D4), so it is on here, as for every disordered-regime run.
     name = f"n25_gdot_10_o7_random_repulsion_{cfg.fidelity}"
-    random = (name, store.paper_scene(10.0, cfg.fidelity, init="random", seed=O7_SEED,
+    random = (name, store.paper_scene(10.0, cfg.fidelity, init="random", seed=O7_SEED + cfg.history,
                                       duration=long_random, name=name, disordered=True))
     return {"ordered_start": ordered, "random_start": random}
 
@@ -783,7 +812,8 @@ def run_sizes(cfg: OnsetConfig, sizes: Sequence[int],
 # ----------------------------------------------------------------------------- scripts
 def parser(description: str, figure: str) -> argparse.ArgumentParser:
     """The onset scripts' common options: ``--fidelity``, ``--results``, ``--runs``,
-    ``--out``, ``--lattice-start``, ``--quiet``, ``--no-plot``."""
+    ``--out``, ``--lattice-start``, ``--quiet``, ``--no-plot``, and the ensemble options
+    ``--histories``, ``--scheduler``, ``--workers`` (:func:`dispatch_histories`)."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--fidelity", choices=FIDELITIES, default="standard")
     p.add_argument("--results", default=None,
@@ -801,13 +831,29 @@ def parser(description: str, figure: str) -> argparse.ArgumentParser:
                    help="engine progress bars (the default)")
     p.add_argument("--quiet", dest="verbose", action="store_false", help="no progress bars")
     p.add_argument("--no-plot", action="store_true")
+    from sdrepro.protocols import histories
+
+    histories.add_history_options(p)
     return p
 
 
 def config(args) -> OnsetConfig:
     """:class:`OnsetConfig` of parsed :func:`parser` arguments."""
     return OnsetConfig(args.fidelity, args.results, None if args.runs is None else Path(args.runs),
-                       not args.verbose, args.lattice_start)
+                       not args.verbose, args.lattice_start, getattr(args, "history", None) or 0)
+
+
+def dispatch_histories(args, argv, script):
+    """The ensemble path of an onset script (``--histories K >= 2``: K perturbation
+    histories, :func:`sdrepro.protocols.histories.dispatch`, each with its own run store);
+    None for the single-history path."""
+    from sdrepro.protocols import histories
+
+    try:
+        return histories.dispatch(args, argv, script=script, figure=args.figure, onset_runs=True)
+    except ValueError as exc:  # bad --histories / --workers / --scheduler: before any work
+        print(f"{Path(script).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
 
 
 def output_dir(args) -> Path:
