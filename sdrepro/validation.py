@@ -535,7 +535,63 @@ def collect_report(results_dir: str | Path) -> str:
                         f"| {_cell(one_line(v.get('reason', '')))} |")
     rows += ["", "Values and reasons in full: "
              + (", ".join(f"`{p.parent.name}/{p.name}`" for p, _, _ in tables) or "(no verdicts found)") + "."]
+    rows += _ensemble_report(results_dir, {p.parent.name: v for p, _, v in tables})
     return "\n".join(rows) + "\n"
+
+
+#: Folder of the ensembles under the results root (sdrepro.protocols.histories.ENSEMBLE_FOLDER).
+ENSEMBLE_FOLDER = "ensemble"
+
+
+def _ensemble_report(results_dir: Path, single: dict) -> list[str]:
+    """The report's ensemble section (issue 14): for each ``ensemble/<result>/verdicts.json``
+    (:func:`sdrepro.ensemble.ensemble_table`), one row per claim with the single-history
+    verdict of ``<result>/verdicts.json`` beside the ensemble's median, 16-84 % interval,
+    pass fraction, verdict and history-dependent flag; then the critical-rate
+    distributions (V4, Z3: the fraction of histories whose critical rate is each rate,
+    and the fraction disordering at each rate). Nothing when there is no ensemble."""
+    paths = sorted((results_dir / ENSEMBLE_FOLDER).glob("*/verdicts.json"))
+    if not paths:
+        return []
+    rows = ["", "## Ensembles", "",
+            "Verdicts over K histories (`reference_data/ensemble.toml`: pass when the band holds "
+            "the median and at least half the histories pass; history-dependent when the pass "
+            "fraction is in [0.2, 0.8]), beside the single-history verdict of the same result.", "",
+            "| result | claim | single history | ours (single) | K | median | 16-84 % | pass fraction "
+            "| ensemble | history-dependent |",
+            "|---|---|---|---|---:|---|---|---:|---|---|"]
+    dists = []
+    for path in paths:
+        data = json.loads(path.read_text())
+        name = path.parent.name
+        one = single.get(name, {})
+        for cid, v in (data.get("verdicts") or {}).items():
+            s1 = one.get(cid, {})
+            interval = v.get("interval")
+            cell = "" if not interval else f"[{short_value(interval[0])}, {short_value(interval[1])}]"
+            med = v.get("median")
+            if med is None and v.get("per_key"):
+                med = {k: s["median"] for k, s in v["per_key"].items() if s}
+            frac = v.get("pass_fraction")
+            rows.append(f"| {name} | {cid} | {s1.get('verdict', '—')} | {_cell(short_value(s1.get('value')))} "
+                        f"| {v.get('histories', '')} | {_cell(short_value(med))} | {cell} "
+                        f"| {'' if frac is None else f'{frac:.2f}'} | {v.get('verdict')} "
+                        f"| {'yes' if v.get('history_dependent') else 'no'} |")
+            if v.get("distribution"):
+                dists.append((name, cid, v["distribution"]))
+    for name, cid, d in dists:
+        grid = d["grid"]
+        rows += ["", f"### {name}: {cid} over {d['histories']} histories", "",
+                 "| rate [1/s] | " + " | ".join(f"{g:g}" for g in grid) + " | none |",
+                 "|---|" + "---:|" * (len(grid) + 1),
+                 "| critical rate (fraction of histories) | "
+                 + " | ".join(f"{d['critical_fraction'].get(f'{g:g}', 0.0):.2f}" for g in grid)
+                 + f" | {d['none_fraction']:.2f} |",
+                 "| run disorders (fraction of histories) | "
+                 + " | ".join(f"{d['disordering_fraction'][f'{g:g}']:.2f}" if f"{g:g}" in d["disordering_fraction"]
+                              else "" for g in grid) + " | |"]
+    rows += ["", "Ensembles in full: " + ", ".join(f"`{ENSEMBLE_FOLDER}/{p.parent.name}/{p.name}`" for p in paths) + "."]
+    return rows
 
 
 def short_value(value: Any, digits: int = 4) -> str:

@@ -6,6 +6,9 @@ import signal
 import threading
 import time
 
+from pathlib import Path
+
+import numpy as np
 import pytest
 
 from sdrepro.ensemble import (ClusterSpec, EnsembleRule, canary_task, ensemble_table, ensemble_verdict,
@@ -80,6 +83,9 @@ def test_bad_input_is_refused_before_any_work():
     with pytest.raises(ValueError, match="histories"):
         history_seeds(7, 0)
     assert history_seeds(7, 3) == [7, 8, 9]
+    assert history_seeds(7, 3, stride=2) == [7, 9, 11]
+    with pytest.raises(ValueError, match="stride"):
+        history_seeds(7, 3, stride=0)
 
 
 def test_canary_resumes_from_its_checkpoint(tmp_path):
@@ -87,6 +93,159 @@ def test_canary_resumes_from_its_checkpoint(tmp_path):
     path.write_text("3")
     out = canary_task({"path": str(path), "steps": 5, "delay": 0.0})
     assert out["started_at"] == 3 and out["steps"] == 5 and path.read_text() == "5"
+
+
+# --------------------------------------------------------------------- histories
+def _hashes(spec, folder):
+    from sdrepro.protocols import sequential as sq
+    from sdrepro.scene import Scene
+
+    return {label: Scene.from_dict(d, base_dir=folder / "runs" / label).hash()
+            for label, d in sq.planned_scenes(spec).items()}
+
+
+def test_history_zero_is_the_single_history_path(tmp_path):
+    """History 0 runs today's scenes (same hashes, so the run store reuses today's runs
+    bit for bit); history k >= 1 differs only in its two random starts' seeds, none shared."""
+    from sdrepro.protocols import histories as hs, sequential as sq
+
+    spec = sq.figure3_spec("quick")
+    # a continuation's source is "../<previous label>", relative to its run folder (the
+    # hash holds it resolved): the same scene dicts give the same runs in any folder
+    assert sq.planned_scenes(hs.sequential_history_spec(spec, 0)) == sq.planned_scenes(spec)
+    today = _hashes(spec, tmp_path)
+    assert _hashes(hs.sequential_history_spec(spec, 0), tmp_path) == today
+    assert len(today) == len(sq.QUICK_RATES) + 1
+    seeds = set()
+    for k in range(4):
+        sk = hs.sequential_history_spec(spec, k)
+        seeds |= {sk.seed, sk.hs_seed}
+        hk = _hashes(sk, tmp_path)
+        if k:
+            differ = {label for label in today if hk[label] != today[label]}
+            # the two random starts differ; every run after the first continues from it
+            # (the run store tells them apart by their source's fingerprint, not the hash)
+            assert differ == {"gdot_0p1", "gdot_inf"}
+    assert seeds == set(range(1997, 2005))  # 8 starts, 8 seeds
+    with pytest.raises(ValueError, match="history"):
+        hs.sequential_history_spec(spec, -1)
+
+
+def test_layout_and_refined_grid(tmp_path):
+    from sdrepro.protocols import histories as hs, sequential as sq
+
+    assert hs.history_dir("figure3", "quick", 3, tmp_path) == tmp_path / "ensemble" / "figure3-quick" / "h03"
+    assert hs.history_dir("figure3", "standard", 0, tmp_path) == tmp_path / "ensemble" / "figure3" / "h00"
+    assert hs.onset_runs_dir("quick", 1, tmp_path) == tmp_path / "ensemble" / "onset_runs-quick" / "h01"
+    r = hs.refine_critical(sq.QUICK_RATES)
+    assert list(r) == sorted(r) and {10.0, 11.0, 12.0, 13.0, 14.0, 15.0} <= set(r) and set(sq.QUICK_RATES) <= set(r)
+    assert len(r) == len(sq.QUICK_RATES) + 3
+
+
+def test_perturbation_is_the_papers_level_and_seeded_by_the_history():
+    from sdrepro.engine import lattice_positions
+    from sdrepro.protocols import histories as hs
+
+    x = lattice_positions(25, 10.302)
+    assert np.array_equal(hs.perturbed_positions(x, 0), x)       # history 0: unperturbed
+    d1 = hs.perturbed_positions(x, 1) - x
+    assert 0.5e-10 < d1.std() < 2e-10 and np.abs(d1).max() < 1e-9   # section 3.4's O(1e-10)
+    assert np.array_equal(hs.perturbed_positions(x, 1) - x, d1)  # reproducible
+    assert not np.allclose(hs.perturbed_positions(x, 2) - x, d1, atol=1e-12)
+    assert hs.history_config()["perturbation"] == 1e-10
+
+
+def test_options_are_checked_and_stripped():
+    import argparse
+
+    from sdrepro.protocols import histories as hs
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--fidelity")
+    hs.add_history_options(p)
+    for bad, match in ((["--histories", "0"], "histories"), (["--histories", "2", "--workers", "0"], "workers"),
+                       (["--workers", "2"], "--histories K >= 2"), (["--histories", "2", "--scheduler", "nowhere"],
+                                                                     "scheduler")):
+        with pytest.raises(ValueError, match=match):
+            hs.check_history_options(p.parse_args(bad))
+    assert hs.dispatch(p.parse_args([]), [], script="x.py", figure="f") is None   # K = 1: today's path
+    argv = ["--fidelity", "quick", "--histories", "4", "--workers=2", "--out", "o", "--quiet"]
+    assert hs._strip(argv, hs._OPTIONS) == ["--fidelity", "quick", "--quiet"]
+
+
+def test_critical_rate_distribution():
+    from sdrepro.protocols import histories as hs
+
+    inf = float("inf")
+    dis = [{10.0: False, 11.0: True, 12.0: True}, {10.0: False, 11.0: False, 12.0: True},
+           {10.0: False, 11.0: False, 12.0: False}, {10.0: False, 11.0: True, 12.0: True}]
+    d = hs.critical_rate_distribution([11.0, 12.0, inf, 11.0], dis)
+    assert d["grid"] == [10.0, 11.0, 12.0] and d["histories"] == 4
+    assert d["critical_fraction"] == {"10": 0.0, "11": 0.5, "12": 0.25} and d["none_fraction"] == 0.25
+    assert d["disordering_fraction"] == {"10": 0.0, "11": 0.5, "12": 0.75}
+    with pytest.raises(ValueError, match="one entry per history"):
+        hs.critical_rate_distribution([11.0], dis)
+
+
+def test_report_puts_single_and_ensemble_verdicts_side_by_side(tmp_path):
+    import json
+
+    from sdrepro.validation import VerdictTable, collect_report, judge
+
+    cid = "S3_critical_shear_rate"
+    (tmp_path / "fig-quick").mkdir()
+    VerdictTable("fig", [judge(cid, 60.0, claims=CLAIMS, deviations={})]).write_json(tmp_path / "fig-quick" / "verdicts.json")
+    table = ensemble_table("fig", [{"verdicts": {cid: _v(x, "pass" if 32 <= x <= 48 else "miss")}}
+                                   for x in (40.0, 41.0, 60.0)], rule=RULE, claims=CLAIMS, deviations={})
+    table["verdicts"][cid]["distribution"] = {"grid": [40.0, 60.0], "values": [40.0, 41.0, 60.0],
+                                              "critical_fraction": {"40": 1 / 3, "60": 1 / 3},
+                                              "none_fraction": 0.0, "disordering_fraction": {"40": 0.5},
+                                              "histories": 3}
+    (tmp_path / "ensemble" / "fig-quick").mkdir(parents=True)
+    (tmp_path / "ensemble" / "fig-quick" / "verdicts.json").write_text(json.dumps(table))
+    report = collect_report(tmp_path)
+    assert "## Ensembles" in report
+    row = next(line for line in report.splitlines() if line.startswith(f"| fig-quick | {cid} | miss"))
+    cells = [c.strip() for c in row.split("|")[1:-1]]
+    assert cells[3] == "60" and cells[4] == "3" and cells[5] == "41" and cells[7] == "0.67"
+    assert cells[8] == "pass" and cells[9] == "yes"
+    assert f"### fig-quick: {cid} over 3 histories" in report
+    assert "| critical rate (fraction of histories) | 0.33 | 0.33 | 0.00 |" in report
+    assert "ensemble/" not in collect_report(tmp_path / "fig-quick")   # no ensemble: no section
+
+
+@pytest.mark.reproduction
+def test_quick_ensemble_of_two_histories_on_two_workers(tmp_path):
+    """figure3.py --histories 2 --workers 2 at quick fidelity with short runs: each
+    history in its folder with its own seeds, history 0 on today's scenes, the ensemble
+    table in the issue's layout, the figure with the spread."""
+    import json
+    import runpy
+
+    script = Path(__file__).resolve().parents[1] / "reproductions" / "figure3.py"
+    main = runpy.run_path(str(script))["main"]
+    argv = ["--fidelity", "quick", "--results", str(tmp_path), "--rates", "0.1,10", "--no-hard-spheres",
+            "--duration-ordered", "1", "--quiet", "--histories", "2", "--workers", "2"]
+    assert main(argv) in (0, 1)
+    folder = tmp_path / "ensemble" / "figure3-quick"
+    table = json.loads((folder / "verdicts.json").read_text())
+    v1 = table["verdicts"]["V1_eta_0p1"]
+    assert v1["histories"] == 2 and len(v1["values"]) == 2 and v1["values"][0] != v1["values"][1]
+    assert set(v1) >= {"median", "interval", "values", "pass_fraction", "histories", "verdict", "reason"}
+    assert table["verdicts"]["V2_eta_1"]["verdict"] == "not run"
+    assert (folder / "figure3.png").is_file() and len(table["eta_bar"]["0.1"]) == 2
+    assert "distribution" in table["verdicts"]["V4_critical_shear_rate_N25"]
+    for k, seed in ((0, 1997), (1, 1998)):       # no hard spheres: stride 1
+        h = json.loads((folder / f"h{k:02d}" / "verdicts.json").read_text())
+        assert h["meta"]["history"] == k and h["meta"]["seeds"][0] == seed
+        assert h["verdicts"]["V1_eta_0p1"]["value"] == v1["values"][k]
+    from sdrepro.protocols import sequential as sq
+
+    spec = sq.SequentialSpec("quick", (0.1, 10.0), hard_spheres=False, duration_ordered=1.0)
+    today = _hashes(spec, folder / "h00")   # what figure3.py --histories 1 runs, in h00's place
+    for label in ("gdot_0p1", "gdot_10"):
+        meta = json.loads((folder / "h00" / "runs" / label / "metadata.json").read_text())
+        assert meta["scene_hash"] == today[label]
 
 
 @pytest.mark.reproduction

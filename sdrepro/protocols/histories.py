@@ -53,6 +53,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 
 from sdrepro import paths
+from sdrepro.validation import ENSEMBLE_FOLDER
 
 __all__ = [
     "ENSEMBLE_FOLDER",
@@ -74,8 +75,6 @@ __all__ = [
     "critical_rate_distribution",
 ]
 
-#: Folder of the ensembles under the results root.
-ENSEMBLE_FOLDER = "ensemble"
 #: The options :func:`add_history_options` adds (stripped from a history's command line).
 _OPTIONS = ("--histories", "--scheduler", "--workers", "--history", "--out", "--runs")
 
