@@ -139,3 +139,26 @@ bench-baseline: install
 	    echo "bench-baseline: $$f -> $(BENCH_BASELINE)"; cp "$$f" $(BENCH_BASELINE)
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --machine benchmarks/baseline/MACHINE.md
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --readme README.md
+
+## Ensembles (issue 14): figure 3's sequential protocol over ENSEMBLE_K histories (own random
+## starts, seeds 1997 + 2k / 1998 + 2k) on a dask LocalCluster (ENSEMBLE_WORKERS, default one
+## per core) or a running scheduler (ENSEMBLE_SCHEDULER=tcp://host:8786); histories under
+## results/ensemble/figure3[-<fidelity>]/h<kk>/, the ensemble verdicts in its verdicts.json.
+## ENSEMBLE_FLAGS=--refine-critical adds 11, 13, 14 1/s (V4 on a 1 1/s grid; folder
+## figure3-refined). `make ensemble-onset`: figures 6, 8, 9's claims over ONSET_K perturbation
+## histories of the onset protocol (1e-10 a displacements of the ordered start).
+ENSEMBLE_K ?= 8
+ENSEMBLE_FIDELITY ?= standard
+ENSEMBLE_WORKERS ?=
+ENSEMBLE_SCHEDULER ?=
+ENSEMBLE_FLAGS ?=
+ONSET_K ?= 4
+ENSEMBLE_OPTS = --fidelity $(ENSEMBLE_FIDELITY) $(if $(ENSEMBLE_WORKERS),--workers $(ENSEMBLE_WORKERS)) \
+    $(if $(ENSEMBLE_SCHEDULER),--scheduler $(ENSEMBLE_SCHEDULER))
+.PHONY: ensemble ensemble-onset
+ensemble: install
+	$(VPY) reproductions/figure3.py $(ENSEMBLE_OPTS) --histories $(ENSEMBLE_K) $(ENSEMBLE_FLAGS)
+
+ensemble-onset: install
+	status=0; for f in figure6 figure8 figure9_10; do \
+	    $(VPY) reproductions/$$f.py $(ENSEMBLE_OPTS) --histories $(ONSET_K) --quiet || status=1; done; exit $$status

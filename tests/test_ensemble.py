@@ -215,6 +215,44 @@ def test_report_puts_single_and_ensemble_verdicts_side_by_side(tmp_path):
 
 
 @pytest.mark.reproduction
+def test_onset_history_starts_from_the_perturbed_ordered_state(tmp_path):
+    """History k >= 1 of the onset protocol: the ordered start's final state plus its
+    1e-10 a displacements, as a file start (strain 0: the final strain must be whole);
+    history 0 is the start itself."""
+    from sdrepro import io as sdio, runs as rs
+    from sdrepro.driver import build_initial_state
+    from sdrepro.protocols import histories as hs, onset as po
+    from sdrepro.scene import Scene
+
+    d = rs.paper_scene(10.0, "quick", init="lattice", disordered=False, duration=1.0, name="start")
+    res = rs.ensure_run(d, tmp_path / "start", progress=False)
+    x = sdio.load_final_positions(res.run_dir, 25)
+    path = hs.perturbed_start_file(res.run_dir, 1, tmp_path / "starts", 25)
+    with np.load(path) as z:
+        dx = z["positions"] - x
+    assert 0.5e-10 < dx.std() < 2e-10
+    with pytest.raises(ValueError, match="unperturbed"):
+        hs.perturbed_start_file(res.run_dir, 0, tmp_path / "starts", 25)
+    run = po._data(res)
+    start = po.OrderedStart(run, 10.0, 25, "lattice (quick fidelity)", "n", po.ordered_eta(run))
+    assert po._for_history(po.OnsetConfig("quick", runs=tmp_path), start) is start
+    s1 = po._for_history(po.OnsetConfig("quick", runs=tmp_path, history=1), start)
+    assert s1.run.path == path and "history 1" in s1.source and s1.eta0 == start.eta0
+    kw = po._source(s1.run)
+    assert kw["init"] == "file" and po._source(start.run)["init"] == "run"
+    scene = Scene.from_dict(rs.paper_scene(12.0, "quick", **kw, disordered=True, duration=1.0))
+    state = build_initial_state(scene)
+    h = scene.box.hx                                  # square cell, strain 0: periodic in x and y
+    dd = np.asarray(state.positions) - x
+    assert state.strain == 0.0 and np.max(np.abs(dd - h * np.round(dd / h))) < 1e-9
+    with pytest.raises(ValueError, match="history"):
+        po.OnsetConfig("quick", history=-1)
+    short = rs.ensure_run(dict(d, duration=0.55, name="short"), tmp_path / "short", progress=False)
+    with pytest.raises(ValueError, match="whole Lees-Edwards period"):
+        hs.perturbed_start_file(short.run_dir, 1, tmp_path / "starts", 25)
+
+
+@pytest.mark.reproduction
 def test_quick_ensemble_of_two_histories_on_two_workers(tmp_path):
     """figure3.py --histories 2 --workers 2 at quick fidelity with short runs: each
     history in its folder with its own seeds, history 0 on today's scenes, the ensemble
