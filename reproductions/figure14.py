@@ -31,7 +31,7 @@ from sdrepro import runs as rs  # noqa: E402
 from sdrepro.evaluate import evaluate_size_study  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
-from sdrepro.protocols import sequential as sq, system_size as zs  # noqa: E402
+from sdrepro.protocols import histories as hs, sequential as sq, system_size as zs  # noqa: E402
 from sdrepro.validation import VerdictTable  # noqa: E402
 
 
@@ -69,17 +69,21 @@ def main(argv: list[str] | None = None) -> int:
                    help="run nothing: each N's sequence up to its first rate without a "
                         "complete stored run (a report while long runs go on elsewhere)")
     p.add_argument("--quiet", action="store_true")
+    hs.add_history_options(p)
     args = p.parse_args(argv)
+    z3 = lambda e: hs.add_critical_distribution(  # noqa: E731 - Z3 over the histories
+        e, "Z3_critical_N36", [hs.size_study_disorder(h / "figure14.csv") for h in e.history_dirs])
+    if (ens := hs.dispatch_or_exit(args, argv, __file__, "figure14", finish=z3)) is not None:
+        return ens.exit_code
     t0 = time.perf_counter()
     try:
         spec = zs.SystemSizeSpec(args.fidelity, zs.parse_sizes(args.sizes), args.max_rate,
-                                 args.stored_only)
+                                 args.stored_only, args.history or 0)
     except ValueError as exc:
         print(f"figure14.py: error: {exc}", file=sys.stderr)
         return 2
     out = Path(args.out).resolve() if args.out else figure_dir("figure14", args.fidelity, args.results)
-    runs_from = Path(args.runs_from).resolve() if args.runs_from else \
-        figure_dir("figure3", args.fidelity, args.results)
+    runs_from = hs.figure3_runs(args)
     try:
         res = zs.run_system_size(spec, out, runs_from, progress=not args.quiet)
     except rs.RunFailed as exc:

@@ -40,7 +40,7 @@ from sdrepro.analysis import microstructure as micro  # noqa: E402
 from sdrepro.evaluate import evaluate_microstructure  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
-from sdrepro.protocols import sequential as sq  # noqa: E402
+from sdrepro.protocols import histories as hs, sequential as sq  # noqa: E402
 from sdrepro.validation import VerdictTable, atomic_write_text, load_rules  # noqa: E402
 
 INF = math.inf
@@ -54,15 +54,18 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", default=None, help="this figure's folder (overrides --results)")
     p.add_argument("--runs-from", default=None, help="figure 3's folder (its runs/)")
     p.add_argument("--quiet", action="store_true")
+    hs.add_history_options(p)
     args = p.parse_args(argv)
+    if (ens := hs.dispatch_or_exit(args, argv, __file__, "figure4")) is not None:
+        return ens.exit_code
     t0 = time.perf_counter()
-    runs_from = Path(args.runs_from).resolve() if args.runs_from else \
-        figure_dir("figure3", args.fidelity, args.results)
+    runs_from = hs.figure3_runs(args)
     out = Path(args.out).resolve() if args.out else figure_dir("figure4", args.fidelity, args.results)
     length = sq.g3_length(args.fidelity)
     g3_run = None
     try:
-        res = sq.run_sequential(sq.figure3_spec(args.fidelity, upto=15.0), runs_from,
+        res = sq.run_sequential(hs.sequential_history_spec(sq.figure3_spec(args.fidelity, upto=15.0),
+                                                    args.history or 0), runs_from,
                                 progress=not args.quiet)
         trajs = {g: res.runs[g].trajectory for g in PANEL_RATES}
         if length:

@@ -127,6 +127,9 @@ def test_history_zero_is_the_single_history_path(tmp_path):
             # (the run store tells them apart by their source's fingerprint, not the hash)
             assert differ == {"gdot_0p1", "gdot_inf"}
     assert seeds == set(range(1997, 2005))  # 8 starts, 8 seeds
+    # figures 4, 5 and 14's N = 25 (no hard spheres) take figure 3's history k: same seed
+    assert hs.sequential_history_spec(sq.figure3_spec("quick", hard_spheres=False), 3).seed == \
+        hs.sequential_history_spec(spec, 3).seed == 2003
     with pytest.raises(ValueError, match="history"):
         hs.sequential_history_spec(spec, -1)
 
@@ -273,7 +276,7 @@ def test_quick_ensemble_of_two_histories_on_two_workers(tmp_path):
     assert table["verdicts"]["V2_eta_1"]["verdict"] == "not run"
     assert (folder / "figure3.png").is_file() and len(table["eta_bar"]["0.1"]) == 2
     assert "distribution" in table["verdicts"]["V4_critical_shear_rate_N25"]
-    for k, seed in ((0, 1997), (1, 1998)):       # no hard spheres: stride 1
+    for k, seed in ((0, 1997), (1, 1999)):
         h = json.loads((folder / f"h{k:02d}" / "verdicts.json").read_text())
         assert h["meta"]["history"] == k and h["meta"]["seeds"][0] == seed
         assert h["verdicts"]["V1_eta_0p1"]["value"] == v1["values"][k]

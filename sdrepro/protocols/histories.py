@@ -71,8 +71,14 @@ __all__ = [
     "run_script_history",
     "Ensemble",
     "dispatch",
+    "dispatch_or_exit",
+    "figure3_runs",
     "read_rows_csv",
     "critical_rate_distribution",
+    "add_critical_distribution",
+    "sequential_ensemble_entries",
+    "size_study_disorder",
+    "stored_spread",
 ]
 
 #: The options :func:`add_history_options` adds (stripped from a history's command line).
@@ -110,6 +116,11 @@ def onset_runs_dir(fidelity: str, k: int, results=None) -> Path:
 
 
 # ----------------------------------------------------------------------------- sequential
+#: Seed step between histories of the sequential protocol: its two random starts (0.1
+#: s^-1 and gdot* = inf) have consecutive base seeds (1997, 1998).
+SEED_STRIDE = 2
+
+
 def refine_critical(rates: Sequence[float]) -> tuple[float, ...]:
     """``rates`` with the refined critical grid (``[histories] refined_critical_rates``:
     10, 11, ..., 15 1/s) inserted, increasing."""
@@ -118,14 +129,15 @@ def refine_critical(rates: Sequence[float]) -> tuple[float, ...]:
 
 def sequential_history_spec(spec, k: int):
     """History k of a :class:`~sdrepro.protocols.sequential.SequentialSpec`: its random
-    starts with seed + s k and hs_seed + s k (k = 0: ``spec`` itself). The stride s is
-    |hs_seed - seed| + 1 (2 for the protocol's 1997 and 1998) with hard spheres, else 1,
-    so that no two random starts of an ensemble share a seed (with s = 1 history k's
-    0.1 s^-1 start would be history k-1's gdot* = inf start)."""
+    starts with seed + s k and hs_seed + s k (k = 0: ``spec`` itself), s =
+    :data:`SEED_STRIDE`, whether or not the spec runs hard spheres (figure 14's N = 25
+    and figures 4, 5 reuse figure 3's history k), so that no two random starts of an
+    ensemble share a seed (with s = 1 history k's 0.1 s^-1 start would be history k-1's
+    gdot* = inf start)."""
     from sdrepro.ensemble import history_seeds
 
     k = _check_k(k)
-    stride = abs(spec.hs_seed - spec.seed) + 1 if spec.hard_spheres else 1
+    stride = SEED_STRIDE
     return dataclasses.replace(spec, seed=history_seeds(spec.seed, k + 1, stride)[k],
                                hs_seed=history_seeds(spec.hs_seed, k + 1, stride)[k])
 
@@ -364,6 +376,30 @@ def dispatch(args, argv: Sequence[str] | None, *, script: str | Path, figure: st
     return ens
 
 
+def dispatch_or_exit(args, argv, script, figure: str, **kw) -> Ensemble | None:
+    """:func:`dispatch`, a bad ensemble option ending the script with exit status 2 and
+    the message (before any work)."""
+    try:
+        if getattr(args, "runs_from", None) and (args.histories > 1 or args.history is not None):
+            raise ValueError("--runs-from: each history reads its own figure-3 history "
+                             "(results/ensemble/figure3[-<fidelity>]/h<kk>); drop --runs-from")
+        return dispatch(args, argv, script=script, figure=figure, **kw)
+    except ValueError as exc:
+        print(f"{Path(script).name}: error: {exc}", file=sys.stderr)
+        raise SystemExit(2) from None
+
+
+def figure3_runs(args) -> Path:
+    """Where a figure that reuses figure 3's runs (figures 4, 5, 14's N = 25) finds them:
+    history k's figure-3 folder inside a history task, else ``--runs-from``, else figure
+    3's folder."""
+    if args.history is not None:
+        return history_dir("figure3", args.fidelity, args.history, args.results)
+    if getattr(args, "runs_from", None):
+        return Path(args.runs_from).resolve()
+    return paths.figure_dir("figure3", args.fidelity, args.results)
+
+
 # ----------------------------------------------------------------------------- figure 3
 def read_rows_csv(path: str | Path) -> dict[float, dict]:
     """The per-rate rows of a figure-3 CSV (:func:`sdrepro.protocols.sequential.write_rows_csv`):
@@ -426,18 +462,41 @@ def sequential_ensemble_entries(ens: Ensemble, csv_name: str = "figure3.csv",
     rates = sorted({g for r in rows for g in r})
     spread = {g: [r[g]["eta_mean"] for r in rows if g in r] for g in rates}
     ens.table["eta_bar"] = {f"{g:g}": v for g, v in spread.items()}
-    entry = ens.table["verdicts"].get(critical_claim)
-    if entry is not None:
-        values, dis = [], []
-        for h, r in zip(ens.history_dirs, rows):
-            v = json.loads((h / "verdicts.json").read_text())["verdicts"].get(critical_claim, {})
-            if v.get("verdict") in (None, "not run"):
-                continue
-            values.append(float(v["value"]))
-            dis.append({g: bool(x["disordered"]) for g, x in r.items() if math.isfinite(g)})
-        if values:
-            entry["distribution"] = critical_rate_distribution(values, dis)
+    add_critical_distribution(ens, critical_claim, [
+        {g: bool(x["disordered"]) for g, x in r.items() if math.isfinite(g)} for r in rows])
     return spread
+
+
+def add_critical_distribution(ens: Ensemble, claim_id: str,
+                              disordered: Sequence[Mapping[float, bool]]) -> dict | None:
+    """Put :func:`critical_rate_distribution` of ``claim_id`` (V4, Z3) under
+    ``ens.table["verdicts"][claim_id]["distribution"]``: the histories' critical rates
+    (the values of their verdicts) and ``disordered`` (one rate -> disordered mapping per
+    history, in history order). Histories where the claim was not run are left out."""
+    entry = ens.table["verdicts"].get(claim_id)
+    if entry is None:
+        return None
+    values, dis = [], []
+    for h, d in zip(ens.history_dirs, disordered):
+        v = json.loads((h / "verdicts.json").read_text())["verdicts"].get(claim_id, {})
+        if v.get("verdict") in (None, "not run"):
+            continue
+        values.append(float(v["value"]))
+        dis.append(d)
+    if values:
+        entry["distribution"] = critical_rate_distribution(values, dis)
+        return entry["distribution"]
+    return None
+
+
+def size_study_disorder(path: str | Path, n: int = 36) -> dict[float, bool]:
+    """rate -> disordered of N's sequential runs in a figure-14 CSV (Z3's input)."""
+    out = {}
+    with open(path, newline="") as fh:
+        for r in csv.DictReader(fh):
+            if int(float(r["N"])) == n and r["start"] == "sequential":
+                out[float(r["gdot"])] = r["disordered"] == "True"
+    return out
 
 
 def stored_spread(figure: str, fidelity: str, results=None) -> dict | None:

@@ -849,11 +849,7 @@ def dispatch_histories(args, argv, script):
     None for the single-history path."""
     from sdrepro.protocols import histories
 
-    try:
-        return histories.dispatch(args, argv, script=script, figure=args.figure, onset_runs=True)
-    except ValueError as exc:  # bad --histories / --workers / --scheduler: before any work
-        print(f"{Path(script).name}: error: {exc}", file=sys.stderr)
-        raise SystemExit(2) from None
+    return histories.dispatch_or_exit(args, argv, script, args.figure, onset_runs=True)
 
 
 def output_dir(args) -> Path:

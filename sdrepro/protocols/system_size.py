@@ -39,6 +39,8 @@ from pathlib import Path
 from typing import Callable
 
 from sdrepro import runs as rs
+from sdrepro.ensemble import history_seeds
+from sdrepro.protocols import histories
 from sdrepro.protocols.sequential import (SequentialResult, SequentialSpec, analyse_run,
                                           figure3_spec, run_sequential)
 from sdrepro.validation import load_rules
@@ -94,15 +96,21 @@ class SystemSizeSpec:
         sizes: the N to include (subset of :data:`SIZES`).
         max_rate: stop each N's sequence at this rate [1/s] (a partial study; None: all).
         stored_only: run nothing (module docstring).
+        history: the history (:mod:`sdrepro.protocols.histories`): 0 is the study as it
+            stands; k >= 1 starts N = 36, 81, 100 from seed SEEDS[N] + 2k and takes N = 25
+            from figure 3's history k (:func:`~sdrepro.protocols.histories.sequential_history_spec`).
     """
 
     fidelity: str
     sizes: tuple[int, ...] = SIZES
     max_rate: float | None = None
     stored_only: bool = False
+    history: int = 0
 
     def __post_init__(self):
         rs.get_fidelity(self.fidelity)
+        if isinstance(self.history, bool) or not isinstance(self.history, int) or self.history < 0:
+            raise ValueError(f"history: need an integer >= 0, got {self.history!r}")
         sizes = tuple(int(n) for n in self.sizes)
         if not sizes or not set(sizes) <= set(SIZES):
             raise ValueError(f"sizes: choose from {SIZES}, got {self.sizes!r}")
@@ -160,7 +168,8 @@ def run_system_size(spec: SystemSizeSpec, folder, n25_folder, *, progress: bool 
     history: dict[tuple, rs.RunResult] = {}
     if 25 in spec.sizes:
         # figure 3's sequence (its disorder rule, gdot > 10, is repulsion from 12 on its rates)
-        seq = figure3_spec(spec.fidelity, hard_spheres=False)
+        seq = histories.sequential_history_spec(figure3_spec(spec.fidelity, hard_spheres=False),
+                                                spec.history)
         rates = stored_prefix(n25_folder, seq.rates, "gdot") if spec.stored_only else seq.rates
         if rates:
             sequences[25] = run_sequential(dataclasses.replace(seq, rates=rates), n25_folder,
@@ -176,7 +185,9 @@ def run_system_size(spec: SystemSizeSpec, folder, n25_folder, *, progress: bool 
         if not rates:
             continue
         seq = SequentialSpec(spec.fidelity, rates, n=n, hard_spheres=False,
-                             disordered_from=repulsion_from, seed=SEEDS[n], first_init=first,
+                             disordered_from=repulsion_from,
+                             seed=history_seeds(SEEDS[n], spec.history + 1, histories.SEED_STRIDE)[-1],
+                             first_init=first,
                              label_prefix=prefix)
         sequences[n] = res = run_sequential(seq, folder, progress=progress, log=log)
         if n in (36, 100) and lo in res.runs and HISTORY_RATE in rates:
