@@ -266,7 +266,7 @@ def test_quick_ensemble_of_two_histories_on_two_workers(tmp_path):
     script = Path(__file__).resolve().parents[1] / "reproductions" / "figure3.py"
     main = runpy.run_path(str(script))["main"]
     argv = ["--fidelity", "quick", "--results", str(tmp_path), "--rates", "0.1,10", "--no-hard-spheres",
-            "--duration-ordered", "1", "--quiet", "--histories", "2", "--workers", "2"]
+            "--duration-ordered", "0.5", "--quiet", "--histories", "2", "--workers", "2"]
     assert main(argv) in (0, 1)
     folder = tmp_path / "ensemble" / "figure3-quick"
     table = json.loads((folder / "verdicts.json").read_text())
@@ -282,7 +282,7 @@ def test_quick_ensemble_of_two_histories_on_two_workers(tmp_path):
         assert h["verdicts"]["V1_eta_0p1"]["value"] == v1["values"][k]
     from sdrepro.protocols import sequential as sq
 
-    spec = sq.SequentialSpec("quick", (0.1, 10.0), hard_spheres=False, duration_ordered=1.0)
+    spec = sq.SequentialSpec("quick", (0.1, 10.0), hard_spheres=False, duration_ordered=0.5)
     today = _hashes(spec, folder / "h00")   # what figure3.py --histories 1 runs, in h00's place
     for label in ("gdot_0p1", "gdot_10"):
         meta = json.loads((folder / "h00" / "runs" / label / "metadata.json").read_text())
