@@ -546,7 +546,8 @@ ENSEMBLE_FOLDER = "ensemble"
 def _ensemble_report(results_dir: Path, single: dict) -> list[str]:
     """The report's ensemble section (issue 14): for each ``ensemble/<result>/verdicts.json``
     (:func:`sdrepro.ensemble.ensemble_table`), one row per claim with the single-history
-    verdict of ``<result>/verdicts.json`` beside the ensemble's median, 16-84 % interval,
+    verdict of ``<result>/verdicts.json`` (else of the ensemble's history 0, the same
+    run) beside the ensemble's median, 16-84 % interval,
     pass fraction, verdict and history-dependent flag; then the critical-rate
     distributions (V4, Z3: the fraction of histories whose critical rate is each rate,
     and the fraction disordering at each rate). Nothing when there is no ensemble."""
@@ -564,7 +565,11 @@ def _ensemble_report(results_dir: Path, single: dict) -> list[str]:
     for path in paths:
         data = json.loads(path.read_text())
         name = path.parent.name
-        one = single.get(name, {})
+        one = single.get(name)
+        if one is None and (path.parent / "h00" / "verdicts.json").is_file():
+            # history 0 is the single-history path (same scenes and seeds)
+            one = json.loads((path.parent / "h00" / "verdicts.json").read_text()).get("verdicts", {})
+        one = one or {}
         for cid, v in (data.get("verdicts") or {}).items():
             s1 = one.get(cid, {})
             interval = v.get("interval")
