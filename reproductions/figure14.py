@@ -111,10 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     sq.write_rows_csv(out / "figure14.csv", table_rows, lead=("N", "start"),
                       lead_values=lambda k: (k[0], k[1], f"{k[2]:g}"))
     plot(out / "figure14.png", rows, f"figure 14, fidelity {args.fidelity}")
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"outputs in {out}/")
-    return table.exit_code
+    return table.finish(out)
 
 
 if __name__ == "__main__":

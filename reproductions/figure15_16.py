@@ -106,10 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     meta = {"fidelity": args.fidelity, "wall_s": clock.seconds, "sizes": sizes,
             "per_size": {str(n): sr.info() for n, sr in runs.items()}}
     table = VerdictTable("figure15_16", verdicts, meta=meta)
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"wall {clock.seconds:.1f} s; outputs in {out}/")
-    return table.exit_code
+    return table.finish(out, f"wall {clock.seconds:.1f} s; ")
 
 
 if __name__ == "__main__":

@@ -113,10 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     fig.tight_layout()
     fig.savefig(out / "figure5.png", dpi=150)
     plt.close(fig)
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"outputs in {out}/")
-    return table.exit_code
+    return table.finish(out)
 
 
 if __name__ == "__main__":

@@ -89,10 +89,7 @@ def main(argv: list[str] | None = None) -> int:
                      for k, r in runs.items()},
             "onsets": {str(g): det[g].onset for g in po.ONSET_RATES}}
     table = VerdictTable("figure6", verdicts, meta=meta)
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"wall {clock.seconds:.1f} s; outputs in {out}/")
-    return table.exit_code
+    return table.finish(out, f"wall {clock.seconds:.1f} s; ")
 
 
 if __name__ == "__main__":

@@ -76,10 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                                            " (12 1/s has no onset in its run)")
             plot(rot, where, out, args.fidelity)
     table.meta["wall_s"] = clock.seconds
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"wall {clock.seconds:.1f} s; outputs in {out}/")
-    return table.exit_code
+    return table.finish(out, f"wall {clock.seconds:.1f} s; ")
 
 
 if __name__ == "__main__":

@@ -112,10 +112,7 @@ def main(argv: list[str] | None = None) -> int:
             "sigma_r_stability": {f"{g:g}": float(s) for g, s in zip(RATES, sigma)}}
     table = VerdictTable("figure8", verdicts, meta=meta)
     table.meta["wall_s"] = clock.seconds
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"wall {clock.seconds:.1f} s; outputs in {out}/")
-    return table.exit_code
+    return table.finish(out, f"wall {clock.seconds:.1f} s; ")
 
 
 if __name__ == "__main__":

@@ -85,10 +85,7 @@ def main(argv: list[str] | None = None) -> int:
             plot(fr, sp, out, args.fidelity)
     meta["wall_s"] = clock.seconds
     table = VerdictTable("figure9_10", verdicts, meta=meta)
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"wall {clock.seconds:.1f} s; outputs in {out}/")
-    return table.exit_code
+    return table.finish(out, f"wall {clock.seconds:.1f} s; ")
 
 
 if __name__ == "__main__":

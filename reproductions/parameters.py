@@ -73,10 +73,7 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     out = Path(args.out).resolve() if args.out else figure_dir("parameters", "standard", args.results)
     table = verdicts()
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"outputs in {out}/")
-    return table.exit_code
+    return table.finish(out)
 
 
 if __name__ == "__main__":

@@ -51,10 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         atomic_write_text(out / "figure13.csv", plots.figure13_csv(summary))
         plots.plot_figure13(summary, out / "figure13.png")
     table = stability_verdicts(summary)
-    table.write_json(out / "verdicts.json")
-    print(table.format())
-    print(f"outputs in {out}/")
-    return 1 if table.misses else 0
+    return table.finish(out)
 
 
 if __name__ == "__main__":

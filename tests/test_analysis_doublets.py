@@ -16,20 +16,12 @@ from sdrepro.analysis.doublets import (SINGLE_PARTICLE_90_DEG_STRAIN, DoubletCri
                                        doublet_members, find_doublets, particles_not_in_doublets, rotation_strain, select_doublet,
                                        track_pair)
 from sdrepro.analysis.trajectory import Trajectory
+from conftest import le_wrap  # the independent Lees-Edwards wrap of the analysis tests
 
 R0 = math.sqrt(math.pi / 0.74)
 NSIDE = 5
 H = NSIDE * R0
 UP, DOWN = 2 * NSIDE + 4, 3 * NSIDE + 4     # particles (ix=2, iy=4) and (ix=3, iy=4)
-
-
-def le_wrap(true_pos, strain, hx, hy):
-    out = np.array(true_pos, dtype=float)
-    n_up = np.floor(out[..., 1] / hy)
-    out[..., 1] -= n_up * hy
-    out[..., 0] -= n_up * (np.asarray(strain)[:, None] * hy)
-    out[..., 0] -= hx * np.floor(out[..., 0] / hx)
-    return out
 
 
 def lattice_with_pair(t, theta):

@@ -15,19 +15,11 @@ from sdrepro.analysis.microstructure import (between_layer_fraction, g_of_y, l1_
                                              layer_order_parameter, near_contact_angles,
                                              order_intermittency, orientation_histogram, pair_dy)
 from sdrepro.analysis.trajectory import Trajectory
+from conftest import le_wrap  # the independent Lees-Edwards wrap of the analysis tests
 
 R0 = math.sqrt(math.pi / 0.74)
 NSIDE = 5
 H = NSIDE * R0
-
-
-def le_wrap(true_pos, strain, hx, hy):
-    out = np.array(true_pos, dtype=float)
-    n_up = np.floor(out[..., 1] / hy)
-    out[..., 1] -= n_up * hy
-    out[..., 0] -= n_up * (np.asarray(strain)[:, None] * hy)
-    out[..., 0] -= hx * np.floor(out[..., 0] / hx)
-    return out
 
 
 def lattice_positions(t):

@@ -13,17 +13,9 @@ import pytest
 from sdrepro.analysis.trajectory import (Trajectory, lees_edwards_offset, minimum_image,
                                          pair_separations, unwrap_positions)
 
+from conftest import le_wrap  # the independent Lees-Edwards wrap of the analysis tests
+
 HX, HY = 10.3, 10.3
-
-
-def le_wrap(true_pos, strain, hx, hy):
-    """Wrap continuous positions (T, N, 2) into the primary cell, by definition."""
-    out = np.array(true_pos, dtype=float)
-    n_up = np.floor(out[..., 1] / hy)
-    out[..., 1] -= n_up * hy
-    out[..., 0] -= n_up * (np.asarray(strain)[:, None] * hy)   # unwrapped delta
-    out[..., 0] -= hx * np.floor(out[..., 0] / hx)
-    return out
 
 
 def test_offset_is_strain_times_hy_wrapped():

@@ -15,6 +15,7 @@ import pytest
 from sdrepro.evaluate import (critical_shear_rate, lowest_disordering_rate, evaluate_doublets, evaluate_fourier,
                                        evaluate_microstructure, evaluate_onset, evaluate_system_size)
 from sdrepro.analysis.trajectory import Trajectory
+from conftest import le_wrap  # the independent Lees-Edwards wrap of the analysis tests
 
 R0 = math.sqrt(math.pi / 0.74)
 NSIDE = 5
@@ -25,15 +26,6 @@ NO_DEVIATIONS = {}
 
 def verdicts(vs):
     return {v.claim_id: v.verdict for v in vs}
-
-
-def le_wrap(true_pos, strain, hx, hy):
-    out = np.array(true_pos, dtype=float)
-    n_up = np.floor(out[..., 1] / hy)
-    out[..., 1] -= n_up * hy
-    out[..., 0] -= n_up * (np.asarray(strain)[:, None] * hy)
-    out[..., 0] -= hx * np.floor(out[..., 0] / hx)
-    return out
 
 
 def lattice(t, theta=None, pair=(14, 19)):
