@@ -33,6 +33,7 @@ from sdrepro import paths
 from sdrepro import runs as rs
 from sdrepro.evaluate import evaluate_viscosity
 from sdrepro.protocols import sequential as sq
+from sdrepro.scene import Scene
 
 ROOT = Path(__file__).resolve().parents[1]
 JIT_OFF = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
