@@ -1,0 +1,63 @@
+"""The accuracy atlas (issue 17 items 1-2; ``make accuracy``): error and cost of every
+numerical knob, the N1/N2 verdicts, and the standard the atlas picks.
+
+The protocol is :mod:`sdrepro.protocols.atlas` (knobs, reference, observables, run lengths,
+the standard's rule). Outputs in ``results/accuracy/`` (``--results DIR``, or ``--out``):
+``atlas.json`` (the points), ``pareto_<observable>.png``, ``verdicts.json`` (N1, N2),
+``standard.json`` (the rule's thresholds and choice), ``atlas.md`` (the README table);
+``--readme README.md`` also writes that table into the README's "Accuracy atlas" section.
+An interrupted run resumes: rerun the same command. ``--full``: the long version.
+Exit status 1 when N1 or N2 misses.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from sdrepro.paths import figure_dir
+from sdrepro.protocols import atlas
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="accuracy.py", description=__doc__.splitlines()[0])
+    p.add_argument("--results", default=None, help="results root (default: sdrepro.paths)")
+    p.add_argument("--out", default=None, help="this target's folder (overrides --results)")
+    p.add_argument("--full", action="store_true", help="the long version (hours)")
+    p.add_argument("--observables", default=",".join(atlas.OBSERVABLES),
+                   help="comma-separated subset of " + ", ".join(atlas.OBSERVABLES))
+    p.add_argument("--readme", default=None, help="write the table into this README")
+    args = p.parse_args(argv)
+    out = Path(args.out).resolve() if args.out else figure_dir("accuracy", "standard", args.results)
+    obs = tuple(o for o in args.observables.split(",") if o)
+    cfg = atlas.AtlasConfig.long(out) if args.full else atlas.AtlasConfig(out)
+    cfg = atlas.AtlasConfig(**{**asdict(cfg), "out": out, "observables": obs})
+    t0 = time.time()
+    table = atlas.numerics_verdicts(cfg)
+    points = atlas.run_atlas(cfg)
+    stat = atlas.eta_statistical_error(cfg)
+    standard = atlas.choose_standard(points, stat)
+    (out / "standard.json").write_text(json.dumps(standard, indent=1, default=str) + "\n")
+    wall = time.time() - t0
+    meta = {"run": f"{'--full' if args.full else 'default'} make accuracy, {wall / 60:.1f} min "
+                   f"wall on this machine",
+            "run lengths": f"eta_ordered {cfg.ordered_duration:g} strain (mean over t >= "
+                           f"{cfg.ordered_t_e:g}) at 10 1/s; eta_disordered {cfg.disordered_duration:g} "
+                           f"strain at 20 1/s; onset/growth {cfg.onset_duration:g} strain at 20 1/s, "
+                           f"{cfg.histories} histories ({cfg.reference_histories} for the reference), "
+                           f"perturbation {cfg.perturbation:g} a; N = 25",
+            "not scene fields": "; ".join(atlas.NOT_SCENE_FIELDS.values())}
+    text = atlas.render_markdown(points, standard, meta)
+    (out / "atlas.md").write_text(text)
+    if args.readme:
+        atlas.update_readme(Path(args.readme), text)
+    print(text)
+    print(f"outputs in {out}/ ({wall:.0f} s)")
+    return table.exit_code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

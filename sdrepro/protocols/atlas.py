@@ -1,0 +1,741 @@
+"""The accuracy atlas (issue 17 items 1-2): error and cost of every numerical knob.
+
+For each knob of :data:`KNOBS` (integrator, T_inv, Ewald truncation tolerance, z-cell,
+lubrication form and cutoff) and each of its values, the atlas runs the observables of
+:data:`OBSERVABLES` with the ``standard`` fidelity level of :mod:`sdrepro.runs` (the
+*base*) changed in that one knob, and compares each with the same observable at the
+*reference* setting (:data:`REFERENCE`: every knob at its most accurate value at once).
+A point is ``{knob, value, observable, error, reference, wall_s, steps}``: the relative
+error ``|x - x_ref| / |x_ref|`` and the engine wall time and step count of the runs that
+measured ``x``. Every knob's list holds the base value, so the base point (one run,
+reused by the run store) appears on every knob.
+
+Knobs go through the scene (:mod:`sdrepro.scene`): each value is a set of dotted scene
+keys. Two knobs of the issue have no scene field and are not in the atlas
+(:data:`NOT_SCENE_FIELDS`): the Ewald splitting parameter (``far_field.mobility``'s
+``xi``, fixed at ``XI_CELL_FACTOR / sqrt(h_x h_y)``) and the near-contact gap floor
+(``two_sphere.MIN_GAP``, a module constant).
+
+Observables (run lengths in :class:`AtlasConfig`, SD units: strain, a):
+
+* ``eta_ordered`` — eta-bar at 10 1/s from the perturbed lattice of
+  :func:`sdrepro.protocols.accuracy.perturbed_lattice`, over t >= T_e (deterministic:
+  compared directly);
+* ``eta_disordered`` — eta-bar at 20 1/s (overlap repulsion on) from the random start of
+  seed ``SEED_HARD_SPHERE``, over a short run (compared directly: over so short a run the
+  settings' trajectories have not yet decorrelated; the runs are the same start);
+* ``onset_time`` — the onset (rules ``[onset]``, :func:`sdrepro.protocols.onset.onset_of`)
+  at 20 1/s from one ordered state (the base 10 1/s run's end) with K seeded perturbations
+  of amplitude ``perturbation`` [a]: chaotic, so the median over the K histories is
+  compared with the reference's median, and the reference's spread is recorded;
+* ``growth_rate`` — the Delta y_D growth rate (:func:`sdrepro.protocols.onset.fit_growth`
+  on :func:`~sdrepro.protocols.onset.pair_series`) of the same runs: median over histories.
+
+Every point is one JSON file under ``<out>/points/`` written atomically; a point on disk
+whose spec matches is not recomputed, and the runs resume through the run store, so an
+interrupted ``make accuracy`` continues where it stopped.
+
+The paper's numerical checks N1 and N2 (section 3, opening paragraph) are judged here
+(:func:`numerics_verdicts`); N3 is judged by ``reproductions/parameters.py``.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from sdrepro import io as sio
+from sdrepro import runs as rs
+from sdrepro.analysis.timeseries import block_average_detail
+from sdrepro.ensemble import history_seeds
+from sdrepro.protocols import onset as on
+from sdrepro.protocols.accuracy import perturbed_lattice
+from sdrepro.protocols.sequential import SEED_HARD_SPHERE, SEED_SEQUENTIAL
+from sdrepro.scene import Scene
+from sdrepro.validation import VerdictTable, atomic_write_text, judge
+
+__all__ = ["KnobValue", "Knob", "AtlasConfig", "Point", "KNOBS", "REFERENCE", "BASE",
+           "OBSERVABLES", "NOT_SCENE_FIELDS", "apply_overrides", "scene_for", "point_spec",
+           "run_point", "run_atlas", "pareto_front", "plot_pareto", "numerics_verdicts",
+           "choose_standard", "eta_statistical_error", "render_markdown", "update_readme",
+           "POINT_KEYS"]
+
+OBSERVABLES = ("eta_ordered", "eta_disordered", "onset_time", "growth_rate")
+#: The keys every atlas point has (issue 17 item 1) and the extras it may carry.
+POINT_KEYS = ("knob", "value", "observable", "error", "reference", "wall_s", "steps")
+#: Knobs of issue 17 with no scene field: reported, not hacked in.
+NOT_SCENE_FIELDS = {
+    "ewald_splitting": "far_field.mobility's xi (Ewald splitting) is fixed at "
+                       "XI_CELL_FACTOR/sqrt(h_x h_y) in sdrepro/hydro/far_field.py; the scene has "
+                       "no field for it",
+    "gap_floor": "the near-contact gap floor is the module constant two_sphere.MIN_GAP (1e-12); "
+                 "the scene has no field for it",
+}
+
+_STD = rs.FIDELITY["standard"]
+_ORD_INT = dict(_STD.integrator_ordered)
+_DIS_INT = dict(_STD.integrator_disordered)
+
+
+# ----------------------------------------------------------------------------- knobs
+@dataclass(frozen=True)
+class KnobValue:
+    """One value of a knob: the dotted scene keys it sets, per regime.
+
+    Attributes:
+        knob: the knob's name; value: its label (what the figures print).
+        ordered, disordered: dotted scene keys -> value for ordered / disordered runs
+            (``"integrator"`` replaces the whole integrator table).
+        base: True for the base (standard) value.
+        costly: left out of the onset/growth runs (tens of strain units) unless ``--full``
+            (AB4 at the paper's disordered dt, ~1.3e5 steps per strain unit).
+    """
+
+    knob: str
+    value: str
+    ordered: Mapping[str, Any] = field(default_factory=dict)
+    disordered: Mapping[str, Any] = field(default_factory=dict)
+    base: bool = False
+    costly: bool = False
+
+    def overrides(self, disordered: bool) -> dict:
+        return dict(self.disordered if disordered else self.ordered)
+
+    @property
+    def slug(self) -> str:
+        return "base" if self.base else _slug(f"{self.knob}-{self.value}")
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9.+-]+", "_", text).strip("_")
+
+
+def _both(key: str, value) -> dict:
+    return {"ordered": {key: value}, "disordered": {key: value}}
+
+
+def _integ(label: str, **kw) -> KnobValue:
+    return KnobValue("integrator", label, {"integrator": dict(_ORD_INT, **kw)},
+                     {"integrator": dict(_DIS_INT, **kw)})
+
+
+@dataclass(frozen=True)
+class Knob:
+    """A knob: its scene field(s) and its values (default run; ``full_values`` with --full)."""
+
+    name: str
+    scene_field: str
+    values: tuple
+    full_values: tuple = ()
+
+    def chosen(self, full: bool) -> tuple:
+        return self.values + (self.full_values if full else ())
+
+
+def _base(knob: str, label: str) -> KnobValue:
+    return KnobValue(knob, f"{label} (base)", base=True)
+
+
+KNOBS: tuple[Knob, ...] = (
+    Knob("integrator", "integrator.{name,dt,atol,dt_max}", (
+        _base("integrator", "adaptive atol 1e-6"),
+        KnobValue("integrator", "ab4 paper dt", {"integrator": {"name": "ab4", "dt": 1e-3}},
+                  {"integrator": {"name": "ab4", "dt": 7.8125e-6}}, costly=True),
+        _integ("adaptive atol 1e-5", atol=1e-5),
+        _integ("rosenbrock", name="rosenbrock"),
+    ), (
+        _integ("adaptive atol 1e-7", atol=1e-7),
+        KnobValue("integrator", "adaptive dt_max x4", {"integrator": dict(_ORD_INT, dt_max=4e-2)},
+                  {"integrator": dict(_DIS_INT, dt_max=4e-3)}),
+    )),
+    Knob("t_inv", "effects.far_field.t_inv", (
+        _base("t_inv", "0.1"),
+        KnobValue("t_inv", "0.05", **_both("effects.far_field.t_inv", 0.05)),
+        KnobValue("t_inv", "1", **_both("effects.far_field.t_inv", 1.0)),
+    ), (KnobValue("t_inv", "0.3", **_both("effects.far_field.t_inv", 0.3)),
+        KnobValue("t_inv", "0.01", **_both("effects.far_field.t_inv", 0.01)))),
+    Knob("ewald_tol", "effects.far_field.tol", (
+        _base("ewald_tol", "1e-10"),
+        KnobValue("ewald_tol", "1e-6", **_both("effects.far_field.tol", 1e-6)),
+        KnobValue("ewald_tol", "1e-12", **_both("effects.far_field.tol", 1e-12)),
+    ), (KnobValue("ewald_tol", "1e-8", **_both("effects.far_field.tol", 1e-8)),)),
+    Knob("z_cell", "effects.far_field.z_cell_factor", (
+        _base("z_cell", "100 h"),
+        KnobValue("z_cell", "25 h", **_both("effects.far_field.z_cell_factor", 25.0)),
+        KnobValue("z_cell", "200 h", **_both("effects.far_field.z_cell_factor", 200.0)),
+    ), (KnobValue("z_cell", "50 h", **_both("effects.far_field.z_cell_factor", 50.0)),)),
+    Knob("lub_form", "effects.lubrication.form", (
+        _base("lub_form", "exact"),
+        KnobValue("lub_form", "lubrication", **_both("effects.lubrication.form", "lubrication")),
+        KnobValue("lub_form", "singular", **_both("effects.lubrication.form", "singular")),
+    )),
+    Knob("lub_cutoff", "effects.lubrication.cutoff", (
+        _base("lub_cutoff", "4 a"),
+        KnobValue("lub_cutoff", "2.5 a", **_both("effects.lubrication.cutoff", 2.5)),
+        KnobValue("lub_cutoff", "5 a", **_both("effects.lubrication.cutoff", 5.0)),
+    ), (KnobValue("lub_cutoff", "3 a", **_both("effects.lubrication.cutoff", 3.0)),)),
+)
+
+BASE = KnobValue("base", "standard", base=True)
+#: The reference: every knob at its most accurate value together (adaptive atol 1e-8,
+#: T_inv 0.01, Ewald tol 1e-12, z-cell 200 h, exact lubrication with cutoff 5 a: the scene
+#: refuses a cutoff above h/2 = 5.15 a at N = 25, so the issue's 6 a is out of reach).
+_REF_KEYS = {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-12,
+             "effects.far_field.z_cell_factor": 200.0, "effects.lubrication.cutoff": 5.0}
+REFERENCE = KnobValue("reference", "reference", {"integrator": dict(_ORD_INT, atol=1e-8), **_REF_KEYS},
+                      {"integrator": dict(_DIS_INT, atol=1e-8), **_REF_KEYS})
+
+#: The N1/N2 settings (paper section 3, opening paragraph).
+N1_SETTINGS = {
+    "ab4_dt1e-3": KnobValue("N1", "ab4 dt 1e-3", {"integrator": {"name": "ab4", "dt": 1e-3}}),
+    "ab4_dt5e-4": KnobValue("N1", "ab4 dt 5e-4", {"integrator": {"name": "ab4", "dt": 5e-4}}),
+    "ab4_dt1e-3_tinv0.05": KnobValue("N1", "ab4 dt 1e-3 T_inv 0.05",
+                                     {"integrator": {"name": "ab4", "dt": 1e-3},
+                                      "effects.far_field.t_inv": 0.05}),
+}
+N2_SETTINGS = {
+    "ab4_dt7.8125e-6": KnobValue("N2", "ab4 dt 7.8125e-6", disordered={"integrator": {"name": "ab4", "dt": 7.8125e-6}}),
+    "ab4_dt3.90625e-6": KnobValue("N2", "ab4 dt 3.90625e-6", disordered={"integrator": {"name": "ab4", "dt": 3.90625e-6}}),
+}
+
+
+# ----------------------------------------------------------------------------- config
+@dataclass(frozen=True)
+class AtlasConfig:
+    """Run lengths [strain] and history counts of the atlas (the default fits
+    ``make accuracy`` in ~20 min on 2 cores; :meth:`full` is the long version).
+
+    Attributes:
+        out: output folder (``results/accuracy``).
+        full: the long version (more knob values, longer runs, AB4 on onset runs).
+        ordered_duration, ordered_t_e: the 10 1/s run and the start of its average.
+        disordered_duration: the 20 1/s run from the random start.
+        onset_duration: each 20 1/s run from the ordered state.
+        perturbation: amplitude [a] of the seeded uniform displacement of each history.
+        histories: K, histories per setting (the reference runs ``reference_histories``).
+        n2_duration: the hard-sphere runs of N2.
+        stat_duration: the base-setting 20 1/s run whose block-average error of eta-bar
+            is scaled to 150 strain units (:func:`eta_statistical_error`).
+        observables: which observables to run.
+    """
+
+    out: Path
+    full: bool = False
+    ordered_duration: float = 4.0
+    ordered_t_e: float = 2.0
+    disordered_duration: float = 0.5
+    onset_duration: float = 40.0
+    perturbation: float = 1e-3
+    histories: int = 2
+    reference_histories: int = 3
+    n2_duration: float = 0.1
+    stat_duration: float = 10.0
+    observables: tuple = OBSERVABLES
+
+    def __post_init__(self):
+        for name in ("ordered_duration", "disordered_duration", "onset_duration",
+                     "perturbation", "n2_duration", "stat_duration"):
+            if not float(getattr(self, name)) > 0:
+                raise ValueError(f"{name}: must be > 0, got {getattr(self, name)!r}")
+        if not 0 <= self.ordered_t_e < self.ordered_duration:
+            raise ValueError(f"ordered_t_e: must be in [0, ordered_duration), got {self.ordered_t_e}")
+        if int(self.histories) < 1 or int(self.reference_histories) < 2:
+            raise ValueError("histories: give >= 1 (reference_histories >= 2, for a spread)")
+        bad = [o for o in self.observables if o not in OBSERVABLES]
+        if bad:
+            raise ValueError(f"observables: unknown {bad}; choose from {OBSERVABLES}")
+
+    @classmethod
+    def long(cls, out: Path) -> "AtlasConfig":
+        """The ``--full`` version: 20-strain ordered runs, 2-strain disordered ones, 4/6
+        histories, N2 over 1 strain, the 150-strain statistics run."""
+        return cls(Path(out), full=True, ordered_duration=20.0, ordered_t_e=5.0,
+                   disordered_duration=2.0, onset_duration=60.0, histories=4,
+                   reference_histories=6, n2_duration=1.0, stat_duration=150.0)
+
+    def history_count(self, kv: KnobValue) -> int:
+        return self.reference_histories if kv is REFERENCE or kv.knob == "reference" \
+            else self.histories
+
+    @property
+    def runs(self) -> Path:
+        return Path(self.out) / "runs"
+
+
+# ----------------------------------------------------------------------------- scenes
+def apply_overrides(d: dict, overrides: Mapping[str, Any]) -> dict:
+    """A copy of scene dict ``d`` with dotted keys set (validated by :class:`Scene`)."""
+    d = json.loads(json.dumps(d))
+    for key, value in overrides.items():
+        node = d
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+        node[parts[-1]] = json.loads(json.dumps(value))
+    Scene.from_dict(d)  # a bad override fails here, naming the field
+    return d
+
+
+def scene_for(kv: KnobValue, rate: float, *, disordered: bool, duration: float, name: str,
+              sample_every: float, **init) -> dict:
+    """The base (standard) scene at ``rate`` with ``kv``'s overrides."""
+    d = rs.paper_scene(rate, "standard", disordered=disordered, duration=duration, name=name,
+                       **init)
+    d["sample_every"] = sample_every
+    d["checkpoint_every"] = max(duration / 4.0, sample_every)
+    return apply_overrides(d, kv.overrides(disordered))
+
+
+# ----------------------------------------------------------------------------- measurements
+@dataclass
+class Measurement:
+    """One observable at one setting: value (median over histories for chaotic ones), the
+    per-history values, engine wall time [s] and steps summed over its runs."""
+
+    value: float | None
+    values: list
+    wall_s: float
+    steps: int
+    detail: dict = field(default_factory=dict)
+
+
+def _run(d: dict, run_dir: Path) -> rs.RunResult:
+    return rs.ensure_run(d, run_dir, progress=False)
+
+
+def _mean_after(res: rs.RunResult, t_e: float) -> float:
+    t, eta = res.eta
+    return float(np.mean(eta[t >= t_e - 1e-9]))
+
+
+def _steps(res: rs.RunResult) -> int:
+    return int(res.metadata.get("steps") or 0)
+
+
+def measure_eta_ordered(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
+    p = perturbed_lattice(cfg.runs / "starts")
+    d = scene_for(kv, 10.0, disordered=False, duration=cfg.ordered_duration,
+                  name=f"atlas-ordered-{kv.slug}", sample_every=0.05, init="file", path=str(p))
+    res = _run(d, cfg.runs / "eta_ordered" / kv.slug)
+    v = _mean_after(res, cfg.ordered_t_e)
+    return Measurement(v, [v], res.wall_s, _steps(res))
+
+
+def measure_eta_disordered(kv: KnobValue, cfg: AtlasConfig, rate: float = 20.0,
+                           duration: float | None = None, folder: str = "eta_disordered") -> Measurement:
+    duration = cfg.disordered_duration if duration is None else duration
+    d = scene_for(kv, rate, disordered=True, duration=duration,
+                  name=f"atlas-{folder}-{kv.slug}", sample_every=min(0.01, duration / 10),
+                  init="random", seed=SEED_HARD_SPHERE)
+    res = _run(d, cfg.runs / folder / kv.slug)
+    v = _mean_after(res, 0.0)
+    return Measurement(v, [v], res.wall_s, _steps(res), {"duration": duration})
+
+
+def ordered_state(cfg: AtlasConfig) -> tuple[Path, float]:
+    """The one ordered state every onset run starts from: the base 10 1/s run's end
+    (``eta_ordered``'s base run), and its eta-bar (eta_0 of the onset rule)."""
+    measure_eta_ordered(BASE, cfg)
+    res = rs.load_run(cfg.runs / "eta_ordered" / BASE.slug)
+    return res.run_dir, _mean_after(res, cfg.ordered_t_e)
+
+
+def _history_start(cfg: AtlasConfig, k_seed: int) -> Path:
+    src, _ = ordered_state(cfg)
+    x = sio.load_final_positions(src)
+    rng = np.random.default_rng(k_seed)
+    y = x + cfg.perturbation * rng.uniform(-1.0, 1.0, x.shape)
+    folder = cfg.runs / "starts"
+    folder.mkdir(parents=True, exist_ok=True)
+    path = folder / f"ordered_10_eps{cfg.perturbation:g}_seed{k_seed}.npz"
+    if not path.is_file():
+        sio.write_npz(path, {"positions": y})
+    return path.resolve()
+
+
+def onset_histories(kv: KnobValue, cfg: AtlasConfig) -> dict:
+    """The K histories at 20 1/s of one setting: onset and growth rate of each."""
+    _, eta0 = ordered_state(cfg)
+    onsets, rates, wall, steps = [], [], 0.0, 0
+    for seed in history_seeds(SEED_SEQUENTIAL, cfg.history_count(kv)):
+        start = _history_start(cfg, seed)
+        d = scene_for(kv, 20.0, disordered=True, duration=cfg.onset_duration,
+                      name=f"atlas-onset-{kv.slug}-s{seed}", sample_every=0.1,
+                      init="file", path=str(start))
+        run = on.ensure(cfg.runs / "onset" / kv.slug, f"s{seed}", d)
+        res = rs.load_run(run.path)
+        wall += res.wall_s
+        steps += _steps(res)
+        ps = on.pair_series(run, eta0)
+        onsets.append(ps.onset)
+        fit = on.fit_growth(ps.t, ps.delta_y)
+        rates.append(None if fit is None else float(fit.rate))
+    return {"onsets": onsets, "rates": rates, "wall_s": wall, "steps": steps, "eta0": eta0}
+
+
+def _median(xs) -> float | None:
+    f = [x for x in xs if x is not None and math.isfinite(x)]
+    return float(np.median(f)) if len(f) == len(xs) and f else None
+
+
+def measure_onset_time(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
+    h = onset_histories(kv, cfg)
+    return Measurement(_median(h["onsets"]), h["onsets"], h["wall_s"], h["steps"],
+                       {"histories": len(h["onsets"]), "eta0": h["eta0"]})
+
+
+def measure_growth_rate(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
+    h = onset_histories(kv, cfg)
+    return Measurement(_median(h["rates"]), h["rates"], h["wall_s"], h["steps"],
+                       {"histories": len(h["rates"])})
+
+
+MEASURE: dict[str, Callable[[KnobValue, AtlasConfig], Measurement]] = {
+    "eta_ordered": measure_eta_ordered, "eta_disordered": measure_eta_disordered,
+    "onset_time": measure_onset_time, "growth_rate": measure_growth_rate,
+}
+
+
+# ----------------------------------------------------------------------------- points
+@dataclass
+class Point:
+    """One atlas point (issue 17 item 1): ``error`` = |x - x_ref| / |x_ref| (None when either
+    is missing, e.g. no onset within the run); ``wall_s``, ``steps``: the runs measuring x."""
+
+    knob: str
+    value: str
+    observable: str
+    error: float | None
+    reference: float | None
+    wall_s: float
+    steps: int
+    measured: float | None = None
+    values: list = field(default_factory=list)
+    reference_values: list = field(default_factory=list)
+    spec: str = ""
+
+
+def point_spec(kv: KnobValue, observable: str, cfg: AtlasConfig) -> str:
+    """Hash of what determines a point: the setting's overrides and the observable's run
+    lengths (a point on disk with another spec is recomputed)."""
+    lengths = {k: v for k, v in asdict(cfg).items() if k not in ("out", "observables", "full")}
+    blob = json.dumps({"ord": kv.overrides(False), "dis": kv.overrides(True),
+                       "obs": observable, "cfg": lengths, "ref": REFERENCE.overrides(True)},
+                      sort_keys=True, default=str)
+    return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def _point_path(cfg: AtlasConfig, observable: str, kv: KnobValue) -> Path:
+    return Path(cfg.out) / "points" / observable / f"{_slug(kv.knob)}={_slug(kv.value)}.json"
+
+
+def _load_point(path: Path, spec: str) -> Point | None:
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if d.get("spec") != spec:
+        return None
+    return Point(**d)
+
+
+def _rel(x, ref) -> float | None:
+    if x is None or ref is None or not math.isfinite(x) or ref == 0:
+        return None
+    return abs(x - ref) / abs(ref)
+
+
+def run_point(kv: KnobValue, observable: str, cfg: AtlasConfig, reference: Measurement | None = None,
+              *, measure: Callable | None = None, log=print) -> Point:
+    """The point of ``kv`` on ``observable``: read from disk when its spec matches (resume),
+    else measured (and the reference, unless given) and written atomically."""
+    spec = point_spec(kv, observable, cfg)
+    path = _point_path(cfg, observable, kv)
+    done = _load_point(path, spec)
+    if done is not None:
+        return done
+    measure = measure or MEASURE[observable]
+    ref = reference if reference is not None else measure(REFERENCE, cfg)
+    m = measure(kv, cfg)
+    pt = Point(kv.knob, kv.value, observable, _rel(m.value, ref.value), ref.value, float(m.wall_s),
+               int(m.steps), m.value, list(m.values), list(ref.values), spec)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps(asdict(pt), indent=1) + "\n")
+    err = "n/a" if pt.error is None else f"{pt.error:.2e}"
+    log(f"  {observable:15s} {kv.knob:11s} {kv.value:24s} error {err:>9s}  "
+        f"{pt.wall_s:7.1f} s  {pt.steps} steps")
+    return pt
+
+
+def selected_values(cfg: AtlasConfig, observable: str) -> list[KnobValue]:
+    out = []
+    for knob in KNOBS:
+        for kv in knob.chosen(cfg.full):
+            if kv.costly and observable in ("onset_time", "growth_rate") and not cfg.full:
+                continue
+            out.append(kv)
+    return out
+
+
+def run_atlas(cfg: AtlasConfig, log=print) -> list[Point]:
+    """Every point of every observable (resuming), then ``atlas.json`` and the figures."""
+    points: list[Point] = []
+    for obs in cfg.observables:
+        t0 = time.time()
+        ref = MEASURE[obs](REFERENCE, cfg)
+        log(f"{obs}: reference {ref.value} (values {ref.values}, {ref.wall_s:.1f} s)")
+        for kv in selected_values(cfg, obs):
+            points.append(run_point(kv, obs, cfg, ref, log=log))
+        log(f"{obs}: done in {time.time() - t0:.0f} s")
+        write_atlas(cfg, points)
+    for obs in cfg.observables:
+        plot_pareto([p for p in points if p.observable == obs], Path(cfg.out) / f"pareto_{obs}.png",
+                    obs)
+    return points
+
+
+def write_atlas(cfg: AtlasConfig, points: Sequence[Point]) -> Path:
+    rows = [asdict(p) for p in points]
+    return atomic_write_text(Path(cfg.out) / "atlas.json", json.dumps(rows, indent=1) + "\n")
+
+
+# ----------------------------------------------------------------------------- Pareto
+def pareto_front(points: Sequence) -> list:
+    """The points no other point beats in both wall time and error (smaller is better),
+    sorted by wall time; points without an error are left out. Accepts :class:`Point` s or
+    mappings with ``wall_s`` and ``error``."""
+    def get(p, k):
+        return p[k] if isinstance(p, Mapping) else getattr(p, k)
+
+    pts = [p for p in points if get(p, "error") is not None]
+    pts.sort(key=lambda p: (get(p, "wall_s"), get(p, "error")))
+    front, best = [], math.inf
+    for p in pts:
+        if get(p, "error") < best:
+            front.append(p)
+            best = get(p, "error")
+    return front
+
+
+#: Errors of exactly 0 are drawn at this floor on the log axis (and said so in the legend).
+ERROR_FLOOR = 1e-16
+
+
+def plot_pareto(points: Sequence[Point], path: Path, observable: str) -> Path:
+    """Error vs wall time (log-log) of one observable, every point labelled with its
+    knob value, markers by knob, the Pareto front as a line."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.0, 5.0))
+    knobs = list(dict.fromkeys(p.knob for p in points))
+    for knob, mk in zip(knobs, "osD^v<>ph*"):
+        pts = [p for p in points if p.knob == knob and p.error is not None]
+        if not pts:
+            continue
+        ax.loglog([p.wall_s for p in pts], [max(p.error, ERROR_FLOOR) for p in pts], mk,
+                  mfc="none", label=knob)
+        for p in pts:
+            ax.annotate(p.value, (p.wall_s, max(p.error, ERROR_FLOOR)), fontsize=5,
+                        xytext=(2, 2), textcoords="offset points")
+    front = pareto_front(points)
+    if front:
+        ax.loglog([p.wall_s for p in front], [max(p.error, ERROR_FLOOR) for p in front], "k-",
+                  lw=0.7, label="Pareto front")
+    missing = [f"{p.knob}={p.value}" for p in points if p.error is None]
+    ax.set_xlabel("engine wall time of the runs [s]")
+    ax.set_ylabel(f"relative error of {observable} vs the reference")
+    title = f"accuracy atlas: {observable}"
+    if missing:
+        title += f"\n(no value: {', '.join(missing)})"
+    ax.set_title(title, fontsize=8)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return path
+
+
+# ----------------------------------------------------------------------------- N1, N2
+def numerics_verdicts(cfg: AtlasConfig, log=print) -> VerdictTable:
+    """N1 (ordered eta within 1 % for dt 1e-3 -> 5e-4 and T_inv 0.1 -> 0.05) on the
+    ``eta_ordered`` run, and N2 (hard spheres within 10 % for dt 7.8125e-6 -> 3.90625e-6)
+    on ``n2_duration`` strain units from the random start; written to ``verdicts.json``."""
+    eta = {k: measure_eta_ordered(kv, cfg) for k, kv in N1_SETTINGS.items()}
+    base = eta["ab4_dt1e-3"].value
+    d_dt = abs(eta["ab4_dt5e-4"].value - base) / abs(base)
+    d_tinv = abs(eta["ab4_dt1e-3_tinv0.05"].value - base) / abs(base)
+    n1 = judge("N1_ordered_dt_Tinv", max(d_dt, d_tinv),
+               reason=f"10 1/s from the perturbed lattice, AB4, eta-bar over {cfg.ordered_t_e:g} <= t "
+                      f"<= {cfg.ordered_duration:g}: dt 1e-3 -> 5e-4 changes it by {d_dt:.2e}, "
+                      f"T_inv 0.1 -> 0.05 by {d_tinv:.2e} (the larger is the value)")
+    hs = {k: measure_eta_disordered(kv, cfg, rate=math.inf, duration=cfg.n2_duration,
+                                    folder="n2_hard_spheres") for k, kv in N2_SETTINGS.items()}
+    a, b = hs["ab4_dt7.8125e-6"].value, hs["ab4_dt3.90625e-6"].value
+    n2 = judge("N2_hard_sphere_dt", abs(b - a) / abs(a),
+               reason=f"gdot* = inf from the random start (seed {SEED_HARD_SPHERE}), eta-bar over "
+                      f"{cfg.n2_duration:g} strain units (a short run: the paper's runs are 100-150)")
+    table = VerdictTable("accuracy", [n1, n2], meta={
+        "n1_eta": {k: m.value for k, m in eta.items()},
+        "n2_eta": {k: m.value for k, m in hs.items()},
+        "wall_s_total_runs": sum(m.wall_s for m in (*eta.values(), *hs.values())),
+        "N3": "judged by reproductions/parameters.py (results/parameters/verdicts.json)"})
+    table.write_json(Path(cfg.out) / "verdicts.json")
+    log(table.format())
+    return table
+
+
+# ----------------------------------------------------------------------------- the standard
+def eta_statistical_error(cfg: AtlasConfig, target: float = 150.0) -> dict:
+    """The statistical error of a ``target``-strain eta-bar at 20 1/s (base setting).
+
+    Runs the base setting ``stat_duration`` strain units from the random start, takes the
+    block-average standard error (:func:`sdrepro.analysis.timeseries.block_average_detail`)
+    of eta after the first strain unit, and scales it by sqrt(duration / target) (the
+    1/sqrt(T) law of a time average, valid once the run is much longer than eta's
+    correlation time; ``converged`` says whether the block estimate plateaued). At
+    ``stat_duration = 150`` no scaling is applied.
+    """
+    m = measure_eta_disordered(BASE, cfg, duration=cfg.stat_duration, folder="eta_statistics")
+    res = rs.load_run(cfg.runs / "eta_statistics" / BASE.slug)
+    t, eta = res.eta
+    skip = min(1.0, cfg.stat_duration / 4)
+    ba = block_average_detail(eta[t >= skip])
+    length = float(t[-1] - skip)
+    se = ba.std_error * math.sqrt(length / target)
+    return {"mean": ba.mean, "std_error_run": ba.std_error, "run_length": length,
+            "converged": ba.converged, "std_error_150": se, "rel_std_error_150": se / abs(ba.mean),
+            "wall_s": m.wall_s}
+
+
+def choose_standard(points: Sequence, stat: Mapping, observables=("eta_ordered", "eta_disordered",
+                                                                   "onset_time", "growth_rate")) -> dict:
+    """The rule of issue 17 item 2: the cheapest setting whose errors on (a)-(c) stay below a
+    tenth of the statistical error of a 150-strain eta-bar (relative, for both eta
+    observables) and of the onset time's spread over the reference histories (relative to
+    its median, for the onset time and, by the same rule, the growth rate's).
+
+    Settings are the atlas's one-knob changes of the base; a setting passes when its points
+    on every observable have an error below its threshold; the cost is the summed wall
+    time of its points. Returns the thresholds, each setting's verdict and the choice per
+    knob (the cheapest passing value) and overall (the cheapest passing setting).
+    """
+    def get(p, k):
+        return p[k] if isinstance(p, Mapping) else getattr(p, k)
+
+    thr = {"eta_ordered": 0.1 * stat["rel_std_error_150"],
+           "eta_disordered": 0.1 * stat["rel_std_error_150"]}
+    for obs in ("onset_time", "growth_rate"):
+        refs = next((get(p, "reference_values") for p in points if get(p, "observable") == obs), None)
+        f = [x for x in (refs or []) if x is not None]
+        if len(f) >= 2:
+            thr[obs] = 0.1 * float(np.std(f, ddof=1)) / abs(float(np.median(f)))
+    settings: dict = {}
+    for p in points:
+        if get(p, "observable") not in observables:
+            continue
+        s = settings.setdefault((get(p, "knob"), get(p, "value")), {"wall_s": 0.0, "errors": {}})
+        s["wall_s"] += get(p, "wall_s")
+        s["errors"][get(p, "observable")] = get(p, "error")
+    rows = []
+    for (knob, value), s in settings.items():
+        fails = [o for o in observables if o in thr and (s["errors"].get(o) is None
+                                                          or s["errors"][o] >= thr[o])]
+        missing = [o for o in observables if o not in s["errors"]]
+        rows.append({"knob": knob, "value": value, "wall_s": s["wall_s"], "errors": s["errors"],
+                     "passes": not fails and not missing, "fails_on": fails + missing})
+    passing = sorted((r for r in rows if r["passes"]), key=lambda r: r["wall_s"])
+    per_knob = {}
+    for r in passing:
+        per_knob.setdefault(r["knob"], r)
+    return {"thresholds": thr, "statistics": dict(stat), "settings": rows,
+            "per_knob": per_knob, "cheapest": passing[0] if passing else None}
+
+
+# ----------------------------------------------------------------------------- README
+README_BEGIN = "<!-- accuracy-atlas:begin (generated by reproductions/accuracy.py --readme) -->"
+README_END = "<!-- accuracy-atlas:end -->"
+
+
+def _fmt(x) -> str:
+    return "n/a" if x is None else f"{x:.1e}"
+
+
+def dominant_knob(points: Sequence) -> tuple[str, float]:
+    """The knob whose values spread the cost most: largest ratio of its most to least
+    expensive value's wall time summed over observables."""
+    def get(p, k):
+        return p[k] if isinstance(p, Mapping) else getattr(p, k)
+
+    cost: dict = {}
+    for p in points:
+        cost.setdefault(get(p, "knob"), {}).setdefault(get(p, "value"), 0.0)
+        cost[get(p, "knob")][get(p, "value")] += get(p, "wall_s")
+    ratios = {k: max(v.values()) / max(min(v.values()), 1e-9) for k, v in cost.items()}
+    k = max(ratios, key=ratios.get)
+    return k, ratios[k]
+
+
+def render_markdown(points: Sequence, standard: Mapping | None = None, meta: Mapping | None = None) -> str:
+    """The README table (knob, value, error per observable, cost) from atlas points."""
+    def get(p, k):
+        return p[k] if isinstance(p, Mapping) else getattr(p, k)
+
+    obs = list(dict.fromkeys(get(p, "observable") for p in points))
+    table: dict = {}
+    for p in points:
+        row = table.setdefault((get(p, "knob"), get(p, "value")), {"wall_s": 0.0, "steps": 0})
+        row[get(p, "observable")] = get(p, "error")
+        row["wall_s"] += get(p, "wall_s")
+        row["steps"] += get(p, "steps")
+    lines = []
+    if meta:
+        lines.append(" ".join(f"{k}: {v}." for k, v in meta.items()))
+        lines.append("")
+    lines.append("| knob | value | " + " | ".join(f"error {o}" for o in obs) + " | wall [s] | steps |")
+    lines.append("|---|---|" + "---|" * len(obs) + "---|---|")
+    for (knob, value), row in table.items():
+        lines.append(f"| {knob} | {value} | " + " | ".join(_fmt(row.get(o)) for o in obs)
+                     + f" | {row['wall_s']:.1f} | {row['steps']} |")
+    if points:
+        k, r = dominant_knob(points)
+        lines += ["", f"The knob that dominates the cost: **{k}** (its most expensive value costs "
+                      f"{r:.1f}x its cheapest, summed over the observables)."]
+    if standard:
+        thr = ", ".join(f"{o} < {v:.2e}" for o, v in standard["thresholds"].items())
+        st = standard["statistics"]
+        lines += ["", f"Standard rule (issue 17 item 2): errors {thr} (a tenth of the relative "
+                      f"statistical error of a 150-strain eta-bar, {st['rel_std_error_150']:.2e} "
+                      f"from a {st['run_length']:g}-strain base run, block average "
+                      f"{'converged' if st['converged'] else 'NOT converged'}, and of the reference "
+                      "histories' relative spread)."]
+        c = standard["cheapest"]
+        lines.append("Cheapest passing setting: " + ("none (no point passes every threshold)" if c is None
+                     else f"**{c['knob']} = {c['value']}** ({c['wall_s']:.1f} s)") + ".")
+        if standard["per_knob"]:
+            lines.append("Cheapest passing value per knob: " + "; ".join(
+                f"{k} = {r['value']} ({r['wall_s']:.1f} s)" for k, r in standard["per_knob"].items()) + ".")
+    return "\n".join(lines) + "\n"
+
+
+def update_readme(readme: Path, text: str) -> Path:
+    """Replace the text between the atlas markers of ``readme`` (appended once if absent)."""
+    body = Path(readme).read_text()
+    block = f"{README_BEGIN}\n{text}{README_END}"
+    if README_BEGIN in body and README_END in body:
+        pre, rest = body.split(README_BEGIN, 1)
+        post = rest.split(README_END, 1)[1]
+        body = pre + block + post
+    else:
+        body = body.rstrip("\n") + "\n\n## Accuracy atlas\n\n" + block + "\n"
+    return atomic_write_text(readme, body)

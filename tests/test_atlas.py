@@ -1,0 +1,127 @@
+"""The accuracy atlas protocol (issue 17 items 1-2): point schema, resume, Pareto front, the
+standard's rule, the README renderer and one tiny real point."""
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from sdrepro.protocols import atlas
+from sdrepro.scene import Scene, SceneError
+
+
+def _fake(values):
+    """A measure function returning the given value per setting and counting its calls."""
+    calls = []
+
+    def measure(kv, cfg):
+        calls.append(kv.value)
+        v = values[kv.value]
+        return atlas.Measurement(v, [v], 2.0 if kv.value != "reference" else 9.0, 10)
+
+    return measure, calls
+
+
+def _kv(value):
+    return atlas.KnobValue("t_inv", value, **atlas._both("effects.far_field.t_inv", float(value)))
+
+
+def test_point_schema_and_atlas_json(tmp_path):
+    cfg = atlas.AtlasConfig(tmp_path)
+    measure, _ = _fake({"reference": 4.0, "0.5": 5.0})
+    pt = atlas.run_point(_kv("0.5"), "eta_ordered", cfg, measure=measure, log=lambda s: None)
+    assert pt.error == pytest.approx(0.25)
+    assert pt.reference == 4.0 and pt.wall_s == 2.0 and pt.steps == 10
+    atlas.write_atlas(cfg, [pt])
+    rows = json.loads((tmp_path / "atlas.json").read_text())
+    assert len(rows) == 1 and set(atlas.POINT_KEYS) <= set(rows[0])
+    assert rows[0]["knob"] == "t_inv" and rows[0]["observable"] == "eta_ordered"
+
+
+def test_point_on_disk_is_not_recomputed(tmp_path):
+    cfg = atlas.AtlasConfig(tmp_path)
+    measure, calls = _fake({"reference": 4.0, "0.5": 5.0})
+    first = atlas.run_point(_kv("0.5"), "eta_ordered", cfg, measure=measure, log=lambda s: None)
+    assert calls == ["reference", "0.5"]
+    again = atlas.run_point(_kv("0.5"), "eta_ordered", cfg, measure=measure, log=lambda s: None)
+    assert calls == ["reference", "0.5"]  # read from disk: no measurement
+    assert again == first
+    # another run length is another spec: recomputed
+    longer = atlas.AtlasConfig(tmp_path, ordered_duration=8.0)
+    atlas.run_point(_kv("0.5"), "eta_ordered", longer, measure=measure, log=lambda s: None)
+    assert calls == ["reference", "0.5", "reference", "0.5"]
+
+
+def test_pareto_front():
+    pts = [{"wall_s": 1.0, "error": 0.5}, {"wall_s": 2.0, "error": 0.6},  # dominated
+           {"wall_s": 3.0, "error": 0.1}, {"wall_s": 4.0, "error": 0.1},  # tie: dominated
+           {"wall_s": 0.5, "error": None}, {"wall_s": 10.0, "error": 0.0}]
+    front = atlas.pareto_front(pts)
+    assert [(p["wall_s"], p["error"]) for p in front] == [(1.0, 0.5), (3.0, 0.1), (10.0, 0.0)]
+
+
+def test_choose_standard_picks_cheapest_passing():
+    stat = {"rel_std_error_150": 0.01, "run_length": 9.0, "converged": True}
+    pts = []
+    for knob, value, err, wall in [("a", "cheap-bad", 5e-3, 1.0), ("a", "mid-good", 5e-4, 3.0),
+                                   ("b", "exp-good", 1e-5, 9.0)]:
+        for obs in ("eta_ordered", "eta_disordered"):
+            pts.append({"knob": knob, "value": value, "observable": obs, "error": err,
+                        "wall_s": wall, "steps": 1, "reference_values": []})
+    std = atlas.choose_standard(pts, stat, observables=("eta_ordered", "eta_disordered"))
+    assert std["thresholds"]["eta_ordered"] == pytest.approx(1e-3)
+    assert std["cheapest"]["value"] == "mid-good"
+    assert set(std["per_knob"]) == {"a", "b"}
+    text = atlas.render_markdown(pts, std)
+    assert "| a | cheap-bad | 5.0e-03 | 5.0e-03 | 2.0 | 2 |" in text
+    assert "dominates the cost: **b**" not in text  # b has one value: ratio 1
+    assert "**a = mid-good**" in text
+
+
+def test_update_readme_replaces_between_markers(tmp_path):
+    readme = tmp_path / "README.md"
+    readme.write_text("# x\n\nintro\n")
+    atlas.update_readme(readme, "table one\n")
+    atlas.update_readme(readme, "table two\n")
+    body = readme.read_text()
+    assert body.count("## Accuracy atlas") == 1 and "table two" in body and "table one" not in body
+
+
+def test_knobs_are_scene_fields_with_three_values():
+    for knob in atlas.KNOBS:
+        assert len(knob.values) >= 3, knob.name
+        assert sum(kv.base for kv in knob.values) == 1
+        for kv in knob.values + knob.full_values + (atlas.REFERENCE,):
+            for dis in (False, True):
+                d = atlas.scene_for(kv, 20.0 if dis else 10.0, disordered=dis, duration=1.0,
+                                    name="x", sample_every=0.1)
+                Scene.from_dict(d)
+    with pytest.raises(SceneError, match="cutoff"):
+        atlas.apply_overrides(atlas.scene_for(atlas.BASE, 10.0, disordered=False, duration=1.0,
+                                              name="x", sample_every=0.1),
+                              {"effects.lubrication.cutoff": 1.5})
+
+
+def test_config_rejects_bad_lengths(tmp_path):
+    with pytest.raises(ValueError, match="ordered_t_e"):
+        atlas.AtlasConfig(tmp_path, ordered_duration=1.0, ordered_t_e=2.0)
+    with pytest.raises(ValueError, match="observables"):
+        atlas.AtlasConfig(tmp_path, observables=("eta",))
+
+
+def test_tiny_real_point(tmp_path):
+    """Real 0.2-strain ordered runs: a setting equal to the reference (another label, so
+    another run directory) gives exactly error 0 (the runs are deterministic); T_inv = 1
+    gives a nonzero, finite error."""
+    cfg = atlas.AtlasConfig(tmp_path, ordered_duration=0.2, ordered_t_e=0.1)
+    same = atlas.KnobValue("check", "reference again", atlas.REFERENCE.ordered,
+                           atlas.REFERENCE.disordered)
+    pt = atlas.run_point(same, "eta_ordered", cfg, log=lambda s: None)
+    assert pt.steps > 0 and pt.wall_s > 0 and pt.reference > 0
+    assert pt.error == 0.0
+    kv = next(v for v in atlas.KNOBS[1].values if v.value == "1")
+    pt1 = atlas.run_point(kv, "eta_ordered", cfg, log=lambda s: None)
+    assert pt1.reference == pt.reference
+    assert math.isfinite(pt1.error) and pt1.error > 0
+    assert len(list((tmp_path / "points" / "eta_ordered").glob("*.json"))) == 2
