@@ -139,3 +139,12 @@ bench-baseline: install
 	    echo "bench-baseline: $$f -> $(BENCH_BASELINE)"; cp "$$f" $(BENCH_BASELINE)
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --machine benchmarks/baseline/MACHINE.md
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --readme README.md
+
+## The accuracy atlas (issue 17 items 1-2): error and cost of every numerical knob on
+## eta-bar (ordered, disordered), the onset time and the Delta y_D growth rate at 20 1/s,
+## the N1/N2 verdicts and the standard the atlas picks -> results/accuracy/ (~20 min on
+## 2 cores; resumes when interrupted). ACCURACY_ARGS=--full: the long version.
+ACCURACY_ARGS ?=
+.PHONY: accuracy
+accuracy: install
+	$(VPY) reproductions/accuracy.py $(ACCURACY_ARGS)
