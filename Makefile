@@ -140,6 +140,12 @@ bench-baseline: install
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --machine benchmarks/baseline/MACHINE.md
 	$(VPY) tools/bench_table.py $(BENCH_BASELINE) --readme README.md
 
+.PHONY: floquet
+## Floquet exponents of layered states with the full SD model (beyond the paper, issue 15):
+## lattice N = 25, 36, 81, 100 and the layered-state FTLE (N = 25), claims X1-X3; results/floquet/.
+floquet: install
+	$(VPY) reproductions/floquet.py
+
 ## The accuracy atlas (issue 17 items 1-2): error and cost of every numerical knob on
 ## eta-bar (ordered, disordered), the onset time and the Delta y_D growth rate at 20 1/s,
 ## the N1/N2 verdicts and the standard the atlas picks -> results/accuracy/ (~20 min on
