@@ -20,6 +20,7 @@ from pathlib import Path
 
 from sdrepro.paths import figure_dir
 from sdrepro.protocols import atlas
+from sdrepro.validation import atomic_write_text
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -27,31 +28,37 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--results", default=None, help="results root (default: sdrepro.paths)")
     p.add_argument("--out", default=None, help="this target's folder (overrides --results)")
     p.add_argument("--full", action="store_true", help="the long version (hours)")
-    p.add_argument("--observables", default=",".join(atlas.OBSERVABLES),
-                   help="comma-separated subset of " + ", ".join(atlas.OBSERVABLES))
+    p.add_argument("--observables", default=None,
+                   help="comma-separated subset of " + ", ".join(atlas.OBSERVABLES) +
+                        " (default: " + ", ".join(atlas.DEFAULT_OBSERVABLES) + "; --full: all)")
     p.add_argument("--readme", default=None, help="write the table into this README")
     args = p.parse_args(argv)
     out = Path(args.out).resolve() if args.out else figure_dir("accuracy", "standard", args.results)
-    obs = tuple(o for o in args.observables.split(",") if o)
     cfg = atlas.AtlasConfig.long(out) if args.full else atlas.AtlasConfig(out)
+    obs = cfg.observables if args.observables is None else \
+        tuple(o for o in args.observables.split(",") if o)
     cfg = atlas.AtlasConfig(**{**asdict(cfg), "out": out, "observables": obs})
     t0 = time.time()
     table = atlas.numerics_verdicts(cfg)
     points = atlas.run_atlas(cfg)
     stat = atlas.eta_statistical_error(cfg)
     standard = atlas.choose_standard(points, stat)
-    (out / "standard.json").write_text(json.dumps(standard, indent=1, default=str) + "\n")
+    atomic_write_text(out / "standard.json", json.dumps(standard, indent=1, default=str) + "\n")
     wall = time.time() - t0
     meta = {"run": f"{'--full' if args.full else 'default'} make accuracy, {wall / 60:.1f} min "
                    f"wall on this machine",
-            "run lengths": f"eta_ordered {cfg.ordered_duration:g} strain (mean over t >= "
+            "run lengths": f"N = 25; eta_ordered {cfg.ordered_duration:g} strain (mean over t >= "
                            f"{cfg.ordered_t_e:g}) at 10 1/s; eta_disordered {cfg.disordered_duration:g} "
-                           f"strain at 20 1/s; onset/growth {cfg.onset_duration:g} strain at 20 1/s, "
-                           f"{cfg.histories} histories ({cfg.reference_histories} for the reference), "
-                           f"perturbation {cfg.perturbation:g} a; N = 25",
+                           f"strain at 20 1/s; growth_rate {cfg.growth_duration:g} strain at 20 1/s "
+                           f"(perturbation {cfg.growth_perturbation:g} a, one history); "
+                           + (f"onset_time {cfg.onset_duration:g} strain, {cfg.histories} histories "
+                              f"({cfg.reference_histories} for the reference), perturbation "
+                              f"{cfg.onset_perturbation:g} a; " if "onset_time" in obs else
+                              "onset_time not run (--full); ")
+                           + "floquet: lattice, 3 flow maps of one strain period",
             "not scene fields": "; ".join(atlas.NOT_SCENE_FIELDS.values())}
     text = atlas.render_markdown(points, standard, meta)
-    (out / "atlas.md").write_text(text)
+    atomic_write_text(out / "atlas.md", text)
     if args.readme:
         atlas.update_readme(Path(args.readme), text)
     print(text)

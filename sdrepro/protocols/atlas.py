@@ -27,9 +27,15 @@ Observables (run lengths in :class:`AtlasConfig`, SD units: strain, a):
 * ``onset_time`` — the onset (rules ``[onset]``, :func:`sdrepro.protocols.onset.onset_of`)
   at 20 1/s from one ordered state (the base 10 1/s run's end) with K seeded perturbations
   of amplitude ``perturbation`` [a]: chaotic, so the median over the K histories is
-  compared with the reference's median, and the reference's spread is recorded;
+  compared with the reference's median, and the reference's spread is recorded
+  (``--full`` only: :data:`DEFAULT_OBSERVABLES`);
 * ``growth_rate`` — the Delta y_D growth rate (:func:`sdrepro.protocols.onset.fit_growth`
-  on :func:`~sdrepro.protocols.onset.pair_series`) of the same runs: median over histories.
+  on :func:`~sdrepro.protocols.onset.pair_series`) of one short run from the ordered state
+  with a small perturbation, in the linear regime (deterministic: compared directly);
+* ``floquet`` — the leading in-layer Floquet exponent of the sheared N = 25 square lattice
+  at 20 1/s (:func:`sdrepro.floquet.lattice_floquet`, deterministic; its integrator knob
+  is AB4's dt, :data:`FLOQUET_INTEGRATOR`, since a finite-difference monodromy needs a
+  fixed-step flow map).
 
 Every point is one JSON file under ``<out>/points/`` written atomically; a point on disk
 whose spec matches is not recomputed, and the runs resume through the run store, so an
@@ -67,7 +73,11 @@ __all__ = ["KnobValue", "Knob", "AtlasConfig", "Point", "KNOBS", "REFERENCE", "B
            "choose_standard", "eta_statistical_error", "render_markdown", "update_readme",
            "POINT_KEYS"]
 
-OBSERVABLES = ("eta_ordered", "eta_disordered", "onset_time", "growth_rate")
+OBSERVABLES = ("eta_ordered", "eta_disordered", "onset_time", "growth_rate", "floquet")
+#: What the default ``make accuracy`` runs: the onset time needs >= 45 strain units per
+#: history at 20 1/s (~2-3 min each on a loaded 2-core machine) times K histories times 13
+#: settings, so it is ``--full`` only (or ``--observables onset_time``).
+DEFAULT_OBSERVABLES = ("eta_ordered", "eta_disordered", "growth_rate", "floquet")
 #: The keys every atlas point has (issue 17 item 1) and the extras it may carry.
 POINT_KEYS = ("knob", "value", "observable", "error", "reference", "wall_s", "steps")
 #: Knobs of issue 17 with no scene field: reported, not hacked in.
@@ -217,9 +227,10 @@ class AtlasConfig:
         full: the long version (more knob values, longer runs, AB4 on onset runs).
         ordered_duration, ordered_t_e: the 10 1/s run and the start of its average.
         disordered_duration: the 20 1/s run from the random start.
-        onset_duration: each 20 1/s run from the ordered state.
-        perturbation: amplitude [a] of the seeded uniform displacement of each history.
-        histories: K, histories per setting (the reference runs ``reference_histories``).
+        onset_duration, onset_perturbation: each onset history at 20 1/s from the ordered
+            state, and the amplitude [a] of its seeded uniform displacement.
+        growth_duration, growth_perturbation: the growth-rate run (linear regime).
+        histories: K, onset histories per setting (the reference: ``reference_histories``).
         n2_duration: the hard-sphere runs of N2.
         stat_duration: the base-setting 20 1/s run whose block-average error of eta-bar
             is scaled to 150 strain units (:func:`eta_statistical_error`).
@@ -231,17 +242,20 @@ class AtlasConfig:
     ordered_duration: float = 4.0
     ordered_t_e: float = 2.0
     disordered_duration: float = 0.5
-    onset_duration: float = 40.0
-    perturbation: float = 1e-3
+    onset_duration: float = 45.0
+    onset_perturbation: float = 0.02
+    growth_duration: float = 10.0
+    growth_perturbation: float = 1e-3
     histories: int = 2
     reference_histories: int = 3
     n2_duration: float = 0.1
     stat_duration: float = 10.0
-    observables: tuple = OBSERVABLES
+    observables: tuple = DEFAULT_OBSERVABLES
 
     def __post_init__(self):
         for name in ("ordered_duration", "disordered_duration", "onset_duration",
-                     "perturbation", "n2_duration", "stat_duration"):
+                     "onset_perturbation", "growth_duration", "growth_perturbation",
+                     "n2_duration", "stat_duration"):
             if not float(getattr(self, name)) > 0:
                 raise ValueError(f"{name}: must be > 0, got {getattr(self, name)!r}")
         if not 0 <= self.ordered_t_e < self.ordered_duration:
@@ -257,8 +271,9 @@ class AtlasConfig:
         """The ``--full`` version: 20-strain ordered runs, 2-strain disordered ones, 4/6
         histories, N2 over 1 strain, the 150-strain statistics run."""
         return cls(Path(out), full=True, ordered_duration=20.0, ordered_t_e=5.0,
-                   disordered_duration=2.0, onset_duration=60.0, histories=4,
-                   reference_histories=6, n2_duration=1.0, stat_duration=150.0)
+                   disordered_duration=2.0, onset_duration=60.0, growth_duration=30.0,
+                   histories=4, reference_histories=6, n2_duration=1.0, stat_duration=150.0,
+                   observables=OBSERVABLES)
 
     def history_count(self, kv: KnobValue) -> int:
         return self.reference_histories if kv is REFERENCE or kv.knob == "reference" \
@@ -347,37 +362,28 @@ def ordered_state(cfg: AtlasConfig) -> tuple[Path, float]:
     return res.run_dir, _mean_after(res, cfg.ordered_t_e)
 
 
-def _history_start(cfg: AtlasConfig, k_seed: int) -> Path:
+def _perturbed_start(cfg: AtlasConfig, seed: int, eps: float) -> Path:
+    """The ordered state with a seeded uniform displacement of amplitude ``eps`` [a]
+    (layer gaps are ~0.06 a: eps must stay well below, or the start overlaps)."""
     src, _ = ordered_state(cfg)
-    x = sio.load_final_positions(src)
-    rng = np.random.default_rng(k_seed)
-    y = x + cfg.perturbation * rng.uniform(-1.0, 1.0, x.shape)
     folder = cfg.runs / "starts"
     folder.mkdir(parents=True, exist_ok=True)
-    path = folder / f"ordered_10_eps{cfg.perturbation:g}_seed{k_seed}.npz"
+    path = folder / f"ordered_10_eps{eps:g}_seed{seed}.npz"
     if not path.is_file():
-        sio.write_npz(path, {"positions": y})
+        x = sio.load_final_positions(src)
+        rng = np.random.default_rng(seed)
+        sio.write_npz(path, {"positions": x + eps * rng.uniform(-1.0, 1.0, x.shape)})
     return path.resolve()
 
 
-def onset_histories(kv: KnobValue, cfg: AtlasConfig) -> dict:
-    """The K histories at 20 1/s of one setting: onset and growth rate of each."""
-    _, eta0 = ordered_state(cfg)
-    onsets, rates, wall, steps = [], [], 0.0, 0
-    for seed in history_seeds(SEED_SEQUENTIAL, cfg.history_count(kv)):
-        start = _history_start(cfg, seed)
-        d = scene_for(kv, 20.0, disordered=True, duration=cfg.onset_duration,
-                      name=f"atlas-onset-{kv.slug}-s{seed}", sample_every=0.1,
-                      init="file", path=str(start))
-        run = on.ensure(cfg.runs / "onset" / kv.slug, f"s{seed}", d)
-        res = rs.load_run(run.path)
-        wall += res.wall_s
-        steps += _steps(res)
-        ps = on.pair_series(run, eta0)
-        onsets.append(ps.onset)
-        fit = on.fit_growth(ps.t, ps.delta_y)
-        rates.append(None if fit is None else float(fit.rate))
-    return {"onsets": onsets, "rates": rates, "wall_s": wall, "steps": steps, "eta0": eta0}
+def _supercritical(kv: KnobValue, cfg: AtlasConfig, seed: int, eps: float, duration: float,
+                   folder: str):
+    start = _perturbed_start(cfg, seed, eps)
+    d = scene_for(kv, 20.0, disordered=True, duration=duration,
+                  name=f"atlas-{folder}-{kv.slug}-s{seed}", sample_every=0.1, init="file",
+                  path=str(start))
+    run = on.ensure(cfg.runs / folder / kv.slug, f"s{seed}", d)
+    return run, rs.load_run(run.path)
 
 
 def _median(xs) -> float | None:
@@ -386,20 +392,69 @@ def _median(xs) -> float | None:
 
 
 def measure_onset_time(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
-    h = onset_histories(kv, cfg)
-    return Measurement(_median(h["onsets"]), h["onsets"], h["wall_s"], h["steps"],
-                       {"histories": len(h["onsets"]), "eta0": h["eta0"]})
+    """Median onset [strain since the rate switch] over the setting's histories (chaotic:
+    each history is the ordered state plus its own seeded perturbation of
+    ``onset_perturbation``); None when a history shows no onset within the run."""
+    _, eta0 = ordered_state(cfg)
+    onsets, wall, steps = [], 0.0, 0
+    for seed in history_seeds(SEED_SEQUENTIAL, cfg.history_count(kv)):
+        run, res = _supercritical(kv, cfg, seed, cfg.onset_perturbation, cfg.onset_duration, "onset")
+        wall += res.wall_s
+        steps += _steps(res)
+        onsets.append(on.onset_of(run, eta0))
+    return Measurement(_median(onsets), onsets, wall, steps, {"eta0": eta0})
 
 
 def measure_growth_rate(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
-    h = onset_histories(kv, cfg)
-    return Measurement(_median(h["rates"]), h["rates"], h["wall_s"], h["steps"],
-                       {"histories": len(h["rates"])})
+    """The Delta y_D growth rate [1/strain] in the linear regime: one history (the
+    ordered state plus a ``growth_perturbation`` displacement), ``growth_duration``
+    strain units at 20 1/s, the pre-onset pair of :func:`sdrepro.protocols.onset.pair_series`
+    fitted by :func:`sdrepro.protocols.onset.fit_growth` (deterministic: compared directly)."""
+    _, eta0 = ordered_state(cfg)
+    run, res = _supercritical(kv, cfg, SEED_SEQUENTIAL, cfg.growth_perturbation,
+                              cfg.growth_duration, "growth")
+    ps = on.pair_series(run, eta0)
+    fit = on.fit_growth(ps.t, ps.delta_y)
+    v = None if fit is None else float(fit.rate)
+    return Measurement(v, [v], res.wall_s, _steps(res),
+                       {} if fit is None else {"stderr": fit.stderr, "r2": fit.r2,
+                                               "window": [fit.t_start, fit.t_stop]})
+
+
+#: The Floquet exponent's integrator knob: AB4 at fixed dt (its finite-difference monodromy
+#: needs a smooth flow map, which an adaptive step choice is not), and its reference dt.
+FLOQUET_INTEGRATOR = (
+    _base("integrator", "ab4 dt 1e-3"),
+    KnobValue("integrator", "ab4 dt 2e-3", {"integrator": {"name": "ab4", "dt": 2e-3}}),
+    KnobValue("integrator", "ab4 dt 5e-4", {"integrator": {"name": "ab4", "dt": 5e-4}}),
+)
+FLOQUET_REFERENCE = KnobValue("reference", "reference", {"integrator": {"name": "ab4", "dt": 2.5e-4},
+                                                         **_REF_KEYS})
+#: Shear rate [1/s] and N of the Floquet observable (the square lattice's exponent,
+#: :func:`sdrepro.floquet.lattice_floquet`, issue 15).
+FLOQUET_RATE, FLOQUET_N = 20.0, 25
+
+
+def measure_floquet(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
+    """The leading in-layer Floquet exponent [1/strain] of the sheared N = 25 lattice at
+    20 1/s (:func:`sdrepro.floquet.lattice_floquet`; deterministic), with ``kv``'s
+    overrides on :func:`sdrepro.floquet.floquet_scene`. Not stored as runs (a few flow
+    maps of one period); the point file is the checkpoint."""
+    from sdrepro import floquet as fq
+
+    if kv is REFERENCE:
+        kv = FLOQUET_REFERENCE
+    d = apply_overrides(fq.floquet_scene(FLOQUET_RATE, FLOQUET_N).to_dict(), kv.overrides(False))
+    res = fq.lattice_floquet(FLOQUET_RATE, FLOQUET_N, scene=Scene.from_dict(d))
+    v = float(res.leading_exponent)
+    return Measurement(v, [v], float(res.wall_s), int(res.counts.get("steps", 0)),
+                       {"sector": res.leading_sector})
 
 
 MEASURE: dict[str, Callable[[KnobValue, AtlasConfig], Measurement]] = {
     "eta_ordered": measure_eta_ordered, "eta_disordered": measure_eta_disordered,
     "onset_time": measure_onset_time, "growth_rate": measure_growth_rate,
+    "floquet": measure_floquet,
 }
 
 
@@ -426,8 +481,10 @@ def point_spec(kv: KnobValue, observable: str, cfg: AtlasConfig) -> str:
     """Hash of what determines a point: the setting's overrides and the observable's run
     lengths (a point on disk with another spec is recomputed)."""
     lengths = {k: v for k, v in asdict(cfg).items() if k not in ("out", "observables", "full")}
+    ref = FLOQUET_REFERENCE if observable == "floquet" else REFERENCE
     blob = json.dumps({"ord": kv.overrides(False), "dis": kv.overrides(True),
-                       "obs": observable, "cfg": lengths, "ref": REFERENCE.overrides(True)},
+                       "obs": observable, "cfg": lengths, "ref": ref.overrides(False),
+                       "ref_dis": ref.overrides(True)},
                       sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
@@ -462,6 +519,8 @@ def run_point(kv: KnobValue, observable: str, cfg: AtlasConfig, reference: Measu
     if done is not None:
         return done
     measure = measure or MEASURE[observable]
+    if callable(reference):
+        reference = reference()
     ref = reference if reference is not None else measure(REFERENCE, cfg)
     m = measure(kv, cfg)
     pt = Point(kv.knob, kv.value, observable, _rel(m.value, ref.value), ref.value, float(m.wall_s),
@@ -477,6 +536,9 @@ def run_point(kv: KnobValue, observable: str, cfg: AtlasConfig, reference: Measu
 def selected_values(cfg: AtlasConfig, observable: str) -> list[KnobValue]:
     out = []
     for knob in KNOBS:
+        if observable == "floquet" and knob.name == "integrator":
+            out.extend(FLOQUET_INTEGRATOR)
+            continue
         for kv in knob.chosen(cfg.full):
             if kv.costly and observable in ("onset_time", "growth_rate") and not cfg.full:
                 continue
@@ -489,10 +551,22 @@ def run_atlas(cfg: AtlasConfig, log=print) -> list[Point]:
     points: list[Point] = []
     for obs in cfg.observables:
         t0 = time.time()
-        ref = MEASURE[obs](REFERENCE, cfg)
-        log(f"{obs}: reference {ref.value} (values {ref.values}, {ref.wall_s:.1f} s)")
+        cache: dict = {}
+
+        def measure(kv, cfg, _m=MEASURE[obs], _cache=cache):
+            key = json.dumps([kv.knob == "reference", kv.overrides(False), kv.overrides(True)],
+                             sort_keys=True)
+            if key not in _cache:
+                _cache[key] = _m(kv, cfg)
+            return _cache[key]
+
+        def reference(_measure=measure, _obs=obs):
+            ref = _measure(REFERENCE, cfg)
+            log(f"{_obs}: reference {ref.value} (values {ref.values}, {ref.wall_s:.1f} s)")
+            return ref
+
         for kv in selected_values(cfg, obs):
-            points.append(run_point(kv, obs, cfg, ref, log=log))
+            points.append(run_point(kv, obs, cfg, reference, measure=measure, log=log))
         log(f"{obs}: done in {time.time() - t0:.0f} s")
         write_atlas(cfg, points)
     for obs in cfg.observables:
@@ -633,13 +707,19 @@ def choose_standard(points: Sequence, stat: Mapping, observables=("eta_ordered",
     def get(p, k):
         return p[k] if isinstance(p, Mapping) else getattr(p, k)
 
+    present = {get(p, "observable") for p in points}
+    absent = [o for o in observables if o not in present]
+    observables = tuple(o for o in observables if o in present)
     thr = {"eta_ordered": 0.1 * stat["rel_std_error_150"],
            "eta_disordered": 0.1 * stat["rel_std_error_150"]}
-    for obs in ("onset_time", "growth_rate"):
-        refs = next((get(p, "reference_values") for p in points if get(p, "observable") == obs), None)
-        f = [x for x in (refs or []) if x is not None]
-        if len(f) >= 2:
-            thr[obs] = 0.1 * float(np.std(f, ddof=1)) / abs(float(np.median(f)))
+    onset_refs = next((get(p, "reference_values") for p in points
+                       if get(p, "observable") == "onset_time"), None)
+    f = [x for x in (onset_refs or []) if x is not None]
+    if len(f) >= 2:
+        spread = float(np.std(f, ddof=1)) / abs(float(np.median(f)))
+        thr["onset_time"] = 0.1 * spread
+        # the growth rate, by the same rule: a tenth of the onset's relative spread
+        thr["growth_rate"] = 0.1 * spread
     settings: dict = {}
     for p in points:
         if get(p, "observable") not in observables:
@@ -651,14 +731,15 @@ def choose_standard(points: Sequence, stat: Mapping, observables=("eta_ordered",
     for (knob, value), s in settings.items():
         fails = [o for o in observables if o in thr and (s["errors"].get(o) is None
                                                           or s["errors"][o] >= thr[o])]
-        missing = [o for o in observables if o not in s["errors"]]
+        missing = [o for o in observables if o in thr and o not in s["errors"]]
         rows.append({"knob": knob, "value": value, "wall_s": s["wall_s"], "errors": s["errors"],
                      "passes": not fails and not missing, "fails_on": fails + missing})
     passing = sorted((r for r in rows if r["passes"]), key=lambda r: r["wall_s"])
     per_knob = {}
     for r in passing:
         per_knob.setdefault(r["knob"], r)
-    return {"thresholds": thr, "statistics": dict(stat), "settings": rows,
+    return {"thresholds": thr, "statistics": dict(stat), "settings": rows, "absent": absent,
+            "unjudged": [o for o in observables if o not in thr],
             "per_knob": per_knob, "cheapest": passing[0] if passing else None}
 
 
@@ -719,6 +800,10 @@ def render_markdown(points: Sequence, standard: Mapping | None = None, meta: Map
                       f"from a {st['run_length']:g}-strain base run, block average "
                       f"{'converged' if st['converged'] else 'NOT converged'}, and of the reference "
                       "histories' relative spread)."]
+        if standard.get("absent") or standard.get("unjudged"):
+            lines.append(f"Not in this atlas: {', '.join(standard.get('absent', [])) or 'none'}; "
+                         f"measured but without a threshold (no onset spread measured): "
+                         f"{', '.join(standard.get('unjudged', [])) or 'none'}.")
         c = standard["cheapest"]
         lines.append("Cheapest passing setting: " + ("none (no point passes every threshold)" if c is None
                      else f"**{c['knob']} = {c['value']}** ({c['wall_s']:.1f} s)") + ".")
