@@ -31,26 +31,46 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--observables", default=None,
                    help="comma-separated subset of " + ", ".join(atlas.OBSERVABLES) +
                         " (default: " + ", ".join(atlas.DEFAULT_OBSERVABLES) + "; --full: all)")
+    p.add_argument("--knobs", default=None, help="comma-separated subset of the knobs "
+                   "(default: all): " + ", ".join(k.name for k in atlas.KNOBS))
     p.add_argument("--readme", default=None, help="write the table into this README")
     args = p.parse_args(argv)
     out = Path(args.out).resolve() if args.out else figure_dir("accuracy", "standard", args.results)
     cfg = atlas.AtlasConfig.long(out) if args.full else atlas.AtlasConfig(out)
     obs = cfg.observables if args.observables is None else \
         tuple(o for o in args.observables.split(",") if o)
-    cfg = atlas.AtlasConfig(**{**asdict(cfg), "out": out, "observables": obs})
+    knobs = None if args.knobs is None else tuple(k for k in args.knobs.split(",") if k)
+    cfg = atlas.AtlasConfig(**{**asdict(cfg), "out": out, "observables": obs, "knobs": knobs})
     t0 = time.time()
+    computed = []
+
+    def log(line: str) -> None:
+        if line.startswith("  "):  # a point measured now (not read from disk)
+            computed.append(line)
+        print(line, flush=True)
+
     table = atlas.numerics_verdicts(cfg)
-    points = atlas.run_atlas(cfg)
+    points = atlas.run_atlas(cfg, log=log)
     stat = atlas.eta_statistical_error(cfg)
     standard = atlas.choose_standard(points, stat)
     atomic_write_text(out / "standard.json", json.dumps(standard, indent=1, default=str) + "\n")
     wall = time.time() - t0
-    meta = {"run": f"{'--full' if args.full else 'default'} make accuracy, {wall / 60:.1f} min "
-                   f"wall on this machine",
+    # wall time of the invocations that measured points (a resumed atlas adds its parts)
+    timing_path = out / "timing.json"
+    timing = json.loads(timing_path.read_text()) if timing_path.is_file() else []
+    timing.append({"wall_s": wall, "points_computed": len(computed), "full": args.full,
+                   "observables": list(obs)})
+    atomic_write_text(timing_path, json.dumps(timing, indent=1) + "\n")
+    meta = {"run": f"{'--full' if args.full else 'default'} make accuracy, {len(points)} points; "
+                   f"engine wall time of the distinct runs behind them "
+                   f"{atlas.distinct_wall_s(points) / 60:.1f} min (every invocation's wall time: "
+                   f"timing.json)",
             "run lengths": f"N = 25; eta_ordered {cfg.ordered_duration:g} strain (mean over t >= "
                            f"{cfg.ordered_t_e:g}) at 10 1/s; eta_disordered {cfg.disordered_duration:g} "
-                           f"strain at 20 1/s; growth_rate {cfg.growth_duration:g} strain at 20 1/s "
-                           f"(perturbation {cfg.growth_perturbation:g} a, one history); "
+                           f"strain at 20 1/s; "
+                           + (f"growth_rate {cfg.growth_duration:g} strain at 20 1/s (perturbation "
+                              f"{cfg.growth_perturbation:g} a, one history); " if "growth_rate" in obs
+                              else "growth_rate not run (--full); ")
                            + (f"onset_time {cfg.onset_duration:g} strain, {cfg.histories} histories "
                               f"({cfg.reference_histories} for the reference), perturbation "
                               f"{cfg.onset_perturbation:g} a; " if "onset_time" in obs else

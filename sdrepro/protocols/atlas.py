@@ -74,10 +74,12 @@ __all__ = ["KnobValue", "Knob", "AtlasConfig", "Point", "KNOBS", "REFERENCE", "B
            "POINT_KEYS"]
 
 OBSERVABLES = ("eta_ordered", "eta_disordered", "onset_time", "growth_rate", "floquet")
-#: What the default ``make accuracy`` runs: the onset time needs >= 45 strain units per
-#: history at 20 1/s (~2-3 min each on a loaded 2-core machine) times K histories times 13
-#: settings, so it is ``--full`` only (or ``--observables onset_time``).
-DEFAULT_OBSERVABLES = ("eta_ordered", "eta_disordered", "growth_rate", "floquet")
+#: What the default ``make accuracy`` runs. The onset time needs >= 45 strain units per
+#: history at 20 1/s times K histories, and the growth rate ~40 (from a 1e-3 a perturbation
+#: Delta y_D rises above the layered state's own periodic Delta y ~ 1e-2 only after ~20
+#: strain units; a 10-unit run gives no fit window), each ~2-3 min on a loaded 2-core
+#: machine, times 13 settings: ``--full`` only (or ``--observables growth_rate --knobs t_inv``).
+DEFAULT_OBSERVABLES = ("eta_ordered", "eta_disordered", "floquet")
 #: The keys every atlas point has (issue 17 item 1) and the extras it may carry.
 POINT_KEYS = ("knob", "value", "observable", "error", "reference", "wall_s", "steps")
 #: Knobs of issue 17 with no scene field: reported, not hacked in.
@@ -235,6 +237,7 @@ class AtlasConfig:
         stat_duration: the base-setting 20 1/s run whose block-average error of eta-bar
             is scaled to 150 strain units (:func:`eta_statistical_error`).
         observables: which observables to run.
+        knobs: which knobs to run (None: all of :data:`KNOBS`).
     """
 
     out: Path
@@ -244,13 +247,14 @@ class AtlasConfig:
     disordered_duration: float = 0.5
     onset_duration: float = 45.0
     onset_perturbation: float = 0.02
-    growth_duration: float = 10.0
+    growth_duration: float = 40.0
     growth_perturbation: float = 1e-3
     histories: int = 2
     reference_histories: int = 3
     n2_duration: float = 0.1
     stat_duration: float = 10.0
     observables: tuple = DEFAULT_OBSERVABLES
+    knobs: tuple | None = None
 
     def __post_init__(self):
         for name in ("ordered_duration", "disordered_duration", "onset_duration",
@@ -265,13 +269,17 @@ class AtlasConfig:
         bad = [o for o in self.observables if o not in OBSERVABLES]
         if bad:
             raise ValueError(f"observables: unknown {bad}; choose from {OBSERVABLES}")
+        names = [k.name for k in KNOBS]
+        bad = [k for k in (self.knobs or ()) if k not in names]
+        if bad:
+            raise ValueError(f"knobs: unknown {bad}; choose from {names}")
 
     @classmethod
     def long(cls, out: Path) -> "AtlasConfig":
         """The ``--full`` version: 20-strain ordered runs, 2-strain disordered ones, 4/6
         histories, N2 over 1 strain, the 150-strain statistics run."""
         return cls(Path(out), full=True, ordered_duration=20.0, ordered_t_e=5.0,
-                   disordered_duration=2.0, onset_duration=60.0, growth_duration=30.0,
+                   disordered_duration=2.0, onset_duration=60.0, growth_duration=40.0,
                    histories=4, reference_histories=6, n2_duration=1.0, stat_duration=150.0,
                    observables=OBSERVABLES)
 
@@ -480,7 +488,8 @@ class Point:
 def point_spec(kv: KnobValue, observable: str, cfg: AtlasConfig) -> str:
     """Hash of what determines a point: the setting's overrides and the observable's run
     lengths (a point on disk with another spec is recomputed)."""
-    lengths = {k: v for k, v in asdict(cfg).items() if k not in ("out", "observables", "full")}
+    lengths = {k: v for k, v in asdict(cfg).items()
+               if k not in ("out", "observables", "full", "knobs")}
     ref = FLOQUET_REFERENCE if observable == "floquet" else REFERENCE
     blob = json.dumps({"ord": kv.overrides(False), "dis": kv.overrides(True),
                        "obs": observable, "cfg": lengths, "ref": ref.overrides(False),
@@ -536,6 +545,8 @@ def run_point(kv: KnobValue, observable: str, cfg: AtlasConfig, reference: Measu
 def selected_values(cfg: AtlasConfig, observable: str) -> list[KnobValue]:
     out = []
     for knob in KNOBS:
+        if cfg.knobs is not None and knob.name not in cfg.knobs:
+            continue
         if observable == "floquet" and knob.name == "integrator":
             out.extend(FLOQUET_INTEGRATOR)
             continue
@@ -560,19 +571,49 @@ def run_atlas(cfg: AtlasConfig, log=print) -> list[Point]:
                 _cache[key] = _m(kv, cfg)
             return _cache[key]
 
-        def reference(_measure=measure, _obs=obs):
+        def reference(_measure=measure, _obs=obs, _cache=cache):
+            fresh = not any(json.loads(k)[0] for k in _cache)
             ref = _measure(REFERENCE, cfg)
-            log(f"{_obs}: reference {ref.value} (values {ref.values}, {ref.wall_s:.1f} s)")
+            if fresh:
+                log(f"{_obs}: reference {ref.value} (values {ref.values}, {ref.wall_s:.1f} s)")
             return ref
 
         for kv in selected_values(cfg, obs):
             points.append(run_point(kv, obs, cfg, reference, measure=measure, log=log))
         log(f"{obs}: done in {time.time() - t0:.0f} s")
-        write_atlas(cfg, points)
-    for obs in cfg.observables:
+        write_atlas(cfg, merged_points(cfg, points))
+    points = merged_points(cfg, points)
+    write_atlas(cfg, points)
+    for obs in dict.fromkeys(p.observable for p in points):
         plot_pareto([p for p in points if p.observable == obs], Path(cfg.out) / f"pareto_{obs}.png",
                     obs)
     return points
+
+
+def merged_points(cfg: AtlasConfig, points: Sequence[Point]) -> list[Point]:
+    """``points`` plus the points on disk of observables / knobs this invocation did not
+    run (an atlas made in parts: ``--observables``, ``--knobs``), in observable order."""
+    have = {(p.observable, p.knob, p.value) for p in points}
+    extra = []
+    for path in sorted((Path(cfg.out) / "points").glob("*/*.json")):
+        try:
+            pt = Point(**json.loads(path.read_text()))
+        except (OSError, ValueError, TypeError):
+            continue
+        if (pt.observable, pt.knob, pt.value) not in have:
+            extra.append(pt)
+    allp = list(points) + extra
+    order = {o: i for i, o in enumerate(OBSERVABLES)}
+    return sorted(allp, key=lambda p: order.get(p.observable, 99))
+
+
+def distinct_wall_s(points: Sequence[Point]) -> float:
+    """Engine wall time [s] of the distinct measurements behind ``points`` (the base point
+    is on every knob but ran once)."""
+    seen = {}
+    for p in points:
+        seen[(p.observable, json.dumps(p.values), p.steps)] = p.wall_s
+    return float(sum(seen.values()))
 
 
 def write_atlas(cfg: AtlasConfig, points: Sequence[Point]) -> Path:
