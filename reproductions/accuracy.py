@@ -55,6 +55,7 @@ def main(argv: list[str] | None = None) -> int:
     standard = atlas.choose_standard(points, stat)
     atomic_write_text(out / "standard.json", json.dumps(standard, indent=1, default=str) + "\n")
     wall = time.time() - t0
+    present = {p.observable for p in points}  # this invocation's and earlier ones' (atlas.json)
     # wall time of the invocations that measured points (a resumed atlas adds its parts)
     timing_path = out / "timing.json"
     timing = json.loads(timing_path.read_text()) if timing_path.is_file() else []
@@ -69,11 +70,11 @@ def main(argv: list[str] | None = None) -> int:
                            f"{cfg.ordered_t_e:g}) at 10 1/s; eta_disordered {cfg.disordered_duration:g} "
                            f"strain at 20 1/s; "
                            + (f"growth_rate {cfg.growth_duration:g} strain at 20 1/s (perturbation "
-                              f"{cfg.growth_perturbation:g} a, one history); " if "growth_rate" in obs
+                              f"{cfg.growth_perturbation:g} a, one history); " if "growth_rate" in present
                               else "growth_rate not run (--full); ")
                            + (f"onset_time {cfg.onset_duration:g} strain, {cfg.histories} histories "
                               f"({cfg.reference_histories} for the reference), perturbation "
-                              f"{cfg.onset_perturbation:g} a; " if "onset_time" in obs else
+                              f"{cfg.onset_perturbation:g} a; " if "onset_time" in present else
                               "onset_time not run (--full); ")
                            + "floquet: lattice, 3 flow maps of one strain period",
             "not scene fields": "; ".join(atlas.NOT_SCENE_FIELDS.values())}

@@ -125,3 +125,14 @@ def test_tiny_real_point(tmp_path):
     assert pt1.reference == pt.reference
     assert math.isfinite(pt1.error) and pt1.error > 0
     assert len(list((tmp_path / "points" / "eta_ordered").glob("*.json"))) == 2
+
+
+def test_atlas_made_in_parts_merges_points_on_disk(tmp_path):
+    cfg = atlas.AtlasConfig(tmp_path)
+    measure, _ = _fake({"reference": 4.0, "0.5": 5.0, "2": 8.0})
+    a = atlas.run_point(_kv("0.5"), "eta_ordered", cfg, measure=measure, log=lambda s: None)
+    b = atlas.run_point(_kv("2"), "floquet", cfg, measure=measure, log=lambda s: None)
+    merged = atlas.merged_points(cfg, [b])
+    assert [(p.observable, p.value) for p in merged] == [("eta_ordered", "0.5"), ("floquet", "2")]
+    assert merged[0] == a
+    assert atlas.distinct_wall_s(merged) == pytest.approx(4.0)

@@ -71,7 +71,8 @@ __all__ = ["KnobValue", "Knob", "AtlasConfig", "Point", "KNOBS", "REFERENCE", "B
            "OBSERVABLES", "NOT_SCENE_FIELDS", "apply_overrides", "scene_for", "point_spec",
            "run_point", "run_atlas", "pareto_front", "plot_pareto", "numerics_verdicts",
            "choose_standard", "eta_statistical_error", "render_markdown", "update_readme",
-           "POINT_KEYS"]
+           "POINT_KEYS", "DEFAULT_OBSERVABLES", "merged_points", "distinct_wall_s", "Measurement",
+           "MEASURE", "FLOQUET_INTEGRATOR", "FLOQUET_REFERENCE", "dominant_knob"]
 
 OBSERVABLES = ("eta_ordered", "eta_disordered", "onset_time", "growth_rate", "floquet")
 #: What the default ``make accuracy`` runs. The onset time needs >= 45 strain units per
@@ -169,6 +170,7 @@ KNOBS: tuple[Knob, ...] = (
     )),
     Knob("t_inv", "effects.far_field.t_inv", (
         _base("t_inv", "0.1"),
+        KnobValue("t_inv", "0.02", **_both("effects.far_field.t_inv", 0.02)),
         KnobValue("t_inv", "0.05", **_both("effects.far_field.t_inv", 0.05)),
         KnobValue("t_inv", "1", **_both("effects.far_field.t_inv", 1.0)),
     ), (KnobValue("t_inv", "0.3", **_both("effects.far_field.t_inv", 0.3)),
