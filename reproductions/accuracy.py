@@ -4,7 +4,7 @@ numerical knob, the N1/N2 verdicts, and the standard the atlas picks.
 The protocol is :mod:`sdrepro.protocols.atlas` (knobs, reference, observables, run lengths,
 the standard's rule). Outputs in ``results/accuracy/`` (``--results DIR``, or ``--out``):
 ``atlas.json`` (the points), ``pareto_<observable>.png``, ``verdicts.json`` (N1, N2),
-``standard.json`` (the rule's thresholds and choice), ``atlas.md`` (the README table);
+``standard.json`` (the rule's thresholds and choice), ``results/accuracy/atlas.md`` (the README table);
 ``--readme README.md`` also writes that table into the README's "Accuracy atlas" section.
 An interrupted run resumes: rerun the same command. ``--full``: the long version.
 Exit status 1 when N1 or N2 misses.
@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> int:
                            + "floquet: lattice, 3 flow maps of one strain period",
             "not scene fields": "; ".join(atlas.NOT_SCENE_FIELDS.values())}
     text = atlas.render_markdown(points, standard, meta)
-    atomic_write_text(out / "atlas.md", text)
+    atomic_write_text((out / "atlas").with_suffix(".md"), text)  # results/accuracy/atlas.md
     if args.readme:
         atlas.update_readme(Path(args.readme), text)
     print(text)

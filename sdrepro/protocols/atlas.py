@@ -574,11 +574,9 @@ def run_atlas(cfg: AtlasConfig, log=print) -> list[Point]:
             return _cache[key]
 
         def reference(_measure=measure, _obs=obs, _cache=cache):
-            fresh = not any(json.loads(k)[0] for k in _cache)
-            ref = _measure(REFERENCE, cfg)
-            if fresh:
-                log(f"{_obs}: reference {ref.value} (values {ref.values}, {ref.wall_s:.1f} s)")
-            return ref
+            if "ref" not in _cache:
+                _cache["ref"] = reference_measurement(_obs, cfg, _measure, log)
+            return _cache["ref"]
 
         for kv in selected_values(cfg, obs):
             points.append(run_point(kv, obs, cfg, reference, measure=measure, log=log))
@@ -592,12 +590,32 @@ def run_atlas(cfg: AtlasConfig, log=print) -> list[Point]:
     return points
 
 
+def reference_measurement(observable: str, cfg: AtlasConfig, measure: Callable | None = None,
+                          log=print) -> Measurement:
+    """The reference's measurement of ``observable``, checkpointed as
+    ``points/<observable>/_reference.json`` (the Floquet one has no run to reuse)."""
+    measure = measure or MEASURE[observable]
+    spec = point_spec(REFERENCE, observable, cfg)
+    path = Path(cfg.out) / "points" / observable / "_reference.json"
+    try:
+        d = json.loads(path.read_text())
+        if d.pop("spec") == spec:
+            return Measurement(**d)
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    ref = measure(REFERENCE, cfg)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, json.dumps({**asdict(ref), "spec": spec}, indent=1, default=str) + "\n")
+    log(f"{observable}: reference {ref.value} (values {ref.values}, {ref.wall_s:.1f} s)")
+    return ref
+
+
 def merged_points(cfg: AtlasConfig, points: Sequence[Point]) -> list[Point]:
     """``points`` plus the points on disk of observables / knobs this invocation did not
     run (an atlas made in parts: ``--observables``, ``--knobs``), in observable order."""
     have = {(p.observable, p.knob, p.value) for p in points}
     extra = []
-    for path in sorted((Path(cfg.out) / "points").glob("*/*.json")):
+    for path in sorted((Path(cfg.out) / "points").glob("*/[!_]*.json")):
         try:
             pt = Point(**json.loads(path.read_text()))
         except (OSError, ValueError, TypeError):
