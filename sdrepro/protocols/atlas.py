@@ -198,6 +198,24 @@ KNOBS: tuple[Knob, ...] = (
 )
 
 BASE = KnobValue("base", "standard", base=True)
+
+#: Joint changes suggested by the one-knob points (issue 17 item 2): the knobs that carry the
+#: base's error (T_inv for the disordered eta and the Floquet exponent, the lubrication
+#: cutoff for the ordered eta) tightened together, the ones that cost without changing
+#: anything loosened. Measured as their own points (knob "candidate") on the default
+#: observables (all with ``--full``).
+_CUT5 = {"effects.lubrication.cutoff": 5.0}
+CANDIDATES = (
+    KnobValue("candidate", "T_inv 0.05 + cutoff 5 a",
+              {"effects.far_field.t_inv": 0.05, **_CUT5}, {"effects.far_field.t_inv": 0.05, **_CUT5}),
+    KnobValue("candidate", "T_inv 0.02 + cutoff 5 a",
+              {"effects.far_field.t_inv": 0.02, **_CUT5}, {"effects.far_field.t_inv": 0.02, **_CUT5}),
+    KnobValue("candidate", "T_inv 0.02 + cutoff 5 a + atol 1e-5 + tol 1e-6",
+              {"effects.far_field.t_inv": 0.02, **_CUT5, "effects.far_field.tol": 1e-6,
+               "integrator": dict(_ORD_INT, atol=1e-5)},
+              {"effects.far_field.t_inv": 0.02, **_CUT5, "effects.far_field.tol": 1e-6,
+               "integrator": dict(_DIS_INT, atol=1e-5)}),
+)
 #: The reference: every knob at its most accurate value together (adaptive atol 1e-8,
 #: T_inv 0.01, Ewald tol 1e-12, z-cell 200 h, exact lubrication with cutoff 5 a: the scene
 #: refuses a cutoff above h/2 = 5.15 a at N = 25, so the issue's 6 a is out of reach).
@@ -271,7 +289,7 @@ class AtlasConfig:
         bad = [o for o in self.observables if o not in OBSERVABLES]
         if bad:
             raise ValueError(f"observables: unknown {bad}; choose from {OBSERVABLES}")
-        names = [k.name for k in KNOBS]
+        names = [k.name for k in KNOBS] + ["candidate"]
         bad = [k for k in (self.knobs or ()) if k not in names]
         if bad:
             raise ValueError(f"knobs: unknown {bad}; choose from {names}")
@@ -454,7 +472,10 @@ def measure_floquet(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
 
     if kv is REFERENCE:
         kv = FLOQUET_REFERENCE
-    d = apply_overrides(fq.floquet_scene(FLOQUET_RATE, FLOQUET_N).to_dict(), kv.overrides(False))
+    over = kv.overrides(False)
+    if kv.knob not in ("integrator", "reference"):
+        over.pop("integrator", None)  # a candidate's adaptive integrator: AB4 dt 1e-3 here
+    d = apply_overrides(fq.floquet_scene(FLOQUET_RATE, FLOQUET_N).to_dict(), over)
     res = fq.lattice_floquet(FLOQUET_RATE, FLOQUET_N, scene=Scene.from_dict(d))
     v = float(res.leading_exponent)
     return Measurement(v, [v], float(res.wall_s), int(res.counts.get("steps", 0)),
@@ -556,6 +577,9 @@ def selected_values(cfg: AtlasConfig, observable: str) -> list[KnobValue]:
             if kv.costly and observable in ("onset_time", "growth_rate") and not cfg.full:
                 continue
             out.append(kv)
+    if cfg.knobs is None or "candidate" in cfg.knobs:
+        if cfg.full or observable in DEFAULT_OBSERVABLES:
+            out.extend(CANDIDATES)
     return out
 
 
