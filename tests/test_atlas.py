@@ -136,3 +136,20 @@ def test_atlas_made_in_parts_merges_points_on_disk(tmp_path):
     assert [(p.observable, p.value) for p in merged] == [("eta_ordered", "0.5"), ("floquet", "2")]
     assert merged[0] == a
     assert atlas.distinct_wall_s(merged) == pytest.approx(4.0)
+
+
+def test_default_and_full_selection(tmp_path):
+    default, full = atlas.AtlasConfig(tmp_path), atlas.AtlasConfig.long(tmp_path)
+    assert default.observables == atlas.DEFAULT_OBSERVABLES and full.observables == atlas.OBSERVABLES
+    for cfg in (default, full):
+        for obs in cfg.observables:
+            values = atlas.selected_values(cfg, obs)
+            for knob in atlas.KNOBS:  # >= 3 points per knob on every observable's figure
+                assert sum(kv.knob == knob.name for kv in values) >= 3, (obs, knob.name)
+    ab4 = [kv for kv in atlas.KNOBS[0].values if kv.costly]
+    assert ab4 and ab4[0] not in atlas.selected_values(default, "growth_rate")
+    assert ab4[0] in atlas.selected_values(full, "onset_time")
+    only = atlas.AtlasConfig(tmp_path, knobs=("t_inv",))
+    assert {kv.knob for kv in atlas.selected_values(only, "floquet")} == {"t_inv"}
+    with pytest.raises(ValueError, match="knobs"):
+        atlas.AtlasConfig(tmp_path, knobs=("xi",))
