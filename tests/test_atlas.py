@@ -74,8 +74,8 @@ def test_choose_standard_picks_cheapest_passing():
     assert std["cheapest"]["value"] == "mid-good"
     assert set(std["per_knob"]) == {"a", "b"}
     text = atlas.render_markdown(pts, std)
-    assert "| a | cheap-bad | 5.0e-03 | 5.0e-03 | 2.0 | 2 |" in text
-    assert "dominates the cost: **b**" not in text  # b has one value: ratio 1
+    assert "| a | cheap-bad | 5.0e-03 / 1.0 / 1 | 5.0e-03 / 1.0 / 1 |" in text
+    assert "eta_ordered: **a** (3.0x)" in text  # b has one value: no ratio
     assert "**a = mid-good**" in text
 
 

@@ -837,57 +837,71 @@ def _fmt(x) -> str:
     return "n/a" if x is None else f"{x:.1e}"
 
 
-def dominant_knob(points: Sequence) -> tuple[str, float]:
-    """The knob whose values spread the cost most: largest ratio of its most to least
-    expensive value's wall time summed over observables."""
+def dominant_knob(points: Sequence) -> dict:
+    """Per observable, the knob whose values spread the cost most: the largest ratio of its
+    most to its least expensive value's wall time. Returns observable -> (knob, ratio)."""
     def get(p, k):
         return p[k] if isinstance(p, Mapping) else getattr(p, k)
 
-    cost: dict = {}
-    for p in points:
-        cost.setdefault(get(p, "knob"), {}).setdefault(get(p, "value"), 0.0)
-        cost[get(p, "knob")][get(p, "value")] += get(p, "wall_s")
-    ratios = {k: max(v.values()) / max(min(v.values()), 1e-9) for k, v in cost.items()}
-    k = max(ratios, key=ratios.get)
-    return k, ratios[k]
+    out = {}
+    for obs in dict.fromkeys(get(p, "observable") for p in points):
+        cost: dict = {}
+        for p in points:
+            if get(p, "observable") == obs and get(p, "knob") != "candidate":
+                cost.setdefault(get(p, "knob"), []).append(get(p, "wall_s"))
+        ratios = {k: max(v) / max(min(v), 1e-9) for k, v in cost.items() if len(v) > 1}
+        if ratios:
+            k = max(ratios, key=ratios.get)
+            out[obs] = (k, ratios[k])
+    return out
 
 
 def render_markdown(points: Sequence, standard: Mapping | None = None, meta: Mapping | None = None) -> str:
-    """The README table (knob, value, error per observable, cost) from atlas points."""
+    """The README table (knob, value, error and wall time per observable) from atlas points."""
     def get(p, k):
         return p[k] if isinstance(p, Mapping) else getattr(p, k)
 
     obs = list(dict.fromkeys(get(p, "observable") for p in points))
     table: dict = {}
     for p in points:
-        row = table.setdefault((get(p, "knob"), get(p, "value")), {"wall_s": 0.0, "steps": 0})
-        row[get(p, "observable")] = get(p, "error")
-        row["wall_s"] += get(p, "wall_s")
-        row["steps"] += get(p, "steps")
+        row = table.setdefault((get(p, "knob"), get(p, "value")), {})
+        row[get(p, "observable")] = (get(p, "error"), get(p, "wall_s"), get(p, "steps"))
     lines = []
     if meta:
         lines.append(" ".join(f"{k}: {v}." for k, v in meta.items()))
         lines.append("")
-    lines.append("| knob | value | " + " | ".join(f"error {o}" for o in obs) + " | wall [s] | steps |")
-    lines.append("|---|---|" + "---|" * len(obs) + "---|---|")
+    lines.append("Each cell: relative error vs the reference / engine wall time [s] / steps "
+                 "(n/a: not measured, or no value, e.g. no growth window).")
+    lines.append("")
+    lines.append("| knob | value | " + " | ".join(obs) + " |")
+    lines.append("|---|---|" + "---|" * len(obs))
     for (knob, value), row in table.items():
-        lines.append(f"| {knob} | {value} | " + " | ".join(_fmt(row.get(o)) for o in obs)
-                     + f" | {row['wall_s']:.1f} | {row['steps']} |")
-    if points:
-        k, r = dominant_knob(points)
-        lines += ["", f"The knob that dominates the cost: **{k}** (its most expensive value costs "
-                      f"{r:.1f}x its cheapest, summed over the observables)."]
+        cells = []
+        for o in obs:
+            if o not in row:
+                cells.append("")
+                continue
+            e, w, n = row[o]
+            cells.append(f"{_fmt(e)} / {w:.1f} / {n}")
+        lines.append(f"| {knob} | {value} | " + " | ".join(cells) + " |")
+    dom = dominant_knob(points)
+    if dom:
+        lines += ["", "The knob that dominates the cost, per observable (ratio of its most to its "
+                      "least expensive value's wall time): " + "; ".join(
+                          f"{o}: **{k}** ({r:.1f}x)" for o, (k, r) in dom.items()) + "."]
     if standard:
         thr = ", ".join(f"{o} < {v:.2e}" for o, v in standard["thresholds"].items())
         st = standard["statistics"]
+        spread = ("and of the reference histories' relative onset spread"
+                  if "onset_time" in standard["thresholds"] else
+                  "no onset spread: the onset histories were not run")
         lines += ["", f"Standard rule (issue 17 item 2): errors {thr} (a tenth of the relative "
-                      f"statistical error of a 150-strain eta-bar, {st['rel_std_error_150']:.2e} "
-                      f"from a {st['run_length']:g}-strain base run, block average "
-                      f"{'converged' if st['converged'] else 'NOT converged'}, and of the reference "
-                      "histories' relative spread)."]
+                      f"statistical error of a 150-strain eta-bar at 20 1/s, {st['rel_std_error_150']:.2e}, "
+                      f"from a {st['run_length']:g}-strain base run scaled by sqrt(T/150), block average "
+                      f"{'converged' if st['converged'] else 'NOT converged'}; {spread})."]
         if standard.get("absent") or standard.get("unjudged"):
             lines.append(f"Not in this atlas: {', '.join(standard.get('absent', [])) or 'none'}; "
-                         f"measured but without a threshold (no onset spread measured): "
+                         f"measured but without a threshold: "
                          f"{', '.join(standard.get('unjudged', [])) or 'none'}.")
         c = standard["cheapest"]
         lines.append("Cheapest passing setting: " + ("none (no point passes every threshold)" if c is None
