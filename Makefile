@@ -108,7 +108,7 @@ clean: clean-cache
 .PHONY: check-docs
 ## Every docs/theory.md citation in the tree names a section that exists (also part of make test).
 check-docs: install
-	$(VPY) tools/check_doc_citations.py
+	$(VPY) tools/check_doc_citations.py --strict
 
 ## The parameter claims of section 2 / Table 1 (R0, tau, tau1, phi_a, gdot*/gdot, Pe) and N3
 ## (~1 s; also run by quick and stability).
@@ -146,10 +146,46 @@ bench-baseline: install
 floquet: install
 	$(VPY) reproductions/floquet.py
 
-## The accuracy atlas (issue 17 items 1-2): error and cost of every numerical knob on
-## eta-bar (ordered, disordered), the onset time and the Delta y_D growth rate at 20 1/s,
-## the N1/N2 verdicts and the standard the atlas picks -> results/accuracy/ (~20 min on
-## 2 cores; resumes when interrupted). ACCURACY_ARGS=--full: the long version.
+.PHONY: scaling
+## Full-SD cost against N = 25 ... 1600 (benchmarks/bench_scaling.py: step, far-field refresh, peak
+## memory; ~20-40 min on 2 cores, ~2 GB at N = 1600), then the fitted exponents and
+## results/scaling/scaling.{json,png} (tools/scaling_report.py). A plain `make bench` stops at
+## N = 400 (SDREPRO_SCALING_MAX_N, default 400).
+SCALING_MAX_N ?= 1600
+scaling: install
+	SDREPRO_SCALING_MAX_N=$(SCALING_MAX_N) $(VPY) -m pytest benchmarks/bench_scaling.py -q -o python_files='bench_*.py' \
+	    --benchmark-only --benchmark-autosave --benchmark-columns=min,rounds
+	$(VPY) tools/scaling_report.py
+
+## Ensembles (issue 14): figure 3's sequential protocol over ENSEMBLE_K histories (own random
+## starts, seeds 1997 + 2k / 1998 + 2k) on a dask LocalCluster (ENSEMBLE_WORKERS, default one
+## per core) or a running scheduler (ENSEMBLE_SCHEDULER=tcp://host:8786); histories under
+## results/ensemble/figure3[-<fidelity>]/h<kk>/, the ensemble verdicts in its verdicts.json.
+## ENSEMBLE_FLAGS=--refine-critical adds 11, 13, 14 1/s (V4 on a 1 1/s grid; folder
+## figure3-refined). `make ensemble-onset`: figures 6, 8, 9's claims over ONSET_K perturbation
+## histories of the onset protocol (1e-10 a displacements of the ordered start).
+ENSEMBLE_K ?= 8
+ENSEMBLE_FIDELITY ?= standard
+ENSEMBLE_WORKERS ?=
+ENSEMBLE_SCHEDULER ?=
+ENSEMBLE_FLAGS ?=
+ONSET_K ?= 4
+ENSEMBLE_OPTS = --fidelity $(ENSEMBLE_FIDELITY) $(if $(ENSEMBLE_WORKERS),--workers $(ENSEMBLE_WORKERS)) \
+    $(if $(ENSEMBLE_SCHEDULER),--scheduler $(ENSEMBLE_SCHEDULER))
+.PHONY: ensemble ensemble-onset
+ensemble: install
+	$(VPY) reproductions/figure3.py $(ENSEMBLE_OPTS) --histories $(ENSEMBLE_K) $(ENSEMBLE_FLAGS)
+
+ensemble-onset: install
+	status=0; for f in figure6 figure8 figure9_10; do \
+	    $(VPY) reproductions/$$f.py $(ENSEMBLE_OPTS) --histories $(ONSET_K) --quiet || status=1; done; exit $$status
+
+## The accuracy atlas (issue 17 items 1-2): error and cost of every numerical knob on eta-bar
+## (ordered, disordered) and the lattice Floquet exponent, the N1/N2 verdicts and the standard
+## the atlas picks -> results/accuracy/ (2.5 min on an idle 2-core machine, ~8 min under load;
+## resumes when interrupted). ACCURACY_ARGS=--full adds the Delta y_D growth rate and the onset
+## time at 20 1/s over histories (hours); ACCURACY_ARGS="--observables growth_rate --knobs t_inv"
+## runs a part.
 ACCURACY_ARGS ?=
 .PHONY: accuracy
 accuracy: install

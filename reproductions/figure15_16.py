@@ -45,7 +45,7 @@ def plot(sizes: dict, snap: dict, out, fidelity: str) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from sdrepro.analysis.plots import plot_configuration
+    from sdrepro.analysis.plots import plain_log_ticks, plot_configuration
 
     fig, axes = plt.subplots(1, len(sizes), figsize=(3.6 * len(sizes), 3.8), squeeze=False)
     for ax, n in zip(axes[0], sizes):
@@ -60,6 +60,7 @@ def plot(sizes: dict, snap: dict, out, fidelity: str) -> None:
     for n, sr in sizes.items():
         ax.semilogy(sr.pair.t, np.maximum(sr.pair.delta_y, 1e-300), lw=0.8,
                     label=f"N = {n} (from {sr.start.rate:g} 1/s)")
+    plain_log_ticks(ax)
     ax.set_xlabel("t")
     ax.set_ylabel(r"$\Delta y_D$")
     ax.set_title(f"Figure 16: Delta y_D at 20 1/s (fidelity {fidelity})", fontsize=9)
@@ -76,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="N=rate[,N=rate]: the ordered start's rate [1/s] for these N instead of "
                         "the section 3.4 rule (highest_ordered_rate), e.g. 100=10")
     args = p.parse_args(argv)
+    if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
+        return ens.exit_code
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     bad = [n for n in sizes if n not in po.SIZE_START_RATE]
     if bad:

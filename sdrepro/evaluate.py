@@ -14,7 +14,12 @@ passes only if every value is in the band (checked with
 Every rule parameter (psi thresholds, fit floors, growth decades, g(y) bins, the
 critical-rate rule, ...) comes from ``reference_data/rules.toml`` through
 :func:`sdrepro.validation.load_rules`; the defaults of these functions are the
-values the reproductions use.
+values the reproductions use. Claims that assert a structure (growth, saturation,
+a transition, layers, clusters, a spectral peak, thinning) miss on noise alone
+(tests/test_evaluate.py, "noise alone misses"): D3 and D4 judge only runs that grew
+by D1's criterion, V8 asks each step to exceed ``v8_min_step_sigma`` standard
+errors, F1 a pronounced maximum (the F2 background floor), G2 a layered 10 s^-1
+reference, G4 anisotropic orientations.
 
 Which function computes each claim (see the individual docstrings for rules):
 
@@ -27,7 +32,8 @@ G3                     between-layer fractions 10 < 12 < 15 and
                        :func:`microstructure.order_intermittency` at 12
 G4                     :func:`microstructure.orientation_histogram` of
                        :func:`microstructure.near_contact_angles` around the
-                       eta maximum at 15 s^-1
+                       eta maximum at 15 s^-1, anisotropic by
+                       :func:`rayleigh_axial_p`
 O1-O6                  :func:`onset.detect_onset`, :func:`onset.ordered_mean_before`
 O7                     :func:`onset.ends_ordered`
 O8                     :func:`doublets.find_doublets`, :func:`doublets.rotation_strain`
@@ -60,6 +66,7 @@ from sdrepro.validation import (Verdict, in_band, judge, judge_all_in_band, load
 
 __all__ = [
     "MIN_GROWTH_DECADES",
+    "rayleigh_axial_p",
     "critical_shear_rate",
     "critical_rate",
     "evaluate_viscosity",
@@ -240,16 +247,38 @@ def evaluate_viscosity(rows: Mapping[float, Mapping], *, claims=None,
         skip("V7_eta_hard_sphere", "gdot* = inf and a rate in [20, 200] s^-1")
     thin = [(g, v) for g, v in sorted(eta.items()) if 0.1 <= g <= 1.0]
     if len(thin) >= 2:
-        vals = [v for _, v in thin]
-        ok = all(b < a for a, b in zip(vals, vals[1:]))
+        n_sig = float(_rule("v8_min_step_sigma"))
+        err = {g: rows[g].get("eta_err") for g, _ in thin}
+        if any(e is None or not math.isfinite(float(e)) for e in err.values()):
+            raise ValueError("rows: V8 needs 'eta_err' (the standard error of eta-bar, "
+                             "sdrepro.protocols.sequential.analyse_run) for every rate in "
+                             f"[0.1, 1] s^-1; got {err}")
+        steps = [(a, b) for a, b in zip(thin, thin[1:])]
+        ok = all(vb < va - n_sig * math.hypot(float(err[ga]), float(err[gb]))
+                 for (ga, va), (gb, vb) in steps)
         out.append(judge("V8_shear_thinning", {f"{g:g}": v for g, v in thin}, passed=ok,
-                         reason="eta-bar strictly decreasing over 0.1..1 s^-1", **kw))
+                         reason=f"eta-bar decreasing over 0.1..1 s^-1, every step by more than "
+                                f"{n_sig:g} combined standard errors (eta_err: "
+                                + ", ".join(f"{g:g}: {float(e):.2g}" for g, e in err.items())
+                                + ")", **kw))
     else:
         skip("V8_shear_thinning", "two rates in [0.1, 1] s^-1")
     return out, missing
 
 
 # ---------------------------------------------------------------- microstructure
+def rayleigh_axial_p(alignment: float, n: int) -> float:
+    """Probability that ``n`` isotropic axial angles have a mean resultant length of the
+    doubled angles of at least ``alignment`` (Rayleigh test, large-n form ``exp(-n R^2)``;
+    Mardia & Jupp, Directional Statistics, 2000, section 6.3.1); 1 when ``n = 0``.
+
+    G4's guard against isotropic orientations: a uniform angle's histogram peak and axial
+    mean fall within 22.5 degrees of any axis with probability 1/4 each."""
+    if n <= 0 or not math.isfinite(alignment):
+        return 1.0
+    return float(math.exp(-n * alignment * alignment))
+
+
 def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_layers: int,
                             windows: Mapping | None = None, bin_width: float | None = None,
                             g4_half_window: float | None = None, claims=None,
@@ -268,7 +297,9 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
             default ``[evaluators.g4_half_window]``.
 
     The between-layer half-width (G1-G3), G2's fraction floor, G3's psi thresholds
-    and G4's angular tolerance are ``rules.toml [evaluators]`` entries.
+    and G4's angular tolerance and anisotropy level (``g4_rayleigh_p``) are
+    ``rules.toml [evaluators]`` entries. G2 also needs the 10 s^-1 reference layered
+    (G1's band); noise alone (uniform random positions) misses G1-G4.
     """
     claims = _claims(claims)
     windows = windows or {}
@@ -290,12 +321,18 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
     if all(k in frac for k in (10.0, 15.0, INF)):
         l1_inf = _micro.l1_distance(gy[15.0], gy[INF])
         l1_10 = _micro.l1_distance(gy[15.0], gy[10.0])
-        ok = frac[15.0] > min_frac and frac[INF] > min_frac and l1_inf < l1_10
+        g1_band = claims["G1_layers_at_10"].band
+        layered_10 = in_band(frac[10.0], g1_band)
+        ok = (layered_10 and frac[15.0] > min_frac and frac[INF] > min_frac
+              and l1_inf < l1_10)
         out.append(judge("G2_disordered_at_15",
                          {"fraction_15": frac[15.0], "fraction_inf": frac[INF],
-                          "L1_15_inf": l1_inf, "L1_15_10": l1_10},
+                          "fraction_10": frac[10.0], "L1_15_inf": l1_inf, "L1_15_10": l1_10},
                          passed=ok, claims=claims, deviations=deviations,
-                         reason=f"needs fractions > {min_frac:.2f} and L1(15, inf) < L1(15, 10)"))
+                         reason=f"needs fractions > {min_frac:.2f}, L1(15, inf) < L1(15, 10) and "
+                                f"the 10 s^-1 reference layered (its fraction in G1's band "
+                                f"{g1_band}: the peaks at 15 are 'smaller and broader' than "
+                                f"layers only where there are layers)"))
     if all(k in frac for k in (10.0, 12.0, 15.0)):
         tr = trajectories[12.0]
         inter = _micro.order_intermittency(tr, n_layers, psi_ordered=float(_rule("psi_ordered")),
@@ -313,14 +350,18 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
         k = int(np.argmax(tr.eta))
         idx = tr.index_range(tr.t[k] - g4_half_window, tr.t[k] + g4_half_window)
         ori = _micro.orientation_histogram(_micro.near_contact_angles(tr, idx))
+        p_max = float(_rule("g4_rayleigh_p"))
+        p_iso = rayleigh_axial_p(ori.alignment, ori.n_pairs)
         out.append(judge("G4_clusters",
                          {"t_eta_max": float(tr.t[k]), "peak_deg": ori.peak_deg,
-                          "axial_mean_deg": ori.axial_mean_deg, "n_pairs": ori.n_pairs},
-                         passed=ori.peaks_near(tolerance_deg=tol_deg), claims=claims,
-                         deviations=deviations,
+                          "axial_mean_deg": ori.axial_mean_deg, "n_pairs": ori.n_pairs,
+                          "alignment": ori.alignment, "p_isotropic": p_iso},
+                         passed=ori.peaks_near(tolerance_deg=tol_deg) and p_iso < p_max,
+                         claims=claims, deviations=deviations,
                          reason=f"near-contact (gap < {_micro.NEAR_CONTACT_GAP:g}) pair orientation: "
                                 f"histogram peak and axial mean within {tol_deg:g} deg of the "
-                                f"compressive axis ({_micro.COMPRESSIVE_AXIS_DEG:g} deg)"))
+                                f"compressive axis ({_micro.COMPRESSIVE_AXIS_DEG:g} deg), and "
+                                f"anisotropic (Rayleigh test of the doubled angles, p < {p_max:g})"))
     return out
 
 
@@ -369,6 +410,11 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
         if peaks:
             out.append(judge("O2_disordered_eta_peak", max(peaks.values()), claims=claims, deviations=deviations,
                              reason=f"max instantaneous eta after onset over the runs; per rate {peaks}"))
+        else:   # the runs were run and none disordered: no disordered eta to peak
+            out.append(judge("O2_disordered_eta_peak", math.nan, claims=claims,
+                             deviations=deviations,
+                             reason="no onset of disorder in any run (" + ", ".join(
+                                 f"{g:g}" for g in sorted(res)) + " 1/s): no disordered eta"))
     onsets = {g: r.onset for g, r in res.items()}
     rule = (f"first sustained eta > {criterion.high_factor} x ordered median "
             f"(min {criterion.min_duration} strain)")
@@ -428,33 +474,43 @@ def evaluate_onset(eta_runs: Mapping[float, tuple], *, o7_runs: Mapping[str, tup
 
 
 # ---------------------------------------------------------------- doublets
-def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, tuple] | None = None,
-                      r2_min: float = 0.95, min_points: int = 5, claims=None,
-                      deviations=None) -> list[Verdict]:
-    """Claims D1-D4.
+def _grew(fit) -> bool:
+    """D1's growth criterion: a growth window (``min_fit_points``, ``fit_r2_min``) over at
+    least ``[evaluators.min_growth_decades]``."""
+    return fit is not None and fit.decades >= MIN_GROWTH_DECADES
 
-    A saturation level (D3) counts only after a growth window was found at
-    that rate: round-off noise that never grows is not "growth that stops".
+
+def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, tuple] | None = None,
+                      r2_min: float | None = None, min_points: int | None = None,
+                      n_sigma: float | None = None, claims=None,
+                      deviations=None) -> list[Verdict]:
+    """Claims D1-D4 (defaults: ``[evaluators] fit_r2_min``, ``min_fit_points``, ``[onset]
+    rate_tie_sigma``, the values figure 8 uses through :func:`evaluate_growth`).
+
+    D1's growth criterion (a window of >= ``min_points`` samples with R^2 >= ``r2_min``
+    over >= ``[evaluators] min_growth_decades``) is also what D3 and D4 ask of a run
+    before they judge it: a saturation level (D3) counts only at a rate that grew by that
+    criterion (round-off noise that never grows is not "growth that stops"), and its
+    plateau must last ``min_points`` samples after the break; D4 compares rates only
+    where the reference run grew (else nan: no growth rate to compare).
 
     Args:
-        min_points: the fewest samples a growth window may have (pass the
-            number covering several strain units: with few samples a fit can
-            pass R^2 on round-off noise).
+        min_points: the fewest samples a growth window (and D3's plateau) may have; with
+            few samples a fit passes R^2 on round-off noise (rules.toml
+            ``[evaluators.min_fit_points]``).
         delta_y: shear rate (12, 15, 20, 30, 100) -> ``(t, Delta y_D)`` of the chosen doublet.
         dt_check: shear rate (30, 100) -> ``((t, y) reference run, (t, y) dt = 1e-3 run)``.
             Both are fitted over the same window: the reference's growth
             window clipped to the span of the check run.
     """
     claims = _claims(claims)
+    r2_min = float(_rule("fit_r2_min")) if r2_min is None else r2_min
+    min_points = int(_rule("min_fit_points")) if min_points is None else min_points
+    n_sigma = float(_onset_rule("rate_tie_sigma")) if n_sigma is None else n_sigma
     out = []
-    fits = {}
-    for g, (t, y) in sorted(delta_y.items()):
-        try:
-            fits[g] = _grow.growth_window(t, y, r2_min=r2_min, min_points=min_points)
-        except ValueError:
-            fits[g] = None
+    fits = {g: _fit_or_none(t, y, r2_min, min_points) for g, (t, y) in sorted(delta_y.items())}
     if fits:
-        ok = all(f is not None and f.r2 >= r2_min and f.decades >= MIN_GROWTH_DECADES for f in fits.values())
+        ok = all(_grew(f) for f in fits.values())
         out.append(judge("D1_exponential_growth",
                          {g: (None if f is None else {"rate": f.rate, "stderr": f.stderr, "r2": f.r2,
                                                       "window": [f.t_start, f.t_stop], "decades": f.decades})
@@ -465,34 +521,52 @@ def evaluate_doublets(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float
     good = {g: f for g, f in fits.items() if f is not None}
     if len(good) >= 2:
         gs = sorted(good)
-        ok, notes = _grow.rates_increasing([good[g].rate for g in gs], [good[g].stderr for g in gs])
+        ok, notes = _grow.rates_increasing([good[g].rate for g in gs], [good[g].stderr for g in gs],
+                                           n_sigma)
         ok = ok and len(good) == len(fits)
         out.append(judge("D2_rate_increasing", {g: good[g].rate for g in gs}, passed=ok, claims=claims,
-                         deviations=deviations, reason="; ".join(notes) or "non-decreasing within 1 combined "
-                                                                           "standard error, last > first"))
+                         deviations=deviations, reason="; ".join(notes) or f"non-decreasing within "
+                                                       f"{n_sigma:g} combined standard error, last > first"))
     sat = {}
     for g in (20.0, 30.0, 100.0):
         if g in delta_y:
-            s = _grow.saturation(*delta_y[g])
-            grew = fits.get(g) is not None
-            sat[g] = s.level if (s.saturated and grew) else math.nan
+            t, y = delta_y[g]
+            if np.size(t) < 2 * min_points:      # too short to hold a window and a plateau
+                sat[g] = math.nan
+                continue
+            s = _grow.saturation(t, y, min_points)
+            sat[g] = s.level if (s.saturated and _grew(fits.get(g))) else math.nan
     if sat:
         band = claims["D3_saturation"].band
         out.append(judge("D3_saturation", sat, passed=_all_in_band(sat, band), claims=claims,
-                         deviations=deviations, reason="two-segment fit of ln Delta y_D; level at the break "
-                                                       "(nan: not saturated)"))
+                         deviations=deviations,
+                         reason=f"two-segment fit of ln Delta y_D; level at the break (nan: no "
+                                f"plateau of >= {min_points} samples after the break, or no growth "
+                                f"by D1's criterion before it)"))
     if dt_check:
-        rel = {}
+        rel, no_growth = {}, []
         for g, ((t_ref, y_ref), (t_chk, y_chk)) in dt_check.items():
-            w = _grow.growth_window(t_ref, y_ref, r2_min=r2_min, min_points=min_points)
+            w = _fit_or_none(t_ref, y_ref, r2_min, min_points)
+            if not _grew(w):
+                rel[g] = math.nan
+                no_growth.append(g)
+                continue
             a, b = w.t_start, min(w.t_stop, float(np.max(t_chk)))
-            ref = _grow.fit_exponential(t_ref, y_ref, a, b)
-            chk = _grow.fit_exponential(t_chk, y_chk, a, b)
+            try:
+                ref = _grow.fit_exponential(t_ref, y_ref, a, b)
+                chk = _grow.fit_exponential(t_chk, y_chk, a, b)
+            except ValueError:      # the check run does not cover the window (< 3 samples)
+                rel[g] = math.nan
+                no_growth.append(g)
+                continue
             rel[g] = _grow.relative_difference(chk, ref)[0]
         band = claims["D4_dt_independence"].band
         out.append(judge("D4_dt_independence", rel, passed=_all_in_band(rel, band), claims=claims,
-                         deviations=deviations, reason="|sigma(dt=1e-3) - sigma(ref)| / sigma(ref) over "
-                                                       "the same window"))
+                         deviations=deviations,
+                         reason="|sigma(dt=1e-3) - sigma(ref)| / sigma(ref) over the same window"
+                                + (f"; nan at {', '.join(f'{g:g}' for g in no_growth)} 1/s: the reference "
+                                   f"run has no growth by D1's criterion, or the check run does "
+                                   f"not cover its window" if no_growth else "")))
     return out
 
 
@@ -548,7 +622,7 @@ def evaluate_growth(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, 
 
     D1, D2 and S6 fit each series with the window floor ``[evaluators] min_fit_points`` (5 strain
     units: round-off noise makes short spurious windows); D3 and D4 are
-    :func:`evaluate_doublets`' with ``d3_d4_min_points``. D1: a window with
+    :func:`evaluate_doublets`' with the same floor and D1's growth criterion. D1: a window with
     ``[evaluators] min_growth_decades`` at every rate; D2: rates non-decreasing within
     ``rate_tie_sigma`` combined standard errors, last > first, every rate with a window;
     D4 without a growth window in its reference run: nan. S6: sigma_r > 0 and fitted /
@@ -564,14 +638,8 @@ def evaluate_growth(delta_y: Mapping[float, tuple], *, dt_check: Mapping[float, 
     min_points = int(_rule("min_fit_points")) if min_points is None else min_points
     n_sigma = float(_onset_rule("rate_tie_sigma"))
     rates = list(delta_y)
-    try:
-        rest = evaluate_doublets(delta_y, dt_check=dt_check, claims=claims, deviations=deviations,
-                                 min_points=int(_onset_rule("d3_d4_min_points")))
-    except ValueError as exc:  # D4 reference without a growth window
-        rest = evaluate_doublets(delta_y, claims=claims, deviations=deviations,
-                                 min_points=int(_onset_rule("d3_d4_min_points")))
-        rest.append(judge("D4_dt_independence", math.nan, claims=claims, deviations=deviations,
-                          reason=f"reference run has no growth window: {exc}"))
+    rest = evaluate_doublets(delta_y, dt_check=dt_check, r2_min=r2_min, min_points=min_points,
+                             n_sigma=n_sigma, claims=claims, deviations=deviations)
     fits = {g: _fit_or_none(*delta_y[g], r2_min, min_points) for g in rates}
     ok = all(f is not None and f.decades >= MIN_GROWTH_DECADES for f in fits.values())
     out = [judge("D1_exponential_growth", {g: _fit_summary(f) for g, f in fits.items()},
@@ -680,9 +748,18 @@ def evaluate_fourier(t, y, *, windows=None, onset: float | None = None, claims=N
     min_growth = float(_onset_rule("fourier_min_growth"))
     rel = float(_onset_rule("fourier_min_relative_amplitude"))
     bg = float(_onset_rule("fourier_background_factor"))
-    out = [judge("F1_dominant_frequency", _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=f_max),
+    f1 = _four.dominant_frequency(sp.f, sp.amplitude[0], f_max=f_max)
+    sel = (sp.f > 0) & (sp.f <= f_max)
+    a0 = np.asarray(sp.amplitude[0])[sel]
+    f1_ratio = float(a0.max() / np.median(a0)) if a0.size and np.median(a0) > 0 else math.inf
+    pronounced = f1_ratio >= bg
+    out = [judge("F1_dominant_frequency", f1 if pronounced else math.nan,
                  claims=claims, deviations=deviations,
-                 reason=f"largest amplitude at 0 < f <= {f_max:g} in window {windows[0]}")]
+                 reason=f"largest amplitude at 0 < f <= {f_max:g} in window {windows[0]}, "
+                        f"{f1_ratio:.3g} x the median amplitude there (needs >= {bg:g}, the F2 "
+                        f"floor: a pronounced maximum, not the largest of a noise spectrum)"
+                        + ("" if pronounced else f"; nan: the largest maximum (at f = {f1:.3g}) "
+                           "is not pronounced"))]
     peaks = _four.growing_peaks(sp, f_max=f_max, min_growth=min_growth,
                                 min_relative_amplitude=rel, background_factor=bg)
     targets = claims["F2_growing_peaks"].paper
@@ -778,19 +855,9 @@ def evaluate_system_size(*, eta_before_thickening: Mapping[int, float] | None = 
         else:
             out.append(judge("Z4_metastability", value, passed=held and len(got) == 4,
                              claims=claims, deviations=deviations, reason=reason))
-    if delta_y:
-        res = {}
-        for n, (t, y) in sorted(delta_y.items()):
-            try:
-                f = _grow.growth_window(t, y, r2_min=r2_min, min_points=min_points)
-                res[n] = {"rate": f.rate, "r2": f.r2, "decades": f.decades, "initial": float(y[0]),
-                          "ok": f.decades >= MIN_GROWTH_DECADES}
-            except ValueError:
-                res[n] = {"initial": float(y[0]), "ok": False}
-        out.append(judge("Z5_doublets_all_N", res, passed=all(v["ok"] for v in res.values()), claims=claims,
-                         deviations=deviations,
-                         reason=f"exponential growth (window >= {min_points} samples, R^2 >= {r2_min:g}, "
-                                f">= {MIN_GROWTH_DECADES:g} decade) for every N; initial Delta y_D reported"))
+    if delta_y:  # Z5: the one rule of evaluate_doublets_all_n (figure 16)
+        out += evaluate_doublets_all_n(delta_y, r2_min=r2_min, min_points=min_points,
+                                       claims=claims, deviations=deviations)
     return out
 
 

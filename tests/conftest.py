@@ -9,7 +9,15 @@ Shared helpers (defined once here; a test module imports them with
 ``from conftest import make_scene, ROUNDOFF``: pytest puts ``tests/`` on the import
 path for its rootdir conftest in its default "prepend" import mode). The package is
 imported lazily inside the factories, so collecting a test that needs none of them
-costs nothing.
+costs nothing:
+
+* scenes and runs: :func:`make_scene`, :func:`pair_state`, :func:`run_scene`,
+  :func:`dense_hard_sphere_scene`;
+* engine stand-ins: :class:`FakeState` / :class:`FakeKin` (what observers read),
+  :class:`StubEngine` with the ``stub`` fixture (the run driver on a deterministic
+  affine-shear engine), :class:`interrupt_after_checkpoints` (Ctrl-C after the n-th
+  checkpoint);
+* independent geometry: :func:`le_wrap` (the Lees-Edwards wrap), :func:`traceless_basis5`.
 
 Tolerance tiers — pick the tier by *why* two numbers should agree, and say so:
 
@@ -22,11 +30,15 @@ Tolerance tiers — pick the tier by *why* two numbers should agree, and say so:
 * :func:`printed_tolerance`: a published table, to half a unit of its last printed
   digit (or a relative floor, whichever is larger).
 """
+import dataclasses
 import math
 import os
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402 - after the thread settings
+import pytest  # noqa: E402
 
 #: Algebraic identity evaluated in floating point (relative).
 IDENTITY = 1e-14
@@ -149,3 +161,163 @@ def le_wrap(true_pos, strain, hx, hy):
     out[..., 0] -= n_up * (np.asarray(strain)[:, None] * hy)
     out[..., 0] -= hx * np.floor(out[..., 0] / hx)
     return out
+
+
+# ---------------------------------------------------------------------------
+# Stand-ins for the engine's state and kinematics (observer and run-driver tests)
+# ---------------------------------------------------------------------------
+
+@dataclasses.dataclass(frozen=True)
+class FakeState:
+    """The fields of ``sdrepro.engine.State`` an observer reads: positions (N, 2) [a], strain, step, dt."""
+
+    positions: "np.ndarray"
+    strain: float = 0.0
+    step: int = 0
+    dt: "float | None" = None
+
+
+@dataclasses.dataclass(frozen=True)
+class FakeKin:
+    """The fields of ``sdrepro.engine.Kinematics`` the observers read: U, omega, the parts of eq. (7)."""
+
+    U: "np.ndarray"
+    omega: "np.ndarray"
+    eta_hydro: float = 0.0
+    eta_interparticle: float = 0.0
+
+
+# ---------------------------------------------------------------------------
+# A deterministic stand-in engine (interface of sdrepro.engine), routed in through
+# sdrepro.driver._engine_module by the `stub` fixture (run-store and script tests)
+# ---------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class StubState:
+    positions: np.ndarray
+    strain: float = 0.0
+    step: int = 0
+    next_sample: int = 0
+    dt: float = math.nan
+
+
+class StubEngine:
+    """Moves particles affinely with the shear; eta depends on strain and positions."""
+
+    calls = 0  # Simulation.run calls (counts computation)
+
+    @staticmethod
+    def initial_state(scene, rng):
+        from sdrepro import io as sio
+
+        n = scene.particles.n
+        if scene.particles.init == "run":
+            x = sio.load_final_positions(scene.particles.path, n)
+            t0 = sio.load_final_strain(scene.particles.path) % 1.0
+            return StubState(positions=x, strain=t0)
+        m = math.isqrt(n)
+        s = scene.cell_size / m
+        g = (np.arange(m) + 0.5) * s
+        xx, yy = np.meshgrid(g, g)
+        x = np.column_stack([xx.ravel(), yy.ravel()])
+        if scene.particles.init == "random":
+            x[:, 0] += rng.uniform(-0.02, 0.02, n)  # rows stay rows: no overlap under shear
+        return StubState(positions=x)
+
+    class Simulation:
+        def __init__(self, scene, state):
+            self.scene, self.state = scene, state
+
+        def run(self, until_strain, observers=(), checkpoint_cb=None, progress_cb=None):
+            StubEngine.calls += 1
+            se = self.scene.sample_every
+            tol = 1e-9
+            while True:
+                st = self.state
+                t_sample = st.next_sample * se
+                if st.strain >= t_sample - tol and t_sample <= until_strain + tol:
+                    u = np.column_stack([st.positions[:, 1], 0.01 * np.sin(st.positions[:, 0])])
+                    wobble = float(np.mean(np.cos(st.positions[:, 0])))
+                    eta = 4.0 + 0.1 * math.sin(st.strain) + 0.01 * wobble
+                    kin = FakeKin(u, np.full(len(u), -0.5), eta - 1.0, 0.0)
+                    for ob in observers:
+                        ob.sample(self.scene, st, kin)
+                    self.state = st = dataclasses.replace(st, next_sample=st.next_sample + 1)
+                if st.strain >= until_strain - tol:
+                    return self.state
+                target = min(until_strain, st.next_sample * se)
+                dt = target - st.strain
+                x = st.positions.copy()
+                x[:, 0] += dt * x[:, 1]
+                x = self.scene.box.wrap(x, target)
+                self.state = dataclasses.replace(st, positions=x, strain=float(target),
+                                                 step=st.step + 1, dt=dt)
+
+
+@pytest.fixture
+def stub(monkeypatch):
+    """The run driver runs :class:`StubEngine` (fast, deterministic; works with NUMBA_DISABLE_JIT=1)."""
+    from sdrepro import driver
+    from sdrepro import io as sio
+
+    trusted = sio.TRUSTED_MODULES + (StubState.__module__.split(".")[0],)
+    monkeypatch.setattr(driver, "_engine_module", lambda: StubEngine)
+    monkeypatch.setattr(sio, "TRUSTED_MODULES", trusted)
+    StubEngine.calls = 0
+    return StubEngine
+
+
+class interrupt_after_checkpoints:
+    """Ctrl-C in a run right after its ``n``-th checkpoint (of runs in a folder named ``only``).
+
+    A context manager: ``with interrupt_after_checkpoints(3): ...`` patches
+    :meth:`sdrepro.driver.RunDriver.save_checkpoint` to save and then raise
+    ``KeyboardInterrupt`` once, and restores it on exit.
+    """
+
+    def __init__(self, n: int, only: str | None = None):
+        self.n, self.only, self.count = n, only, 0
+
+    def __enter__(self):
+        from sdrepro import driver
+
+        self._real = real = driver.RunDriver.save_checkpoint
+        outer = self
+
+        def flaky(drv):
+            real(drv)
+            if outer.only is None or drv.out.name == outer.only:
+                outer.count += 1
+                if outer.count == outer.n:
+                    raise KeyboardInterrupt
+
+        driver.RunDriver.save_checkpoint = flaky
+        return self
+
+    def __exit__(self, *exc):
+        from sdrepro import driver
+
+        driver.RunDriver.save_checkpoint = self._real
+        return False
+
+
+# ---------------------------------------------------------------------------
+# The orthonormal symmetric traceless basis (far-field and pair-block tests)
+# ---------------------------------------------------------------------------
+
+def traceless_basis5():
+    """Orthonormal symmetric traceless basis e1..e5 of 3x3 tensors, (5, 3, 3) (docs/theory.md §1.6).
+
+    e1 = (xx - yy)/sqrt2, e2 = (xy + yx)/sqrt2, e3 = (xx + yy - 2 zz)/sqrt6,
+    e4 = (xz + zx)/sqrt2, e5 = (yz + zy)/sqrt2; written here, not taken from the package.
+    """
+    e = np.zeros((5, 3, 3))
+    s2, s6 = math.sqrt(2.0), math.sqrt(6.0)
+    e[0, 0, 0], e[0, 1, 1] = 1 / s2, -1 / s2
+    e[1, 0, 1] = e[1, 1, 0] = 1 / s2
+    e[2, 0, 0] = e[2, 1, 1] = 1 / s6
+    e[2, 2, 2] = -2 / s6
+    e[3, 0, 2] = e[3, 2, 0] = 1 / s2
+    e[4, 1, 2] = e[4, 2, 1] = 1 / s2
+    return e

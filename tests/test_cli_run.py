@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from conftest import FakeKin
 from sdrepro import cli_run, driver
 from sdrepro import io as sio
 from sdrepro.scene import load_scene
@@ -45,14 +46,6 @@ class StandInState:
     rng: np.random.Generator | None = None
     next_sample: int = 0
     dt: float = math.nan
-
-
-@dataclasses.dataclass(frozen=True)
-class StandInKin:
-    U: np.ndarray
-    omega: np.ndarray
-    eta_hydro: float
-    eta_interparticle: float
 
 
 class StandInEngine:
@@ -119,7 +112,7 @@ class StandInEngine:
                 t_sample = st.next_sample * se
                 if st.strain >= t_sample - tol and t_sample <= until_strain + tol:
                     u, vir = self.velocities(st.positions, st.strain)
-                    kin = StandInKin(u, -0.5 + 0 * u[:, 0], 0.1 * float(np.mean(u[:, 1] ** 2)), vir)
+                    kin = FakeKin(u, -0.5 + 0 * u[:, 0], 0.1 * float(np.mean(u[:, 1] ** 2)), vir)
                     for ob in observers:
                         ob.sample(self.scene, st, kin)
                     self.state = st = dataclasses.replace(st, next_sample=st.next_sample + 1)
@@ -207,6 +200,26 @@ def assert_same_run(a: Path, b: Path):
     sa, sb = (json.loads((d / "summary.json").read_text()) for d in (a, b))
     for k in ("eta_mean", "eta_std_error", "min_gap", "overlaps", "steps", "samples"):
         assert sa[k] == sb[k], k
+
+
+def kill_after_strain(proc, out: Path, strain: float, *, timeout: float, poll: float) -> None:
+    """SIGKILL the run in ``proc`` once its ``metadata.json`` reports ``final_strain >= strain``."""
+    try:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            meta = out / "metadata.json"
+            if meta.exists() and json.loads(meta.read_text())["final_strain"] >= strain:
+                break
+            assert proc.poll() is None, proc.communicate()
+            time.sleep(poll)
+        else:
+            pytest.fail(f"no checkpoint at strain {strain} within {timeout} s")
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
 
 
 # --- a complete run ---------------------------------------------------------------------
@@ -309,7 +322,7 @@ def test_killed_process_resumes_to_the_uninterrupted_result(tmp_path, scene_file
     assert run([scene_file, "--out", ref, "--quiet"]) == 0
     out = tmp_path / "killed"
     driver = tmp_path / "driver.py"
-    driver.write_text(textwrap.dedent(f"""
+    driver.write_text(textwrap.dedent("""
         import sys
         import test_cli_run as t  # found through PYTHONPATH (the tests folder)
         t.install_stand_in()
@@ -322,22 +335,7 @@ def test_killed_process_resumes_to_the_uninterrupted_result(tmp_path, scene_file
     proc = subprocess.Popen([sys.executable, str(driver), str(scene_file), "--out", str(out),
                              "--quiet"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, env=env)
-    try:
-        deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
-            meta = out / "metadata.json"
-            if meta.exists() and json.loads(meta.read_text())["final_strain"] >= 0.25:
-                break
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.05)
-        else:
-            pytest.fail("the subprocess wrote no checkpoint within 60 s")
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    kill_after_strain(proc, out, 0.25, timeout=60, poll=0.05)
     assert proc.returncode == -signal.SIGKILL
     assert not (out / "summary.json").exists()
     assert run([scene_file, "--out", out, "--quiet", "--resume"]) == 0
@@ -431,14 +429,6 @@ def test_validate(scene_file, monkeypatch, capsys):
     assert "OK" in out and "N = 9" in out and "initial min gap" in out
     assert cli_run.main_validate([str(scene_file), "--set", "particles.n=0"]) == 2
     assert "particles.n" in capsys.readouterr().err
-
-
-def test_checkpoint_strains_are_multiples():
-    assert driver.checkpoint_strains(0.0, 1.0, 0.25) == [0.25, 0.5, 0.75, 1.0]
-    assert driver.checkpoint_strains(0.5, 1.0, 0.25) == [0.75, 1.0]
-    assert driver.checkpoint_strains(0.3, 0.3, 0.1) == []
-    got = driver.checkpoint_strains(0.0, 1.0, 0.1)
-    assert got == [k * 0.1 for k in range(1, 10)] + [1.0]
 
 
 def test_dispatcher_routes_run_and_validate(scene_file, monkeypatch, capsys):
@@ -569,22 +559,7 @@ def test_real_engine_sigkill_and_resume_equals_uninterrupted(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "sdrepro", "run", str(f), "--out", str(out),
                              "--quiet"],
                             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
-    try:
-        deadline = time.monotonic() + 300
-        while time.monotonic() < deadline:
-            meta = out / "metadata.json"
-            if meta.exists() and json.loads(meta.read_text())["final_strain"] >= 0.5:
-                break
-            assert proc.poll() is None, proc.communicate()
-            time.sleep(0.02)
-        else:
-            pytest.fail("no checkpoint at strain 0.5 within 300 s")
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
+    kill_after_strain(proc, out, 0.5, timeout=300, poll=0.02)
     assert proc.returncode == -signal.SIGKILL and not (out / "summary.json").exists()
     assert run([f, "--out", out, "--quiet", "--resume"]) == 0
     assert_same_run(tmp_path / "ref", out)

@@ -1,11 +1,10 @@
-"""Run store (``sdrepro.runs``), the sequential and system-size protocols
-(``sdrepro.protocols``) and the figure 3/4/5/14 scripts: plumbing and quick physics.
+"""The sequential and system-size protocols (``sdrepro.protocols``) and the figure
+3/4/5/14 scripts: plumbing and quick physics (the run store: ``test_runs.py``).
 
-Two kinds of test:
+Three kinds of test:
 
-* run-store logic (reuse / resume / restart, upstream changes, TOML round
-  trip, fidelity levels) with a small deterministic stand-in engine routed
-  in through ``sdrepro.cli_run._engine_module`` (fast; also runs with
+* protocol logic (chained rates, resume, extension) with the deterministic stand-in
+  engine of ``conftest.py`` (the ``stub`` fixture; fast; also runs with
   NUMBA_DISABLE_JIT=1);
 * the scripts (loaded from their files, never imported from each other): outputs,
   exit codes, and one results root from any working directory;
@@ -24,37 +23,20 @@ import importlib.util
 import json
 import math
 import os
-import tomllib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from sdrepro import driver as cli_run  # the run driver moved out of cli_run (issue 13 item 4)
-from sdrepro import io as sio
+from conftest import interrupt_after_checkpoints
 from sdrepro import paths
 from sdrepro import runs as rs
 from sdrepro.evaluate import evaluate_viscosity
-from sdrepro.protocols import accuracy
 from sdrepro.protocols import sequential as sq
-from sdrepro.protocols import system_size as zs
-from sdrepro.scene import Scene, SceneError
 
 ROOT = Path(__file__).resolve().parents[1]
 JIT_OFF = os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0")
 
-# Paper section 3, opening paragraph: "Simulations of ordered suspensions were
-# performed using a time step of Delta t = 10^-3 ... a much smaller time step,
-# Delta t = 7.8125 x 10^-6, was required for simulations of disordered
-# suspensions. For all simulations, T_inv = 0.1." and "Simulations were
-# typically run for 500 dimensionless time units (T_s = 500) when the
-# suspension remained ordered, and for about 100-150 time units when the
-# suspension was disordered."
-PAPER_DT_ORDERED = 1e-3
-PAPER_DT_DISORDERED = 7.8125e-6
-PAPER_T_INV = 0.1
-PAPER_TS_ORDERED = 500.0
-PAPER_TS_DISORDERED_RANGE = (100.0, 150.0)
 # Section 3.1: "eta oscillates about a mean value of approximately 4 when the
 # microstructure consists of layers" -> claim V3, band [3.0, 5.5] of
 # reference_data/claims.toml (copied, not read).
@@ -78,88 +60,6 @@ def load_script(name: str):
     return mod
 
 
-# ---------------------------------------------------------------------------
-# a deterministic stand-in engine (interface of sdrepro.engine)
-# ---------------------------------------------------------------------------
-
-
-@dataclasses.dataclass(frozen=True)
-class StubState:
-    positions: np.ndarray
-    strain: float = 0.0
-    step: int = 0
-    next_sample: int = 0
-    dt: float = math.nan
-
-
-@dataclasses.dataclass(frozen=True)
-class StubKin:
-    U: np.ndarray
-    omega: np.ndarray
-    eta_hydro: float
-    eta_interparticle: float
-
-
-class StubEngine:
-    """Moves particles affinely with the shear; eta depends on strain and positions."""
-
-    calls = 0  # Simulation.run calls (counts computation)
-
-    @staticmethod
-    def initial_state(scene, rng):
-        n = scene.particles.n
-        if scene.particles.init == "run":
-            x = sio.load_final_positions(scene.particles.path, n)
-            t0 = sio.load_final_strain(scene.particles.path) % 1.0
-            return StubState(positions=x, strain=t0)
-        m = math.isqrt(n)
-        s = scene.cell_size / m
-        g = (np.arange(m) + 0.5) * s
-        xx, yy = np.meshgrid(g, g)
-        x = np.column_stack([xx.ravel(), yy.ravel()])
-        if scene.particles.init == "random":
-            x[:, 0] += rng.uniform(-0.02, 0.02, n)  # rows stay rows: no overlap under shear
-        return StubState(positions=x)
-
-    class Simulation:
-        def __init__(self, scene, state):
-            self.scene, self.state = scene, state
-
-        def run(self, until_strain, observers=(), checkpoint_cb=None, progress_cb=None):
-            StubEngine.calls += 1
-            se = self.scene.sample_every
-            tol = 1e-9
-            while True:
-                st = self.state
-                t_sample = st.next_sample * se
-                if st.strain >= t_sample - tol and t_sample <= until_strain + tol:
-                    u = np.column_stack([st.positions[:, 1], 0.01 * np.sin(st.positions[:, 0])])
-                    wobble = float(np.mean(np.cos(st.positions[:, 0])))
-                    eta = 4.0 + 0.1 * math.sin(st.strain) + 0.01 * wobble
-                    kin = StubKin(u, np.full(len(u), -0.5), eta - 1.0, 0.0)
-                    for ob in observers:
-                        ob.sample(self.scene, st, kin)
-                    self.state = st = dataclasses.replace(st, next_sample=st.next_sample + 1)
-                if st.strain >= until_strain - tol:
-                    return self.state
-                target = min(until_strain, st.next_sample * se)
-                dt = target - st.strain
-                x = st.positions.copy()
-                x[:, 0] += dt * x[:, 1]
-                x = self.scene.box.wrap(x, target)
-                self.state = dataclasses.replace(st, positions=x, strain=float(target),
-                                                 step=st.step + 1, dt=dt)
-
-
-@pytest.fixture
-def stub(monkeypatch):
-    trusted = sio.TRUSTED_MODULES + (StubState.__module__.split(".")[0],)
-    monkeypatch.setattr(cli_run, "_engine_module", lambda: StubEngine)
-    monkeypatch.setattr(sio, "TRUSTED_MODULES", trusted)
-    StubEngine.calls = 0
-    return StubEngine
-
-
 def run_protocol(folder, fidelity, rates, *, hard_spheres=True, durations=(None, None),
                  progress=False, log=lambda s: None, jobs=1):
     """:func:`sq.run_sequential` on a spec built from these arguments; rate -> run."""
@@ -171,160 +71,6 @@ def run_protocol(folder, fidelity, rates, *, hard_spheres=True, durations=(None,
 def tiny(rate, **kw):
     kw.setdefault("duration", 1.0)
     return rs.paper_scene(rate, "quick", n=25, **kw)
-
-
-# ---------------------------------------------------------------------------
-# fidelity levels and the disordered rule
-# ---------------------------------------------------------------------------
-
-
-def test_paper_fidelity_is_the_papers_protocol():
-    p = rs.FIDELITY["paper"]
-    assert p.integrator_ordered == {"name": "ab4", "dt": PAPER_DT_ORDERED}
-    assert p.integrator_disordered == {"name": "ab4", "dt": PAPER_DT_DISORDERED}
-    assert p.t_inv == PAPER_T_INV
-    assert p.duration_ordered == PAPER_TS_ORDERED
-    lo, hi = PAPER_TS_DISORDERED_RANGE
-    assert lo <= p.duration_disordered <= hi
-    s = rs.FIDELITY["standard"]
-    assert s.integrator_ordered["name"] == s.integrator_disordered["name"] == "adaptive"
-    assert (s.t_inv, s.duration_ordered, s.duration_disordered) == \
-        (p.t_inv, p.duration_ordered, p.duration_disordered)
-    q = rs.FIDELITY["quick"]
-    assert q.quick and q.duration_ordered < s.duration_ordered
-    assert set(rs.FIDELITY) == {"paper", "standard", "quick"}
-
-
-def test_disordered_rule_follows_section_3_1():
-    # "For gdot > 10 s^-1 ... an additional repulsive force"; figure 3 caption: gdot >= 12
-    assert [rs.is_disordered_rate(g) for g in rs.PAPER_RATES] == [g > 10.0 for g in rs.PAPER_RATES]
-    assert rs.is_disordered_rate(12.0) and not rs.is_disordered_rate(10.0)
-    assert rs.is_disordered_rate(math.inf)
-    d10, d12 = rs.paper_scene(10.0, "paper"), rs.paper_scene(12.0, "paper")
-    assert "overlap_repulsion" not in d10["effects"]
-    assert d12["effects"]["overlap_repulsion"] == {"tau1": 1e6, "gdot1_star": 1.0}
-    assert d10["integrator"]["dt"] == PAPER_DT_ORDERED and d10["duration"] == PAPER_TS_ORDERED
-    assert d12["integrator"]["dt"] == PAPER_DT_DISORDERED
-    hs = Scene.from_dict(rs.paper_scene(math.inf, "standard", init="random", seed=3))
-    assert hs.flow.hard_spheres and hs.electrostatic is None and hs.overlap_repulsion is not None
-    # the rule can be overridden (figure 14's N = 36 at 12 and 15 1/s)
-    n36 = rs.paper_scene(15.0, "paper", n=36, disordered=False)
-    assert "overlap_repulsion" not in n36["effects"]
-
-
-def test_paper_scene_physics_and_bad_input():
-    s = Scene.from_dict(rs.paper_scene(10.0, "standard"))
-    # table 1 / section 2: tau = 47.656, gdot* = 0.6575 gdot, phi_a = 0.74, N = 25
-    assert s.electrostatic.tau == 47.656
-    assert s.flow.gdot_star == pytest.approx(0.6575 * 10.0)
-    assert s.particles.phi_a == 0.74 and s.particles.n == 25
-    assert s.far_field.t_inv == PAPER_T_INV and s.lubrication.form == "exact"
-    with pytest.raises(ValueError, match="shear_rate"):
-        rs.paper_scene(0.0)
-    with pytest.raises(ValueError, match="fidelity"):
-        rs.paper_scene(1.0, "fast")
-    with pytest.raises(SceneError, match="particles.seed"):
-        rs.paper_scene(1.0, init="random")
-
-
-def test_rate_labels_are_distinct_and_safe():
-    labels = [rs.rate_label(g) for g in rs.PAPER_RATES + (math.inf,)]
-    assert len(set(labels)) == len(labels)
-    assert rs.rate_label(0.1) == "gdot_0p1" and rs.rate_label(math.inf) == "gdot_inf"
-    assert all(all(c.isalnum() or c == "_" for c in x) for x in labels)
-
-
-@pytest.mark.parametrize("rate", [0.1, 12.0, math.inf])
-def test_scene_toml_round_trip(rate):
-    d = rs.paper_scene(rate, "paper", init="random", seed=5)
-    text = rs.scene_to_toml(d)
-    assert tomllib.loads(text) == d
-    assert Scene.from_dict(tomllib.loads(text)).hash() == Scene.from_dict(d).hash()
-
-
-# ---------------------------------------------------------------------------
-# run store with the stand-in engine
-# ---------------------------------------------------------------------------
-
-
-def test_store_starts_then_reuses_then_restarts_on_change(tmp_path, stub):
-    d = tiny(5.0)
-    r = rs.ensure_run(d, tmp_path / "a", progress=False)
-    assert r.action == "started" and r.summary["complete"]
-    assert (tmp_path / "a" / "scene.toml").is_file()
-    calls = stub.calls
-    again = rs.ensure_run(d, tmp_path / "a", progress=False)
-    assert again.action == "reused" and stub.calls == calls  # nothing computed
-    np.testing.assert_array_equal(again.final_positions, r.final_positions)
-    # another scene in the same directory is a fresh run
-    other = tiny(5.0, duration=1.0)
-    other["effects"]["lubrication"]["cutoff"] = 3.5
-    assert rs.plan_run(other, tmp_path / "a") == "start"
-    r2 = rs.ensure_run(other, tmp_path / "a", progress=False)
-    assert r2.action == "started" and r2.scene.lubrication.cutoff == 3.5
-    # a longer duration extends the run, a shorter one restarts it
-    assert rs.plan_run(tiny(5.0, duration=2.0) | {"effects": other["effects"]},
-                       tmp_path / "a") == "resume"
-    assert rs.plan_run(tiny(5.0, duration=0.5) | {"effects": other["effects"]},
-                       tmp_path / "a") == "start"
-
-
-def test_store_extends_a_complete_run_to_the_same_result(tmp_path, stub):
-    short = rs.ensure_run(tiny(5.0, duration=1.0), tmp_path / "x", progress=False)
-    assert short.final_strain == pytest.approx(1.0)
-    longer = rs.ensure_run(tiny(5.0, duration=2.0), tmp_path / "x", progress=False)
-    assert longer.action == "resumed"
-    straight = rs.ensure_run(tiny(5.0, duration=2.0), tmp_path / "y", progress=False)
-    assert straight.action == "started"
-    np.testing.assert_array_equal(longer.final_positions, straight.final_positions)
-    np.testing.assert_array_equal(longer.timeseries["eta"], straight.timeseries["eta"])
-
-
-def test_store_resumes_an_interrupted_run_and_rejects_a_changed_upstream(tmp_path, stub,
-                                                                        monkeypatch):
-    up = rs.ensure_run(tiny(5.0), tmp_path / "up", progress=False)
-    down = tiny(10.0, init="run", path="../up", duration=2.0)
-    down["checkpoint_every"] = 0.5
-    # interrupt the downstream run after its second checkpoint (Ctrl-C in the engine)
-    real = cli_run.RunDriver.save_checkpoint
-    count = {"n": 0}
-
-    def flaky(self):
-        real(self)
-        count["n"] += 1
-        if count["n"] == 3:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", flaky)
-    with pytest.raises(rs.RunFailed) as info:
-        rs.ensure_run(down, tmp_path / "down", progress=False)
-    assert info.value.exit_code == 1
-    assert not (tmp_path / "down" / "summary.json").exists()
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", real)
-    assert rs.plan_run(down, tmp_path / "down") == "resume"
-    res = rs.ensure_run(down, tmp_path / "down", progress=False)
-    assert res.action == "resumed" and res.metadata["resumes"] == 1
-    # the continuation started from the upstream run's final configuration
-    first = res.trajectory.positions[0]
-    np.testing.assert_array_equal(first, up.final_positions)
-    # an uninterrupted copy gives the same samples bitwise
-    (tmp_path / "b").mkdir()
-    rs.ensure_run(tiny(5.0), tmp_path / "b" / "up", progress=False)
-    straight = rs.ensure_run(down, tmp_path / "b" / "down", progress=False)
-    assert straight.action == "started"
-    np.testing.assert_array_equal(straight.timeseries["eta"], res.timeseries["eta"])
-    np.testing.assert_array_equal(straight.final_positions, res.final_positions)
-    # a changed upstream run invalidates the downstream one
-    assert rs.plan_run(down, tmp_path / "down") == "reuse"
-    rs.ensure_run(tiny(5.0, duration=2.0), tmp_path / "up", progress=False)
-    assert rs.plan_run(down, tmp_path / "down") == "start"
-
-
-def test_store_needs_a_complete_source(tmp_path, stub):
-    with pytest.raises(SceneError, match="particles.path"):
-        rs.ensure_run(tiny(10.0, init="run", path="../missing"), tmp_path / "d", progress=False)
-    with pytest.raises(ValueError, match="run_dir"):
-        rs.load_run(tmp_path / "nothing")
 
 
 def test_protocol_chains_rates_and_resumes(tmp_path, stub):
@@ -403,12 +149,29 @@ needs_jit = pytest.mark.skipif(JIT_OFF, reason="real-engine runs take minutes wi
 ORDERED_T, ORDERED_TE = 8.0, 2.0
 
 
+#: the lattice start of the ordered runs is perturbed in y (rms [a], seed): a perfect
+#: lattice stays in its rows by symmetry (|dy| ~ 1e-14), so its layering cannot fail
+ORDERED_PERTURBATION, ORDERED_SEED = 0.02, 5
+
+
+def _perturbed_lattice_scene(g, base):
+    from sdrepro.driver import build_initial_state
+
+    scene = rs.paper_scene(g, "standard", init="lattice", duration=ORDERED_T,
+                           equilibration=ORDERED_TE)
+    x = np.array(build_initial_state(Scene.from_dict(scene)).positions, dtype=float)
+    x[:, 1] += ORDERED_PERTURBATION * np.random.default_rng(ORDERED_SEED).standard_normal(len(x))
+    start = base / f"start_{rs.rate_label(g)}.npz"
+    np.savez(start, positions=x)
+    scene["particles"] = {**scene["particles"], "init": "file", "path": str(start)}
+    return scene
+
+
 @pytest.fixture(scope="module")
 def ordered_runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("ordered")
-    return {g: rs.ensure_run(rs.paper_scene(g, "standard", init="lattice", duration=ORDERED_T,
-                                            equilibration=ORDERED_TE),
-                             base / rs.rate_label(g), progress=False) for g in (5.0, 10.0)}
+    return {g: rs.ensure_run(_perturbed_lattice_scene(g, base), base / rs.rate_label(g),
+                             progress=False) for g in (5.0, 10.0)}
 
 
 @needs_jit
@@ -430,6 +193,9 @@ def test_g_of_y_is_layered_at_10(ordered_runs):
     tr = r.trajectory
     idx = tr.index_range(ORDERED_TE, None)
     r0 = r.scene.cell_size / 5  # R0 = (pi / phi_a)^(1/2), 5 layers for N = 25
+    # the start is off its rows (a perfect lattice gives 0 here): the layering below is kept,
+    # not given by symmetry
+    assert micro.layer_fraction(tr, r0, [0], half_width=0.01) > 0.1
     frac = micro.layer_fraction(tr, r0, idx)
     assert G1_BAND[0] <= frac <= G1_BAND[1]
     assert float(np.min(micro.layer_order_parameter(tr, 5)[idx])) > 0.9
@@ -453,21 +219,9 @@ def test_hard_spheres_are_far_more_viscous_than_sliding_layers(ordered_runs, tmp
 def test_sequential_protocol_on_three_rates_resumes_and_reuses(tmp_path, monkeypatch):
     fid = dataclasses.replace(rs.FIDELITY["quick"], checkpoint_every=0.5, sample_every=0.1)
     rates = (0.1, 0.2, 0.5)
-    real = cli_run.RunDriver.save_checkpoint
-    count = {"n": 0}
-
-    def flaky(self):
-        real(self)
-        if self.out.name == "gdot_0p2":
-            count["n"] += 1
-            if count["n"] == 2:
-                raise KeyboardInterrupt
-
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", flaky)
     kw = dict(hard_spheres=False, durations=(1.0, 1.0), progress=False, log=lambda s: None)
-    with pytest.raises(rs.RunFailed):
+    with interrupt_after_checkpoints(2, only="gdot_0p2"), pytest.raises(rs.RunFailed):
         run_protocol(tmp_path, fid, rates, **kw)
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", real)
     assert (tmp_path / "runs" / "gdot_0p1" / "summary.json").is_file()
     assert not (tmp_path / "runs" / "gdot_0p2" / "summary.json").exists()
     res = run_protocol(tmp_path, fid, rates, **kw)
@@ -568,43 +322,12 @@ def test_a_disordered_setup_that_stays_ordered_is_extended_and_then_reused(tmp_p
     assert again.action == "reused" and stub.calls == calls
     # interrupted during an extension: the next call resumes it, not restarts it
     kw4 = dict(kw, durations=(4.0, 1.0))
-    real = cli_run.RunDriver.save_checkpoint
-    count = {"n": 0}
-
-    def flaky(self):
-        real(self)
-        count["n"] += 1
-        if count["n"] == 2:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", flaky)
-    with pytest.raises(rs.RunFailed):
+    with interrupt_after_checkpoints(2), pytest.raises(rs.RunFailed):
         run_protocol(tmp_path, "quick", (12.0,), **kw4)
-    monkeypatch.setattr(cli_run.RunDriver, "save_checkpoint", real)
     assert not (res.run_dir / "summary.json").exists()
     done = run_protocol(tmp_path, "quick", (12.0,), **kw4)[12.0]
     assert done.action == "resumed" and done.eta[0][-1] == pytest.approx(4.0)
     assert done.metadata["resumes"] == 3
-
-
-@needs_jit
-@pytest.mark.reproduction
-def test_accuracy_sweep_error_falls_with_the_tolerance(tmp_path):
-    """The accuracy-vs-cost sweep (``figure3.py --accuracy-sweep``) on a short ordered case
-    (perturbed lattice, 10 s^-1, 1 strain): the adaptive integrator's eta-bar converges as
-    atol is tightened. Judged against the atol = 1e-9 run (the paper-fidelity AB4 run the
-    sweep reports against has an error of its own, ~1e-6 here): 1e-4 -> 1e-7 must cut the
-    error at least 30-fold, and the tighter runs take more steps."""
-    cases = {10.0: dict(init="perturbed", duration=1.0, t_e=0.0, sample_every=0.05)}
-    settings = {"ordered": [(1e-4, 1e-2), (1e-7, 1e-2), (1e-9, 1e-2)], "disordered": []}
-    rows = accuracy.accuracy_sweep(tmp_path, cases=cases, settings=settings, progress=False,
-                               log=lambda *a: None)
-    loose, tight, ref = rows["10"]["points"]
-    err = [abs(p["eta_mean"] - ref["eta_mean"]) for p in (loose, tight)]
-    assert err[1] < err[0] / 30.0, (err, rows)
-    assert loose["steps"] < tight["steps"] < ref["steps"]
-    assert loose["rel_err"] > 0 and (tmp_path / "accuracy_sweep.json").is_file()
-    assert (tmp_path / "accuracy_sweep.png").is_file()
 
 
 def test_figure4_continues_a_run_and_joins_the_trajectories(tmp_path, stub):
@@ -625,29 +348,6 @@ def test_figure4_continues_a_run_and_joins_the_trajectories(tmp_path, stub):
     calls = stub.calls
     again, _ = sq.continued(src, 5.0, tmp_path / "cont", progress=False)
     assert stub.calls == calls and again.action == "reused"
-
-
-def test_figure14_stored_prefix_stops_at_the_first_incomplete_run(tmp_path):
-    """``figure14.py --stored-only`` analyses each N's protocol up to its first rate
-    without a complete stored run (summary.json), and runs nothing."""
-    for g, complete in ((0.1, True), (0.2, True), (0.5, False), (1.0, True)):
-        d = tmp_path / "runs" / rs.rate_label(g, "n100_gdot")
-        d.mkdir(parents=True)
-        if complete:
-            (d / "summary.json").write_text("{}")
-    assert zs.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n100_gdot") == (0.1, 0.2)
-    assert zs.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n81_gdot") == ()
-
-
-def test_run_failed_crosses_a_process_boundary():
-    """RunFailed pickles with its fields (figure3 --jobs gets it back from the second process;
-    unpicklable, the pool reported a BrokenProcessPool instead of the resume hint)."""
-    import pickle
-
-    exc = rs.RunFailed(Path("/tmp/run"), 1, "/tmp/run: sdrepro run exited with code 1")
-    back = pickle.loads(pickle.dumps(exc))
-    assert isinstance(back, rs.RunFailed)
-    assert (back.run_dir, back.exit_code, str(back)) == (exc.run_dir, 1, str(exc))
 
 
 def test_a_script_run_from_another_directory_writes_under_the_same_results_root(
@@ -709,23 +409,6 @@ def test_rules_loader_names_a_bad_entry(tmp_path):
                    'extra = 2\n')
     with pytest.raises(ValueError, match="unknown field"):
         load_rules(bad)
-
-
-def test_protocol_specs_reject_bad_input_naming_the_field():
-    with pytest.raises(ValueError, match="rates"):
-        sq.SequentialSpec("quick", (5.0, 1.0))
-    with pytest.raises(ValueError, match="^n:"):
-        sq.SequentialSpec("quick", (1.0,), n=30)
-    with pytest.raises(ValueError, match="first_path"):
-        sq.SequentialSpec("quick", (1.0,), first_init="run")
-    with pytest.raises(ValueError, match="fidelity"):
-        sq.SequentialSpec("fast", (1.0,))
-    with pytest.raises(ValueError, match="sizes"):
-        zs.SystemSizeSpec("quick", (25, 49))
-    with pytest.raises(ValueError, match="--sizes"):
-        zs.parse_sizes("25,x")
-    with pytest.raises(ValueError, match="--rates"):
-        sq.parse_rates("1,0.5", "quick")
 
 
 def test_thin_scripts():
