@@ -179,3 +179,14 @@ ensemble: install
 ensemble-onset: install
 	status=0; for f in figure6 figure8 figure9_10; do \
 	    $(VPY) reproductions/$$f.py $(ENSEMBLE_OPTS) --histories $(ONSET_K) --quiet || status=1; done; exit $$status
+
+## The accuracy atlas (issue 17 items 1-2): error and cost of every numerical knob on eta-bar
+## (ordered, disordered) and the lattice Floquet exponent, the N1/N2 verdicts and the standard
+## the atlas picks -> results/accuracy/ (2.5 min on an idle 2-core machine, ~8 min under load;
+## resumes when interrupted). ACCURACY_ARGS=--full adds the Delta y_D growth rate and the onset
+## time at 20 1/s over histories (hours); ACCURACY_ARGS="--observables growth_rate --knobs t_inv"
+## runs a part.
+ACCURACY_ARGS ?=
+.PHONY: accuracy
+accuracy: install
+	$(VPY) reproductions/accuracy.py $(ACCURACY_ARGS)
