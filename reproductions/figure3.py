@@ -28,8 +28,6 @@ import sys  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
-import numpy as np  # noqa: E402
-
 from sdrepro import runs as rs  # noqa: E402
 from sdrepro.analysis.plots import plot_viscosity_curve  # noqa: E402
 from sdrepro.ensemble import load_ensemble_rule  # noqa: E402

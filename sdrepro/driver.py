@@ -403,7 +403,7 @@ def check_runnable(scene: Scene, *, available_bytes: int | None = -1) -> list[Sc
                     f"integrator.{opt}",
                     f"{opt} = {value:g} is ignored by integrator.name = {i.name!r} (fixed steps "
                     f"of dt = {i.dt:g})",
-                    f'remove it, or choose integrator.name = "adaptive" (or "rosenbrock")'))
+                    'remove it, or choose integrator.name = "adaptive" (or "rosenbrock")'))
     if scene.electrostatic is not None and scene.flow.hard_spheres:
         errors.append(SceneError(
             "effects.electrostatic",

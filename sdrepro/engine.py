@@ -495,6 +495,17 @@ def _ab4_finish_nb(pos, v, p0, p1, p2, dt, hx, hy, t_new, U, x_new, wrapped):
 _AB4_C = tuple(float(c) for c in integrate.AB4_COEFFS)
 
 
+
+def factor_and_solve(rvv: np.ndarray, rhs: np.ndarray):
+    """``(factor, solution)`` of R_VV v = rhs by the unchecked Cholesky of the hot path
+    (``rvv`` is overwritten), or None when R_VV is not SPD or the solve fails (the
+    caller then takes the diagnosing path)."""
+    c = cholesky(rvv, overwrite=True, check=False)
+    if c is None:
+        return None
+    v = solve_cholesky(c, rhs, check=False)
+    return None if v is None else (c, v)
+
 def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
     """Velocities for far field + exact lubrication without the 6N x 6N matrix (the
     stepping evaluations, which need no stresslets).
@@ -529,13 +540,8 @@ def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache:
     if cache.pcg is not None:
         v = cache.pcg.solve(rvv, rhs, r_inf)
         return None if v is None else (v.reshape(n, 3), fres)
-    c = cholesky(rvv, overwrite=True, check=False)
-    if c is None:
-        return None
-    v = solve_cholesky(c, rhs, check=False)
-    if v is None:
-        return None
-    return v.reshape(n, 3), fres
+    solved = factor_and_solve(rvv, rhs)
+    return None if solved is None else (solved[1].reshape(n, 3), fres)
 
 
 class PCGSolver:
@@ -633,12 +639,10 @@ class PCGSolver:
                 return x
             self.n_failed += 1
             self.log.append(-1)
-        c = cholesky(rvv, overwrite=True, check=False)
-        if c is None:
+        solved = factor_and_solve(rvv, rhs)
+        if solved is None:
             return None
-        v = solve_cholesky(c, rhs, check=False)
-        if v is None:
-            return None
+        c, v = solved
         self.factor, self._anchor = c, anchor
         self.n_factor += 1
         self.last = self.since = 0

@@ -146,14 +146,6 @@ def load_claims(path: str | Path | None = None) -> dict[str, Claim]:
     return claims
 
 
-def load_rules(path: str | Path | None = None) -> dict:
-    """The claim-rule parameters of ``reference_data/rules.toml``: table -> name ->
-    ``{"value", "unit", "meaning", "source"}`` (thresholds, fit windows, floors)."""
-    path = Path(path) if path is not None else reference_dir() / "rules.toml"
-    with open(path, "rb") as fh:
-        return tomllib.load(fh)
-
-
 def load_deviations(path: str | Path | None = None) -> dict[str, dict]:
     """Documented deviations: claim id -> {"reason": ..., "evidence": ...}."""
     path = Path(path) if path is not None else reference_dir() / "deviations.toml"

@@ -24,17 +24,8 @@ from sdrepro.engine import (
     random_positions,
     velocities,
 )
-from sdrepro.observers import build_observers
-from sdrepro.scene import (
-    Electrostatic,
-    FarField,
-    Flow,
-    Integrator,
-    Lubrication,
-    OverlapRepulsion,
-    Particles,
-    Scene,
-)
+from conftest import dense_hard_sphere_scene, make_scene, pair_state, run_scene
+from sdrepro.scene import Integrator
 
 
 #: heavy runs: thousands of Ewald/two-sphere evaluations, minutes in pure Python. A platform
@@ -42,43 +33,6 @@ from sdrepro.scene import (
 #: where these two runs alone would take ~450 s; ``make test`` (JIT on) always runs them.
 jit_only = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"),
                               reason="jit-only: ~450 s with NUMBA_DISABLE_JIT=1 (pure-Python kernels)")
-
-
-def make_scene(n=2, phi=0.02, init=None, seed=None, far=False, lub="lubrication", cutoff=2.1,
-               gdot_star=math.inf, elec=False, overlap=False, integ="adaptive", dt=1e-3, duration=1.0,
-               sample=0.1, stresslets=True, dt_max=0.05, atol=1e-6, **kw):
-    obs = ("viscosity", "gaps", "steps") if stresslets else ("gaps", "steps")
-    if init is None:  # pair tests overwrite the positions anyway
-        init, seed = ("lattice", None) if math.isqrt(n) ** 2 == n else ("random", 0)
-    return Scene(
-        name="test",
-        particles=Particles(n=n, phi_a=phi, init=init, seed=seed),
-        flow=Flow(gdot_star=gdot_star),
-        far_field=FarField(t_inv=kw.pop("t_inv", 0.1)) if far else None,
-        lubrication=Lubrication(form=lub, cutoff=cutoff) if lub else None,
-        electrostatic=Electrostatic() if elec else None,
-        overlap_repulsion=OverlapRepulsion() if overlap else None,
-        stresslets=stresslets,
-        integrator=Integrator(name=integ, dt=dt, dt_min=1e-10, dt_max=dt_max, atol=atol),
-        duration=duration, sample_every=sample, checkpoint_every=kw.pop("checkpoint", 10.0),
-        observers=obs, **kw,
-    )
-
-
-def pair_state(scene, gap, axis=(1.0, -1.0)):
-    """Two spheres at surface gap ``gap`` about the cell centre along ``axis``."""
-    h = scene.box.hx
-    c = np.array([h / 2, h / 2])
-    d = np.asarray(axis, float) / np.linalg.norm(axis)
-    x = np.array([c - d * (1 + gap / 2), c + d * (1 + gap / 2)])
-    return replace(initial_state(scene), positions=x)
-
-
-def run(scene, state=None, until=None):
-    sim = Simulation(scene, state)
-    obs = build_observers(scene.observers)
-    sim.run(until, observers=obs)
-    return sim, {o.name: o for o in obs}
 
 
 # ---------------------------------------------------------------------------
@@ -173,7 +127,7 @@ def test_nothing_undeclared_is_computed(monkeypatch):
     monkeypatch.setattr(eng, "far_field_resistance", boom)  # no far field declared
     monkeypatch.setattr(eng, "interparticle_forces", boom)  # no force term declared
     sc = make_scene(n=2, phi=0.02, integ="ab4", dt=0.01, duration=0.3, sample=0.1)
-    sim, obs = run(sc, pair_state(sc, 0.05))
+    sim, obs = run_scene(sc, pair_state(sc, 0.05))
     # stresslets only at the 4 sampling strains 0, 0.1, 0.2, 0.3
     assert sim.cache.n_stresslets == 4 == len(obs["viscosity"])
     # every sample solve is reused as the first stage of the next step, so the only
@@ -202,7 +156,7 @@ def test_far_field_refreshed_every_t_inv(monkeypatch):
     monkeypatch.setattr(eng, "far_field_resistance", counting)
     sc = make_scene(n=4, phi=0.3, far=True, lub="lubrication", cutoff=2.1, integ="ab4", dt=0.01,
                     duration=0.35, sample=0.05, elec=True, gdot_star=6.575)
-    sim, _ = run(sc)
+    sim, _ = run_scene(sc)
     np.testing.assert_allclose(calls, [0.0, 0.1, 0.2, 0.3], atol=1e-12)
     assert sim.cache.n_far_builds == 4
 
@@ -215,7 +169,7 @@ def test_far_field_refreshed_every_t_inv(monkeypatch):
 def test_state_round_trip_is_bitwise():
     sc = make_scene(n=4, phi=0.3, far=True, integ="ab4", dt=0.01, duration=0.05, sample=0.05,
                     elec=True, gdot_star=6.575)
-    sim, _ = run(sc)
+    sim, _ = run_scene(sc)
     st = sim.state
     back = SDState.from_arrays(st.to_arrays())
     assert np.array_equal(back.positions, st.positions)
@@ -229,8 +183,8 @@ def test_state_round_trip_is_bitwise():
 def test_resumed_equals_uninterrupted(integ):
     sc = make_scene(n=4, phi=0.3, init="random", seed=3, far=True, integ=integ, dt=0.002,
                     duration=0.3, sample=0.05, elec=True, gdot_star=6.575, checkpoint=0.1)
-    full, _ = run(sc)
-    part, _ = run(sc, until=0.15)
+    full, _ = run_scene(sc)
+    part, _ = run_scene(sc, until=0.15)
     resumed = Simulation(sc, SDState.from_arrays(part.state.to_arrays()))
     resumed.run(0.3)
     assert np.array_equal(resumed.state.positions, full.state.positions)
@@ -239,8 +193,8 @@ def test_resumed_equals_uninterrupted(integ):
 
 def test_same_seed_bitwise_identical_trajectories():
     sc = make_scene(n=9, phi=0.6, init="random", seed=11, far=True, overlap=True, duration=0.2, sample=0.05)
-    a, oa = run(sc)
-    b, ob = run(sc)
+    a, oa = run_scene(sc)
+    b, ob = run_scene(sc)
     assert np.array_equal(a.state.positions, b.state.positions)
     assert np.array_equal(oa["viscosity"].series()["eta"], ob["viscosity"].series()["eta"])
     c = initial_state(make_scene(n=9, phi=0.6, init="random", seed=12, far=True))
@@ -268,7 +222,7 @@ def test_random_start_dense_is_non_overlapping():
 def test_two_spheres_at_gap_1e9_with_overlap_repulsion(form, cutoff):
     """Approaching along the compressional axis at gap 1e-9: no overlap, no NaN, R stays SPD."""
     sc = make_scene(n=2, phi=0.02, overlap=True, duration=4.0, sample=0.05, lub=form, cutoff=cutoff)
-    sim, obs = run(sc, pair_state(sc, 1e-9, axis=(1.0, -1.0)))
+    sim, obs = run_scene(sc, pair_state(sc, 1e-9, axis=(1.0, -1.0)))
     gaps = obs["gaps"].series()["min_gap"]
     eta = obs["viscosity"].series()["eta"]
     assert np.all(np.isfinite(eta)) and np.all(np.isfinite(sim.state.positions))
@@ -284,8 +238,8 @@ def test_adaptive_matches_ab4_at_paper_dt_near_contact():
     sc_ab4 = make_scene(integ="ab4", dt=7.8125e-6, **base)
     sc_ad = make_scene(integ="adaptive", dt=1e-5, atol=1e-9, **base)
     st = pair_state(sc_ab4, 1e-4, axis=(1.0, -1.0))
-    a, oa = run(sc_ab4, st)
-    b, ob = run(sc_ad, replace(st, dt_next=1e-5))
+    a, oa = run_scene(sc_ab4, st)
+    b, ob = run_scene(sc_ad, replace(st, dt_next=1e-5))
     assert a.state.strain == pytest.approx(strain) and b.state.strain == pytest.approx(strain)
     ga = np.hypot(*(a.state.positions[1] - a.state.positions[0])) - 2
     gb = np.hypot(*(b.state.positions[1] - b.state.positions[0])) - 2
@@ -304,25 +258,15 @@ def test_strong_electrostatics_stable_at_0p1_per_second():
     sc = make_scene(n=9, phi=0.74, init="random", seed=2, far=True, lub="exact", cutoff=3.0, elec=True,
                     gdot_star=0.6575 * 0.1, integ="adaptive", dt=1e-4, dt_max=1e-2, duration=2.0,
                     sample=0.02)
-    sim, obs = run(sc)
+    sim, obs = run_scene(sc)
     g = obs["gaps"].series()["min_gap"]
     eta = obs["viscosity"].series()["eta"]
     assert np.all(np.isfinite(eta)) and g.min() > 0
     assert sim.state.n_forced == 0 and sim.state.strain == pytest.approx(2.0)
 
 
-def _dense_hard_sphere_scene(n, cutoff, duration):
-    from pathlib import Path
-
-    from sdrepro.scene import load_scene
-
-    path = Path(__file__).resolve().parents[1] / "scenes" / "hard-sphere-n25.toml"
-    return load_scene(path, {"particles.n": n, "duration": duration, "equilibration": 0.0,
-                             "sample_every": 0.01, "effects.lubrication.cutoff": cutoff})
-
-
 def _check_dense_run(sc):
-    sim, obs = run(sc)
+    sim, obs = run_scene(sc)
     g = obs["gaps"].series()
     assert g["min_gap"].min() > -1e-6 and g["n_overlap"].max() == 0
     assert np.all(np.isfinite(obs["viscosity"].series()["eta"]))
@@ -337,13 +281,13 @@ def test_random_dense_hard_spheres_no_overlap_small():
     N = 9 (cell 6.2 a, so the lubrication cutoff is 3 a, below half the cell);
     the N = 25 run is the slow variant below.
     """
-    _check_dense_run(_dense_hard_sphere_scene(9, 3.0, 5.0))
+    _check_dense_run(dense_hard_sphere_scene(9, 3.0, 5.0))
 
 
 @pytest.mark.slow
 @jit_only
 def test_random_dense_hard_spheres_no_overlap_n25():
-    _check_dense_run(_dense_hard_sphere_scene(25, 4.0, 5.0))
+    _check_dense_run(dense_hard_sphere_scene(25, 4.0, 5.0))
 
 
 # ---------------------------------------------------------------------------
@@ -371,7 +315,7 @@ def _ordered(duration, perturb=0.0):
         x = np.array(state.positions, dtype=float)
         x[:, 1] += perturb * np.random.default_rng(LAYER_SEED).standard_normal(x.shape[0])
         state = replace(state, positions=x)
-    sim, obs = run(sc, state)
+    sim, obs = run_scene(sc, state)
     return (sc, obs["viscosity"].series()["eta"], obs["positions"].stacked()["positions"],
             float(np.min(obs["gaps"].series()["min_gap"])))
 
@@ -452,7 +396,7 @@ def test_hard_sphere_random_start_is_more_viscous(ordered_quick):
 
     path = Path(__file__).resolve().parents[1] / "scenes" / "hard-sphere-n25.toml"
     sc = load_scene(path, {"duration": 1.0, "equilibration": 0.0, "sample_every": 0.1})
-    sim, obs = run(sc)
+    sim, obs = run_scene(sc)
     eta_hs = float(np.mean(obs["viscosity"].series()["eta"][1:]))
     eta_ordered = float(np.mean(ordered_quick[1][:-1]))
     assert eta_hs > 1.5 * eta_ordered, (eta_hs, eta_ordered)
@@ -517,7 +461,7 @@ def test_order_of_accuracy_two_spheres_passing_in_shear(integ, order, dts):
         sc = make_scene(n=2, phi=0.01, lub="exact", cutoff=6.0, elec=True, gdot_star=6.575, integ=integ,
                         dt=dt, duration=T, sample=T, stresslets=False, dt_max=dt)
         sc = sc.replace(integrator=Integrator(name=integ, dt=dt, dt_min=dt, dt_max=dt, atol=1.0))
-        sim, _ = run(sc, replace(st0, dt_next=dt))
+        sim, _ = run_scene(sc, replace(st0, dt_next=dt))
         d = sim.state.positions - ref
         d = sc.box.minimum_image(d, T)  # positions are wrapped; compare modulo the lattice
         errs.append(float(np.abs(d).max()))
