@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
                    help="run nothing: each N's sequence up to its first rate without a "
                         "complete stored run (a report while long runs go on elsewhere)")
     p.add_argument("--quiet", action="store_true")
-    hs.add_history_options(p)
+    hs.add_history_options(p, internal_runs="the sizes' sequences")
     args = p.parse_args(argv)
     z3 = lambda e: hs.add_critical_distribution(  # noqa: E731 - Z3 over the histories
         e, "Z3_critical_N36", [hs.size_study_disorder(h / "figure14.csv") for h in e.history_dirs])
@@ -88,7 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out).resolve() if args.out else figure_dir("figure14", args.fidelity, args.results)
     runs_from = hs.figure3_runs(args)
     try:
-        res = zs.run_system_size(spec, out, runs_from, progress=not args.quiet)
+        res = zs.run_system_size(spec, out, runs_from, progress=not args.quiet,
+                                 cluster=hs.internal_cluster(args))
     except rs.RunFailed as exc:
         print(f"figure14.py: {exc}\nfigure14.py: rerun the same command to resume.",
               file=sys.stderr)

@@ -71,14 +71,12 @@ def plot(sizes: dict, snap: dict, out, fidelity: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = po.parser(__doc__.splitlines()[0], "figure15")
+    p = po.parser(__doc__.splitlines()[0], "figure15", internal_runs="the sizes' runs")
     p.add_argument("--sizes", default="25,36,81,100", help="comma-separated N (perfect squares)")
     p.add_argument("--start-rates", default="",
                    help="N=rate[,N=rate]: the ordered start's rate [1/s] for these N instead of "
                         "the section 3.4 rule (highest_ordered_rate), e.g. 100=10")
     args = p.parse_args(argv)
-    if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
-        return ens.exit_code
     sizes = [int(s) for s in args.sizes.split(",") if s.strip()]
     bad = [n for n in sizes if n not in po.SIZE_START_RATE]
     if bad:
@@ -90,8 +88,11 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--start-rates: expected N=rate[,N=rate], got {args.start_rates!r}")
     if set(forced) - set(po.SIZE_START_RATE):
         p.error(f"--start-rates: N must be among {sorted(po.SIZE_START_RATE)}")
+    starts = lambda cfg: po.size_start_rates(cfg, sizes, forced)  # noqa: E731 - checked first
+    if (ens := po.dispatch_histories(args, argv, __file__, starts)) is not None:
+        return ens.exit_code
     clock, cfg, out = po.Clock(), po.config(args), po.output_dir(args)
-    runs = po.run_sizes(cfg, sizes, forced)
+    runs = po.run_sizes(cfg, sizes, forced, cluster=po.cluster_of(args))
     verdicts = evaluate_doublets_all_n({n: (sr.pair.t, sr.pair.delta_y) for n, sr in runs.items()},
                                        sizes=tuple(po.SIZE_START_RATE), claims=load_claims(),
                                        deviations=load_deviations())

@@ -48,7 +48,7 @@ def plot(runs: po.OnsetRuns, out, fidelity: str) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    p = po.parser(__doc__.splitlines()[0], "figure6")
+    p = po.parser(__doc__.splitlines()[0], "figure6", internal_runs="the four rates")
     p.add_argument("--with-o7", action="store_true", help="also the two long O7 runs at 10 1/s")
     p.add_argument("--o7", choices=("none", "ordered", "both"), default=None,
                    help="which O7 runs to run (default: both with --with-o7, else none: O7 is "
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
         return ens.exit_code
     clock, cfg, out = po.Clock(), po.config(args), po.output_dir(args)
-    onset = po.run_onset(cfg)
+    onset = po.run_onset(cfg, cluster=po.cluster_of(args))
     start, runs, eta0 = onset.start, dict(onset.runs), onset.start.eta0
     which = args.o7 or ("both" if args.with_o7 else "none")
     o7r, o7_note = (po.run_o7(cfg, which), "") if which != "none" else po.stored_o7(cfg)

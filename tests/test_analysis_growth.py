@@ -115,3 +115,11 @@ def test_bad_input():
         fit_exponential([0, 1, 2], [1.0, 0.0, 2.0])
     with pytest.raises(ValueError, match="need >= 3"):
         fit_exponential([0, 1, 2], [1.0, 2.0, 3.0], t_start=1.5)
+
+
+def test_too_short_a_series_has_no_window():
+    """A run too short to give min_points samples (an empty Delta y_D series, say) is "no
+    window qualifies" (ValueError), as documented, not an IndexError."""
+    for n in (0, 3):
+        with pytest.raises(ValueError, match="no growth window"):
+            growth_window(np.arange(n, dtype=float), np.exp(np.arange(n, dtype=float)), min_points=5)

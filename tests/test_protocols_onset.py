@@ -97,3 +97,87 @@ def test_run_main_maps_a_missing_start_to_2_and_an_interrupted_run_to_1(capsys):
     assert po.run_main(missing) == 2 and "run `make figure3` first" in capsys.readouterr().err
     assert po.run_main(interrupted) == 1 and "rerun the same command to resume" in \
         capsys.readouterr().err
+
+
+def _serial_run_tasks(calls):
+    """A stand-in for sdrepro.ensemble.run_tasks that runs the tasks here, in order, and
+    records them (in-process, so the shortened run lengths below reach the tasks)."""
+    def run_tasks(fn, items, *, cluster=None, desc="", **kw):
+        calls.append((fn.__name__, list(items), cluster, desc))
+        return [fn(item) for item in items]
+    return run_tasks
+
+
+def test_independent_rates_run_first_as_tasks_and_the_serial_pass_reuses_them(tmp_path, monkeypatch):
+    """Issue 14 item 3: with a cluster, figure 6's rates go out as one task each (from the
+    start made first), and the protocol's own pass then reuses every run: the same runs,
+    in the same folders, as the serial path's."""
+    import sdrepro.ensemble as ens
+
+    monkeypatch.setitem(po.ORDERED_DURATION, "quick", 0.2)
+    monkeypatch.setitem(po.DURATIONS, "quick", {12.0: 0.2, 15.0: 0.2, 20.0: 0.2, 100.0: 0.2})
+    calls = []
+    monkeypatch.setattr(ens, "run_tasks", _serial_run_tasks(calls))
+    cfg = po.OnsetConfig("quick", runs=tmp_path / "par")
+    spec = ens.ClusterSpec(workers=2)
+    par = po.run_onset(cfg, (12.0, 20.0), cluster=spec)
+    [(name, items, cluster, _)] = calls
+    assert name == "_rate_task" and cluster is spec and [g for _, g in items] == [12.0, 20.0]
+    assert all(r.reused for r in par.runs.values())           # made by the tasks, reused here
+    ser = po.run_onset(po.OnsetConfig("quick", runs=tmp_path / "ser"), (12.0, 20.0))
+    assert len(calls) == 1 and not any(r.reused for r in ser.runs.values())
+    for g in (12.0, 20.0):
+        assert par.runs[g].name == ser.runs[g].name
+        assert np.array_equal(par.runs[g].traj.eta, ser.runs[g].traj.eta)   # bitwise
+    # figure 7's first-onset pass never sends its later rates out
+    po.run_onset(cfg, (12.0, 20.0), first_onset=True, cluster=spec)
+    assert len(calls) == 1
+    # no cluster: nothing is sent
+    assert po.run_independent(po._rate_task, [(cfg, 12.0)], None, "x") == []
+
+
+def test_sizes_run_first_as_tasks(tmp_path, monkeypatch):
+    """Figure 15's sizes: one task per N, each with its own start, then reused."""
+    import sdrepro.ensemble as ens
+
+    monkeypatch.setitem(po.ORDERED_DURATION, "quick", 0.2)
+    monkeypatch.setitem(po.DURATIONS, "quick", {**po.DURATIONS["quick"], po.SIZE_RATE: 0.2})
+    calls = []
+    monkeypatch.setattr(ens, "run_tasks", _serial_run_tasks(calls))
+    cfg = po.OnsetConfig("quick", runs=tmp_path)
+    out = po.run_sizes(cfg, [25, 36], cluster=ens.ClusterSpec(workers=2))
+    [(name, items, _, _)] = calls
+    assert name == "_size_task" and [(n, r) for _, n, r in items] == \
+        [(25, po.SIZE_START_RATE[25]), (36, po.SIZE_START_RATE[36])]
+    assert set(out) == {25, 36}
+
+
+def test_an_ensemble_with_a_missing_start_stops_before_any_history(tmp_path):
+    """--histories K at standard fidelity without figure 3's ordered run: MissingStart
+    (exit 2) before a cluster is started, naming the make target."""
+    args = po.parser("x", "figure6").parse_args(["--results", str(tmp_path), "--histories", "2"])
+    with pytest.raises(po.MissingStart, match="make figure3"):
+        po.dispatch_histories(args, [], "figure6.py")
+    cfg = po.OnsetConfig("standard", results=tmp_path)
+    with pytest.raises(po.MissingStart, match="figure14"):
+        po.check_starts(cfg, {36: 10.0})
+    po.check_starts(po.OnsetConfig("quick", results=tmp_path), {25: 10.0})     # quick: lattice
+    po.check_starts(po.OnsetConfig("standard", results=tmp_path, lattice_fallback=True), {25: 10.0})
+
+
+def test_workers_without_histories_only_where_a_protocol_has_independent_runs():
+    """--workers with --histories 1: figure 6 (its rates) accepts it and gets a cluster;
+    figure 7 (one rate after another) refuses it; inside a history there is none."""
+    from sdrepro.protocols import histories as hs
+
+    six = po.parser("x", "figure6", internal_runs="the four rates")
+    args = six.parse_args(["--workers", "2"])
+    hs.check_history_options(args)
+    assert hs.internal_cluster(args).workers == 2
+    assert hs.internal_cluster(six.parse_args([])) is None
+    assert hs.internal_cluster(six.parse_args(["--workers", "2", "--history", "1"])) is None
+    assert hs.internal_cluster(six.parse_args(["--workers", "2", "--histories", "3"])) is None
+    seven = po.parser("x", "figure7").parse_args(["--workers", "2"])
+    with pytest.raises(ValueError, match="give --histories K >= 2"):
+        hs.check_history_options(seven)
+    assert hs.internal_cluster(seven) is None

@@ -55,3 +55,34 @@ def test_figure14_stored_prefix_stops_at_the_first_incomplete_run(tmp_path):
     assert zs.stored_prefix(tmp_path, (0.1, 0.2, 0.5, 1.0), "n81_gdot") == ()
 
 
+
+
+def test_sizes_go_to_the_cluster_as_one_task_each(tmp_path, monkeypatch):
+    """Issue 14 item 3: with a cluster, each N's sequence is one task (the spec cut to that
+    N), sent before the serial pass; without one, or with one size, nothing is sent."""
+    import dataclasses
+
+    import sdrepro.ensemble as ens
+
+    sent = []
+
+    class Sent(Exception):
+        pass
+
+    def run_tasks(fn, items, **kw):
+        sent.append((fn, list(items), kw["cluster"]))
+        raise Sent
+    monkeypatch.setattr(ens, "run_tasks", run_tasks)
+    spec = zs.SystemSizeSpec("quick", (25, 36, 81), 0.1, False, 0)
+    cl = ens.ClusterSpec(workers=3)
+    with pytest.raises(Sent):
+        zs.run_system_size(spec, tmp_path / "f14", tmp_path / "f3", progress=False, cluster=cl)
+    [(fn, items, cluster)] = sent
+    assert fn is zs._size_task and cluster is cl
+    assert [(it[0], it[1]) for it in items] == [(spec, 25), (spec, 36), (spec, 81)]
+    # the task runs that N alone, quietly
+    seen = []
+    monkeypatch.setattr(zs, "run_system_size", lambda s, *a, **kw: seen.append((s, kw)) or
+                        zs.SystemSizeResult(s, {}, {}))
+    assert zs._size_task(items[1]) == {"n": 36, "wall_s": 0.0}
+    assert seen[0][0] == dataclasses.replace(spec, sizes=(36,)) and seen[0][1]["progress"] is False

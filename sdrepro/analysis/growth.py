@@ -184,6 +184,9 @@ def growth_window(t, y, r2_min: float = 0.95, min_points: int = 5, y_stop: float
         ValueError: no window qualifies.
     """
     t, y = _positive_series(t, y)
+    if t.size < min_points:
+        raise ValueError(f"no growth window: {t.size} positive samples, fewer than "
+                         f"min_points = {min_points}")
     if t_end is None:
         if t.size >= 2 * min_points:
             sat = saturation(t, y, min_points)

@@ -194,9 +194,14 @@ def perturbed_start_file(run_dir: str | Path, k: int, out_dir: str | Path, n: in
 
 
 # ----------------------------------------------------------------------------- options
-def add_history_options(parser: argparse.ArgumentParser) -> None:
+def add_history_options(parser: argparse.ArgumentParser, internal_runs: str | None = None) -> None:
     """``--histories K``, ``--scheduler ADDRESS``, ``--workers W`` (and the internal
-    ``--history k`` a history task runs with)."""
+    ``--history k`` a history task runs with).
+
+    ``internal_runs``: what a single history of this script runs on the cluster when
+    ``--workers`` / ``--scheduler`` come without ``--histories`` (its independent runs:
+    figure 6's rates, figure 14's sizes, figure 15's starts; :func:`internal_cluster`);
+    None: the options schedule histories only."""
     g = parser.add_argument_group("ensembles (sdrepro.protocols.histories)")
     g.add_argument("--histories", type=int, default=1,
                    help="K >= 2: run K histories on dask under <results>/ensemble/ and write "
@@ -204,9 +209,11 @@ def add_history_options(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--scheduler", default=None,
                    help="address of a running dask scheduler (tcp://host:8786); default a "
                         "LocalCluster on this machine")
+    also = f"; with --histories 1: {internal_runs} run on the cluster" if internal_runs else ""
     g.add_argument("--workers", type=int, default=None,
-                   help="LocalCluster workers (default: one per core)")
+                   help=f"LocalCluster workers (default: one per core){also}")
     g.add_argument("--history", type=int, default=None, help=argparse.SUPPRESS)
+    parser.set_defaults(internal_runs=internal_runs)
 
 
 def check_history_options(args) -> None:
@@ -215,14 +222,31 @@ def check_history_options(args) -> None:
         raise ValueError(f"--histories: need K >= 1 (1 = the single-history path), got {args.histories}")
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers: need W >= 1, got {args.workers}")
-    if args.histories == 1 and (args.workers is not None or args.scheduler is not None):
-        raise ValueError("--workers/--scheduler schedule histories: give --histories K >= 2 too")
+    if args.histories == 1 and (args.workers is not None or args.scheduler is not None) \
+            and not getattr(args, "internal_runs", None):
+        raise ValueError("--workers/--scheduler schedule histories here: give --histories K >= 2 too "
+                         "(figures 6, 14 and 15 also run their independent runs on a cluster "
+                         "with --histories 1)")
     if args.history is not None:
         _check_k(args.history)
     if args.scheduler is not None:
         from sdrepro.ensemble import ClusterSpec
 
         ClusterSpec(scheduler=args.scheduler)
+
+
+def internal_cluster(args):
+    """The :class:`sdrepro.ensemble.ClusterSpec` a single history runs its independent runs
+    on (issue 14 item 3): ``--workers`` / ``--scheduler`` given with ``--histories 1`` on a
+    script that has such runs (``add_history_options(internal_runs=...)``); None otherwise,
+    and always inside a history task (its history already has a worker)."""
+    if args.history is not None or args.histories != 1 or not getattr(args, "internal_runs", None):
+        return None
+    if args.workers is None and args.scheduler is None:
+        return None
+    from sdrepro.ensemble import ClusterSpec
+
+    return ClusterSpec(scheduler=args.scheduler, workers=args.workers)
 
 
 def _strip(argv: Sequence[str], names: Sequence[str]) -> list[str]:

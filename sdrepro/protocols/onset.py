@@ -490,11 +490,41 @@ def d4_check(cfg: OnsetConfig, rate: float, start: RunData) -> RunData:
     return ensure(cfg.runs_dir, name, scene, cfg.quiet)
 
 
+def _rate_task(item: tuple) -> dict:
+    """One rate of :func:`run_onset` as a cluster task (module level: dask pickles it by
+    reference): ``(cfg, rate)`` -> the supercritical run from the ordered start, extended
+    as the protocol extends it. The start must be in the store already (:func:`run_onset`
+    makes it first), so concurrent tasks only read it."""
+    cfg, rate = item
+    run = supercritical(cfg, rate, ordered_start(cfg).run)
+    return {"rate": rate, "name": run.name, "length": float(run.traj.t[-1]), "wall_s": run.wall_s}
+
+
+def run_independent(fn: Callable, items: Sequence, cluster, desc: str) -> list:
+    """Run a protocol's independent runs ``fn(item)`` on ``cluster`` (a
+    :class:`sdrepro.ensemble.ClusterSpec`, issue 14 item 3) before the protocol's own
+    serial pass, which then finds every run in the store and reuses it, so the results are
+    the serial path's (same scenes, same run folders). ``cluster`` None: nothing (the serial
+    pass runs them); dask is imported only when a cluster is given."""
+    if cluster is None or not items:
+        return []
+    from sdrepro.ensemble import run_tasks  # noqa: PLC0415 - dask for clusters only
+
+    return run_tasks(fn, list(items), cluster=cluster, desc=desc)
+
+
 def run_onset(cfg: OnsetConfig, rates: Sequence[float] = ONSET_RATES, *,
-              first_onset: bool = False) -> OnsetRuns:
+              first_onset: bool = False, cluster=None) -> OnsetRuns:
     """Figure 6's protocol: the ordered 10 s^-1 start sheared at each rate; with
-    ``first_onset`` stop after the first rate whose run shows an onset (figure 7)."""
+    ``first_onset`` stop after the first rate whose run shows an onset (figure 7).
+
+    ``cluster`` (a :class:`sdrepro.ensemble.ClusterSpec`): the rates' runs, independent
+    of each other, run there first (:func:`run_independent`); not with ``first_onset``,
+    whose later rates may never be needed."""
     start = ordered_start(cfg)
+    if not first_onset:
+        run_independent(_rate_task, [(cfg, float(g)) for g in rates], cluster,
+                        f"{len(rates)} onset rates")
     out = OnsetRuns(start)
     for g in rates:
         run = supercritical(cfg, g, start.run)
@@ -784,25 +814,61 @@ def highest_ordered_rate(n: int, fidelity: str, results=None,
     return max(below) if below else SIZE_START_RATE[n]
 
 
-def run_sizes(cfg: OnsetConfig, sizes: Sequence[int],
-              start_rates: Mapping[int, float] | None = None) -> dict:
-    """Figures 15-16's protocol: for each N, the ordered start at ``start_rates[N]`` or
-    :func:`highest_ordered_rate`, sheared at :data:`SIZE_RATE` until the onset is observed
-    (N = 81, 100 from a :data:`SIZE_BASE_LENGTH` base at paper/standard); returns
-    ``{N: SizeRun}``."""
+def size_start_rates(cfg: OnsetConfig, sizes: Sequence[int],
+                     start_rates: Mapping[int, float] | None = None) -> dict[int, float]:
+    """The start rate of each N of :func:`run_sizes`: ``start_rates[N]`` or
+    :func:`highest_ordered_rate` (checked: N among :data:`SIZE_START_RATE`)."""
     bad = [n for n in sizes if n not in SIZE_START_RATE]
     if bad:
         raise ValueError(f"sizes: {bad} not among {sorted(SIZE_START_RATE)}; pick from those")
     forced = dict(start_rates or {})
     if set(forced) - set(SIZE_START_RATE):
         raise ValueError(f"start_rates: N must be among {sorted(SIZE_START_RATE)}")
+    return {n: forced.get(n) or highest_ordered_rate(n, cfg.fidelity, cfg.results) for n in sizes}
+
+
+def _size_run(cfg: OnsetConfig, n: int, rate0: float) -> tuple[OrderedStart, RunData]:
+    """N's ordered start at ``rate0`` and its run at :data:`SIZE_RATE` (:func:`run_sizes`)."""
+    start = ordered_start(cfg, rate=rate0, n=n)
+    base = None if cfg.quick else SIZE_BASE_LENGTH.get(n)
+    return start, supercritical(cfg, SIZE_RATE, start.run, n=n, duration=base,
+                                extend=None if base is None else True)
+
+
+def _size_task(item: tuple) -> dict:
+    """One N of :func:`run_sizes` as a cluster task: ``(cfg, n, rate0)``. Each N has its own
+    start and run folders, so the tasks share nothing."""
+    cfg, n, rate0 = item
+    _, run = _size_run(cfg, n, rate0)
+    return {"n": n, "name": run.name, "length": float(run.traj.t[-1]), "wall_s": run.wall_s}
+
+
+def check_starts(cfg: OnsetConfig, starts: Mapping[int, float]) -> None:
+    """Raise :class:`MissingStart` for the first ``{N: rate}`` start whose sequential run
+    is missing, before any work (an ensemble checks this before it schedules its
+    histories). Nothing to check at quick fidelity or with the lattice fallback."""
+    if cfg.quick or cfg.lattice_fallback:
+        return
+    for n, rate in starts.items():
+        seq = sequential_run(n, rate, cfg.fidelity, cfg.results)
+        if not store.is_complete(seq):
+            raise MissingStart(seq, make_target(n, cfg.fidelity))
+
+
+def run_sizes(cfg: OnsetConfig, sizes: Sequence[int],
+              start_rates: Mapping[int, float] | None = None, *, cluster=None) -> dict:
+    """Figures 15-16's protocol: for each N, the ordered start at ``start_rates[N]`` or
+    :func:`highest_ordered_rate`, sheared at :data:`SIZE_RATE` until the onset is observed
+    (N = 81, 100 from a :data:`SIZE_BASE_LENGTH` base at paper/standard); returns
+    ``{N: SizeRun}``. ``cluster``: the sizes, independent of each other, run there first
+    (:func:`run_independent`)."""
+    forced = dict(start_rates or {})
+    rates0 = size_start_rates(cfg, sizes, forced)
+    check_starts(cfg, rates0)
+    run_independent(_size_task, [(cfg, n, rates0[n]) for n in sizes], cluster, f"{len(sizes)} sizes")
     out = {}
     for n in sizes:
-        rate0 = forced.get(n) or highest_ordered_rate(n, cfg.fidelity, cfg.results)
-        start = ordered_start(cfg, rate=rate0, n=n)
-        base = None if cfg.quick else SIZE_BASE_LENGTH.get(n)
-        run = supercritical(cfg, SIZE_RATE, start.run, n=n, duration=base,
-                            extend=None if base is None else True)
+        start, run = _size_run(cfg, n, rates0[n])
         pair = pair_series(run, start.eta0)
         rule = "--start-rates" if n in forced else "highest_ordered_rate"
         out[n] = SizeRun(n, start, rule, pair, fit_growth(pair.t, pair.delta_y))
@@ -810,10 +876,12 @@ def run_sizes(cfg: OnsetConfig, sizes: Sequence[int],
 
 
 # ----------------------------------------------------------------------------- scripts
-def parser(description: str, figure: str) -> argparse.ArgumentParser:
+def parser(description: str, figure: str, internal_runs: str | None = None) -> argparse.ArgumentParser:
     """The onset scripts' common options: ``--fidelity``, ``--results``, ``--runs``,
     ``--out``, ``--lattice-start``, ``--quiet``, ``--no-plot``, and the ensemble options
-    ``--histories``, ``--scheduler``, ``--workers`` (:func:`dispatch_histories`)."""
+    ``--histories``, ``--scheduler``, ``--workers`` (:func:`dispatch_histories`;
+    ``internal_runs``: what ``--workers`` runs on a cluster with ``--histories 1``,
+    :func:`cluster_of`)."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--fidelity", choices=FIDELITIES, default="standard")
     p.add_argument("--results", default=None,
@@ -833,7 +901,7 @@ def parser(description: str, figure: str) -> argparse.ArgumentParser:
     p.add_argument("--no-plot", action="store_true")
     from sdrepro.protocols import histories
 
-    histories.add_history_options(p)
+    histories.add_history_options(p, internal_runs)
     return p
 
 
@@ -843,13 +911,29 @@ def config(args) -> OnsetConfig:
                        not args.verbose, args.lattice_start, getattr(args, "history", None) or 0)
 
 
-def dispatch_histories(args, argv, script):
+def dispatch_histories(args, argv, script, starts: Callable[[OnsetConfig], Mapping[int, float]] | None = None):
     """The ensemble path of an onset script (``--histories K >= 2``: K perturbation
     histories, :func:`sdrepro.protocols.histories.dispatch`, each with its own run store);
-    None for the single-history path."""
+    None for the single-history path.
+
+    Before any history is scheduled, the ordered starts the histories perturb must be in
+    the store (:func:`check_starts`; ``starts(cfg)`` gives them, default N = 25 at
+    10 s^-1): a missing one raises :class:`MissingStart` (exit 2 by :func:`run_main`)
+    instead of failing every history on the cluster."""
     from sdrepro.protocols import histories
 
+    if args.histories is not None and args.histories >= 2 and args.history is None:
+        cfg = config(args)
+        check_starts(cfg, {25: 10.0} if starts is None else starts(cfg))
     return histories.dispatch_or_exit(args, argv, script, args.figure, onset_runs=True)
+
+
+def cluster_of(args):
+    """The cluster for a single history's independent runs (``--histories 1`` with
+    ``--workers`` / ``--scheduler``; :func:`sdrepro.protocols.histories.internal_cluster`)."""
+    from sdrepro.protocols import histories
+
+    return histories.internal_cluster(args)
 
 
 def output_dir(args) -> Path:

@@ -152,15 +152,36 @@ class SystemSizeResult:
                      + sum(r.wall_s for r in self.history.values()))
 
 
+def _size_task(item: tuple) -> dict:
+    """One N of :func:`run_system_size` as a cluster task (module level: dask pickles it by
+    reference): ``(spec, n, folder, n25_folder)`` runs N's sequence (and its Z4 run) alone.
+    The sizes' runs live in folders of their own (``n<N>_...``; N = 25 in figure 3's), so
+    the tasks share nothing."""
+    spec, n, folder, n25_folder = item
+    res = run_system_size(dataclasses.replace(spec, sizes=(n,)), folder, n25_folder,
+                          progress=False, log=lambda _s: None)
+    return {"n": n, "wall_s": res.wall_s_total}
+
+
 def run_system_size(spec: SystemSizeSpec, folder, n25_folder, *, progress: bool = True,
-                    log: Callable[[str], None] = print) -> SystemSizeResult:
+                    log: Callable[[str], None] = print, cluster=None) -> SystemSizeResult:
     """Run (or reuse) the system-size study: N = 36, 81, 100 under ``folder/runs``,
     N = 25 from figure 3's ``n25_folder`` (module docstring).
+
+    ``cluster`` (a :class:`sdrepro.ensemble.ClusterSpec`, issue 14 item 3): each N's
+    sequence, independent of the others, runs there first as a task; the serial pass
+    after it reuses every run (same scenes, same folders). Within an N the rates stay
+    sequential: each starts from the previous rate's final state (section 3.1).
 
     Raises:
         sdrepro.runs.RunFailed: a run stopped; calling again resumes it.
     """
     folder = Path(folder)
+    if cluster is not None and len(spec.sizes) > 1 and not spec.stored_only:
+        from sdrepro.ensemble import run_tasks  # noqa: PLC0415 - dask for clusters only
+
+        run_tasks(_size_task, [(spec, n, folder, Path(n25_folder)) for n in spec.sizes],
+                  cluster=cluster, desc=f"{len(spec.sizes)} sizes", log=log)
     rules = load_rules()["system_size"]
     repulsion_from = float(rules["repulsion_from"].value)
     lo, hi = (float(x) for x in rules["z4_start_rates"].value)
