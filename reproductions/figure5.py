@@ -37,12 +37,12 @@ import numpy as np  # noqa: E402
 
 from sdrepro import runs as rs  # noqa: E402
 from sdrepro.analysis import microstructure as micro  # noqa: E402
-from sdrepro.evaluate import evaluate_microstructure  # noqa: E402
+from sdrepro.evaluate import evaluate_microstructure, g4_orientation  # noqa: E402
 from sdrepro.analysis.plots import plot_configuration  # noqa: E402
 from sdrepro.io import git_revision  # noqa: E402
 from sdrepro.paths import figure_dir  # noqa: E402
 from sdrepro.protocols import histories as hs, sequential as sq  # noqa: E402
-from sdrepro.validation import VerdictTable, atomic_write_text, load_rules  # noqa: E402
+from sdrepro.validation import VerdictTable, atomic_write_text  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -58,7 +58,6 @@ def main(argv: list[str] | None = None) -> int:
         return ens.exit_code
     t0 = time.perf_counter()
     runs_from = hs.figure3_runs(args)
-    half = float(load_rules()["evaluators"]["g4_half_window"].value)  # [strain] around max eta
     try:
         res = sq.run_sequential(hs.sequential_history_spec(sq.figure3_spec(args.fidelity, upto=15.0),
                                                     args.history or 0), runs_from,
@@ -68,12 +67,9 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     tr10, tr15 = res[10.0].trajectory, res[15.0].trajectory
     r0 = res[10.0].scene.cell_size / 5.0
-    verdict_list = [v for v in evaluate_microstructure({15.0: tr15}, layer_spacing=r0, n_layers=5,
-                                                       g4_half_window=half)
+    verdict_list = [v for v in evaluate_microstructure({15.0: tr15}, layer_spacing=r0, n_layers=5)
                     if v.claim_id.startswith("G4")]
-    k = int(np.argmax(tr15.eta))
-    idx = tr15.index_range(tr15.t[k] - half, tr15.t[k] + half)
-    ori = micro.orientation_histogram(micro.near_contact_angles(tr15, idx))
+    k, ori = g4_orientation(tr15)       # the sample G4 judged (rules.toml g4_half_window)
     t_a = float(tr10.t[-1] - res[10.0].start_strain)
     t_b = float(tr15.t[k] - res[15.0].start_strain)
     meta = {"fidelity": args.fidelity, "runs_from": str(runs_from), "t_a": t_a, "t_b": t_b,

@@ -366,8 +366,8 @@ def test_growth_noise_roundoff_delta_y_is_no_growth():
 
 def test_d3_d4_noise_at_order_one_is_neither_saturation_nor_a_rate():
     # a pair already apart (flat O(1) Delta y_D, log-normal noise) never grew: D3 and D4 miss
-    # for every seed (with the 5-sample windows of rules.toml [onset.d3_d4_min_points] before
-    # 2026-12-17, D3 passed on such input for 23 of 100 seeds and D4 for 24 of 100; see the
+    # for every seed (with the 5-sample windows of the former rules.toml [onset.d3_d4_min_points]
+    # before 2026-12-17, D3 passed on such input for 23 of 100 seeds and D4 for 24 of 100; see the
     # entry's source)
     t = np.arange(0.0, 60.0, 0.1)
     for seed in NOISE_SEEDS:
@@ -392,7 +392,7 @@ def test_doublet_evaluators_take_their_defaults_from_the_rules():
     import inspect
 
     ev = load_rules()["evaluators"]
-    assert load_rules()["onset"]["d3_d4_min_points"].value == ev["min_fit_points"].value
+    assert "d3_d4_min_points" not in load_rules()["onset"]   # D3/D4 use min_fit_points
     for fn in (evaluate_doublets, evaluate_growth, evaluate_system_size, evaluate_doublets_all_n):
         sig = inspect.signature(fn).parameters
         assert sig["min_points"].default is None and sig["r2_min"].default is None, fn
@@ -462,3 +462,19 @@ def test_g4_f1_guards_are_what_make_noise_miss():
                                  four.fourier_windows())
         f1 += band[0] <= four.dominant_frequency(sp.f, sp.amplitude[0], f_max=2.0) <= band[1]
     assert f1 > 0
+
+
+def test_g4_sample_is_the_window_around_the_eta_maximum(micro_runs):
+    """g4_orientation: the eta maximum's index and the near-contact pairs of the samples
+    within the half window of it (figure 5 plots this sample, G4 judges it)."""
+    from sdrepro.analysis import microstructure as micro
+    from sdrepro.evaluate import g4_orientation
+
+    tr = micro_runs[15.0]
+    k, ori = g4_orientation(tr, 1.0)                       # samples every strain unit
+    assert k == 89
+    alone = micro.orientation_histogram(micro.near_contact_angles(tr, tr.index_range(88.0, 90.0)))
+    assert ori.n_pairs == alone.n_pairs and np.array_equal(ori.counts, alone.counts)
+    _, wide = g4_orientation(tr, 5.0)
+    assert wide.n_pairs > ori.n_pairs                       # more random samples join in
+    assert g4_orientation(tr)[1].n_pairs == g4_orientation(tr, load_rules()["evaluators"]["g4_half_window"].value)[1].n_pairs

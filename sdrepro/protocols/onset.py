@@ -127,7 +127,6 @@ class OnsetRules:
     growth_min_points: int
     growth_min_decades: float
     rate_tie_sigma: float
-    d3_d4_min_points: int
     s6_factor: float
     s6_stability_model: str
     s6_mode: int
