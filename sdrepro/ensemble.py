@@ -227,7 +227,10 @@ def write_ensemble_table(path: str | Path, table: Mapping) -> Path:
 
 def format_ensemble_table(table: Mapping) -> str:
     """Plain-text summary, one line per claim."""
-    lines = [f"{table.get('name', 'ensemble')}: verdicts over {table.get('meta', {}).get('histories', '?')} histories"]
+    meta = table.get("meta", {})
+    part = f" (partial: {meta['histories']} of {meta['histories_requested']} finished)" \
+        if meta.get("partial") else ""
+    lines = [f"{table.get('name', 'ensemble')}: verdicts over {meta.get('histories', '?')} histories{part}"]
     for cid, v in table["verdicts"].items():
         frac = "" if v.get("pass_fraction") is None else f"{v['pass_fraction']:.2f}"
         lines.append(f"  {cid:32s} {v['verdict'].upper():9s} pass fraction {frac:>5s}  {v['reason']}")

@@ -551,6 +551,9 @@ def _ensemble_report(results_dir: Path, single: dict) -> list[str]:
         data = json.loads(path.read_text())
         name = path.parent.name
         one = single.get(name)
+        meta = data.get("meta") or {}
+        label = f"{name} (partial: {meta.get('histories')} of {meta.get('histories_requested')})" \
+            if meta.get("partial") else name
         if one is None and (path.parent / "h00" / "verdicts.json").is_file():
             # history 0 is the single-history path (same scenes and seeds)
             one = json.loads((path.parent / "h00" / "verdicts.json").read_text()).get("verdicts", {})
@@ -563,7 +566,7 @@ def _ensemble_report(results_dir: Path, single: dict) -> list[str]:
             if med is None and v.get("per_key"):
                 med = {k: s["median"] for k, s in v["per_key"].items() if s}
             frac = v.get("pass_fraction")
-            rows.append(f"| {name} | {cid} | {s1.get('verdict', '—')} | {_cell(short_value(s1.get('value')))} "
+            rows.append(f"| {label} | {cid} | {s1.get('verdict', '—')} | {_cell(short_value(s1.get('value')))} "
                         f"| {v.get('histories', '')} | {_cell(short_value(med))} | {cell} "
                         f"| {'' if frac is None else f'{frac:.2f}'} | {v.get('verdict')} "
                         f"| {'yes' if v.get('history_dependent') else 'no'} |")

@@ -339,3 +339,40 @@ try:  # pragma: no cover - depends on the installed cloudpickle
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
 except Exception:  # noqa: BLE001
     pass
+
+
+def test_report_finished_judges_the_finished_histories_and_runs_nothing(tmp_path):
+    """--report-finished: the ensemble table over the histories with a verdicts.json (two
+    of four here), marked partial in the table, its summary and the report; no cluster is
+    started (no history runs); none finished is a clear error."""
+    import argparse
+    import json
+
+    from sdrepro.protocols import histories as hs
+    from sdrepro.validation import VerdictTable, collect_report, judge
+
+    p = argparse.ArgumentParser()
+    p.add_argument("--fidelity", default="quick")
+    p.add_argument("--results", default=str(tmp_path))
+    hs.add_history_options(p)
+    args = p.parse_args(["--histories", "4", "--report-finished"])
+    cid = "S3_critical_shear_rate"
+    with pytest.raises(ValueError, match="no history under .* has finished"):
+        hs.dispatch(args, [], script="x.py", figure="fig", log=lambda s: None)
+    for k, x in ((0, 40.0), (2, 60.0)):
+        d = hs.history_dir("fig", "quick", k, tmp_path)
+        d.mkdir(parents=True)
+        VerdictTable("fig", [judge(cid, x, claims=CLAIMS, deviations={})]).write_json(d / "verdicts.json")
+    lines = []
+    ens = hs.dispatch(args, [], script="x.py", figure="fig", log=lines.append)
+    assert [h.name for h in ens.history_dirs] == ["h00", "h02"]
+    meta = ens.table["meta"]
+    assert meta["partial"] is True and meta["histories"] == 2 and meta["histories_requested"] == 4
+    assert meta["scheduler"] is None and not any("dask:" in s for s in lines)
+    assert ens.table["verdicts"][cid]["values"] == [40.0, 60.0]
+    assert any("partial: 2 of 4 finished" in s for s in lines)
+    saved = json.loads((hs.ensemble_dir("fig", "quick", tmp_path) / "verdicts.json").read_text())
+    assert saved["meta"]["partial"] is True
+    assert f"| fig-quick (partial: 2 of 4) | {cid} |" in collect_report(tmp_path)
+    with pytest.raises(ValueError, match="--report-finished: give --histories"):
+        hs.check_history_options(p.parse_args(["--report-finished"]))

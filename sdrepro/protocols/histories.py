@@ -82,7 +82,8 @@ __all__ = [
 ]
 
 #: The options :func:`add_history_options` adds (stripped from a history's command line).
-_OPTIONS = ("--histories", "--scheduler", "--workers", "--history", "--out", "--runs")
+_OPTIONS = ("--histories", "--scheduler", "--workers", "--history", "--out", "--runs",
+            "--report-finished")
 
 
 def history_config(path: str | Path | None = None) -> dict:
@@ -212,6 +213,10 @@ def add_history_options(parser: argparse.ArgumentParser, internal_runs: str | No
     also = f"; with --histories 1: {internal_runs} run on the cluster" if internal_runs else ""
     g.add_argument("--workers", type=int, default=None,
                    help=f"LocalCluster workers (default: one per core){also}")
+    g.add_argument("--report-finished", action="store_true",
+                   help="with --histories K: run nothing; write the ensemble verdicts over the "
+                        "histories that have finished (marked partial; a report while the "
+                        "ensemble runs elsewhere or after it was interrupted)")
     g.add_argument("--history", type=int, default=None, help=argparse.SUPPRESS)
     parser.set_defaults(internal_runs=internal_runs)
 
@@ -229,6 +234,8 @@ def check_history_options(args) -> None:
                          "with --histories 1)")
     if args.history is not None:
         _check_k(args.history)
+    if getattr(args, "report_finished", False) and args.histories < 2:
+        raise ValueError("--report-finished: give --histories K >= 2 (the ensemble to report on)")
     if args.scheduler is not None:
         from sdrepro.ensemble import ClusterSpec
 
@@ -382,12 +389,21 @@ def dispatch(args, argv: Sequence[str] | None, *, script: str | Path, figure: st
         log(f"  history {res['k']:2d} done in {res['wall_s']:.0f} s (exit {res['exit_code']}): "
             f"{res['folder']}/verdicts.json")
 
-    run_tasks(run_script_history, tasks, cluster=ClusterSpec(scheduler=args.scheduler, workers=args.workers),
-              desc=f"{figure} histories", on_done=done, log=log)
     hdirs = [Path(t.folder) for t in tasks]
+    if getattr(args, "report_finished", False):
+        hdirs = [h for h in hdirs if (h / "verdicts.json").is_file()]
+        if not hdirs:
+            raise ValueError(f"--report-finished: no history under {folder} has finished "
+                             "(no h<kk>/verdicts.json yet); run the ensemble without it")
+        log(f"{len(hdirs)} of {args.histories} histories finished: {', '.join(h.name for h in hdirs)}")
+    else:
+        run_tasks(run_script_history, tasks, cluster=ClusterSpec(scheduler=args.scheduler, workers=args.workers),
+                  desc=f"{figure} histories", on_done=done, log=log)
     tables = [json.loads((h / "verdicts.json").read_text()) for h in hdirs]
     meta = {"fidelity": fid, "figure": figure, "history_dirs": [h.name for h in hdirs],
-            "scheduler": args.scheduler or f"LocalCluster({args.workers or os.cpu_count()} workers)",
+            "histories_requested": args.histories, "partial": len(hdirs) < args.histories,
+            "scheduler": None if getattr(args, "report_finished", False) else
+            args.scheduler or f"LocalCluster({args.workers or os.cpu_count()} workers)",
             "command": [Path(script).name, *base]}
     ens = Ensemble(figure, folder, hdirs, ensemble_table(figure, tables, meta=meta),
                    time.perf_counter() - t0)
@@ -396,7 +412,7 @@ def dispatch(args, argv: Sequence[str] | None, *, script: str | Path, figure: st
         finish(ens)
     write_ensemble_table(folder / "verdicts.json", ens.table)
     log(format_ensemble_table(ens.table))
-    log(f"ensemble of {args.histories} histories in {ens.wall_s:.0f} s; verdicts in {folder}/verdicts.json")
+    log(f"ensemble of {len(hdirs)} histories in {ens.wall_s:.0f} s; verdicts in {folder}/verdicts.json")
     return ens
 
 
