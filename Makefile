@@ -162,7 +162,7 @@ scaling: install
 ## per core) or a running scheduler (ENSEMBLE_SCHEDULER=tcp://host:8786); histories under
 ## results/ensemble/figure3[-<fidelity>]/h<kk>/, the ensemble verdicts in its verdicts.json.
 ## ENSEMBLE_FLAGS=--refine-critical adds 11, 13, 14 1/s (V4 on a 1 1/s grid; folder
-## figure3-refined). `make ensemble-onset`: figures 6, 8, 9's claims over ONSET_K perturbation
+## figure3-refined). `make ensemble-onset`: figures 6, 7, 8, 9's claims over ONSET_K perturbation
 ## histories of the onset protocol (1e-10 a displacements of the ordered start).
 ENSEMBLE_K ?= 8
 ENSEMBLE_FIDELITY ?= standard
@@ -177,7 +177,7 @@ ensemble: install
 	$(VPY) reproductions/figure3.py $(ENSEMBLE_OPTS) --histories $(ENSEMBLE_K) $(ENSEMBLE_FLAGS)
 
 ensemble-onset: install
-	status=0; for f in figure6 figure8 figure9_10; do \
+	status=0; for f in figure6 figure7 figure8 figure9_10; do \
 	    $(VPY) reproductions/$$f.py $(ENSEMBLE_OPTS) --histories $(ONSET_K) --quiet || status=1; done; exit $$status
 
 ## The accuracy atlas (issue 17 items 1-2): error and cost of every numerical knob on eta-bar
