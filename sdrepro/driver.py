@@ -211,7 +211,8 @@ def build_initial_state(scene: Scene):
         raise SceneError("particles.n", f"the initial state has {positions.shape[0]} particles, "
                          f"the scene {scene.particles.n}", "make particles.n match the source")
     # A continuation (init = "run") starts from the engine's own final state, which may hold
-    # the tiny overlaps a run tolerates (floored at MIN_GAP and counted; with the overlap
+    # the tiny overlaps a run tolerates (floored at effects.lubrication.min_gap, default
+    # two_sphere.MIN_GAP, and counted in EngineCache.n_floored; with the overlap
     # repulsion of eq. 6 gaps of -1e-7 .. -1e-5 a occur): accepted down to -RUN_OVERLAP_TOL.
     tol = RUN_OVERLAP_TOL if scene.particles.init == "run" else 0.0
     check_no_overlap(positions, scene.box, float(state.strain),
@@ -229,7 +230,8 @@ FIXED_STEP_INTEGRATORS = ("ab4", "ab2", "euler")
 ADAPTIVE_OPTIONS = ("dt_min", "dt_max", "gap_fraction", "atol")
 
 
-def pairwise_translation_eigenvalue(phi_a: float, form: str, cutoff: float) -> float:
+def pairwise_translation_eigenvalue(phi_a: float, form: str, cutoff: float,
+                                    min_gap: float | None = None) -> float:
     """Rayleigh quotient of uniform translation for a pairwise-additive R without far field.
 
     For the hexagonal arrangement at areal fraction ``phi_a`` (nearest-neighbour
@@ -247,9 +249,12 @@ def pairwise_translation_eigenvalue(phi_a: float, form: str, cutoff: float) -> f
     above). At contact the pair sums are the Stimson-Jeffery values, 0.645 and
     0.725 (resistance module docstring), so lambda -> 1 - 6 * 0.315 < 0. The
     next-shell neighbours (r sqrt 3 and beyond, within the cutoff) make lambda
-    smaller still and are included.
+    smaller still and are included. ``min_gap``: the scene's gap floor [a] (None:
+    ``two_sphere.MIN_GAP``), which matters only when it exceeds the gap r - 2.
     """
     from sdrepro.hydro import two_sphere
+
+    floor = two_sphere.MIN_GAP if min_gap is None else min_gap
 
     r1 = math.sqrt(2.0 * math.pi / (math.sqrt(3.0) * phi_a))
     # hexagonal shells: (distance / r1, number of neighbours); cos^2 and sin^2 sum to n/2 each
@@ -259,7 +264,7 @@ def pairwise_translation_eigenvalue(phi_a: float, form: str, cutoff: float) -> f
         r = factor * r1
         if r >= cutoff:
             continue
-        s = two_sphere.resistance_scalars(r, form)
+        s = two_sphere.resistance_scalars(r, form, min_gap=floor)
         lam += 0.5 * count * ((s["XA11"] + s["XA12"] - 1.0) + (s["YA11"] + s["YA12"] - 1.0))
     return float(lam)
 
@@ -383,7 +388,7 @@ def check_runnable(scene: Scene, *, available_bytes: int | None = -1) -> list[Sc
     errors: list[SceneError] = []
     lub = scene.lubrication
     if scene.far_field is None and lub is not None and lub.form in ("exact", "lubrication"):
-        lam = pairwise_translation_eigenvalue(scene.particles.phi_a, lub.form, lub.cutoff)
+        lam = pairwise_translation_eigenvalue(scene.particles.phi_a, lub.form, lub.cutoff, lub.gap_floor)
         if lam <= 0.0 and scene.particles.n >= 3:
             errors.append(SceneError(
                 "effects.lubrication.form",

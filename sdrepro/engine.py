@@ -213,6 +213,8 @@ class EngineCache:
         n_assemblies: resistance assemblies.
         n_force_evals: interparticle-force evaluations (pair searches).
         n_stresslets: stresslet evaluations.
+        n_floored: pair evaluations at the gap floor (``scene.lubrication.gap_floor``:
+            touching or overlapping pairs), summed over the resistance assemblies.
         kin_inf: ``(r_inf, R_VV_inf, (R_VE.E)_inf)``: the kinematic part of the cached
             far field (3N x 3N and 3N), taken out of ``r_inf`` once per anchor.
     """
@@ -225,6 +227,7 @@ class EngineCache:
     n_assemblies: int = 0
     n_force_evals: int = 0
     n_stresslets: int = 0
+    n_floored: int = 0
     force_params: PairForceParams | None = None
     box: object = field(default=None, repr=False)
     kin_inf: tuple | None = field(default=None, repr=False)
@@ -255,11 +258,14 @@ def far_field_resistance(scene, positions, strain):
     box = scene.box
     ff = scene.far_field
     return far_field.resistance(np.asarray(positions, dtype=float), (box.hx, box.hy), strain=float(strain),
-                                z_cell=ff.z_cell_factor * box.hy, tol=ff.tol)
+                                z_cell=ff.z_cell_factor * box.hy, tol=ff.tol, xi=ff.splitting(box.hx, box.hy))
 
 
-def assemble(scene, positions, strain, r_inf, box=None):
+def assemble(scene, positions, strain, r_inf, box=None, cache: EngineCache | None = None):
     """Full 6N x 6N resistance and its pair list (``sdrepro.hydro.resistance.build_resistance``).
+
+    Pairs are floored at ``scene.lubrication.gap_floor``; their number is added to
+    ``cache.n_floored`` when a cache is given.
 
     Returns:
         (R, (i, j, dr)): the matrix and the minimum-image pairs within the lubrication
@@ -270,31 +276,39 @@ def assemble(scene, positions, strain, r_inf, box=None):
     lub = scene.lubrication
     if (r_inf is not None and scene.far_field is not None and lub is not None and lub.form == "exact"
             and len(positions) > 1):
-        return assemble_ewald_exact(positions, scene.box if box is None else box, strain, r_inf, lub.cutoff)
+        return assemble_ewald_exact(positions, scene.box if box is None else box, strain, r_inf, lub.cutoff,
+                                    lub.gap_floor, cache)
+    kw = {} if lub is None else {"min_gap": lub.gap_floor}
     res = build_resistance(
         positions, scene.box if box is None else box, strain,
         far_field="ewald" if scene.far_field is not None else "none",
         lubrication=lub.form if lub is not None else "none",
         cutoff=lub.cutoff if lub is not None else 4.0,
-        r_inf=r_inf,
+        r_inf=r_inf, **kw,
     )
+    if cache is not None:
+        cache.n_floored += res.n_floored
     pairs = (res.i, res.j, res.dr) if lub is not None and len(positions) > 1 else None
     return res.matrix, pairs
 
 
-def assemble_ewald_exact(positions, box, strain, r_inf, cutoff):
+def assemble_ewald_exact(positions, box, strain, r_inf, cutoff, min_gap=None, cache=None):
     """The hot path of :func:`assemble`: (M_inf)^-1 + sum over pairs of (R2B_exact - R2B_inf).
 
     The same matrix as ``build_resistance(far_field="ewald", lubrication="exact")``
     (tested equal), without its argument checks (the engine's r_inf is the checked
     cached far field): ``pair_correction.far_field_correction_table`` lifted by
-    ``system.add_pairs_dense_nb``.
+    ``system.add_pairs_dense_nb``. Gap floor ``min_gap`` [a] (None: ``two_sphere.MIN_GAP``);
+    the floored pairs are added to ``cache.n_floored`` when a cache is given.
     """
     i, j, dr = pairs_within(positions, box, strain, cutoff)
     R = r_inf.copy()
     if len(i):
         r = np.sqrt(dr[:, 0] * dr[:, 0] + dr[:, 1] * dr[:, 1])
-        table = far_field_correction_table(r, "exact")
+        kw = {} if min_gap is None else {"min_gap": min_gap}
+        table, n_floored = far_field_correction_table(r, "exact", return_floored=True, **kw)
+        if cache is not None:
+            cache.n_floored += n_floored
         add_pairs_dense_nb(R, i, j, dr, np.ascontiguousarray(table[:, 0::2]),
                            np.ascontiguousarray(table[:, 1::2]), KK_TO_SD)
     return R, (i, j, dr)
@@ -356,16 +370,19 @@ def solve_kinematics(R: np.ndarray, forces: np.ndarray, want_stresslets: bool = 
 SPARSE_MIN_N = 64
 
 
-def sparse_tables(scene, positions, strain, box):
+def sparse_tables(scene, positions, strain, box, cache: EngineCache | None = None):
     """Pairs and their scalar tables over the isolated spheres, ``(i, j, dr, t11, t12)``
-    (``pair_correction.pair_correction_table(..., far_field="none", ...)``, (P, 11) each)."""
+    (``pair_correction.pair_correction_table(..., far_field="none", ...)``, (P, 11) each;
+    gap floor ``scene.lubrication.gap_floor``, the floored pairs added to ``cache.n_floored``)."""
     lub = scene.lubrication
     i, j, dr = pairs_within(positions, box, strain, lub.cutoff)
     if len(i) == 0:
         z = np.zeros((0, 11))
         return i, j, dr, z, z
     r = np.hypot(dr[:, 0], dr[:, 1])
-    table, _ = pair_correction_table(r, "none", lub.form, lub.cutoff)
+    table, n_floored = pair_correction_table(r, "none", lub.form, lub.cutoff, lub.gap_floor)
+    if cache is not None:
+        cache.n_floored += n_floored
     t11 = np.ascontiguousarray(table[:, 0::2])
     t12 = np.ascontiguousarray(table[:, 1::2])
     return i, j, dr, t11, t12
@@ -428,8 +445,9 @@ def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0,
     all-pairs search, ``forces.pair_forces_kernel`` on that pair list when ``forces_on``,
     ``rvv = rvv0``, ``rhs = rhs0 + F_p``, ``system.add_pairs_kinematic_exact_nb``), so the
     result is bitwise that of the composed path (tested), without five Python-level calls
-    per evaluation. ``fc``: ``PairForceParams.kernel_constants``. Writes ``rvv`` (3N x 3N,
-    Fortran order), ``rhs`` (3N) and ``forces`` (N, 2); returns ``(virial, n_pairs)``.
+    per evaluation. ``fc``: ``PairForceParams.kernel_constants``; ``min_gap``: the gap floor
+    [a]. Writes ``rvv`` (3N x 3N, Fortran order), ``rhs`` (3N) and ``forces`` (N, 2); returns
+    ``(virial, n_pairs, n_floored)``.
     """
     n = pos.shape[0]
     delta = offset_nb(strain, hx, hy)
@@ -450,10 +468,11 @@ def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0,
         rhs[3 * a] = rhs0[3 * a] + forces[a, 0]
         rhs[3 * a + 1] = rhs0[3 * a + 1] + forces[a, 1]
         rhs[3 * a + 2] = rhs0[3 * a + 2]
+    n_floored = 0
     if ii.shape[0]:
-        add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
-                                     fused, factors)
-    return virial, ii.shape[0]
+        n_floored = add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges,
+                                                 coef, fused, factors)
+    return virial, ii.shape[0], n_floored
 
 
 @njit(cache=True)
@@ -506,7 +525,7 @@ def factor_and_solve(rvv: np.ndarray, rhs: np.ndarray):
     v = solve_cholesky(c, rhs, check=False)
     return None if v is None else (c, v)
 
-def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache):
+def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache: EngineCache, min_gap=None):
     """Velocities for far field + exact lubrication without the 6N x 6N matrix (the
     stepping evaluations, which need no stresslets).
 
@@ -516,27 +535,30 @@ def kinematics_ewald_exact(positions, box, strain, r_inf, cutoff, params, cache:
     the cached far field once per anchor (``cache.kin_inf``). Below CELL_MIN_N particles,
     with the forces' range inside the pair cutoff, the system is made by one numba call
     (:func:`_kinematic_system_nb`), else step by step (:func:`_composed_system`); the two
-    are bitwise equal (tested). Returns ``(v (N, 3), ForceResult)``, or None when R_VV is
-    not SPD (the caller's full path then raises its diagnosis).
+    are bitwise equal (tested). Gap floor ``min_gap`` [a] (None: ``two_sphere.MIN_GAP``),
+    floored pairs counted in ``cache.n_floored``. Returns ``(v (N, 3), ForceResult)``, or
+    None when R_VV is not SPD (the caller's full path then raises its diagnosis).
     """
     n = len(positions)
+    min_gap = MIN_GAP if min_gap is None else float(min_gap)
     rvv0, rhs0 = _kin_inf(cache, r_inf, n)
     if n < CELL_MIN_N and (not params.active or cutoff >= params.range_cutoff):
         # one numba call: search, forces, system (bitwise the composed path below)
         rvv = np.empty((3 * n, 3 * n), order="F")
         rhs = np.empty(3 * n)
         forces = np.empty((n, 2))
-        virial, npairs = _kinematic_system_nb(
+        virial, npairs, n_floored = _kinematic_system_nb(
             np.ascontiguousarray(positions), box.hx, box.hy, float(strain), float(cutoff),
-            params.kernel_constants, params.active, rvv0, rhs0, rvv, rhs, forces, MIN_GAP,
+            params.kernel_constants, params.active, rvv0, rhs0, rvv, rhs, forces, min_gap,
             *kinematic_tables(), KK_TO_SD)
+        cache.n_floored += n_floored
         if params.active:
             cache.n_force_evals += 1
             fres = ForceResult(forces, float(virial), int(npairs))
         else:
             fres = ForceResult(forces, 0.0, 0)
     else:
-        rvv, rhs, fres = _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0)
+        rvv, rhs, fres = _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0, min_gap)
     if cache.pcg is not None:
         v = cache.pcg.solve(rvv, rhs, r_inf)
         return None if v is None else (v.reshape(n, 3), fres)
@@ -660,7 +682,7 @@ def _kin_inf(cache: EngineCache, r_inf, n):
     return cache.kin_inf[1], cache.kin_inf[2]
 
 
-def _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0):
+def _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0, min_gap):
     """R_VV, R_VE.E + F_p and the forces of :func:`kinematics_ewald_exact`, step by step
     (any N, any force range; :func:`_kinematic_system_nb` is the same in one call)."""
     n = len(positions)
@@ -670,7 +692,8 @@ def _composed_system(positions, box, strain, cutoff, params, cache, rvv0, rhs0):
     rhs = rhs0.copy()
     rhs.reshape(n, 3)[:, :2] += fres.forces
     if len(i):
-        add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, MIN_GAP, *kinematic_tables(), KK_TO_SD)
+        cache.n_floored += add_pairs_kinematic_exact_nb(rvv, rhs, i, j, dr, min_gap, *kinematic_tables(),
+                                                        KK_TO_SD)
     return rvv, rhs, fres
 
 
@@ -704,16 +727,16 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
     if (not want_stresslets and r_inf is not None and scene.far_field is not None and lub is not None
             and lub.form == "exact" and n > 1):
         # None when R_VV is not SPD: the full path below then raises its diagnosis
-        fast = kinematics_ewald_exact(positions, box, strain, r_inf, lub.cutoff, params, cache)
+        fast = kinematics_ewald_exact(positions, box, strain, r_inf, lub.cutoff, params, cache, lub.gap_floor)
     if fast is not None:
         (v, fres), stress = fast, None
     else:
         sparse = scene.far_field is None and lub is not None and n >= SPARSE_MIN_N
         if sparse:
-            tables = sparse_tables(scene, positions, strain, box)
+            tables = sparse_tables(scene, positions, strain, box, cache)
             R, pairs = None, tables[:3]
         else:
-            R, pairs = assemble(scene, positions, strain, r_inf, box)
+            R, pairs = assemble(scene, positions, strain, r_inf, box, cache)
         fres = _interparticle(positions, box, strain, params, pairs,
                               lub.cutoff if lub is not None else 0.0, cache)
         if sparse:
@@ -810,10 +833,11 @@ def _w_system(scene, positions, strain, cache: EngineCache, r_inf):
 
         lub = scene.lubrication
         res = build_resistance(positions, box, strain, far_field="none", lubrication=lub.form,
-                               cutoff=lub.cutoff)
+                               cutoff=lub.cutoff, min_gap=lub.gap_floor)
+        cache.n_floored += res.n_floored
         R, pairs = res.matrix, (res.i, res.j, res.dr)
     else:
-        R, pairs = assemble(scene, positions, strain, r_inf, box)
+        R, pairs = assemble(scene, positions, strain, r_inf, box, cache)
     cache.n_assemblies += 1
     fp = np.zeros((n, 3))
     jf = np.zeros((2 * n, 2 * n))
@@ -1111,11 +1135,12 @@ class Simulation:
         rvv0, rhs0 = _kin_inf(cache, r_inf, n)
         if self._work is None:  # work arrays and the constant arguments, made once
             self._work = (np.empty((3 * n, 3 * n), order="F"), np.empty(3 * n), np.empty((n, 2)),
-                          params.kernel_constants, (MIN_GAP,) + tuple(kinematic_tables()) + (KK_TO_SD,),
+                          params.kernel_constants,
+                          (float(scene.lubrication.gap_floor),) + tuple(kinematic_tables()) + (KK_TO_SD,),
                           float(scene.lubrication.cutoff))
         rvv, rhs, forces, fc, tables, cutoff = self._work
-        _kinematic_system_nb(pos, box.hx, box.hy, float(state.strain), cutoff, fc, params.active, rvv0, rhs0,
-                             rvv, rhs, forces, *tables)
+        _, _, n_floored = _kinematic_system_nb(pos, box.hx, box.hy, float(state.strain), cutoff, fc,
+                                               params.active, rvv0, rhs0, rvv, rhs, forces, *tables)
         c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
         if info != 0 or not math.isfinite(c[-1, -1]):
             return None
@@ -1123,6 +1148,7 @@ class Simulation:
         if info != 0:
             return None
         cache.n_assemblies += 1
+        cache.n_floored += n_floored
         if params.active:
             cache.n_force_evals += 1
         hist = state.history

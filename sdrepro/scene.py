@@ -31,9 +31,11 @@ TOML layout (every table and key is listed in ``_SCHEMA`` below)::
     [effects.far_field]       # absent, or kind = "none": no M_inf is ever built
     kind = "ewald"
     t_inv = 0.1
+    # xi_cell_factor = 3.0    # Ewald splitting lambda = xi_cell_factor / h [1/a]
     [effects.lubrication]     # absent, or form = "none": no pair resistance
     form = "exact"            # exact | lubrication | singular
     cutoff = 4.0
+    # min_gap = 1e-12         # gap floor [a]: closer pairs are evaluated at r = 2 + min_gap
     [effects.electrostatic]   # eq. (6) first term; kind = "none" / enabled = false: off
     tau = 47.656
     [effects.overlap_repulsion]   # eq. (6) second term
@@ -374,12 +376,19 @@ class FarField:
             the paper uses 0.1 (section 3).
         tol: Ewald truncation tolerance [-] passed to ``far_field.mobility``.
         z_cell_factor: z-period as a multiple of h (paper section 2: 100).
+        xi_cell_factor: the Ewald splitting parameter in units of 1/h [-]:
+            λ = xi_cell_factor / sqrt(h_x h_y) [1/a] (``far_field.mobility``'s ``xi``).
+            None (the default, and what a given ``far_field.XI_CELL_FACTOR`` = 3
+            becomes) is that default; accepted in ``far_field.XI_CELL_FACTOR_RANGE``
+            (0.25 to 6), where M_inf does not depend on it to ``tol``. Not stated by
+            the paper; a numerical knob of the Ewald sum only (cost, not physics).
     """
 
     kind: str = "ewald"
     t_inv: float = 0.1
     tol: float = 1e-10
     z_cell_factor: float = 100.0
+    xi_cell_factor: float | None = None
 
     def __post_init__(self):
         p = "effects.far_field"
@@ -391,6 +400,26 @@ class FarField:
                              "use e.g. 1e-10")
         object.__setattr__(self, "z_cell_factor",
                            _float(f"{p}.z_cell_factor", self.z_cell_factor, positive=True))
+        if self.xi_cell_factor is not None:
+            from sdrepro.hydro.far_field import XI_CELL_FACTOR, XI_CELL_FACTOR_RANGE
+
+            factor = _float(f"{p}.xi_cell_factor", self.xi_cell_factor)
+            lo, hi = XI_CELL_FACTOR_RANGE
+            if not lo <= factor <= hi:
+                raise SceneError(f"{p}.xi_cell_factor",
+                                 f"{factor} is outside [{lo}, {hi}] (lambda = xi_cell_factor / h): "
+                                 "above it the Ewald cutoffs miss tol, below it a far-field "
+                                 "build costs tens of times the default's",
+                                 f"use a value in [{lo}, {hi}], or leave it out "
+                                 f"(default {XI_CELL_FACTOR})")
+            # the default given explicitly is the default: same canonical scene, same hash
+            object.__setattr__(self, "xi_cell_factor", None if factor == XI_CELL_FACTOR else factor)
+
+    def splitting(self, hx: float, hy: float) -> float | None:
+        """``far_field.mobility``'s ``xi``: λ [1/a] for a cell h_x x h_y [a], None for the default."""
+        if self.xi_cell_factor is None:
+            return None
+        return self.xi_cell_factor / math.sqrt(hx * hy)
 
 
 @dataclass(frozen=True)
@@ -404,10 +433,17 @@ class Lubrication:
             far field). See ``sdrepro.hydro.resistance`` for what each form
             means with and without the far field.
         cutoff: centre distance r_c [a] beyond which a pair is not corrected, > 2.
+        min_gap: gap floor [a]: a pair closer than r = 2 + min_gap (touching or
+            overlapping) is evaluated at r = 2 + min_gap, in every form and solve
+            path, and counted (``EngineCache.n_floored``). None (the default, and
+            what a given ``two_sphere.MIN_GAP`` = 1e-12 becomes) is that default;
+            accepted from MIN_GAP up to below cutoff - 2. A numerical regulariser of
+            contact, not in the paper.
     """
 
     form: str = "exact"
     cutoff: float = 4.0
+    min_gap: float | None = None
 
     def __post_init__(self):
         p = "effects.lubrication"
@@ -417,6 +453,27 @@ class Lubrication:
             raise SceneError(f"{p}.cutoff", f"must exceed the contact distance 2 [a], got {cutoff}",
                              "use e.g. 4.0 (Townsend's r_c = 4a)")
         object.__setattr__(self, "cutoff", cutoff)
+        if self.min_gap is not None:
+            from sdrepro.hydro.two_sphere import MIN_GAP
+
+            floor = _float(f"{p}.min_gap", self.min_gap)
+            if not MIN_GAP <= floor < cutoff - 2.0:
+                raise SceneError(f"{p}.min_gap",
+                                 f"{floor} is outside [{MIN_GAP:g}, cutoff - 2 = {cutoff - 2.0:g}): "
+                                 "below MIN_GAP the contact resistance is not positive definite "
+                                 "in double precision, at cutoff - 2 every corrected pair is floored",
+                                 f"use e.g. 1e-9 [a], or leave it out (default {MIN_GAP:g})")
+            # the default given explicitly is the default: same canonical scene, same hash
+            object.__setattr__(self, "min_gap", None if floor == MIN_GAP else floor)
+
+    @property
+    def gap_floor(self) -> float:
+        """The gap floor in force [a]: ``min_gap``, or ``two_sphere.MIN_GAP`` by default."""
+        if self.min_gap is not None:
+            return self.min_gap
+        from sdrepro.hydro.two_sphere import MIN_GAP
+
+        return MIN_GAP
 
 
 @dataclass(frozen=True)
@@ -694,9 +751,13 @@ class Scene:
             f = self.far_field
             effects["far_field"] = {"kind": f.kind, "t_inv": f.t_inv, "tol": f.tol,
                                     "z_cell_factor": f.z_cell_factor}
+            if f.xi_cell_factor is not None:  # the default is left out: older hashes hold
+                effects["far_field"]["xi_cell_factor"] = f.xi_cell_factor
         if self.lubrication is not None:
             effects["lubrication"] = {"form": self.lubrication.form,
                                       "cutoff": self.lubrication.cutoff}
+            if self.lubrication.min_gap is not None:  # the default is left out: older hashes hold
+                effects["lubrication"]["min_gap"] = self.lubrication.min_gap
         if self.electrostatic is not None:
             effects["electrostatic"] = {"tau": self.electrostatic.tau}
         if self.overlap_repulsion is not None:
@@ -857,8 +918,9 @@ _SCHEMA: dict[str, Any] = {
     "effects": {
         "stresslets": None,
         "far_field": {"kind": None, "enabled": None, "t_inv": None, "tol": None,
-                      "z_cell_factor": None},
-        "lubrication": {"kind": None, "enabled": None, "form": None, "cutoff": None},
+                      "z_cell_factor": None, "xi_cell_factor": None},
+        "lubrication": {"kind": None, "enabled": None, "form": None, "cutoff": None,
+                        "min_gap": None},
         "electrostatic": {"kind": None, "enabled": None, "tau": None, "gdot_star": None},
         "overlap_repulsion": {"kind": None, "enabled": None, "tau1": None, "gdot1_star": None},
     },

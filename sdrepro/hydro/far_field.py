@@ -39,7 +39,8 @@ import scipy.linalg.lapack
 from sdrepro.box import LeesEdwardsBox, lees_edwards_offset
 from sdrepro.hydro import ewald_sums
 
-__all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "self_block", "SCHEMES"]
+__all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "self_block", "SCHEMES",
+           "XI_CELL_FACTOR", "XI_CELL_FACTOR_RANGE"]
 
 #: Image schemes: ``"ewald"`` converged to ``tol``; ``"paper"`` the paper's
 #: literal truncation of the real-space image domains (see :func:`mobility`).
@@ -48,9 +49,17 @@ SCHEMES = ("ewald", "paper")
 #: Default z period in units of h_y (paper §2: z_cell = 100 h_cell).
 Z_CELL_FACTOR = 100.0
 
-#: Default splitting parameter λ·sqrt(h_x h_y) (balances the real-space and
-#: reciprocal work; any value gives the same matrix to ``tol``).
+#: Default splitting parameter λ·sqrt(h_x h_y) [-] (balances the real-space and
+#: reciprocal work; a scene sets another with ``effects.far_field.xi_cell_factor``).
 XI_CELL_FACTOR = 3.0
+
+#: Accepted range of λ·sqrt(h_x h_y) for a scene (``sdrepro.scene.FarField``). Inside it
+#: the matrix is the default's to ``tol`` (measured: N = 25 at phi_a = 0.74, tol = 1e-10,
+#: largest entry difference 5e-11 at 6, 1e-12 at 0.25; tests/test_far_field.py). Above it
+#: the cutoffs of :func:`ewald_parameters` no longer hold ``tol`` (2e-10 at 8, 1.6e-9 at 12:
+#: the truncated terms carry powers of λ the estimate leaves out); below it the real-space
+#: cutoff s/λ (24 h at 0.25) makes a build >= 36x the default's (0.9 s at 0.1, N = 25).
+XI_CELL_FACTOR_RANGE = (0.25, 6.0)
 
 #: Image range of the paper's scheme: cells that abut the computational cell
 #: "or abut those" (paper §2), i.e. |n_1|, |n_2| ≤ 2, and z images up to ±2.
@@ -215,8 +224,9 @@ def mobility(
         z_cell: z period [a]; None = the paper's 100 h_y.
         tol: target absolute truncation error per entry (SD units); sets the
             cutoffs (:func:`ewald_parameters`).
-        xi: Ewald splitting parameter λ [1/a]; None = 3.0/sqrt(h_x h_y). The
-            result does not depend on it (to ~tol).
+        xi: Ewald splitting parameter λ [1/a]; None = XI_CELL_FACTOR/sqrt(h_x h_y)
+            (3/sqrt(h_x h_y)). The result does not depend on it to ``tol`` for
+            λ·sqrt(h_x h_y) in ``XI_CELL_FACTOR_RANGE`` (larger λ: see there).
         scheme: ``"ewald"`` (converged) or ``"paper"``: the paper's literal
             truncation, i.e. the real-space sum over exactly the image cells
             n1, n2 ∈ {−2…2} ("image domains that abut the computational

@@ -21,9 +21,10 @@ system builder :mod:`sdrepro.hydro.system` lifts the scalars into matrices.
 
 Conventions: the 22 scalars of ``two_sphere.SCALAR_NAMES`` ("11" and "12"
 functions interleaved, X^A_11, X^A_12, ...), K&K normalisation (docs/theory.md
-section 1.5); centre distances ``r`` in sphere radii a. Gaps below
-``two_sphere.MIN_GAP`` (contact, overlap) are evaluated at ``r = 2 + MIN_GAP``
-for *both* terms of a difference, and counted.
+section 1.5); centre distances ``r`` in sphere radii a. Gaps below the gap floor
+``min_gap`` [a] (contact, overlap) are evaluated at ``r = 2 + min_gap`` for *both*
+terms of a difference, and counted; every function takes ``min_gap`` (default
+``two_sphere.MIN_GAP``; a scene's ``effects.lubrication.min_gap``).
 
 Isolated sphere (docs/theory.md section 1.4): the resistance of one sphere alone is
 ``diag(1, 1, 4/3, 10/9, 10/9, 10/9)`` in SD units (:data:`ISOLATED_DIAGONAL`); in
@@ -48,7 +49,7 @@ from sdrepro.hydro.two_body_far import (
     r2b_inf_cheb_table,
     r2b_inf_into,
 )
-from sdrepro.hydro.two_sphere import MIN_GAP, SCALAR_NAMES, exact_kernel, scalars_into
+from sdrepro.hydro.two_sphere import MIN_GAP, SCALAR_NAMES, check_min_gap, exact_kernel, scalars_into
 
 __all__ = [
     "ISOLATED_DIAGONAL",
@@ -86,27 +87,27 @@ assert SCALAR_NAMES[KINEMATIC_SCALARS - 1] == "YH12" and SCALAR_NAMES[KINEMATIC_
 
 
 @njit(cache=False)
-def far_field_correction_nb(r, form_code, out):
+def far_field_correction_nb(r, form_code, out, min_gap=MIN_GAP):
     """``out[:] = R2B(r) − R2B∞(r)`` (22,), form_code 0 exact / 1 lubrication.
 
     R2B∞ (Chebyshev interpolant, ``two_body_far.r2b_inf_cheb_into``) is evaluated
     at the same (floored) distance as R2B. Returns 1 if the gap was floored at
-    ``two_sphere.MIN_GAP``, else 0.
+    ``min_gap`` [a] (unchecked here), else 0.
 
     ``cache=False`` on purpose: numba's on-disk cache is not invalidated when a
     jitted callee in another module changes (``two_sphere.scalars_into`` and its
     frozen tables), so a cached copy could keep stale coefficients.
     """
     inf = np.empty(22)
-    floored = scalars_into(r, form_code, out)
-    r_eff = r if floored == 0 else 2.0 + MIN_GAP
+    floored = scalars_into(r, form_code, out, min_gap)
+    r_eff = r if floored == 0 else 2.0 + min_gap
     r2b_inf_cheb_into(r_eff, CHEB_EDGES, CHEB_COEFFS, inf)
     for k in range(22):
         out[k] -= inf[k]
     return floored
 
 
-def far_field_correction_into(r: float, form_code: int, out: np.ndarray) -> int:
+def far_field_correction_into(r: float, form_code: int, out: np.ndarray, min_gap: float = MIN_GAP) -> int:
     """Checked call of :func:`far_field_correction_nb` (22 scalars into ``out``).
 
     Args:
@@ -114,34 +115,38 @@ def far_field_correction_into(r: float, form_code: int, out: np.ndarray) -> int:
             handled, and counted, by the two-sphere kernel).
         form_code: 0 exact, 1 lubrication.
         out: ``(22,)`` float64, overwritten.
+        min_gap: gap floor [a] (``two_sphere.check_min_gap``).
 
     Returns:
-        1 if the gap was floored at ``two_sphere.MIN_GAP`` (R2B∞ is then taken
-        at the same floored distance), else 0.
+        1 if the gap was floored at ``min_gap`` (R2B∞ is then taken at the same
+        floored distance), else 0.
     """
+    floor = check_min_gap(min_gap)
     if out.shape != (22,) or out.dtype != np.float64:
         raise ValueError(
             f"out must be a float64 array of shape (22,); got {out.dtype} {out.shape}."
         )
     if int(form_code) not in (0, 1):
         raise ValueError(f"form_code must be 0 (exact) or 1 (lubrication); got {form_code!r}.")
-    return int(far_field_correction_nb(float(r), int(form_code), out))
+    return int(far_field_correction_nb(float(r), int(form_code), out, floor))
 
 
-def far_field_correction_table(r: np.ndarray, form: str = "exact", return_floored: bool = False):
+def far_field_correction_table(r: np.ndarray, form: str = "exact", return_floored: bool = False,
+                               min_gap: float = MIN_GAP):
     """``R2B − R2B∞`` as a ``(len(r), 22)`` table (K&K, SCALAR_NAMES order).
 
     Args:
         r: 1-D array of centre distances [a].
         form: ``"exact"`` or ``"lubrication"`` (the two-sphere form used for R2B).
         return_floored: also return the number of floored distances.
+        min_gap: gap floor [a] (``two_sphere.check_min_gap``).
 
-    Distances below ``2 + two_sphere.MIN_GAP`` are floored for both terms.
+    Distances below ``2 + min_gap`` are floored for both terms.
     """
     arr, _ = check_distances(r)
-    table, n_floored = two_sphere.scalar_table(arr, form, return_floored=True)
+    table, n_floored = two_sphere.scalar_table(arr, form, return_floored=True, min_gap=min_gap)
     table = np.array(table, dtype=np.float64)
-    table -= r2b_inf_cheb_table(np.maximum(arr, 2.0 + MIN_GAP))
+    table -= r2b_inf_cheb_table(np.maximum(arr, 2.0 + float(min_gap)))
     return (table, n_floored) if return_floored else table
 
 
@@ -150,46 +155,52 @@ def far_field_correction_table(r: np.ndarray, form: str = "exact", return_floore
 # ---------------------------------------------------------------------------
 
 
-def isolated_correction_table(r: np.ndarray, form: str = "exact", return_floored: bool = False):
+def isolated_correction_table(r: np.ndarray, form: str = "exact", return_floored: bool = False,
+                              min_gap: float = MIN_GAP):
     """``R2B − R_iso,pair`` (K&K, ``(len(r), 22)``): the two-sphere scalars less the isolated
-    values of the "11" functions, so that two spheres alone over ``R_iso`` give exactly R2B."""
-    table, n_floored = two_sphere.scalar_table(r, form, return_floored=True)
+    values of the "11" functions, so that two spheres alone over ``R_iso`` give exactly R2B
+    (gap floor ``min_gap`` [a])."""
+    table, n_floored = two_sphere.scalar_table(r, form, return_floored=True, min_gap=min_gap)
     table = np.array(table, dtype=np.float64)
     table[:, 0::2] -= ISOLATED_SCALARS11[None, :]
     return (table, n_floored) if return_floored else table
 
 
-def singular_table(r: np.ndarray, cutoff: float) -> tuple[np.ndarray, int]:
+def singular_table(r: np.ndarray, cutoff: float, min_gap: float = MIN_GAP) -> tuple[np.ndarray, int]:
     """Shifted singular part of the near-field forms, ``(P, 22)`` K&K, and the floored count.
 
     ``g1·(1/ξ − 1/ξc) + g2·ln(ξc/ξ)``, ``ξc = cutoff − 2``, ``g1, g2`` =
-    ``two_sphere.SINGULAR_COEFFICIENTS`` (``sdrepro.hydro.resistance`` docstring).
+    ``two_sphere.SINGULAR_COEFFICIENTS`` (``sdrepro.hydro.resistance`` docstring); ξ floored
+    at ``min_gap`` [a].
     """
+    floor = check_min_gap(min_gap)
     g = np.array(
         [[float(two_sphere.SINGULAR_COEFFICIENTS[n][0]), float(two_sphere.SINGULAR_COEFFICIENTS[n][1])]
          for n in SCALAR_NAMES]
     )  # fmt: skip
     xi = r - 2.0
-    floored = ~(xi >= MIN_GAP)
-    xi = np.where(floored, MIN_GAP, xi)
+    floored = ~(xi >= floor)
+    xi = np.where(floored, floor, xi)
     xc = cutoff - 2.0
     f1 = 1.0 / xi - 1.0 / xc
     f2 = np.log(xc / xi)
     return f1[:, None] * g[None, :, 0] + f2[:, None] * g[None, :, 1], int(np.count_nonzero(floored))
 
 
-def pair_correction_table(r: np.ndarray, far_field: str, lubrication: str, cutoff: float):
+def pair_correction_table(r: np.ndarray, far_field: str, lubrication: str, cutoff: float,
+                          min_gap: float = MIN_GAP):
     """The pair correction of a (far_field, lubrication) option pair, ``(table (P, 22), n_floored)``.
 
     ``"singular"`` (and ``"lubrication"`` over the far field): :func:`singular_table`;
     other forms over ``"ewald"``: :func:`far_field_correction_table`; over ``"none"``:
-    :func:`isolated_correction_table` (``sdrepro.hydro.resistance`` module table).
+    :func:`isolated_correction_table` (``sdrepro.hydro.resistance`` module table). Gap
+    floor ``min_gap`` [a].
     """
     if lubrication == "singular" or (far_field == "ewald" and lubrication == "lubrication"):
-        return singular_table(r, cutoff)
+        return singular_table(r, cutoff, min_gap)
     if far_field == "ewald":
-        return far_field_correction_table(r, lubrication, return_floored=True)
-    return isolated_correction_table(r, lubrication, return_floored=True)
+        return far_field_correction_table(r, lubrication, return_floored=True, min_gap=min_gap)
+    return isolated_correction_table(r, lubrication, return_floored=True, min_gap=min_gap)
 
 
 # ---------------------------------------------------------------------------
@@ -220,12 +231,13 @@ def kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused
                             t11, t12):
     """``R2B_exact − R2B∞`` of the kinematic scalars at centre distance ``r``, into ``t11``/``t12``.
 
-    Gaps in the range of ``near_correction`` (1.9e-6 <= ξ < 2 a) take its fused table
+    The gap is floored at ``min_gap`` [a] first (unchecked here: ``two_sphere.check_min_gap``).
+    Floored gaps in the range of ``near_correction`` (1.9e-6 <= ξ < 2 a) take its fused table
     (one polynomial of the difference instead of two Chebyshev sums, the same scalars
     to 1e-14 relative, tested); other gaps take the exact kernel
-    (``two_sphere.exact_kernel``, gap floored at ``min_gap``) minus R2B∞ from the
+    (``two_sphere.exact_kernel``) minus R2B∞ from the
     Chebyshev interpolant at the same floored distance (the direct inverse beyond it,
-    a cutoff > 14 a). The tables are :func:`kinematic_tables`; ``row``, ``inf``
+    a cutoff > 14 a). Returns 1 if the gap was floored, else 0. The tables are :func:`kinematic_tables`; ``row``, ``inf``
     (``KINEMATIC_SCALARS``,) and ``inf_all`` (22,) are work arrays; ``t11``/``t12``
     (11,) receive the "11" and "12" scalars in ``pair_blocks.SCALAR11`` order, their
     M letters left as they are (they enter no kinematic entry).
@@ -233,13 +245,15 @@ def kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused
     nk = g.shape[0]
     r_floor = 2.0 + min_gap
     xi = r - 2.0
+    floored = 0
+    if not (xi >= min_gap):
+        xi = min_gap
+        floored = 1
     if near_correction_into(xi, fused, g, row):
         for k in range(nk // 2):
             t11[k] = row[2 * k]
             t12[k] = row[2 * k + 1]
-        return
-    if not (xi >= min_gap):
-        xi = min_gap
+        return floored
     exact_kernel(xi, g, near, panels, far, row)
     reff = r if r > r_floor else r_floor
     if edges[0] <= reff <= edges[edges.shape[0] - 1]:
@@ -251,3 +265,4 @@ def kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused
     for k in range(nk // 2):
         t11[k] = row[2 * k] - inf[2 * k]
         t12[k] = row[2 * k + 1] - inf[2 * k + 1]
+    return floored

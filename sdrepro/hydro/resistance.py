@@ -69,8 +69,9 @@ Stimson–Jeffery values at contact), so R is **indefinite** at ``φ_a = 0.74``.
 Those modes are correct only for isolated pairs or dilute scenes; dense
 scenes without the far field should use ``"singular"``.
 
-Gap floor: pairs with ``r < 2 + MIN_GAP`` (``two_sphere.MIN_GAP``; contact
-or overlap) are evaluated at ``r = 2 + MIN_GAP`` and counted in
+Gap floor: pairs with ``r < 2 + min_gap`` (argument of :func:`build_resistance`,
+default ``two_sphere.MIN_GAP``; a scene's ``effects.lubrication.min_gap``; contact
+or overlap) are evaluated at ``r = 2 + min_gap`` and counted in
 :attr:`ResistanceMatrix.n_floored`; R2B∞ is taken at the same floored
 distance, so such pairs never yield NaN.
 """
@@ -85,6 +86,7 @@ import numpy as np
 from sdrepro.box import LeesEdwardsBox
 from sdrepro.hydro.pair_blocks import KK_TO_SD
 from sdrepro.hydro.pair_correction import ISOLATED_DIAGONAL, pair_correction_table
+from sdrepro.hydro.two_sphere import MIN_GAP, check_min_gap
 from sdrepro.hydro.system import (NotPositiveDefiniteError, ResistanceError, add_pairs_dense_nb, cholesky, diagnose,
                                   solve_cholesky)
 from sdrepro.neighbors import pairs_within
@@ -185,6 +187,7 @@ def build_resistance(
     lubrication: str = "exact",
     cutoff: float = 4.0,
     r_inf: np.ndarray | None = None,
+    min_gap: float = MIN_GAP,
 ) -> ResistanceMatrix:
     """Assemble the resistance and keep the pair list and floor count.
 
@@ -199,6 +202,7 @@ def build_resistance(
         r_inf: precomputed ``(M∞)⁻¹``, ``(6N, 6N)``, for ``far_field="ewald"``;
             built with ``sdrepro.hydro.far_field.resistance`` when ``None``.
             Must be ``None`` for ``far_field="none"``.
+        min_gap: gap floor [a], ``>= two_sphere.MIN_GAP`` (the default).
 
     Returns:
         :class:`ResistanceMatrix`.
@@ -214,6 +218,7 @@ def build_resistance(
     c = float(cutoff)
     if not (math.isfinite(c) and c > 2.0):
         raise ValueError(f"cutoff must be a finite centre distance > 2 [a]; got {cutoff!r}.")
+    floor = check_min_gap(min_gap)
     pos = _check_positions(positions)
     n = pos.shape[0]
     if far_field == "none":
@@ -237,7 +242,7 @@ def build_resistance(
     n_floored = 0
     if i.size:
         r = np.hypot(dr[:, 0], dr[:, 1])
-        table, n_floored = pair_correction_table(r, far_field, lubrication, c)
+        table, n_floored = pair_correction_table(r, far_field, lubrication, c, floor)
         add_pairs_dense_nb(
             R,
             i,

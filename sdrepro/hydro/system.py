@@ -260,7 +260,8 @@ def add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels,
                                  fused, factors):
     """Kinematic backend with the scalars of ``R2B_exact − R2B∞`` made per pair
     (``pair_correction.kinematic_correction_nb``; tables ``pair_correction.kinematic_tables()``),
-    the engine's stepping system: no 6N x 6N matrix, no (P, 22) tables."""
+    the engine's stepping system: no 6N x 6N matrix, no (P, 22) tables. Gaps floored at
+    ``min_gap`` [a]; returns the number of floored pairs."""
     nk = g.shape[0]
     blk = np.empty((6, 6))
     row = np.empty(nk)
@@ -268,11 +269,13 @@ def add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels,
     inf_all = np.empty(22)
     t11 = np.zeros(11)  # the letters beyond the tables (M) stay 0: they enter no kinematic entry
     t12 = np.zeros(11)
+    n_floored = 0
     for m in range(ii.shape[0]):
         r, dx, dy = _unit(dr, m)
-        kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused, row, inf, inf_all,
-                                t11, t12)
+        n_floored += kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused, row,
+                                             inf, inf_all, t11, t12)
         _add_kinematic(rvv, rhs, ii[m], jj[m], t11, t12, factors, dx, dy, blk)
+    return n_floored
 
 
 @njit(cache=True)

@@ -71,10 +71,12 @@ Notes found while building the exact form:
   is the likely cause; not settled. The effect on the monolayer M blocks is
   <= 1e-4.
 
-Gap floor: a centre distance ``r < 2 + MIN_GAP`` (touching or overlapping
-spheres) is evaluated at ``r = 2 + MIN_GAP``; such evaluations are counted
+Gap floor: a centre distance ``r < 2 + min_gap`` (touching or overlapping
+spheres) is evaluated at ``r = 2 + min_gap``; such evaluations are counted
 and the count is returned on request (``return_floored=True``), never turned
-into NaN. Non-finite or non-positive ``r`` raises ``ValueError``.
+into NaN. ``min_gap`` [a] defaults to :data:`MIN_GAP` (its one definition; a
+scene sets another with ``effects.lubrication.min_gap``, checked by
+:func:`check_min_gap`). Non-finite or non-positive ``r`` raises ``ValueError``.
 """
 
 from __future__ import annotations
@@ -93,6 +95,7 @@ from sdrepro.hydro import jeffrey_onishi as _jo
 __all__ = [
     "SCALAR_NAMES",
     "MIN_GAP",
+    "check_min_gap",
     "FORM_CODES",
     "SINGULAR_COEFFICIENTS",
     "LUBRICATION_CONSTANTS",
@@ -108,11 +111,29 @@ SCALAR_NAMES = _jo.SCALAR_NAMES
 
 N_SCALARS = len(SCALAR_NAMES)
 
-#: Smallest gap xi = r - 2 [a] at which the functions are evaluated. Closer or
-#: overlapping pairs are evaluated at r = 2 + MIN_GAP and counted. At this gap
+#: Default gap floor [a] (the scene's ``effects.lubrication.min_gap`` default): the
+#: smallest gap xi = r - 2 at which the functions are evaluated. Closer or
+#: overlapping pairs are evaluated at r = 2 + MIN_GAP and counted; it is also the
+#: smallest floor :func:`check_min_gap` accepts. At this gap
 #: the leading terms are ~ 2.5e11 (X^A) and the 22x22 grand resistance of the
 #: pair is still symmetric positive definite in double precision (tested).
 MIN_GAP = 1.0e-12
+
+
+def check_min_gap(min_gap) -> float:
+    """``min_gap`` as a float, or ``ValueError``: a gap floor [a] must be finite and
+    ``>= MIN_GAP`` (below it the pair's grand resistance is not tested SPD in double
+    precision, and ``2 + min_gap`` stops resolving the gap near 4e-16)."""
+    if isinstance(min_gap, bool):
+        raise ValueError(f"min_gap (gap floor [a]) must be a number; got {min_gap!r}")
+    try:
+        value = float(min_gap)
+    except (TypeError, ValueError):
+        raise ValueError(f"min_gap (gap floor [a]) must be a number; got {min_gap!r}") from None
+    if not (math.isfinite(value) and value >= MIN_GAP):
+        raise ValueError(f"min_gap (gap floor [a]) must be finite and >= MIN_GAP = {MIN_GAP:g}; "
+                         f"got {min_gap!r}")
+    return value
 
 #: Integer codes of the two forms for :func:`scalars_into`.
 FORM_CODES = {"exact": 0, "lubrication": 1}
@@ -239,24 +260,25 @@ def _lubrication_kernel(xi, table, out):
 
 
 @njit(cache=True)
-def scalars_into(r, form_code, out):
+def scalars_into(r, form_code, out, min_gap=MIN_GAP):
     """Evaluate the 22 scalars at one centre distance, for use in numba code.
 
     Args:
         r: Centre-to-centre distance [a]; must be finite and positive (not
-            checked here: the caller validates). ``r < 2 + MIN_GAP`` is
-            evaluated at ``2 + MIN_GAP``.
+            checked here: the caller validates). ``r < 2 + min_gap`` is
+            evaluated at ``2 + min_gap``.
         form_code: 0 = exact, 1 = lubrication (see ``FORM_CODES``).
         out: float64 array of length 22, filled in ``SCALAR_NAMES`` order
             (K&K normalisation).
+        min_gap: gap floor [a] (checked by the caller, :func:`check_min_gap`).
 
     Returns:
-        1 if the gap was floored at ``MIN_GAP``, else 0.
+        1 if the gap was floored at ``min_gap``, else 0.
     """
     xi = r - 2.0
     floored = 0
-    if not (xi >= MIN_GAP):
-        xi = MIN_GAP
+    if not (xi >= min_gap):
+        xi = min_gap
         floored = 1
     if form_code == 1:
         _lubrication_kernel(xi, _LUB, out)
@@ -283,59 +305,63 @@ def _check_r(r):
     if np.any(arr <= 0.0):
         raise ValueError(
             "r (centre distance in sphere radii) must be positive; "
-            "pass |x2 - x1| / a (r < 2 is an overlap and is floored at 2 + MIN_GAP)"
+            "pass |x2 - x1| / a (r < 2 is an overlap and is floored at 2 + min_gap)"
         )
     return arr
 
 
 @njit(cache=True)
-def _table_kernel(r, form_code, out):
+def _table_kernel(r, form_code, out, min_gap):
     n_floored = 0
     row = np.empty(out.shape[1])
     for i in range(r.shape[0]):
-        n_floored += scalars_into(r[i], form_code, row)
+        n_floored += scalars_into(r[i], form_code, row, min_gap)
         for k in range(out.shape[1]):
             out[i, k] = row[k]
     return n_floored
 
 
-def scalar_table(r, form="exact", return_floored=False):
+def scalar_table(r, form="exact", return_floored=False, min_gap=MIN_GAP):
     """Vectorised evaluation of all 22 scalars.
 
     Args:
         r: Centre-to-centre distances [a], array-like of shape (n,) (scalars
             are treated as shape (1,)). Finite and positive; values below
-            ``2 + MIN_GAP`` are evaluated at ``2 + MIN_GAP`` and counted.
+            ``2 + min_gap`` are evaluated at ``2 + min_gap`` and counted.
         form: ``"exact"`` or ``"lubrication"``.
         return_floored: If True, also return the number of floored entries.
+        min_gap: gap floor [a], ``>= MIN_GAP`` (:func:`check_min_gap`).
 
     Returns:
         float64 array of shape (n, 22), columns in ``SCALAR_NAMES`` order (K&K
         normalisation); with ``return_floored``, the tuple (table, n_floored).
 
     Raises:
-        ValueError: ``r`` non-finite or non-positive, or an unknown ``form``.
+        ValueError: ``r`` non-finite or non-positive, an unknown ``form``, or a
+            bad ``min_gap``.
     """
     code = _form_code(form)
+    floor = check_min_gap(min_gap)
     arr = np.ascontiguousarray(_check_r(r).reshape(-1))
     out = np.empty((arr.shape[0], N_SCALARS))
-    n_floored = int(_table_kernel(arr, code, out))
+    n_floored = int(_table_kernel(arr, code, out, floor))
     if return_floored:
         return out, n_floored
     return out
 
 
-def resistance_scalars(r, form="exact", return_floored=False):
+def resistance_scalars(r, form="exact", return_floored=False, min_gap=MIN_GAP):
     """The 22 two-sphere resistance scalars as a mapping name -> value.
 
     Args:
         r: Centre-to-centre distance [a], a float or an array of any shape.
-            Finite and positive; ``r < 2 + MIN_GAP`` (contact or overlap) is
-            evaluated at ``2 + MIN_GAP`` and counted, never NaN.
+            Finite and positive; ``r < 2 + min_gap`` (contact or overlap) is
+            evaluated at ``2 + min_gap`` and counted, never NaN.
         form: ``"exact"`` (J&O series, exact at all r) or ``"lubrication"``
             (near-field forms, valid for r - 2 <~ 0.01).
         return_floored: If True, also return the number of floored
             evaluations.
+        min_gap: gap floor [a], ``>= MIN_GAP`` (:func:`check_min_gap`).
 
     Returns:
         dict mapping each name of ``SCALAR_NAMES`` to a float (scalar ``r``)
@@ -343,10 +369,11 @@ def resistance_scalars(r, form="exact", return_floored=False):
         ``return_floored``, the tuple (dict, n_floored).
 
     Raises:
-        ValueError: ``r`` non-finite or non-positive, or an unknown ``form``.
+        ValueError: ``r`` non-finite or non-positive, an unknown ``form``, or a
+            bad ``min_gap``.
     """
     arr = _check_r(r)
-    table, n_floored = scalar_table(arr.reshape(-1), form, return_floored=True)
+    table, n_floored = scalar_table(arr.reshape(-1), form, return_floored=True, min_gap=min_gap)
     if arr.ndim == 0:
         result = {name: float(table[0, k]) for k, name in enumerate(SCALAR_NAMES)}
     else:
