@@ -379,9 +379,11 @@ class FarField:
         xi_cell_factor: the Ewald splitting parameter in units of 1/h [-]:
             λ = xi_cell_factor / sqrt(h_x h_y) [1/a] (``far_field.mobility``'s ``xi``).
             None (the default, and what a given ``far_field.XI_CELL_FACTOR`` = 3
-            becomes) is that default; accepted in ``far_field.XI_CELL_FACTOR_RANGE``
-            (0.25 to 6), where M_inf does not depend on it to ``tol``. Not stated by
-            the paper; a numerical knob of the Ewald sum only (cost, not physics).
+            becomes) is that default. Accepted from ``far_field.XI_CELL_FACTOR_MIN``
+            (0.25, cost) up to λ = ``far_field.XI_MAX`` (0.6/a, checked against the
+            scene's cell: 6.2 at N = 25, phi_a = 0.74), where M_inf does not depend on
+            it to ``tol``. Not stated by the paper; a numerical knob of the Ewald sum
+            only (cost, not physics).
     """
 
     kind: str = "ewald"
@@ -401,16 +403,15 @@ class FarField:
         object.__setattr__(self, "z_cell_factor",
                            _float(f"{p}.z_cell_factor", self.z_cell_factor, positive=True))
         if self.xi_cell_factor is not None:
-            from sdrepro.hydro.far_field import XI_CELL_FACTOR, XI_CELL_FACTOR_RANGE
+            from sdrepro.hydro.far_field import XI_CELL_FACTOR, XI_CELL_FACTOR_MIN
 
             factor = _float(f"{p}.xi_cell_factor", self.xi_cell_factor)
-            lo, hi = XI_CELL_FACTOR_RANGE
-            if not lo <= factor <= hi:
+            if not factor >= XI_CELL_FACTOR_MIN:
                 raise SceneError(f"{p}.xi_cell_factor",
-                                 f"{factor} is outside [{lo}, {hi}] (lambda = xi_cell_factor / h): "
-                                 "above it the Ewald cutoffs miss tol, below it a far-field "
-                                 "build costs tens of times the default's",
-                                 f"use a value in [{lo}, {hi}], or leave it out "
+                                 f"{factor} is below {XI_CELL_FACTOR_MIN}: the real-space cutoff "
+                                 "grows as 1/xi_cell_factor, a far-field build costs tens of "
+                                 "times the default's",
+                                 f"use a value >= {XI_CELL_FACTOR_MIN}, or leave it out "
                                  f"(default {XI_CELL_FACTOR})")
             # the default given explicitly is the default: same canonical scene, same hash
             object.__setattr__(self, "xi_cell_factor", None if factor == XI_CELL_FACTOR else factor)
@@ -688,6 +689,19 @@ class Scene:
                                  "neither far_field nor lubrication is on: there is no "
                                  "hydrodynamics",
                                  "add [effects.lubrication] and/or [effects.far_field]")
+        with errs:
+            factor = None if self.far_field is None else self.far_field.xi_cell_factor
+            if factor is not None:
+                from sdrepro.hydro.far_field import XI_MAX
+
+                lam = factor / self.cell_size
+                if lam > XI_MAX:
+                    raise SceneError("effects.far_field.xi_cell_factor",
+                                     f"{factor} gives lambda = {lam:.4g}/a in this cell "
+                                     f"(h = {self.cell_size:.4g} a), above XI_MAX = {XI_MAX}/a, "
+                                     "where the Ewald cutoffs no longer hold tol",
+                                     f"use xi_cell_factor <= {XI_MAX * self.cell_size:.4g} here, "
+                                     "or leave it out")
         with errs:
             if self.lubrication is not None and self.lubrication.cutoff > 0.5 * self.cell_size:
                 raise SceneError("effects.lubrication.cutoff",

@@ -467,3 +467,62 @@ def test_order_of_accuracy_two_spheres_passing_in_shear(integ, order, dts):
         errs.append(float(np.abs(d).max()))
     measured = math.log2(errs[-2] / errs[-1])
     assert measured == pytest.approx(order, abs=0.4), errs
+
+
+# ---------------------------------------------------------------------------
+# the scene's gap floor (effects.lubrication.min_gap) without far field
+# ---------------------------------------------------------------------------
+
+#: a dyadic gap floor [a]: a pair at gap FLOOR is at r = 2 + FLOOR exactly
+FLOOR = 2.0 ** -13
+
+
+@pytest.mark.parametrize("gap", [-1e-3, 0.0, 1e-6])
+def test_gap_floor_is_the_pair_moved_out_to_the_floor(gap):
+    """Two force-free spheres without far field (R = the two-sphere resistance alone): an
+    overlapping, touching or close pair under min_gap = FLOOR moves exactly like the same pair
+    at gap FLOOR under the default floor (the resistance depends on the pair's line and its
+    evaluated distance only), with one floored pair per evaluation; the default floor (1e-12)
+    floors only the overlap and contact."""
+    from sdrepro.scene import Lubrication
+
+    sc = make_scene(n=2, phi=0.02, lub="exact", cutoff=2.1)
+    floored = sc.replace(lubrication=Lubrication(form="exact", cutoff=2.1, min_gap=FLOOR))
+    cache, ref_cache = eng.EngineCache(), eng.EngineCache()
+    kin = velocities(floored, pair_state(floored, gap), cache)
+    ref = velocities(sc, pair_state(sc, FLOOR), ref_cache)
+    assert cache.n_floored == 1 and ref_cache.n_floored == 0
+    np.testing.assert_allclose(kin.V, ref.V, rtol=1e-12, atol=1e-12 * np.max(np.abs(ref.V)))
+    np.testing.assert_allclose(kin.stresslets, ref.stresslets, rtol=1e-12, atol=1e-13)
+    default = eng.EngineCache()
+    velocities(sc, pair_state(sc, gap), default)
+    assert default.n_floored == (1 if gap <= 0.0 else 0)
+
+
+def test_sparse_path_floors_like_the_dense_path(monkeypatch):
+    """N >= SPARSE_MIN_N without far field takes the sparse solve: with one pair inside the
+    floor it gives the dense solve's velocities and counts the same floored pair."""
+    from sdrepro.scene import Lubrication
+
+    sc = make_scene(n=64, phi=0.1, init="random", seed=3, lub="exact", cutoff=2.3, overlap=True)
+    sc = sc.replace(lubrication=Lubrication(form="exact", cutoff=2.3, min_gap=FLOOR))
+    st = initial_state(sc)
+    from sdrepro.observers import surface_gaps
+
+    for angle in np.linspace(0.0, 2 * np.pi, 16, endpoint=False):  # a free spot next to particle 0
+        x = st.positions.copy()
+        x[1] = x[0] + (2.0 + 1e-5) * np.array([np.cos(angle), np.sin(angle)])
+        x = sc.box.wrap(x, 0.0)
+        gaps = np.sort(surface_gaps(x, sc.box, 0.0))
+        if gaps[1] > 2 * FLOOR:
+            break
+    assert gaps[0] == pytest.approx(1e-5, rel=1e-6) and gaps[1] > 2 * FLOOR  # one pair inside the floor
+    st = replace(st, positions=x)
+    sparse, dense = eng.EngineCache(), eng.EngineCache()
+    assert len(x) >= eng.SPARSE_MIN_N
+    v_sparse = velocities(sc, st, sparse, stresslets=False).V
+    with monkeypatch.context() as m:
+        m.setattr(eng, "SPARSE_MIN_N", 10**9)
+        v_dense = velocities(sc, st, dense, stresslets=False).V
+    assert sparse.n_floored == dense.n_floored == 1
+    np.testing.assert_allclose(v_sparse, v_dense, rtol=1e-9, atol=1e-10 * np.max(np.abs(v_dense)))

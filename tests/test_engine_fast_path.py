@@ -8,6 +8,7 @@ the interpolant's documented accuracy.
 """
 
 import numpy as np
+import pytest
 
 from sdrepro.box import LeesEdwardsBox
 from sdrepro.engine import assemble_ewald_exact
@@ -229,3 +230,141 @@ def test_ab4_fast_step_is_bitwise_the_composed_step(monkeypatch):
     assert cnt_a == cnt_b and cnt_a[2] == 4  # the same evaluations; anchors at 0, 0.01, 0.02, 0.03
     for (pa, ha, sa, ea), (pb, hb, sb, eb) in zip(ta, tb):
         assert np.array_equal(pa, pb) and np.array_equal(ha, hb) and sa == sb and ea == eb
+
+
+# ---------------------------------------------------------------------------
+# the scene's gap floor (effects.lubrication.min_gap) on every stepping path
+# ---------------------------------------------------------------------------
+
+#: a dyadic gap floor [a] above near_correction's XI_MIN: r = 2 + FLOOR is exact in binary
+FLOOR = 2.0 ** -13
+
+
+def _floor_scene(min_gap=None, xi=None):
+    from sdrepro.scene import Electrostatic, FarField, Flow, Integrator, Lubrication, Particles, Scene
+
+    return Scene(name="floor", particles=Particles(n=25, phi_a=0.74, init="lattice"),
+                 flow=Flow(shear_rate=20.0), far_field=FarField(t_inv=0.1, xi_cell_factor=xi),
+                 lubrication=Lubrication(form="exact", cutoff=4.0, min_gap=min_gap),
+                 electrostatic=Electrostatic(), integrator=Integrator(name="ab4", dt=1e-4),
+                 duration=1.0, sample_every=1.0, observers=("viscosity",))
+
+
+def _pair_inside_the_floor(sc, gap=1e-5):
+    """The scene's lattice, jittered, with particle 1 at surface gap ``gap`` from particle 0."""
+    from dataclasses import replace
+
+    from sdrepro.engine import initial_state
+
+    st = initial_state(sc)
+    x = st.positions + np.random.default_rng(2).uniform(-0.01, 0.01, st.positions.shape)
+    x[1] = x[0] + np.array([2.0 + gap, 0.0])
+    return replace(st, positions=sc.box.wrap(x, 0.0))
+
+
+def test_gap_floor_reaches_every_solve_path_and_is_counted(monkeypatch):
+    """A pair at gap 1e-5 a under min_gap = FLOOR (1.2e-4 a): the stepping solve (one-call
+    system), the composed system (N >= CELL_MIN_N), PCG, and the dense 6N x 6N assembly of the
+    sampled evaluations all floor it, giving one velocity field (to round-off times the
+    conditioning of R_VV) and counting exactly one floored pair per evaluation; under the
+    default floor (1e-12) nothing is floored and the squeeze velocity differs."""
+    from sdrepro import engine
+    from sdrepro.engine import EngineCache, PCGSolver, velocities
+
+    sc = _floor_scene(min_gap=FLOOR)
+    assert sc.lubrication.gap_floor == FLOOR
+    st = _pair_inside_the_floor(sc)
+    got = {}
+    cache = EngineCache()
+    got["one-call"] = velocities(sc, st, cache, stresslets=False).V
+    got["dense"] = velocities(sc, st, cache, stresslets=True).V
+    with monkeypatch.context() as m:
+        m.setattr(engine, "CELL_MIN_N", 0)
+        got["composed"] = velocities(sc, st, cache, stresslets=False).V
+    pcg = EngineCache(pcg=PCGSolver())
+    got["pcg"] = velocities(sc, st, pcg, stresslets=False).V
+    assert cache.n_assemblies == 3 and cache.n_floored == 3 and pcg.n_floored == 1
+    ref = got["dense"]
+    for name, v in got.items():
+        np.testing.assert_allclose(v, ref, rtol=0, atol=1e-9 * np.max(np.abs(ref)), err_msg=name)
+    default = EngineCache()
+    v0 = velocities(_floor_scene(), st, default, stresslets=False).V
+    assert default.n_floored == 0
+    # the pair's relative velocity along its line (x) under the same electrostatic push (forces
+    # see the real gap): the squeeze resistance ~ 1/(4 xi) dominates, so the separation rate
+    # scales as the gap the resistance is evaluated at, FLOOR against 1e-5 (measured 0.2 %)
+    ratio = (ref[1, 0] - ref[0, 0]) / (v0[1, 0] - v0[0, 0])
+    assert ratio == pytest.approx(FLOOR / 1e-5, rel=0.02)
+
+
+def test_ab4_fast_path_with_a_gap_floor_is_bitwise_the_composed_path():
+    """The AB4 fast path (``_ab4_fast``) passes the scene's floor to its one-call system: with
+    a pair inside min_gap = FLOOR the trajectory and the floored-pair count are bitwise those
+    of the composed path, and the floor is hit (count > 0)."""
+    from sdrepro.engine import Simulation
+
+    sc = _floor_scene(min_gap=FLOOR)
+    st = _pair_inside_the_floor(sc)
+    out = []
+    for fast in (True, False):
+        sim = Simulation(sc, st)
+        assert sim._fast_ab4  # eligible; switched off by hand below
+        sim._fast_ab4 = fast
+        for _ in range(8):
+            sim.step()
+        out.append((sim.state.positions, sim.cache.n_floored, sim.cache.n_assemblies))
+    (pa, fa, na), (pb, fb, nb) = out
+    assert np.array_equal(pa, pb) and fa == fb and na == nb
+    assert 0 < fa <= na
+
+
+def test_default_floor_and_a_floor_no_pair_reaches_give_bitwise_one_trajectory():
+    """The floor only acts at the floor: from the jittered lattice (smallest gap > 0.02 a) a run
+    under the default scene and one under min_gap = 1e-9 a (never reached) are bitwise equal,
+    with no floored pair; the default given explicitly is the default scene itself."""
+    from dataclasses import replace
+
+    from sdrepro.engine import Simulation, initial_state
+    from sdrepro.scene import Lubrication
+
+    base = _floor_scene()
+    st = initial_state(base)
+    st = replace(st, positions=st.positions + np.random.default_rng(4).uniform(-0.01, 0.01, (25, 2)))
+    runs = []
+    for sc in (base, _floor_scene(min_gap=1e-9)):
+        sim = Simulation(sc, st)
+        for _ in range(10):
+            sim.step()
+        runs.append((sim.state.positions, sim.cache.n_floored))
+    assert np.array_equal(runs[0][0], runs[1][0]) and runs[0][1] == runs[1][1] == 0
+    assert Lubrication(form="exact", min_gap=1e-12) == base.lubrication
+
+
+def test_scene_splitting_reaches_the_far_field_and_leaves_it_unchanged(monkeypatch):
+    """``xi_cell_factor`` is passed as lambda = factor / sqrt(h_x h_y) [1/a] to
+    ``far_field.resistance`` (None, its own default, when left out); the matrix it builds at
+    factor 1.5 is not bitwise the default's (another split) but the same to the Ewald
+    tolerance (an invariance of the Ewald sum: the far field of M_inf does not depend on lambda)."""
+    from sdrepro import engine
+    from sdrepro.hydro import far_field
+
+    seen = []
+    real = far_field.resistance
+
+    def spy(*args, **kw):
+        seen.append(kw["xi"])
+        return real(*args, **kw)
+
+    monkeypatch.setattr(far_field, "resistance", spy)
+    base, split = _floor_scene(), _floor_scene(xi=1.5)
+    st = _pair_inside_the_floor(base, gap=0.05)
+    h = base.box.hx
+    r0 = engine.far_field_resistance(base, st.positions, 0.3)
+    r1 = engine.far_field_resistance(split, st.positions, 0.3)
+    assert seen == [None, 1.5 / h]
+    m0 = far_field.mobility(st.positions, (h, h), 0.3, z_cell=100 * h, tol=1e-10)
+    m1 = far_field.mobility(st.positions, (h, h), 0.3, z_cell=100 * h, tol=1e-10, xi=1.5 / h)
+    assert not np.array_equal(m0, m1) and np.max(np.abs(m1 - m0)) < 1e-10
+    # R = M^-1: a mobility change dM moves R by about R dM R
+    bound = 1e-10 * np.linalg.norm(r0, 2) ** 2 * r0.shape[0]
+    assert not np.array_equal(r0, r1) and np.max(np.abs(r1 - r0)) < bound

@@ -444,6 +444,28 @@ def test_splitting_parameter_invariance_sheared_nonsquare_offaxis():
         assert np.all(diff <= 1e-9 * np.maximum(np.abs(Ms[0]), 1e-2)), diff.max()
 
 
+@pytest.mark.parametrize("n", [16, 25, 64])
+def test_scene_splitting_bounds_keep_the_matrix_to_tol_and_beyond_them_it_does_not(n):
+    """The scene's bounds on the split (``XI_CELL_FACTOR_MIN`` on lambda h, ``XI_MAX`` on
+    lambda): at both the dense monolayer at phi_a = 0.74 (square lattice, jittered, sheared,
+    the paper's z-cell) gives the default split's matrix to the scene tolerance 1e-10 per
+    entry (an invariance: lambda only moves work between the real and reciprocal sums); at
+    twice XI_MAX the cutoffs of ``ewald_parameters`` no longer hold it, whatever the cell,
+    which is why the scene refuses it."""
+    h = math.sqrt(n * math.pi / 0.74)
+    m = math.isqrt(n)
+    rng = np.random.default_rng(7)
+    g = (np.arange(m) + 0.5) * h / m
+    pos = np.column_stack([np.tile(g, m), np.repeat(g, m)]) + rng.uniform(-0.02, 0.02, (n, 2))
+    kw = dict(strain=0.3, z_cell=100 * h, tol=1e-10)
+    base = mobility(pos, (h, h), **kw)
+    for lam in (far_field.XI_CELL_FACTOR_MIN / h, far_field.XI_MAX):
+        err = np.abs(mobility(pos, (h, h), xi=lam, **kw) - base).max()
+        assert 0 < err < 1e-10, (lam, err)
+    err = np.abs(mobility(pos, (h, h), xi=2 * far_field.XI_MAX, **kw) - base).max()
+    assert err > 1e-10, err
+
+
 def test_tolerance_controls_truncation():
     hx, hy = 9.0, 7.5
     pos = np.array([[0.3, 0.2], [2.6, 1.3], [5.1, 5.9]])

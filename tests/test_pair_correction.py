@@ -128,3 +128,64 @@ def test_far_field_correction_decays_faster_than_functions():
         assert abs(d[1, k]) / abs(f[1]) < 0.5 * abs(d[0, k]) / abs(f[0]), name
     # and the largest correction at r = 4 is small (about 2e-3 in X^A_11, docs/theory.md §5)
     assert np.max(np.abs(d[0])) < 0.05
+
+
+#: a dyadic gap floor [a] inside near_correction's fused range (XI_MIN = 1.9e-6 <= it < 2):
+#: r = 2 + FLOOR is exact in binary
+FLOOR = 2.0 ** -13
+
+
+def test_every_form_floors_at_min_gap_as_at_2_plus_min_gap():
+    """With ``min_gap`` = FLOOR every table form gives, for the pairs closer than the floor,
+    its own value at r = 2 + FLOOR under the default floor (a distance that floor does not
+    reach), and counts them; the far-field difference takes R2B∞ at the floored distance
+    too (against the direct 12 x 12 inverse)."""
+    r = np.array([1.99, 2.0, 2.0 + 1e-7, 2.0 + 0.5 * FLOOR, 2.0 + 3 * FLOOR, 2.7])
+    closer = r < 2.0 + FLOOR
+    at = np.array([2.0 + FLOOR])
+    cut = 4.0
+    for ff, form in (("ewald", "exact"), ("none", "exact"), ("none", "lubrication"),
+                     ("none", "singular"), ("ewald", "lubrication")):
+        got, nf = pc.pair_correction_table(r, ff, form, cut, FLOOR)
+        ref, _ = pc.pair_correction_table(at, ff, form, cut)
+        free, _ = pc.pair_correction_table(r[~closer], ff, form, cut)
+        assert nf == int(np.count_nonzero(closer)) == 4, (ff, form)
+        np.testing.assert_array_equal(got[closer], np.repeat(ref, 4, axis=0), err_msg=f"{ff} {form}")
+        np.testing.assert_array_equal(got[~closer], free, err_msg=f"{ff} {form}")
+    got, _ = pc.pair_correction_table(r, "ewald", "exact", cut, FLOOR)
+    direct = two_sphere.scalar_table(at, "exact") - r2b_inf_table(at)
+    np.testing.assert_allclose(got[closer], np.repeat(direct, 4, axis=0), rtol=1e-13,
+                               atol=2 * CHEB_ACCURACY)
+    out = np.empty(22)
+    assert far_field_correction_into(2.0 + 1e-7, 0, out, FLOOR) == 1
+    np.testing.assert_array_equal(out, got[0])
+
+
+def test_kinematic_correction_floors_before_the_fused_table():
+    """A floor inside the fused table's range (FLOOR > XI_MIN): a pair closer than the floor
+    but still in that range (gap 1e-5, 1e-4) is evaluated at the floor like the table form,
+    not at its own gap, and is reported floored (returns 1); beyond the floor it returns 0."""
+    assert XI_MIN < 1e-5 < 1e-4 < FLOOR
+    k = pc.KINEMATIC_SCALARS
+    tables = pc.kinematic_tables()
+    row, inf, inf_all = np.empty(k), np.empty(k), np.empty(22)
+    r = np.array([1.95, 2.0, 2.0 + 1e-5, 2.0 + 1e-4, 2.0 + 2 * FLOOR, 2.3])
+    ref = far_field_correction_table(r, "exact", min_gap=FLOOR)
+    for n, rv in enumerate(r):
+        t11, t12 = np.zeros(11), np.zeros(11)
+        floored = pc.kinematic_correction_nb(rv, FLOOR, *tables, row, inf, inf_all, t11, t12)
+        assert floored == int(rv < 2.0 + FLOOR), rv
+        got = np.empty(k)
+        got[0::2], got[1::2] = t11[: k // 2], t12[: k // 2]
+        scale = np.maximum(1.0, np.abs(ref[n, :k]))
+        assert np.max(np.abs(got - ref[n, :k]) / scale) < 1e-13, rv
+
+
+@pytest.mark.parametrize("bad", [0.0, 1e-13, np.nan, "1e-9"])
+def test_bad_gap_floor_is_refused(bad):
+    with pytest.raises(ValueError, match=r"^min_gap"):
+        pc.pair_correction_table(np.array([2.5]), "ewald", "exact", 4.0, bad)
+    with pytest.raises(ValueError, match=r"^min_gap"):
+        pc.singular_table(np.array([2.5]), 4.0, bad)
+    with pytest.raises(ValueError, match=r"^min_gap"):
+        far_field_correction_into(2.5, 0, np.empty(22), bad)

@@ -209,6 +209,32 @@ def test_overlap_is_floored_and_counted():
     assert res.gaps.min() == pytest.approx(-0.1)
 
 
+@pytest.mark.parametrize("far", ["none", "ewald"])
+def test_larger_gap_floor_is_the_resistance_of_the_pair_moved_to_the_floor(far):
+    """``min_gap`` = f: a touching pair and an overlapping one (both closer than f) get the
+    matrix of the same pair moved apart along its line to gap f under the default floor;
+    both are counted, and the floored matrix differs from the default-floor one. Over the
+    far field both builds share one (M∞)⁻¹, so only the pair correction can differ."""
+    f = 2.0 ** -13  # dyadic: 3 + f is exact, so the moved pair is at gap f exactly
+    pos = np.array([[1.0, 1.0], [3.0, 1.0], [10.0, 10.0], [11.9, 10.0]])
+    moved = np.array([[1.0, 1.0], [3.0 + f, 1.0], [10.0, 10.0], [12.0 + f, 10.0]])
+    r_inf = None if far == "none" else np.eye(24)  # any background: the same in both builds
+    got = build_resistance(pos, BIG, 0.0, far, "exact", cutoff=4.0, r_inf=r_inf, min_gap=f)
+    ref = build_resistance(moved, BIG, 0.0, far, "exact", cutoff=4.0, r_inf=r_inf)
+    assert got.n_floored == 2 and ref.n_floored == 0
+    np.testing.assert_array_equal(got.matrix, ref.matrix)
+    default = build_resistance(pos, BIG, 0.0, far, "exact", cutoff=4.0, r_inf=r_inf)
+    assert default.n_floored == 2
+    # the squeeze entry X^A of the touching pair: ~1/(4 xi) at the floor, 1e-12 vs f
+    assert default.matrix[0, 0] > 1e3 * got.matrix[0, 0] > 1e3
+
+
+@pytest.mark.parametrize("bad", [0.0, 1e-13, -1.0, float("nan")])
+def test_bad_gap_floor_is_refused_before_any_work(bad):
+    with pytest.raises(ValueError, match=r"^min_gap \(gap floor \[a\]\)"):
+        build_resistance(np.array([[1.0, 1.0], [3.5, 1.0]]), BIG, 0.0, "none", "exact", min_gap=bad)
+
+
 def test_isolated_sphere_solve_gives_einstein_stresslet():
     box = LeesEdwardsBox(10.0, 10.0)
     res = build_resistance(np.array([[2.0, 3.0]]), box, 0.0, "none", "exact")

@@ -146,6 +146,42 @@ def test_python_api_equals_toml():
     assert s == Scene.from_dict(minimal())
 
 
+#: Scene hashes of the shipped scenes at main 5bce78e, before the scene had the fields
+#: effects.far_field.xi_cell_factor and effects.lubrication.min_gap: stored runs are keyed
+#: by them, so a new field's default must leave them as they were.
+SHIPPED_HASHES_BEFORE_THE_KNOB_FIELDS = {
+    "hard-sphere-n25": "b42a0142cdd3a3b720e41a0e54529ecdaeeba2c7e73adff0d28c5b689a3d46d0",
+    "ordered-n25": "878b1a96c0f017c0242c0928dfbebb62cd52637b477cfbb55f282d128e990909",
+    "paper-n25-12": "b8f3a52b4f9ff6278e34bd7298d34679d2340c5f99773b9a3e0188411054eab6",
+}
+
+
+@pytest.mark.parametrize("name", sorted(SHIPPED_HASHES_BEFORE_THE_KNOB_FIELDS))
+def test_splitting_and_gap_floor_defaults_leave_stored_hashes_unchanged(name):
+    """The defaults of xi_cell_factor and min_gap are left out of the canonical scene, so the
+    shipped scenes hash as before the fields existed; the default given explicitly is the
+    same scene (same hash); another value is in the canonical scene and changes the hash."""
+    path = SCENES / f"{name}.toml"
+    s = load_scene(path)
+    assert s.hash() == SHIPPED_HASHES_BEFORE_THE_KNOB_FIELDS[name]
+    eff = s.to_dict()["effects"]
+    assert "xi_cell_factor" not in eff["far_field"] and "min_gap" not in eff["lubrication"]
+    explicit = load_scene(path, {"effects.far_field.xi_cell_factor": 3.0,
+                                 "effects.lubrication.min_gap": 1e-12})
+    assert explicit == s and explicit.hash() == s.hash()
+    assert explicit.far_field.xi_cell_factor is None and explicit.lubrication.min_gap is None
+    assert s.lubrication.gap_floor == 1e-12 and s.far_field.splitting(10.0, 10.0) is None
+    for key, value in (("effects.far_field.xi_cell_factor", 1.5), ("effects.lubrication.min_gap", 1e-9)):
+        other = load_scene(path, {key: value})
+        assert other.hash() != s.hash()
+        table, field = key.split(".")[1:]
+        assert other.to_dict()["effects"][table][field] == value
+        assert Scene.from_dict(other.to_dict()) == other  # round trip keeps the value
+    assert load_scene(path, {"effects.lubrication.min_gap": 1e-9}).lubrication.gap_floor == 1e-9
+    ff = load_scene(path, {"effects.far_field.xi_cell_factor": 1.5}).far_field
+    assert ff.splitting(4.0, 9.0) == 1.5 / 6.0  # lambda = factor / sqrt(h_x h_y) [1/a]
+
+
 def test_hash_ignores_duration_name_and_equilibration_only():
     base = Scene.from_dict(minimal())
     assert base.replace(duration=5.0, name="other", equilibration=0.5).hash() == base.hash()
@@ -236,6 +272,25 @@ BAD = [
      r"effects\.lubrication\.cutoff: 6\.0 exceeds half the cell"),
     ("effects.far_field.kind", "pme", r"effects\.far_field\.kind: unknown value 'pme'"),
     ("effects.far_field.t_inv", 0.0, r"effects\.far_field\.t_inv: must be > 0"),
+    ("effects.far_field.xi_cell_factor", 0.1,
+     r"effects\.far_field\.xi_cell_factor: 0\.1 is below 0\.25: the real-space cutoff"),
+    ("effects.far_field.xi_cell_factor", 7.0,  # h = 10.3 a at N = 25, phi_a = 0.74
+     r"effects\.far_field\.xi_cell_factor: 7\.0 gives lambda = 0\.6795/a in this cell "
+     r"\(h = 10\.3 a\), above XI_MAX = 0\.6/a.*; use xi_cell_factor <= 6\.181 here"),
+    ("effects.far_field.xi_cell_factor", "3", r"effects\.far_field\.xi_cell_factor: expected a number"),
+    ("effects.far_field.xi_cell_factor", float("inf"),
+     r"effects\.far_field\.xi_cell_factor: expected a finite number"),
+    ("effects.far_field.xi", 3.0,
+     r"effects\.far_field\.xi: unknown key; allowed here: .*xi_cell_factor"),
+    ("effects.lubrication.min_gap", 0.0,
+     r"effects\.lubrication\.min_gap: 0\.0 is outside \[1e-12, cutoff - 2 = 2\)"),
+    ("effects.lubrication.min_gap", 1e-13,
+     r"effects\.lubrication\.min_gap: 1e-13 is outside \[1e-12, cutoff - 2 = 2\)"),
+    ("effects.lubrication.min_gap", 2.0,
+     r"effects\.lubrication\.min_gap: 2\.0 is outside \[1e-12, cutoff - 2 = 2\)"),
+    ("effects.lubrication.min_gap", True, r"effects\.lubrication\.min_gap: expected a number"),
+    ("effects.lubrication.min_gap", float("nan"),
+     r"effects\.lubrication\.min_gap: expected a finite number"),
     ("effects.electrostatic.tau", 0.0, r"effects\.electrostatic\.tau: must be > 0"),
     ("effects.electrostatic.tau", -47.6, r"effects\.electrostatic\.tau: must be > 0"),
     ("effects.overlap_repulsion.tau1", -1.0, r"effects\.overlap_repulsion\.tau1: must be > 0"),

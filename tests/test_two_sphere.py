@@ -20,6 +20,7 @@ Independent references used here (none is the code's own output):
 """
 
 import itertools
+import math
 from fractions import Fraction as F
 
 import numpy as np
@@ -125,6 +126,54 @@ def test_overlap_is_floored_and_counted_never_nan(form):
     assert n == 1 and all(np.isfinite(v) for v in d.values())
     _, n = resistance_scalars(2.5, form, return_floored=True)
     assert n == 0
+
+
+#: a dyadic gap floor [a]: r = 2 + FLOOR is exact in binary, so "evaluated at r = 2 + FLOOR"
+#: can be checked bitwise against the scalars at that distance under the default floor
+FLOOR = 2.0 ** -13
+
+
+@pytest.mark.parametrize("form", FORMS)
+def test_a_larger_gap_floor_is_the_two_sphere_value_at_2_plus_floor(form):
+    """``min_gap``: every r < 2 + min_gap (overlap, touching, closer than the floor) gives
+    bitwise the scalars evaluated directly at r = 2 + min_gap (under the default floor,
+    which that distance does not reach), and is counted; r at or beyond it is not floored
+    and keeps its own value."""
+    r = np.array([1.5, 2.0, 2.0 + MIN_GAP, 2.0 + 1e-6, 2.0 + 0.5 * FLOOR, 2.0 + FLOOR, 2.0 + 2 * FLOOR])
+    table, n_floored = scalar_table(r, form, return_floored=True, min_gap=FLOOR)
+    assert n_floored == 5
+    at_floor = scalar_table(np.array([2.0 + FLOOR]), form)[0]
+    for k in range(5):
+        np.testing.assert_array_equal(table[k], at_floor)
+    np.testing.assert_array_equal(table[5], at_floor)  # exactly at the floor: its own value
+    np.testing.assert_array_equal(table[6], scalar_table(np.array([2.0 + 2 * FLOOR]), form)[0])
+    _, n_default = scalar_table(r, form, return_floored=True)
+    assert n_default == 2  # under the default floor only the overlap and the contact
+    d, n = resistance_scalars(2.0, form, return_floored=True, min_gap=FLOOR)
+    assert n == 1 and d["XA11"] == at_floor[SCALAR_NAMES.index("XA11")]
+
+
+def test_gap_floor_caps_the_contact_resistance_at_the_published_leading_term():
+    """A touching pair (r = 2) floored at f has X^A_11 = 1/(4 f) + (9/40) ln(1/f) + O(1)
+    (Jeffrey & Onishi 1984: g1 = 2 l^2/(1 + l)^3, g2 = l(1 + 7l + l^2)/(5(1 + l)^3) at l = 1;
+    K&K normalisation; typed here, not read from the package): the squeeze resistance
+    the floor leaves is set by f alone, falling as 1/f from the default 1e-12 floor up."""
+    prev = math.inf
+    for f in (1e-12, 1e-9, 1e-6, 1e-4):
+        xa = resistance_scalars(2.0, "exact", min_gap=f)["XA11"]
+        singular = 0.25 / f + 9.0 / 40.0 * math.log(1.0 / f)
+        assert abs(xa - singular) < 1.5  # the O(1) remainder (F0 = 0.995, plus O(f ln f))
+        assert xa < prev
+        prev = xa
+
+
+@pytest.mark.parametrize("bad", [0.0, 1e-13, -1e-6, np.nan, np.inf, "1e-9", None, True])
+def test_bad_gap_floor_is_refused_naming_min_gap(bad):
+    with pytest.raises(ValueError, match=r"^min_gap \(gap floor \[a\]\) must be"):
+        scalar_table(np.array([2.5]), "exact", min_gap=bad)
+    with pytest.raises(ValueError, match=r"^min_gap"):
+        ts.check_min_gap(bad)
+    assert ts.check_min_gap(1e-9) == 1e-9 and ts.check_min_gap(MIN_GAP) == MIN_GAP
 
 
 @pytest.mark.parametrize("bad", [0.0, -1.0, np.nan, np.inf, [2.5, np.nan]])

@@ -40,7 +40,7 @@ from sdrepro.box import LeesEdwardsBox, lees_edwards_offset
 from sdrepro.hydro import ewald_sums
 
 __all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "self_block", "SCHEMES",
-           "XI_CELL_FACTOR", "XI_CELL_FACTOR_RANGE"]
+           "XI_CELL_FACTOR", "XI_CELL_FACTOR_MIN", "XI_MAX"]
 
 #: Image schemes: ``"ewald"`` converged to ``tol``; ``"paper"`` the paper's
 #: literal truncation of the real-space image domains (see :func:`mobility`).
@@ -53,13 +53,19 @@ Z_CELL_FACTOR = 100.0
 #: reciprocal work; a scene sets another with ``effects.far_field.xi_cell_factor``).
 XI_CELL_FACTOR = 3.0
 
-#: Accepted range of λ·sqrt(h_x h_y) for a scene (``sdrepro.scene.FarField``). Inside it
-#: the matrix is the default's to ``tol`` (measured: N = 25 at phi_a = 0.74, tol = 1e-10,
-#: largest entry difference 5e-11 at 6, 1e-12 at 0.25; tests/test_far_field.py). Above it
-#: the cutoffs of :func:`ewald_parameters` no longer hold ``tol`` (2e-10 at 8, 1.6e-9 at 12:
-#: the truncated terms carry powers of λ the estimate leaves out); below it the real-space
-#: cutoff s/λ (24 h at 0.25) makes a build >= 36x the default's (0.9 s at 0.1, N = 25).
-XI_CELL_FACTOR_RANGE = (0.25, 6.0)
+#: Smallest λ·sqrt(h_x h_y) a scene accepts (``sdrepro.scene.FarField.xi_cell_factor``):
+#: the real-space cutoff s/λ grows as 1/λ (24 h at 0.25), so a build costs >= 36x the
+#: default's below it (N = 25: 0.15 s at 0.25, 0.9 s at 0.1, against 4 ms at 3).
+XI_CELL_FACTOR_MIN = 0.25
+
+#: Largest splitting parameter λ [1/a] a scene accepts. The truncated terms carry powers of
+#: λ that the cutoffs of :func:`ewald_parameters` leave out, so the largest entry error
+#: grows as ~λ^4 at a given ``tol`` (measured, tol = 1e-10, square lattices at phi_a = 0.74,
+#: N = 9 to 64, against the default split: 3e-11 at λ = 0.55, 5e-11 at 0.58, 1.5e-10 at
+#: 0.73, 1.6e-9 at 1.16 [1/a]; tests/test_far_field.py). Up to it the matrix is the
+#: default's to ``tol``. (The default λ = 3/h itself exceeds it for h < 5 a, N <= 5 at
+#: phi_a = 0.74.)
+XI_MAX = 0.6
 
 #: Image range of the paper's scheme: cells that abut the computational cell
 #: "or abut those" (paper §2), i.e. |n_1|, |n_2| ≤ 2, and z images up to ±2.
@@ -226,7 +232,7 @@ def mobility(
             cutoffs (:func:`ewald_parameters`).
         xi: Ewald splitting parameter λ [1/a]; None = XI_CELL_FACTOR/sqrt(h_x h_y)
             (3/sqrt(h_x h_y)). The result does not depend on it to ``tol`` for
-            λ·sqrt(h_x h_y) in ``XI_CELL_FACTOR_RANGE`` (larger λ: see there).
+            λ <= ``XI_MAX`` (larger λ: see there).
         scheme: ``"ewald"`` (converged) or ``"paper"``: the paper's literal
             truncation, i.e. the real-space sum over exactly the image cells
             n1, n2 ∈ {−2…2} ("image domains that abut the computational

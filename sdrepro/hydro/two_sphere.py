@@ -85,6 +85,7 @@ import hashlib
 import io
 import json
 import math
+import numbers
 from pathlib import Path
 
 import numpy as np
@@ -124,12 +125,9 @@ def check_min_gap(min_gap) -> float:
     """``min_gap`` as a float, or ``ValueError``: a gap floor [a] must be finite and
     ``>= MIN_GAP`` (below it the pair's grand resistance is not tested SPD in double
     precision, and ``2 + min_gap`` stops resolving the gap near 4e-16)."""
-    if isinstance(min_gap, bool):
+    if isinstance(min_gap, bool) or not isinstance(min_gap, numbers.Real):
         raise ValueError(f"min_gap (gap floor [a]) must be a number; got {min_gap!r}")
-    try:
-        value = float(min_gap)
-    except (TypeError, ValueError):
-        raise ValueError(f"min_gap (gap floor [a]) must be a number; got {min_gap!r}") from None
+    value = float(min_gap)
     if not (math.isfinite(value) and value >= MIN_GAP):
         raise ValueError(f"min_gap (gap floor [a]) must be finite and >= MIN_GAP = {MIN_GAP:g}; "
                          f"got {min_gap!r}")
