@@ -76,8 +76,7 @@ def main(argv: list[str] | None = None) -> int:
                               f"({cfg.reference_histories} for the reference), perturbation "
                               f"{cfg.onset_perturbation:g} a; " if "onset_time" in present else
                               "onset_time not run (--full); ")
-                           + "floquet: lattice, 3 flow maps of one strain period",
-            "not scene fields": "; ".join(atlas.NOT_SCENE_FIELDS.values())}
+                           + "floquet: lattice, 3 flow maps of one strain period"}
     text = atlas.render_markdown(points, standard, meta)
     atomic_write_text((out / "atlas").with_suffix(".md"), text)  # results/accuracy/atlas.md
     if args.readme:

@@ -103,6 +103,33 @@ def test_knobs_are_scene_fields_with_three_values():
                               {"effects.lubrication.cutoff": 1.5})
 
 
+@pytest.mark.parametrize("name,key,values", [
+    ("ewald_splitting", ("far_field", "xi_cell_factor"), {"lambda h 1.5": 1.5, "lambda h 6": 6.0}),
+    ("gap_floor", ("lubrication", "min_gap"), {"1e-9 a": 1e-9, "1e-6 a": 1e-6, "1e-4 a": 1e-4}),
+])
+def test_splitting_and_gap_floor_knobs_set_their_scene_fields(name, key, values):
+    """The two knobs that once had no scene field: each non-base value reaches the scene's
+    canonical form (so its runs are their own, by hash); the base is the scene default, left
+    out, so its scene and hash are the other knobs' base run's; the reference leaves both at
+    the default (so the existing reference runs and points stay valid)."""
+    knob = next(k for k in atlas.KNOBS if k.name == name)
+    assert knob.scene_field == f"effects.{key[0]}.{key[1]}"
+    kw = dict(duration=1.0, name="x", sample_every=0.1)
+    for dis, rate in ((False, 10.0), (True, 20.0)):
+        base = Scene.from_dict(atlas.scene_for(atlas.BASE, rate, disordered=dis, **kw))
+        ref = Scene.from_dict(atlas.scene_for(atlas.REFERENCE, rate, disordered=dis, **kw))
+        assert key[1] not in ref.to_dict()["effects"][key[0]]
+        seen = {}
+        for kv in knob.values:
+            sc = Scene.from_dict(atlas.scene_for(kv, rate, disordered=dis, **kw))
+            if kv.base:
+                assert sc.hash() == base.hash()
+                continue
+            seen[kv.value] = sc.to_dict()["effects"][key[0]][key[1]]
+            assert sc.hash() != base.hash()
+        assert seen == values
+
+
 def test_config_rejects_bad_lengths(tmp_path):
     with pytest.raises(ValueError, match="ordered_t_e"):
         atlas.AtlasConfig(tmp_path, ordered_duration=1.0, ordered_t_e=2.0)

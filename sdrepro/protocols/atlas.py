@@ -1,7 +1,8 @@
 """The accuracy atlas (issue 17 items 1-2): error and cost of every numerical knob.
 
 For each knob of :data:`KNOBS` (integrator, T_inv, Ewald truncation tolerance, z-cell,
-lubrication form and cutoff) and each of its values, the atlas runs the observables of
+lubrication form and cutoff, Ewald splitting parameter, near-contact gap floor) and each
+of its values, the atlas runs the observables of
 :data:`OBSERVABLES` with the ``standard`` fidelity level of :mod:`sdrepro.runs` (the
 *base*) changed in that one knob, and compares each with the same observable at the
 *reference* setting (:data:`REFERENCE`: every knob at its most accurate value at once).
@@ -11,10 +12,17 @@ measured ``x``. Every knob's list holds the base value, so the base point (one r
 reused by the run store) appears on every knob.
 
 Knobs go through the scene (:mod:`sdrepro.scene`): each value is a set of dotted scene
-keys. Two knobs of the issue have no scene field and are not in the atlas
-(:data:`NOT_SCENE_FIELDS`): the Ewald splitting parameter (``far_field.mobility``'s
-``xi``, fixed at ``XI_CELL_FACTOR / sqrt(h_x h_y)``) and the near-contact gap floor
-(``two_sphere.MIN_GAP``, a module constant).
+keys. The Ewald splitting parameter is ``effects.far_field.xi_cell_factor`` (lambda h,
+lambda = xi_cell_factor / h [1/a]; base 3 = ``far_field.XI_CELL_FACTOR``): M_inf does not
+depend on it to the Ewald tolerance (an invariance), so its points measure what the
+tolerance leaves and the cost of moving work between the real and reciprocal sums. The
+near-contact gap floor is ``effects.lubrication.min_gap`` [a] (base 1e-12 =
+``two_sphere.MIN_GAP``): pairs closer than it are evaluated at r = 2 + min_gap; it acts
+only on runs whose gaps go below it (the disordered runs with overlap repulsion), not to
+be confused with the adaptive step control's ``engine.GAP_FLOOR``. Both bases are the
+scene defaults, left out of the canonical scene, so the base runs are the other knobs'
+base runs; the reference keeps them at the base too (there is no more accurate split,
+and a smaller floor than 1e-12 is refused).
 
 Observables (run lengths in :class:`AtlasConfig`, SD units: strain, a):
 
@@ -68,7 +76,7 @@ from sdrepro.scene import Scene
 from sdrepro.validation import VerdictTable, atomic_write_text, judge
 
 __all__ = ["KnobValue", "Knob", "AtlasConfig", "Point", "KNOBS", "REFERENCE", "BASE",
-           "OBSERVABLES", "NOT_SCENE_FIELDS", "apply_overrides", "scene_for", "point_spec",
+           "OBSERVABLES", "apply_overrides", "scene_for", "point_spec",
            "run_point", "run_atlas", "pareto_front", "plot_pareto", "numerics_verdicts",
            "choose_standard", "eta_statistical_error", "render_markdown", "update_readme",
            "POINT_KEYS", "DEFAULT_OBSERVABLES", "merged_points", "distinct_wall_s", "Measurement",
@@ -83,14 +91,6 @@ OBSERVABLES = ("eta_ordered", "eta_disordered", "onset_time", "growth_rate", "fl
 DEFAULT_OBSERVABLES = ("eta_ordered", "eta_disordered", "floquet")
 #: The keys every atlas point has (issue 17 item 1) and the extras it may carry.
 POINT_KEYS = ("knob", "value", "observable", "error", "reference", "wall_s", "steps")
-#: Knobs of issue 17 with no scene field: reported, not hacked in.
-NOT_SCENE_FIELDS = {
-    "ewald_splitting": "far_field.mobility's xi (Ewald splitting) is fixed at "
-                       "XI_CELL_FACTOR/sqrt(h_x h_y) in sdrepro/hydro/far_field.py; the scene has "
-                       "no field for it",
-    "gap_floor": "the near-contact gap floor is the module constant two_sphere.MIN_GAP (1e-12); "
-                 "the scene has no field for it",
-}
 
 _STD = rs.FIDELITY["standard"]
 _ORD_INT = dict(_STD.integrator_ordered)
@@ -195,6 +195,20 @@ KNOBS: tuple[Knob, ...] = (
         KnobValue("lub_cutoff", "2.5 a", **_both("effects.lubrication.cutoff", 2.5)),
         KnobValue("lub_cutoff", "5 a", **_both("effects.lubrication.cutoff", 5.0)),
     ), (KnobValue("lub_cutoff", "3 a", **_both("effects.lubrication.cutoff", 3.0)),)),
+    # lambda h: 0.5x and 2x the base (2x = 6 is lambda = 0.58/a at N = 25, inside the scene's
+    # XI_MAX = 0.6/a); 0.25x with --full
+    Knob("ewald_splitting", "effects.far_field.xi_cell_factor", (
+        _base("ewald_splitting", "lambda h 3"),
+        KnobValue("ewald_splitting", "lambda h 1.5", **_both("effects.far_field.xi_cell_factor", 1.5)),
+        KnobValue("ewald_splitting", "lambda h 6", **_both("effects.far_field.xi_cell_factor", 6.0)),
+    ), (KnobValue("ewald_splitting", "lambda h 0.75",
+                  **_both("effects.far_field.xi_cell_factor", 0.75)),)),
+    Knob("gap_floor", "effects.lubrication.min_gap", (
+        _base("gap_floor", "1e-12 a"),
+        KnobValue("gap_floor", "1e-9 a", **_both("effects.lubrication.min_gap", 1e-9)),
+        KnobValue("gap_floor", "1e-6 a", **_both("effects.lubrication.min_gap", 1e-6)),
+        KnobValue("gap_floor", "1e-4 a", **_both("effects.lubrication.min_gap", 1e-4)),
+    ), (KnobValue("gap_floor", "1e-3 a", **_both("effects.lubrication.min_gap", 1e-3)),)),
 )
 
 BASE = KnobValue("base", "standard", base=True)
