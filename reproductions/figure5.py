@@ -69,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     r0 = res[10.0].scene.cell_size / 5.0
     verdict_list = [v for v in evaluate_microstructure({15.0: tr15}, layer_spacing=r0, n_layers=5)
                     if v.claim_id.startswith("G4")]
-    k, ori = g4_orientation(tr15)       # the sample G4 judged (rules.toml g4_half_window)
+    k, half, ori = g4_orientation(tr15)   # the sample G4 judged (rules.toml g4_half_window)
     t_a = float(tr10.t[-1] - res[10.0].start_strain)
     t_b = float(tr15.t[k] - res[15.0].start_strain)
     meta = {"fidelity": args.fidelity, "runs_from": str(runs_from), "t_a": t_a, "t_b": t_b,

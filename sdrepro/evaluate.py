@@ -284,13 +284,14 @@ def g4_orientation(tr, half_window: float | None = None):
     orientations of ``tr`` (a :class:`Trajectory` with ``eta``) within ``half_window``
     strain units of its eta maximum (default ``[evaluators.g4_half_window]``).
 
-    Returns ``(k, orientation)``: the index of the eta maximum and the
+    Returns ``(k, half_window, orientation)``: the index of the eta maximum, the half
+    window used [strain] and the
     :func:`sdrepro.analysis.microstructure.orientation_histogram` of those samples.
     """
     half = float(_rule("g4_half_window")) if half_window is None else float(half_window)
     k = int(np.argmax(tr.eta))
     idx = tr.index_range(tr.t[k] - half, tr.t[k] + half)
-    return k, _micro.orientation_histogram(_micro.near_contact_angles(tr, idx))
+    return k, half, _micro.orientation_histogram(_micro.near_contact_angles(tr, idx))
 
 
 def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_layers: int,
@@ -361,7 +362,7 @@ def evaluate_microstructure(trajectories: Mapping, *, layer_spacing: float, n_la
                                 "(layer order parameter psi); intervals between ordered periods reported"))
     if 15.0 in trajectories and trajectories[15.0].eta is not None:
         tr = trajectories[15.0]
-        k, ori = g4_orientation(tr, g4_half_window)
+        k, _, ori = g4_orientation(tr, g4_half_window)
         p_max = float(_rule("g4_rayleigh_p"))
         p_iso = rayleigh_axial_p(ori.alignment, ori.n_pairs)
         out.append(judge("G4_clusters",

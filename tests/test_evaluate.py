@@ -471,10 +471,11 @@ def test_g4_sample_is_the_window_around_the_eta_maximum(micro_runs):
     from sdrepro.evaluate import g4_orientation
 
     tr = micro_runs[15.0]
-    k, ori = g4_orientation(tr, 1.0)                       # samples every strain unit
-    assert k == 89
+    k, half, ori = g4_orientation(tr, 1.0)                 # samples every strain unit
+    assert k == 89 and half == 1.0
     alone = micro.orientation_histogram(micro.near_contact_angles(tr, tr.index_range(88.0, 90.0)))
     assert ori.n_pairs == alone.n_pairs and np.array_equal(ori.counts, alone.counts)
-    _, wide = g4_orientation(tr, 5.0)
+    *_, wide = g4_orientation(tr, 5.0)
     assert wide.n_pairs > ori.n_pairs                       # more random samples join in
-    assert g4_orientation(tr)[1].n_pairs == g4_orientation(tr, load_rules()["evaluators"]["g4_half_window"].value)[1].n_pairs
+    rule = load_rules()["evaluators"]["g4_half_window"].value
+    assert g4_orientation(tr)[1] == rule and g4_orientation(tr)[2].n_pairs == g4_orientation(tr, rule)[2].n_pairs
