@@ -26,7 +26,7 @@ import numpy as np
 
 from sdrepro.analysis import doublets as doub
 from sdrepro.evaluate import evaluate_doublets_all_n
-from sdrepro.protocols import onset as po
+from sdrepro.protocols import histories, onset as po
 from sdrepro.validation import VerdictTable, load_claims, load_deviations
 
 
@@ -92,7 +92,7 @@ def main(argv: list[str] | None = None) -> int:
     if (ens := po.dispatch_histories(args, argv, __file__, starts)) is not None:
         return ens.exit_code
     clock, cfg, out = po.Clock(), po.config(args), po.output_dir(args)
-    runs = po.run_sizes(cfg, sizes, forced, cluster=po.cluster_of(args))
+    runs = po.run_sizes(cfg, sizes, forced, cluster=histories.internal_cluster(args))
     verdicts = evaluate_doublets_all_n({n: (sr.pair.t, sr.pair.delta_y) for n, sr in runs.items()},
                                        sizes=tuple(po.SIZE_START_RATE), claims=load_claims(),
                                        deviations=load_deviations())

@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from sdrepro.evaluate import evaluate_onset
-from sdrepro.protocols import onset as po
+from sdrepro.protocols import histories, onset as po
 from sdrepro.validation import VerdictTable, load_claims, load_deviations
 
 
@@ -57,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     if (ens := po.dispatch_histories(args, argv, __file__)) is not None:
         return ens.exit_code
     clock, cfg, out = po.Clock(), po.config(args), po.output_dir(args)
-    onset = po.run_onset(cfg, cluster=po.cluster_of(args))
+    onset = po.run_onset(cfg, cluster=histories.internal_cluster(args))
     start, runs, eta0 = onset.start, dict(onset.runs), onset.start.eta0
     which = args.o7 or ("both" if args.with_o7 else "none")
     o7r, o7_note = (po.run_o7(cfg, which), "") if which != "none" else po.stored_o7(cfg)

@@ -133,7 +133,9 @@ def test_independent_rates_run_first_as_tasks_and_the_serial_pass_reuses_them(tm
     po.run_onset(cfg, (12.0, 20.0), first_onset=True, cluster=spec)
     assert len(calls) == 1
     # no cluster: nothing is sent
-    assert po.run_independent(po._rate_task, [(cfg, 12.0)], None, "x") == []
+    from sdrepro.protocols.histories import run_independent
+
+    assert run_independent(po._rate_task, [(cfg, 12.0)], None, "x") == []
 
 
 def test_sizes_run_first_as_tasks(tmp_path, monkeypatch):

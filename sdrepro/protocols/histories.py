@@ -256,6 +256,20 @@ def internal_cluster(args):
     return ClusterSpec(scheduler=args.scheduler, workers=args.workers)
 
 
+def run_independent(fn: Callable, items: Sequence, cluster, desc: str) -> list:
+    """Run a protocol's independent runs ``fn(item)`` on ``cluster`` (a
+    :class:`sdrepro.ensemble.ClusterSpec` from :func:`internal_cluster`, issue 14 item 3)
+    before the protocol's own serial pass, which then finds every run in the store and
+    reuses it, so the results are the serial path's (same scenes, same run folders).
+    ``cluster`` None: nothing (the serial pass runs them); dask is imported only when a
+    cluster is given. ``fn`` must be a module-level function (dask pickles it by reference)."""
+    if cluster is None or not items:
+        return []
+    from sdrepro.ensemble import run_tasks  # noqa: PLC0415 - dask for clusters only
+
+    return run_tasks(fn, list(items), cluster=cluster, desc=desc)
+
+
 def _strip(argv: Sequence[str], names: Sequence[str]) -> list[str]:
     """``argv`` without the options ``names`` and their values (``--x v`` and ``--x=v``)."""
     out, skip = [], False

@@ -499,27 +499,17 @@ def _rate_task(item: tuple) -> dict:
     return {"rate": rate, "name": run.name, "length": float(run.traj.t[-1]), "wall_s": run.wall_s}
 
 
-def run_independent(fn: Callable, items: Sequence, cluster, desc: str) -> list:
-    """Run a protocol's independent runs ``fn(item)`` on ``cluster`` (a
-    :class:`sdrepro.ensemble.ClusterSpec`, issue 14 item 3) before the protocol's own
-    serial pass, which then finds every run in the store and reuses it, so the results are
-    the serial path's (same scenes, same run folders). ``cluster`` None: nothing (the serial
-    pass runs them); dask is imported only when a cluster is given."""
-    if cluster is None or not items:
-        return []
-    from sdrepro.ensemble import run_tasks  # noqa: PLC0415 - dask for clusters only
-
-    return run_tasks(fn, list(items), cluster=cluster, desc=desc)
-
-
 def run_onset(cfg: OnsetConfig, rates: Sequence[float] = ONSET_RATES, *,
               first_onset: bool = False, cluster=None) -> OnsetRuns:
     """Figure 6's protocol: the ordered 10 s^-1 start sheared at each rate; with
     ``first_onset`` stop after the first rate whose run shows an onset (figure 7).
 
     ``cluster`` (a :class:`sdrepro.ensemble.ClusterSpec`): the rates' runs, independent
-    of each other, run there first (:func:`run_independent`); not with ``first_onset``,
+    of each other, run there first (:func:`sdrepro.protocols.histories.run_independent`);
+    not with ``first_onset``,
     whose later rates may never be needed."""
+    from sdrepro.protocols.histories import run_independent
+
     start = ordered_start(cfg)
     if not first_onset:
         run_independent(_rate_task, [(cfg, float(g)) for g in rates], cluster,
@@ -860,7 +850,9 @@ def run_sizes(cfg: OnsetConfig, sizes: Sequence[int],
     :func:`highest_ordered_rate`, sheared at :data:`SIZE_RATE` until the onset is observed
     (N = 81, 100 from a :data:`SIZE_BASE_LENGTH` base at paper/standard); returns
     ``{N: SizeRun}``. ``cluster``: the sizes, independent of each other, run there first
-    (:func:`run_independent`)."""
+    (:func:`sdrepro.protocols.histories.run_independent`)."""
+    from sdrepro.protocols.histories import run_independent
+
     forced = dict(start_rates or {})
     rates0 = size_start_rates(cfg, sizes, forced)
     check_starts(cfg, rates0)
@@ -880,7 +872,7 @@ def parser(description: str, figure: str, internal_runs: str | None = None) -> a
     ``--out``, ``--lattice-start``, ``--quiet``, ``--no-plot``, and the ensemble options
     ``--histories``, ``--scheduler``, ``--workers`` (:func:`dispatch_histories`;
     ``internal_runs``: what ``--workers`` runs on a cluster with ``--histories 1``,
-    :func:`cluster_of`)."""
+    :func:`sdrepro.protocols.histories.internal_cluster`)."""
     p = argparse.ArgumentParser(description=description)
     p.add_argument("--fidelity", choices=FIDELITIES, default="standard")
     p.add_argument("--results", default=None,
@@ -925,14 +917,6 @@ def dispatch_histories(args, argv, script, starts: Callable[[OnsetConfig], Mappi
         cfg = config(args)
         check_starts(cfg, {25: 10.0} if starts is None else starts(cfg))
     return histories.dispatch_or_exit(args, argv, script, args.figure, onset_runs=True)
-
-
-def cluster_of(args):
-    """The cluster for a single history's independent runs (``--histories 1`` with
-    ``--workers`` / ``--scheduler``; :func:`sdrepro.protocols.histories.internal_cluster`)."""
-    from sdrepro.protocols import histories
-
-    return histories.internal_cluster(args)
 
 
 def output_dir(args) -> Path:

@@ -177,11 +177,9 @@ def run_system_size(spec: SystemSizeSpec, folder, n25_folder, *, progress: bool 
         sdrepro.runs.RunFailed: a run stopped; calling again resumes it.
     """
     folder = Path(folder)
-    if cluster is not None and len(spec.sizes) > 1 and not spec.stored_only:
-        from sdrepro.ensemble import run_tasks  # noqa: PLC0415 - dask for clusters only
-
-        run_tasks(_size_task, [(spec, n, folder, Path(n25_folder)) for n in spec.sizes],
-                  cluster=cluster, desc=f"{len(spec.sizes)} sizes", log=log)
+    if len(spec.sizes) > 1 and not spec.stored_only:
+        histories.run_independent(_size_task, [(spec, n, folder, Path(n25_folder)) for n in spec.sizes],
+                                  cluster, f"{len(spec.sizes)} sizes")
     rules = load_rules()["system_size"]
     repulsion_from = float(rules["repulsion_from"].value)
     lo, hi = (float(x) for x in rules["z4_start_rates"].value)
