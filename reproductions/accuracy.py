@@ -34,6 +34,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--knobs", default=None, help="comma-separated subset of the knobs "
                    "(default: all): " + ", ".join(k.name for k in atlas.KNOBS))
     p.add_argument("--readme", default=None, help="write the table into this README")
+    p.add_argument("--ensembles", default=None, help="results root holding the ensembles whose "
+                   "spreads set the standard's thresholds (ensemble/figure3, ensemble/figure6; "
+                   "default: --results)")
     args = p.parse_args(argv)
     out = Path(args.out).resolve() if args.out else figure_dir("accuracy", "standard", args.results)
     cfg = atlas.AtlasConfig.long(out) if args.full else atlas.AtlasConfig(out)
@@ -52,7 +55,8 @@ def main(argv: list[str] | None = None) -> int:
     table = atlas.numerics_verdicts(cfg)
     points = atlas.run_atlas(cfg, log=log)
     stat = atlas.eta_statistical_error(cfg)
-    standard = atlas.choose_standard(points, stat)
+    ens = atlas.ensemble_statistics(args.ensembles if args.ensembles else args.results)
+    standard = atlas.choose_standard(points, stat, ensemble=ens)
     atomic_write_text(out / "standard.json", json.dumps(standard, indent=1, default=str) + "\n")
     wall = time.time() - t0
     present = {p.observable for p in points}  # this invocation's and earlier ones' (atlas.json)

@@ -79,6 +79,64 @@ def test_choose_standard_picks_cheapest_passing():
     assert "**a = mid-good**" in text
 
 
+def _ensemble_store(root, etas, onsets):
+    """A results root with figure 3's ensemble eta-bar spread and figure 6's history onsets,
+    in the layout the ensemble runner writes (sdrepro.protocols.histories)."""
+    import json
+
+    from sdrepro.protocols import histories
+
+    d3 = histories.ensemble_dir("figure3", "standard", root)
+    d3.mkdir(parents=True)
+    (d3 / "verdicts.json").write_text(json.dumps({"verdicts": {}, "eta_bar": {"20": etas, "10": [4.2] * len(etas)}}))
+    d6 = histories.ensemble_dir("figure6", "standard", root)
+    for k, t in enumerate(onsets):
+        h = d6 / f"h{k:02d}"
+        h.mkdir(parents=True)
+        (h / "verdicts.json").write_text(json.dumps({"meta": {"onsets": {"12.0": 400.0, "20.0": t}}}))
+
+
+def test_ensemble_statistics_reads_the_spreads(tmp_path):
+    _ensemble_store(tmp_path, [19.0, 21.0, 20.0], [160.0, 118.0, 122.0, 120.0])
+    ens = atlas.ensemble_statistics(tmp_path)
+    # eta: std (ddof 1) of 19, 21, 20 is 1; mean 20
+    assert ens["eta"]["histories"] == 3 and ens["eta"]["rel_spread"] == pytest.approx(0.05)
+    # onset: history 0 (unperturbed) kept apart; 118, 122, 120: std 2, median 120
+    assert ens["onset"]["history0"] == 160.0 and ens["onset"]["histories"] == 3
+    assert ens["onset"]["rel_spread"] == pytest.approx(2.0 / 120.0)
+    assert atlas.ensemble_statistics(tmp_path / "none") == {"rate": 20.0, "fidelity": "standard"}
+
+
+def test_choose_standard_uses_ensemble_spreads_and_costs_judged_work_only(tmp_path):
+    _ensemble_store(tmp_path, [19.0, 21.0, 20.0], [160.0, 118.0, 122.0, 120.0])
+    ens = atlas.ensemble_statistics(tmp_path)
+    stat = {"rel_std_error_150": 0.5, "run_length": 9.0, "converged": False}  # ignored: ensemble wins
+    pts = []
+    for knob, value, errs, wall in [
+            # passes eta (< 5e-3) but misses the growth rate (>= 1.67e-3)
+            ("t_inv", "0.1", {"eta_ordered": 1e-3, "eta_disordered": 4e-3, "growth_rate": 0.1}, 2.0),
+            # passes all three
+            ("t_inv", "0.05", {"eta_ordered": 1e-3, "eta_disordered": 2e-3, "growth_rate": 1e-3}, 3.0),
+            # no growth-rate point: not judged a pass, whatever its eta errors
+            ("candidate", "c", {"eta_ordered": 1e-5, "eta_disordered": 1e-5}, 0.5)]:
+        for obs, err in errs.items():
+            pts.append({"knob": knob, "value": value, "observable": obs, "error": err,
+                        "wall_s": wall, "steps": 1, "reference_values": []})
+    pts.append({"knob": "t_inv", "value": "0.05", "observable": "floquet", "error": 0.0,
+                "wall_s": 100.0, "steps": 1, "reference_values": []})  # not judged: not costed
+    std = atlas.choose_standard(pts, stat, ensemble=ens,
+                                observables=("eta_ordered", "eta_disordered", "growth_rate", "floquet"))
+    assert std["thresholds"]["eta_disordered"] == pytest.approx(5e-3)
+    assert std["thresholds"]["growth_rate"] == pytest.approx(0.1 * 2.0 / 120.0)
+    assert "3 histories" in std["thresholds_source"]["eta"] and "perturbed" in std["thresholds_source"]["onset"]
+    rows = {(r["knob"], r["value"]): r for r in std["settings"]}
+    assert rows[("t_inv", "0.1")]["fails_on"] == ["growth_rate"]
+    assert rows[("candidate", "c")]["missing"] == ["growth_rate"] and not rows[("candidate", "c")]["passes"]
+    assert rows[("t_inv", "0.05")]["wall_s"] == pytest.approx(9.0)  # 3 judged points, floquet left out
+    assert std["cheapest"]["value"] == "0.05" and std["unjudged"] == ["floquet"]
+    assert "a tenth of the relative statistical error of eta-bar (5.00e-02" in atlas.render_markdown(pts, std)
+
+
 def test_update_readme_replaces_between_markers(tmp_path):
     readme = tmp_path / "README.md"
     readme.write_text("# x\n\nintro\n")

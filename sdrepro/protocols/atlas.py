@@ -69,6 +69,7 @@ from sdrepro import io as sio
 from sdrepro import runs as rs
 from sdrepro.analysis.timeseries import block_average_detail
 from sdrepro.ensemble import history_seeds
+from sdrepro.protocols import histories as hist
 from sdrepro.protocols import onset as on
 from sdrepro.protocols.accuracy import perturbed_lattice
 from sdrepro.protocols.sequential import SEED_HARD_SPHERE, SEED_SEQUENTIAL
@@ -78,7 +79,7 @@ from sdrepro.validation import VerdictTable, atomic_write_text, judge
 __all__ = ["KnobValue", "Knob", "AtlasConfig", "Point", "KNOBS", "REFERENCE", "BASE",
            "OBSERVABLES", "apply_overrides", "scene_for", "point_spec",
            "run_point", "run_atlas", "pareto_front", "plot_pareto", "numerics_verdicts",
-           "choose_standard", "eta_statistical_error", "render_markdown", "update_readme",
+           "choose_standard", "eta_statistical_error", "ensemble_statistics", "render_markdown", "update_readme",
            "POINT_KEYS", "DEFAULT_OBSERVABLES", "merged_points", "distinct_wall_s", "Measurement",
            "MEASURE", "FLOQUET_INTEGRATOR", "FLOQUET_REFERENCE", "dominant_knob"]
 
@@ -791,53 +792,133 @@ def eta_statistical_error(cfg: AtlasConfig, target: float = 150.0) -> dict:
             "wall_s": m.wall_s}
 
 
+#: The rate [1/s] whose spreads over histories set the standard's thresholds: the atlas's
+#: disordered observables' rate (eta_disordered, onset_time, growth_rate).
+STATISTICS_RATE = 20.0
+
+
+def ensemble_statistics(results=None, fidelity: str = "standard", rate: float = STATISTICS_RATE) -> dict:
+    """The spreads over the stored ensembles of issue 14 that set the standard's thresholds.
+
+    * ``eta``: figure 3's eta-bar at ``rate`` (the mean over the second half of a 150-strain
+      run, :mod:`sdrepro.protocols.sequential`) over its histories
+      (:func:`sdrepro.protocols.histories.stored_spread`): {values, histories, mean, std,
+      rel_spread = std / mean}. The histories are independent random starts, so their
+      spread is the statistical error of one history's eta-bar.
+    * ``onset``: figure 6's onset time [strain since the rate switch] at ``rate`` over the
+      histories that perturb the ordered start (history k >= 1, N(0, 1e-10 a), section 3.4);
+      history 0, the unperturbed start whose seed is round-off, is recorded (``history0``)
+      but left out of the spread, since its seed is of another size (docs/findings.md,
+      "Ensembles"): {values, histories, median, std, rel_spread = std / median}.
+
+    An entry is absent when fewer than two histories have it. ``results``: the results
+    root holding ``ensemble/`` (default :func:`sdrepro.paths.results_root`).
+    """
+    out: dict = {"rate": float(rate), "fidelity": fidelity}
+    spread = hist.stored_spread("figure3", fidelity, results)
+    vals = [float(v) for v in (spread or {}).get(float(rate), [])]
+    if len(vals) >= 2:
+        mean, std = float(np.mean(vals)), float(np.std(vals, ddof=1))
+        out["eta"] = {"values": vals, "histories": len(vals), "mean": mean, "std": std,
+                      "rel_spread": std / abs(mean),
+                      "source": str(hist.ensemble_dir("figure3", fidelity, results) / "verdicts.json")}
+    root = hist.ensemble_dir("figure6", fidelity, results)
+    onsets, h0 = [], None
+    for d in sorted(root.glob("h[0-9][0-9]")) if root.is_dir() else ():
+        path = d / "verdicts.json"
+        if not path.is_file():
+            continue
+        value = json.loads(path.read_text()).get("meta", {}).get("onsets", {}).get(str(float(rate)))
+        if value is None:
+            continue
+        if int(d.name[1:]) == 0:
+            h0 = float(value)
+        else:
+            onsets.append(float(value))
+    if len(onsets) >= 2:
+        med, std = float(np.median(onsets)), float(np.std(onsets, ddof=1))
+        out["onset"] = {"values": onsets, "histories": len(onsets), "median": med, "std": std,
+                        "rel_spread": std / abs(med), "history0": h0, "source": str(root)}
+    return out
+
+
 def choose_standard(points: Sequence, stat: Mapping, observables=("eta_ordered", "eta_disordered",
-                                                                   "onset_time", "growth_rate")) -> dict:
+                                                                   "onset_time", "growth_rate"),
+                    ensemble: Mapping | None = None) -> dict:
     """The rule of issue 17 item 2: the cheapest setting whose errors on (a)-(c) stay below a
     tenth of the statistical error of a 150-strain eta-bar (relative, for both eta
-    observables) and of the onset time's spread over the reference histories (relative to
-    its median, for the onset time and, by the same rule, the growth rate's).
+    observables) and of the onset time's spread over histories (relative to its median,
+    for the onset time and, by the same rule, the growth rate's).
 
-    Settings are the atlas's one-knob changes of the base; a setting passes when its points
-    on every observable have an error below its threshold; the cost is the summed wall
-    time of its points. Returns the thresholds, each setting's verdict and the choice per
-    knob (the cheapest passing value) and overall (the cheapest passing setting).
+    The statistical errors come from ``ensemble`` (:func:`ensemble_statistics`) where it
+    has them: the spread of figure 3's eta-bar at 20 1/s over its histories, and of the
+    onset time at 20 1/s over figure 6's perturbed histories. Without them, the eta error
+    is ``stat``'s block-average estimate (:func:`eta_statistical_error`) and the onset
+    spread that of the atlas's own reference histories (``onset_time`` points, ``--full``).
+    ``thresholds_source`` says which.
+
+    Settings are the atlas's one-knob changes of the base and the candidates; a setting
+    passes when its points on every judged observable (one with a threshold) exist and
+    have an error below the threshold; its cost is the summed wall time of its points on
+    the judged observables only, so that every setting is costed on the same work.
+    Returns the thresholds, each setting's verdict, and the choice per knob (the cheapest
+    passing value) and overall (the cheapest passing setting).
     """
     def get(p, k):
         return p[k] if isinstance(p, Mapping) else getattr(p, k)
 
+    ensemble = dict(ensemble or {})
     present = {get(p, "observable") for p in points}
     absent = [o for o in observables if o not in present]
     observables = tuple(o for o in observables if o in present)
-    thr = {"eta_ordered": 0.1 * stat["rel_std_error_150"],
-           "eta_disordered": 0.1 * stat["rel_std_error_150"]}
-    onset_refs = next((get(p, "reference_values") for p in points
-                       if get(p, "observable") == "onset_time"), None)
-    f = [x for x in (onset_refs or []) if x is not None]
-    if len(f) >= 2:
-        spread = float(np.std(f, ddof=1)) / abs(float(np.median(f)))
+    if "eta" in ensemble:
+        eta_rel, eta_src = ensemble["eta"]["rel_spread"], (
+            f"spread of figure 3's eta-bar at {ensemble['rate']:g} 1/s over "
+            f"{ensemble['eta']['histories']} histories")
+    else:
+        eta_rel, eta_src = stat["rel_std_error_150"], (
+            f"block-average estimate from a {stat['run_length']:g}-strain base run scaled to 150 "
+            f"strain ({'converged' if stat['converged'] else 'NOT converged'})")
+    thr = {"eta_ordered": 0.1 * eta_rel, "eta_disordered": 0.1 * eta_rel}
+    source = {"eta": f"{eta_rel:.2e}, {eta_src}"}
+    if "onset" in ensemble:
+        spread = ensemble["onset"]["rel_spread"]
+        source["onset"] = (f"spread of the onset time at {ensemble['rate']:g} 1/s over "
+                           f"{ensemble['onset']['histories']} perturbed histories of figure 6")
+    else:
+        onset_refs = next((get(p, "reference_values") for p in points
+                           if get(p, "observable") == "onset_time"), None)
+        f = [x for x in (onset_refs or []) if x is not None]
+        spread = float(np.std(f, ddof=1)) / abs(float(np.median(f))) if len(f) >= 2 else None
+        if spread is not None:
+            source["onset"] = f"spread of the atlas's {len(f)} reference onset histories"
+    if spread is not None:
+        source["onset"] = f"{spread:.2e}, {source['onset']}"
         thr["onset_time"] = 0.1 * spread
         # the growth rate, by the same rule: a tenth of the onset's relative spread
         thr["growth_rate"] = 0.1 * spread
+    judged = [o for o in observables if o in thr]
     settings: dict = {}
     for p in points:
         if get(p, "observable") not in observables:
             continue
         s = settings.setdefault((get(p, "knob"), get(p, "value")), {"wall_s": 0.0, "errors": {}})
-        s["wall_s"] += get(p, "wall_s")
+        if get(p, "observable") in judged:
+            s["wall_s"] += get(p, "wall_s")
         s["errors"][get(p, "observable")] = get(p, "error")
     rows = []
     for (knob, value), s in settings.items():
-        fails = [o for o in observables if o in thr and (s["errors"].get(o) is None
-                                                          or s["errors"][o] >= thr[o])]
-        missing = [o for o in observables if o in thr and o not in s["errors"]]
+        missing = [o for o in judged if o not in s["errors"]]
+        fails = [o for o in judged if o not in missing and (s["errors"][o] is None
+                                                            or s["errors"][o] >= thr[o])]
         rows.append({"knob": knob, "value": value, "wall_s": s["wall_s"], "errors": s["errors"],
-                     "passes": not fails and not missing, "fails_on": fails + missing})
+                     "passes": not fails and not missing, "fails_on": fails, "missing": missing})
     passing = sorted((r for r in rows if r["passes"]), key=lambda r: r["wall_s"])
     per_knob = {}
     for r in passing:
         per_knob.setdefault(r["knob"], r)
-    return {"thresholds": thr, "statistics": dict(stat), "settings": rows, "absent": absent,
+    return {"thresholds": thr, "thresholds_source": source, "statistics": dict(stat),
+            "ensemble": ensemble, "settings": rows, "absent": absent,
             "unjudged": [o for o in observables if o not in thr],
             "per_knob": per_knob, "cheapest": passing[0] if passing else None}
 
@@ -905,14 +986,11 @@ def render_markdown(points: Sequence, standard: Mapping | None = None, meta: Map
                           f"{o}: **{k}** ({r:.1f}x)" for o, (k, r) in dom.items()) + "."]
     if standard:
         thr = ", ".join(f"{o} < {v:.2e}" for o, v in standard["thresholds"].items())
-        st = standard["statistics"]
-        spread = ("and of the reference histories' relative onset spread"
-                  if "onset_time" in standard["thresholds"] else
-                  "no onset spread: the onset histories were not run")
-        lines += ["", f"Standard rule (issue 17 item 2): errors {thr} (a tenth of the relative "
-                      f"statistical error of a 150-strain eta-bar at 20 1/s, {st['rel_std_error_150']:.2e}, "
-                      f"from a {st['run_length']:g}-strain base run scaled by sqrt(T/150), block average "
-                      f"{'converged' if st['converged'] else 'NOT converged'}; {spread})."]
+        src = standard.get("thresholds_source", {})
+        onset_src = src.get("onset", "no onset spread: no onset histories")
+        lines += ["", f"Standard rule (issue 17 item 2): errors {thr}: a tenth of the relative "
+                      f"statistical error of eta-bar ({src.get('eta', 'n/a')}) and of the onset "
+                      f"time's relative spread ({onset_src})."]
         if standard.get("absent") or standard.get("unjudged"):
             lines.append(f"Not in this atlas: {', '.join(standard.get('absent', [])) or 'none'}; "
                          f"measured but without a threshold: "
