@@ -4,7 +4,9 @@ from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
+import numpy as np
 import pytest
 
 from sdrepro.protocols import atlas
@@ -238,3 +240,40 @@ def test_default_and_full_selection(tmp_path):
     assert {kv.knob for kv in atlas.selected_values(only, "floquet")} == {"t_inv"}
     with pytest.raises(ValueError, match="knobs"):
         atlas.AtlasConfig(tmp_path, knobs=("xi",))
+
+
+def _growth_run(rates, t_end=40.0):
+    """A synthetic run: a 5 x 5 lattice at phi_a = 0.74 whose in-layer pairs (0, 1) and
+    (2, 3) open in y as 1e-4 exp(rate t) (``rates`` = {pair's first index: rate}), every
+    other particle still, eta constant (no onset: the pre-onset pair rule)."""
+    from types import SimpleNamespace
+
+    from sdrepro.analysis.trajectory import Trajectory
+    from sdrepro.protocols.onset import RunData
+
+    h = 5 * math.sqrt(math.pi / 0.74)
+    t = np.round(np.arange(0.0, t_end + 1e-9, 0.1), 10)
+    base = np.array([[(c + 0.5) * h / 5, (r + 0.5) * h / 5] for r in range(5) for c in range(5)])
+    pos = np.repeat(base[None], t.size, axis=0)
+    for i, rate in rates.items():
+        pos[:, i + 1, 1] += 1e-4 * np.exp(rate * t)
+    traj = Trajectory.from_arrays(t, pos, (h, h), eta=np.full(t.size, 4.2))
+    run = RunData("synthetic", Path("."), traj, 0.0, 1.0, False)
+    return run, SimpleNamespace(wall_s=1.0, metadata={"steps": 7})
+
+
+def test_growth_rate_is_measured_on_the_reference_pair_and_window(tmp_path, monkeypatch):
+    """A setting whose own pair choice differs (pair (2, 3) opens faster in its run) is
+    measured on the reference's pair (0, 1) and window: its growth rate is that pair's
+    rate in its run, not the rate of the pair it would have chosen."""
+    runs = {"reference": _growth_run({0: 0.15, 2: 0.10}), "0.1": _growth_run({0: 0.12, 2: 0.2})}
+    monkeypatch.setattr(atlas, "ordered_state", lambda cfg: (tmp_path, 4.2))
+    monkeypatch.setattr(atlas, "_supercritical", lambda kv, cfg, *a: runs[kv.value])
+    cfg = atlas.AtlasConfig(tmp_path)
+    ref = atlas.measure_growth_rate(atlas.REFERENCE, cfg)
+    m = atlas.measure_growth_rate(_kv("0.1"), cfg)
+    assert ref.detail["pair"] == [0, 1] and m.detail["pair"] == [0, 1]
+    assert m.detail["own_fit"]["pair"] == [2, 3]
+    assert m.detail["window"] == ref.detail["window"]
+    assert ref.value == pytest.approx(0.15, rel=1e-6) and m.value == pytest.approx(0.12, rel=1e-6)
+    assert m.detail["own_fit"]["rate"] == pytest.approx(0.2, rel=1e-6)

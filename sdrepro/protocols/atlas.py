@@ -67,6 +67,7 @@ import numpy as np
 
 from sdrepro import io as sio
 from sdrepro import runs as rs
+from sdrepro.analysis.growth import fit_exponential
 from sdrepro.analysis.timeseries import block_average_detail
 from sdrepro.ensemble import history_seeds
 from sdrepro.protocols import histories as hist
@@ -174,8 +175,9 @@ KNOBS: tuple[Knob, ...] = (
         KnobValue("t_inv", "0.02", **_both("effects.far_field.t_inv", 0.02)),
         KnobValue("t_inv", "0.05", **_both("effects.far_field.t_inv", 0.05)),
         KnobValue("t_inv", "1", **_both("effects.far_field.t_inv", 1.0)),
-    ), (KnobValue("t_inv", "0.3", **_both("effects.far_field.t_inv", 0.3)),
-        KnobValue("t_inv", "0.01", **_both("effects.far_field.t_inv", 0.01)))),
+        # the reference's T_inv alone: the growth rate converges only there (findings)
+        KnobValue("t_inv", "0.01", **_both("effects.far_field.t_inv", 0.01)),
+    ), (KnobValue("t_inv", "0.3", **_both("effects.far_field.t_inv", 0.3)),)),
     Knob("ewald_tol", "effects.far_field.tol", (
         _base("ewald_tol", "1e-10"),
         KnobValue("ewald_tol", "1e-6", **_both("effects.far_field.tol", 1e-6)),
@@ -448,20 +450,57 @@ def measure_onset_time(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
     return Measurement(_median(onsets), onsets, wall, steps, {"eta0": eta0})
 
 
-def measure_growth_rate(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
-    """The Delta y_D growth rate [1/strain] in the linear regime: one history (the
-    ordered state plus a ``growth_perturbation`` displacement), ``growth_duration``
-    strain units at 20 1/s, the pre-onset pair of :func:`sdrepro.protocols.onset.pair_series`
-    fitted by :func:`sdrepro.protocols.onset.fit_growth` (deterministic: compared directly)."""
+def _growth_reference(cfg: AtlasConfig):
+    """The reference setting's growth-rate run, its followed pair (:func:`on.pair_series`)
+    and its fit (:func:`on.fit_growth`, None without a window): the pair and window every
+    setting's growth rate is measured on."""
     _, eta0 = ordered_state(cfg)
-    run, res = _supercritical(kv, cfg, SEED_SEQUENTIAL, cfg.growth_perturbation,
+    run, res = _supercritical(REFERENCE, cfg, SEED_SEQUENTIAL, cfg.growth_perturbation,
                               cfg.growth_duration, "growth")
     ps = on.pair_series(run, eta0)
-    fit = on.fit_growth(ps.t, ps.delta_y)
-    v = None if fit is None else float(fit.rate)
-    return Measurement(v, [v], res.wall_s, _steps(res),
-                       {} if fit is None else {"stderr": fit.stderr, "r2": fit.r2,
-                                               "window": [fit.t_start, fit.t_stop]})
+    return run, res, ps, on.fit_growth(ps.t, ps.delta_y)
+
+
+def measure_growth_rate(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
+    """The Delta y_D growth rate [1/strain] in the linear regime, on the reference's pair and
+    window: one history (the ordered state plus a ``growth_perturbation`` displacement,
+    the same for every setting), ``growth_duration`` strain units at 20 1/s; the pair
+    (i, j) that :func:`sdrepro.protocols.onset.pair_series` follows in the reference run,
+    tracked in this setting's run, fitted by :func:`sdrepro.analysis.growth.fit_exponential`
+    over the reference's fit window (:func:`sdrepro.protocols.onset.fit_growth`).
+
+    Deterministic, so compared directly; but only with the pair and the window held fixed:
+    each setting's own choice (its own onset, hence its own pair and window) made the
+    error a property of the choice (docs/findings.md, "Accuracy atlas": at T_inv 0.1 the
+    40-strain run shows no onset, so another pair was followed, a 11 % "error" that the
+    fixed pair and window resolve into T_inv's own convergence). The setting's free fit
+    is kept in ``detail``.
+    """
+    _, eta0 = ordered_state(cfg)
+    ref_run, ref_res, ref_ps, ref_fit = _growth_reference(cfg)
+    if kv is REFERENCE:
+        run, res = ref_run, ref_res
+    else:
+        run, res = _supercritical(kv, cfg, SEED_SEQUENTIAL, cfg.growth_perturbation,
+                                  cfg.growth_duration, "growth")
+    own = on.pair_series(run, eta0)
+    own_fit = on.fit_growth(own.t, own.delta_y)
+    detail = {"pair": [int(ref_ps.track.i), int(ref_ps.track.j)], "pair_rule": ref_ps.how,
+              "own_fit": None if own_fit is None else {
+                  "rate": own_fit.rate, "window": [own_fit.t_start, own_fit.t_stop],
+                  "pair": [int(own.track.i), int(own.track.j)], "pair_rule": own.how}}
+    v = None
+    if ref_fit is not None:
+        t, y = on.growth_series(on.pair_track(run, ref_ps.track.i, ref_ps.track.j))
+        detail["window"] = [ref_fit.t_start, ref_fit.t_stop]
+        try:
+            fit = fit_exponential(t, y, ref_fit.t_start, ref_fit.t_stop)
+        except ValueError as exc:  # the pair separated before the window's end
+            detail["no_fit"] = str(exc)
+        else:
+            v = float(fit.rate)
+            detail.update(stderr=fit.stderr, r2=fit.r2, n_points=fit.n_points)
+    return Measurement(v, [v], res.wall_s, _steps(res), detail)
 
 
 #: The Floquet exponent's integrator knob: AB4 at fixed dt (its finite-difference monodromy
@@ -521,6 +560,12 @@ class Point:
     values: list = field(default_factory=list)
     reference_values: list = field(default_factory=list)
     spec: str = ""
+    detail: dict = field(default_factory=dict)
+
+
+#: Observables whose measurement changed after points were stored: version 2 of the growth
+#: rate is measured on the reference's pair and window (:func:`measure_growth_rate`).
+MEASURE_VERSIONS = {"growth_rate": 2}
 
 
 def point_spec(kv: KnobValue, observable: str, cfg: AtlasConfig) -> str:
@@ -529,10 +574,12 @@ def point_spec(kv: KnobValue, observable: str, cfg: AtlasConfig) -> str:
     lengths = {k: v for k, v in asdict(cfg).items()
                if k not in ("out", "observables", "full", "knobs")}
     ref = FLOQUET_REFERENCE if observable == "floquet" else REFERENCE
-    blob = json.dumps({"ord": kv.overrides(False), "dis": kv.overrides(True),
-                       "obs": observable, "cfg": lengths, "ref": ref.overrides(False),
-                       "ref_dis": ref.overrides(True)},
-                      sort_keys=True, default=str)
+    spec = {"ord": kv.overrides(False), "dis": kv.overrides(True),
+            "obs": observable, "cfg": lengths, "ref": ref.overrides(False),
+            "ref_dis": ref.overrides(True)}
+    if observable in MEASURE_VERSIONS:  # a changed measurement recomputes its points (runs reused)
+        spec["version"] = MEASURE_VERSIONS[observable]
+    blob = json.dumps(spec, sort_keys=True, default=str)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
 
 
@@ -571,9 +618,9 @@ def run_point(kv: KnobValue, observable: str, cfg: AtlasConfig, reference: Measu
     ref = reference if reference is not None else measure(REFERENCE, cfg)
     m = measure(kv, cfg)
     pt = Point(kv.knob, kv.value, observable, _rel(m.value, ref.value), ref.value, float(m.wall_s),
-               int(m.steps), m.value, list(m.values), list(ref.values), spec)
+               int(m.steps), m.value, list(m.values), list(ref.values), spec, dict(m.detail))
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, json.dumps(asdict(pt), indent=1) + "\n")
+    atomic_write_text(path, json.dumps(asdict(pt), indent=1, default=float) + "\n")
     err = "n/a" if pt.error is None else f"{pt.error:.2e}"
     log(f"  {observable:15s} {kv.knob:11s} {kv.value:24s} error {err:>9s}  "
         f"{pt.wall_s:7.1f} s  {pt.steps} steps")
@@ -593,7 +640,8 @@ def selected_values(cfg: AtlasConfig, observable: str) -> list[KnobValue]:
                 continue
             out.append(kv)
     if cfg.knobs is None or "candidate" in cfg.knobs:
-        if cfg.full or observable in DEFAULT_OBSERVABLES:
+        # on the default observables; on every observable with --full or when asked for
+        if cfg.full or observable in DEFAULT_OBSERVABLES or cfg.knobs is not None:
             out.extend(CANDIDATES)
     return out
 

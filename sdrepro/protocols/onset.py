@@ -612,6 +612,12 @@ def choose_doublet(traj: Trajectory, onset):
     return best, "pre-onset pair", found
 
 
+def pair_track(run: RunData, i: int, j: int):
+    """The pair (i, j) of ``run`` followed as :func:`choose_doublet` follows its pair (the
+    rules' ``doublet_break_distance``)."""
+    return _doub.track_pair(run.traj, int(i), int(j), break_distance=rules().doublet_break_distance)
+
+
 def growth_series(track) -> tuple[np.ndarray, np.ndarray]:
     """``(t, Delta y_D)`` of a pair track without the samples where Delta y_D is exactly 0
     (an exactly aligned pair, e.g. at the unperturbed lattice start): log fits need y > 0."""
