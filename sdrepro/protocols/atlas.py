@@ -37,9 +37,9 @@ Observables (run lengths in :class:`AtlasConfig`, SD units: strain, a):
   of amplitude ``perturbation`` [a]: chaotic, so the median over the K histories is
   compared with the reference's median, and the reference's spread is recorded
   (``--full`` only: :data:`DEFAULT_OBSERVABLES`);
-* ``growth_rate`` — the Delta y_D growth rate (:func:`sdrepro.protocols.onset.fit_growth`
-  on :func:`~sdrepro.protocols.onset.pair_series`) of one short run from the ordered state
-  with a small perturbation, in the linear regime (deterministic: compared directly);
+* ``growth_rate`` — the Delta y_D growth rate of one short run from the ordered state with
+  a small perturbation, in the linear regime, on the pair and fit window that the
+  reference's run chooses (:func:`measure_growth_rate`; deterministic: compared directly);
 * ``floquet`` — the leading in-layer Floquet exponent of the sheared N = 25 square lattice
   at 20 1/s (:func:`sdrepro.floquet.lattice_floquet`, deterministic; its integrator knob
   is AB4's dt, :data:`FLOQUET_INTEGRATOR`, since a finite-difference monodromy needs a
@@ -232,6 +232,11 @@ CANDIDATES = (
                "integrator": dict(_ORD_INT, atol=1e-5)},
               {"effects.far_field.t_inv": 0.02, **_CUT5, "effects.far_field.tol": 1e-6,
                "integrator": dict(_DIS_INT, atol=1e-5)}),
+    # the growth rate passes the rule only at T_inv 0.01 (findings); the Ewald tolerance,
+    # which changes no observable at 1e-6, makes its ten-fold more far-field builds cheaper
+    KnobValue("candidate", "T_inv 0.01 + tol 1e-6",
+              {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-6},
+              {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-6}),
 )
 #: The reference: every knob at its most accurate value together (adaptive atol 1e-8,
 #: T_inv 0.01, Ewald tol 1e-12, z-cell 200 h, exact lubrication with cutoff 5 a: the scene
