@@ -5,7 +5,10 @@
   same 6N x 6N resistance (``floor6N``) and of the 3N x 3N kinematic block the step
   actually factorises (``floor3N``), measured in the same run; ``ratio_to_floor3N`` = best
   single step / floor3N, ``ratio20_to_floor3N`` = best mean of 20 consecutive steps / floor3N
-  (issue 17 item 3: target <= 2.5 at N = 25).
+  (issue 17 item 3: target <= 2.5 at N = 25). ``test_step_loop_full_sd``: the same steps as
+  ``Simulation.run`` takes them between its stops, in the compiled multi-step loop
+  (``ratio_loop20_to_floor3N``, ``ratio_loop100_to_floor3N``: best per-step mean of a 20- /
+  100-step call over floor3N, N = 25 and 100).
 * Lubrication only (no far field: sparse solve): N = 100, 400, 1000 at phi_a = 0.3 with
   the near-field forms (cutoff 2.1), overlap repulsion on. Floor: SuperLU of the same
   3N x 3N sparse kinematic block.
@@ -95,6 +98,40 @@ def test_step_full_sd(benchmark, n):
     benchmark.extra_info.update(floor6N_us=floor6, floor3N_us=floor3, step_us=step_us, step20_us=step20,
                                 ratio_to_floor6N=step_us / floor6, ratio_to_floor3N=step_us / floor3,
                                 ratio20_to_floor3N=step20 / floor3)
+
+
+@pytest.mark.parametrize("n", [25, 100])
+def test_step_loop_full_sd(benchmark, n):
+    """The steps of ``Simulation.run`` between its stops: the compiled AB4 loop
+    (``engine._ab4_loop_nb`` through ``Simulation._ab4_steps``, no run targets), per step,
+    beside the 3N x 3N dpotrf it makes every step (``floor3N``, measured in the same run,
+    before and after). ``loop20_us`` / ``loop100_us``: best per-step mean of a call of 20 /
+    100 steps; the pytest-benchmark stats are of one 20-step call."""
+    from sdrepro.engine import _SINGLE_STEP_STOPS
+
+    sim = Simulation(full_scene(n))
+    for _ in range(4):  # past the RK4 start-up
+        sim.step()
+    dt = sim.scene.integrator.dt
+    rvv = np.asfortranarray(sim.cache.kin_inf[1])
+
+    def loop(k):
+        def go():
+            new, _ = sim._ab4_steps(sim.state, dt, k, _SINGLE_STEP_STOPS)
+            assert new.step == sim.state.step + k
+            sim.state = new
+        return go
+
+    floor3 = _best_us(lambda: dpotrf(rvv, lower=1, clean=0))
+    big = n > 50
+    loop20 = _best_us(loop(20), number=1, repeat=10 if big else 40) / 20
+    loop100 = _best_us(loop(100), number=1, repeat=3 if big else 15) / 100
+    floor3 = min(floor3, _best_us(lambda: dpotrf(rvv, lower=1, clean=0)))
+    benchmark.pedantic(loop(20), rounds=10 if big else 30, iterations=1, warmup_rounds=1)
+    benchmark.extra_info.update(floor3N_us=floor3, loop20_us=loop20, loop100_us=loop100,
+                                ratio_loop20_to_floor3N=loop20 / floor3,
+                                ratio_loop100_to_floor3N=loop100 / floor3,
+                                loop20_call_min_per_step_us=benchmark.stats.stats.min * 1e6 / 20)
 
 
 @pytest.mark.parametrize("n", [100, 400, 1000])

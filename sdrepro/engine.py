@@ -49,7 +49,6 @@ from typing import Callable, Iterable
 
 import numpy as np
 from numba import njit
-from scipy.linalg.lapack import dpotrf as _dpotrf
 from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from sdrepro import integrate
@@ -57,6 +56,7 @@ from sdrepro import rheology
 from sdrepro.box import offset_nb, wrap_nb
 from sdrepro.forces import ForceResult, PairForceParams, interparticle_forces, pair_forces, pair_forces_kernel
 from sdrepro.hydro.pair_blocks import KK_TO_SD
+from sdrepro.hydro.lapack_nb import dpotrf_lower, dpotrs_lower
 from sdrepro.hydro.pair_correction import far_field_correction_table, kinematic_tables, pair_correction_table
 from sdrepro.hydro.system import (
     ResistanceError,
@@ -512,6 +512,107 @@ def _ab4_finish_nb(pos, v, p0, p1, p2, dt, hx, hy, t_new, U, x_new, wrapped):
 
 
 _AB4_C = tuple(float(c) for c in integrate.AB4_COEFFS)
+#: :func:`_ab4_loop_nb`'s stops for one step of :meth:`Simulation.step` (no run targets)
+_SINGLE_STEP_STOPS = np.array([math.inf, 0.0, 0.0, math.inf, 0.0, math.inf, math.inf, 0.0, math.inf])
+
+#: :func:`_ab4_loop_nb`'s status: it took ``max_steps`` steps
+LOOP_DONE = 0
+#: the run reached one of its targets (a sample, checkpoint or end strain: Python acts there)
+LOOP_TARGET = 1
+#: the far-field anchor is due for its T_inv refresh before the next step
+LOOP_ANCHOR = 2
+#: the next step would have to be shortened to land on the target (the composed path takes it)
+LOOP_SHORT = 3
+#: R_VV not SPD, or dpotrs failed, or non-finite velocities: the next step was not taken
+LOOP_NOT_SPD = -1
+#: the next step's positions are not finite (not taken)
+LOOP_NONFINITE = -2
+
+
+@njit(cache=True)
+def _reimage_nb(hist, x_new, wrapped):
+    """``History.shifted`` in place: U_x += y_wrapped - y_unwrapped in every stored derivative
+    (and U_y += 0, the same operations as adding the composed path's ``add`` array)."""
+    n = x_new.shape[0]
+    for d in range(hist.shape[0]):
+        for a in range(n):
+            hist[d, a, 0] = hist[d, a, 0] + (wrapped[a, 1] - x_new[a, 1])
+            hist[d, a, 1] = hist[d, a, 1] + 0.0
+
+
+@njit(cache=True)
+def _ab4_loop_nb(pos, hist, t, dt, max_steps, stops, counts, hx, hy, cutoff, fc, forces_on, rvv0, rhs0,
+                 rvv, rhs, forces, U, x_new, wrapped, min_gap, g, near, panels, far, edges, coef, fused,
+                 factors):
+    """Up to ``max_steps`` fast-path AB4 steps in one call (:meth:`Simulation.run`'s loop).
+
+    Each step is :meth:`Simulation._ab4_fast`'s: :func:`_kinematic_system_nb`, LAPACK
+    dpotrf/dpotrs on R_VV (``lapack_nb``, the routines of scipy's wrappers), the SPD check of
+    ``system.cholesky`` (info 0 and a finite last pivot), :func:`_ab4_finish_nb`, then the
+    history rotated (newest first) and re-imaged on a y-boundary crossing, so the trajectory
+    is bitwise that of one step at a time (tested). Before every step but the first it
+    stops if the far-field anchor is due (``t - far_strain >= far_thresh``, the rule of
+    :func:`_with_anchor`), and before every step if it would have to be shortened
+    (``target - t < cap_min``, the rule of :meth:`Simulation.step`). After each step it does
+    what :meth:`Simulation.run` does after one: the strain snaps to ``target`` within
+    ``tol``, and it stops where the run has work (a sample, checkpoint or the end).
+
+    Args:
+        pos: (N, 2) positions [a] (updated in place).
+        hist: (3, N, 2) AB4 history, newest first [gdot a] (updated in place).
+        t, dt: strain and step [strain].
+        stops: (9,) ``target, cap_min, tol, t_sample, sample_live, t_checkpoint, until,
+            far_strain, far_thresh`` (``sample_live`` 1.0 when the sample falls inside the run).
+        counts: (3,) int64, ``n_assemblies`` (= steps = evaluations), ``n_force_evals``,
+            ``n_floored`` added here.
+        the rest: :func:`_kinematic_system_nb`'s arguments and work arrays (N, 2) for
+            :func:`_ab4_finish_nb`; ``rhs`` holds the last solution.
+
+    Returns:
+        ``(steps, status, t)``: steps taken, why it stopped (``LOOP_*``), the new strain.
+    """
+    target, cap_min, tol = stops[0], stops[1], stops[2]
+    t_sample, sample_live, t_ck, until = stops[3], stops[4] != 0.0, stops[5], stops[6]
+    far_strain, far_thresh = stops[7], stops[8]
+    k = 0
+    while k < max_steps:
+        if k > 0 and t - far_strain >= far_thresh:
+            return k, LOOP_ANCHOR, t
+        if target - t < cap_min:
+            return k, LOOP_SHORT, t
+        _, _, n_floored = _kinematic_system_nb(pos, hx, hy, t, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs,
+                                               forces, min_gap, g, near, panels, far, edges, coef, fused,
+                                               factors)
+        info = dpotrf_lower(rvv)
+        if info != 0 or not math.isfinite(rvv[-1, -1]):
+            return k, LOOP_NOT_SPD, t
+        if dpotrs_lower(rvv, rhs) != 0:
+            return k, LOOP_NOT_SPD, t
+        t_new = t + dt
+        code = _ab4_finish_nb(pos, rhs, hist[0], hist[1], hist[2], dt, hx, hy, t_new, U, x_new, wrapped)
+        if code == -2:
+            return k, LOOP_NOT_SPD, t
+        if code == -1:
+            return k, LOOP_NONFINITE, t
+        for a in range(pos.shape[0]):
+            for c in range(2):
+                hist[2, a, c] = hist[1, a, c]
+                hist[1, a, c] = hist[0, a, c]
+                hist[0, a, c] = U[a, c]
+                pos[a, c] = wrapped[a, c]
+        if code == 1:
+            _reimage_nb(hist, x_new, wrapped)
+        counts[0] += 1
+        if forces_on:
+            counts[1] += 1
+        counts[2] += n_floored
+        k += 1
+        t = t_new
+        if abs(t - target) <= tol:
+            t = target
+        if (sample_live and t >= t_sample - tol) or t >= t_ck - tol or t >= until - tol:
+            return k, LOOP_TARGET, t
+    return k, LOOP_DONE, t
 
 
 
@@ -1117,58 +1218,85 @@ class Simulation:
                           and _fast_ab4_eligible(scene, self.integrator, len(self.state.positions), self.cache))
         self._work = None
 
-    def _ab4_fast(self, state: SDState, dt: float):
-        """One AB4 step past the start-up in four calls (the fast path of :meth:`step`).
+    #: most steps one call of the compiled loop takes (then Python looks in: Ctrl-C, callbacks)
+    loop_max_steps = 1000
 
-        The system of :func:`kinematics_ewald_exact`'s one-call branch, LAPACK dpotrf/dpotrs
-        on it, and :func:`_ab4_finish_nb` (velocities, the AB4 combination, the wrap): the
-        same operations in the same order as the composed path (``integrator.step`` calling
-        ``_evaluate``), so the trajectory is bitwise the same (tested), without its ~15
-        Python-level calls per step. Returns the new state, or None when R_VV is not SPD (the
-        composed path then raises its diagnosis).
+    def _ab4_fast(self, state: SDState, dt: float):
+        """One AB4 step past the start-up (the fast path of :meth:`step`): :meth:`_ab4_steps`
+        with one step and no run targets. Returns the new state, or None when R_VV is not SPD
+        or the velocities are not finite (the composed path then raises its diagnosis)."""
+        new, status = self._ab4_steps(state, dt, 1, _SINGLE_STEP_STOPS)
+        if new is None and status == LOOP_NONFINITE:
+            raise FloatingPointError(f"non-finite positions after the step at strain {state.strain}")
+        return new
+
+    def _ab4_steps(self, state: SDState, dt: float, max_steps: int, stops: np.ndarray):
+        """Up to ``max_steps`` AB4 steps past the start-up in one numba call (:func:`_ab4_loop_nb`).
+
+        Each step is the system of :func:`kinematics_ewald_exact`'s one-call branch, LAPACK
+        dpotrf/dpotrs on it (:mod:`sdrepro.hydro.lapack_nb`, the routines scipy's wrappers
+        call) and :func:`_ab4_finish_nb` (velocities, the AB4 combination, the wrap), with
+        the history rotated and re-imaged in place: the same operations in the same order as
+        the composed path (``integrator.step`` calling ``_evaluate``), so the trajectory is
+        bitwise the same (tested), without its ~15 Python-level calls per step. ``state``
+        carries the current far-field anchor; ``stops``: :func:`_ab4_loop_nb`'s. The counters
+        (steps, evaluations, assemblies, force evaluations, floored pairs) grow by what the
+        steps did. Returns ``(new state or None when no step was taken, status)``.
         """
         scene, cache = self.scene, self.cache
         r_inf = r_inf_for(scene, state, cache)
         params, box = cache.force_params, cache.box
-        pos = np.ascontiguousarray(state.positions, dtype=np.float64)
-        n = pos.shape[0]
+        n = len(state.positions)
         rvv0, rhs0 = _kin_inf(cache, r_inf, n)
         if self._work is None:  # work arrays and the constant arguments, made once
-            self._work = (np.empty((3 * n, 3 * n), order="F"), np.empty(3 * n), np.empty((n, 2)),
+            self._work = ((np.empty((3 * n, 3 * n), order="F"), np.empty(3 * n), np.empty((n, 2)),
+                           np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))),
                           params.kernel_constants,
                           (float(scene.lubrication.gap_floor),) + tuple(kinematic_tables()) + (KK_TO_SD,),
                           float(scene.lubrication.cutoff))
-        rvv, rhs, forces, fc, tables, cutoff = self._work
-        _, _, n_floored = _kinematic_system_nb(pos, box.hx, box.hy, float(state.strain), cutoff, fc,
-                                               params.active, rvv0, rhs0, rvv, rhs, forces, *tables)
-        c, info = _dpotrf(rvv, lower=1, clean=0, overwrite_a=1)
-        if info != 0 or not math.isfinite(c[-1, -1]):
-            return None
-        v, info = _dpotrs(c, rhs, lower=1)
-        if info != 0:
-            return None
-        cache.n_assemblies += 1
-        cache.n_floored += n_floored
-        if params.active:
-            cache.n_force_evals += 1
-        hist = state.history
-        p0, p1, p2 = hist.derivs[0], hist.derivs[1], hist.derivs[2]
-        U = np.empty((n, 2))
-        x_new = np.empty((n, 2))
-        wrapped = np.empty((n, 2))
-        t_new = state.strain + dt
-        code = _ab4_finish_nb(pos, v, p0, p1, p2, dt, box.hx, box.hy, float(t_new), U, x_new, wrapped)
-        if code == -2:  # non-finite velocities: the composed path raises its diagnosis
-            return None
-        if code == -1:
-            raise FloatingPointError(f"non-finite positions after the step at strain {state.strain}")
-        new_hist = History(dt, (U, p0, p1))
-        if code == 1:
-            add = np.zeros_like(x_new)
-            add[:, 0] = wrapped[:, 1] - x_new[:, 1]
-            new_hist = new_hist.shifted(add)
-        return _evolve(state, positions=wrapped, strain=t_new, step=state.step + 1, history=new_hist,
-                       dt=dt, dt_next=scene.integrator.dt, n_evals=state.n_evals + 1)
+        work, fc, tables, cutoff = self._work
+        pos = np.array(state.positions, dtype=np.float64)  # fresh: the loop writes them in place
+        hist = np.array(state.history.derivs[:3], dtype=np.float64)
+        counts = np.zeros(3, np.int64)
+        k, status, t = _ab4_loop_nb(pos, hist, float(state.strain), float(dt), int(max_steps), stops, counts,
+                                    box.hx, box.hy, cutoff, fc, params.active, rvv0, rhs0, *work, *tables)
+        if k == 0:
+            return None, status
+        cache.n_assemblies += int(counts[0])
+        cache.n_force_evals += int(counts[1])
+        cache.n_floored += int(counts[2])
+        new = _evolve(state, positions=pos, strain=float(t), step=state.step + k,
+                      history=History(dt, (hist[0], hist[1], hist[2])), dt=dt, dt_next=scene.integrator.dt,
+                      n_evals=state.n_evals + k)
+        return new, status
+
+    def _ab4_run(self, target: float, t_sample: float, t_checkpoint: float, until: float, tol: float) -> int:
+        """As many fast-path AB4 steps of :meth:`run` as come before its next stop, in compiled
+        calls of :meth:`_ab4_steps` (``loop_max_steps`` each); returns how many (0: none, the
+        caller takes :meth:`step`: a shortened step, the start-up, or a failing solve, which
+        raises its diagnosis there). The stops are :meth:`run`'s: the step that lands on
+        ``target`` (the strain snapped to it), a sample, checkpoint or the end; and the T_inv
+        refresh of the far-field anchor, made here between calls as :meth:`step` makes it."""
+        scene = self.scene
+        dt_scene = scene.integrator.dt
+        taken = 0
+        while True:
+            state = _with_anchor(scene, self.state)
+            dt = state.dt_next if math.isfinite(state.dt_next) else dt_scene
+            hist = state.history
+            if not (hist.dt == dt and len(hist.derivs) >= 3):
+                return taken
+            stops = np.array([target, dt * (1 - 1e-9), tol, t_sample, float(t_sample <= until + tol),
+                              t_checkpoint, until, state.far_strain, scene.far_field.t_inv * (1 - 1e-9)])
+            # after a step of another size the next one restarts AB4 (hist.dt != dt): one step
+            new, status = self._ab4_steps(state, dt, self.loop_max_steps if dt == dt_scene else 1, stops)
+            if new is None:
+                self.state = state
+                return taken
+            self.state = new
+            taken += new.step - state.step
+            if status != LOOP_DONE and status != LOOP_ANCHOR:
+                return taken
 
     # -- pieces -------------------------------------------------------------
 
@@ -1317,6 +1445,8 @@ class Simulation:
                 break
             targets = [until, _grid(state.next_sample * se), _grid(state.next_checkpoint * ce)]
             target = min(t for t in targets if t > state.strain + tol)
+            if f0 is None and self._fast_ab4 and self._ab4_run(target, targets[1], targets[2], until, tol):
+                continue  # the compiled loop took the steps up to the next stop
             new = self.step(dt_cap=target - state.strain, f0=f0)
             if abs(new.strain - target) <= tol:
                 self.state = replace(new, strain=float(target)) if new.strain != target else new
