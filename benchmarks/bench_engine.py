@@ -106,7 +106,8 @@ def test_step_loop_full_sd(benchmark, n):
     (``engine._ab4_loop_nb`` through ``Simulation._ab4_steps``, no run targets), per step,
     beside the 3N x 3N dpotrf it makes every step (``floor3N``, measured in the same run,
     before and after). ``loop20_us`` / ``loop100_us``: best per-step mean of a call of 20 /
-    100 steps; the pytest-benchmark stats are of one 20-step call."""
+    100 steps (each call from the same state after the start-up); the pytest-benchmark stats are
+    of one 20-step call."""
     from sdrepro.engine import _SINGLE_STEP_STOPS
 
     sim = Simulation(full_scene(n))
@@ -115,11 +116,12 @@ def test_step_loop_full_sd(benchmark, n):
     dt = sim.scene.integrator.dt
     rvv = np.asfortranarray(sim.cache.kin_inf[1])
 
-    def loop(k):
+    start = sim.state
+
+    def loop(k):  # the same k steps from the same state every call
         def go():
-            new, _ = sim._ab4_steps(sim.state, dt, k, _SINGLE_STEP_STOPS)
-            assert new.step == sim.state.step + k
-            sim.state = new
+            new, _ = sim._ab4_steps(start, dt, k, _SINGLE_STEP_STOPS)
+            assert new.step == start.step + k
         return go
 
     floor3 = _best_us(lambda: dpotrf(rvv, lower=1, clean=0))

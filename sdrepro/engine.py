@@ -37,6 +37,11 @@ Nothing a scene does not declare is computed: no M_inf without
 ``scene.far_field``, no pair search for forces without an active force term,
 no stresslets between samples (:class:`EngineCache` counts each).
 
+Between the stops of a run (samples, checkpoints, the end, far-field refreshes) the
+AB4 steps of a far field + exact lubrication scene are taken by one compiled loop
+(:func:`_ab4_loop_nb`, LAPACK through :mod:`sdrepro.hydro.lapack_nb`), bitwise the
+steps one at a time.
+
 The engine never prints or writes files: :class:`Simulation` reports through
 callbacks.
 """
@@ -1456,7 +1461,8 @@ class Simulation:
 
 
 def _fast_ab4_eligible(scene, integrator, n: int, cache: EngineCache) -> bool:
-    """Whether :meth:`Simulation.step` may take its AB4 fast path (``Simulation._ab4_fast``):
+    """Whether :meth:`Simulation.step` may take its AB4 fast path (``Simulation._ab4_fast``) and
+    :meth:`Simulation.run` its compiled loop (``Simulation._ab4_run``):
     AB4, Ewald far field with exact lubrication, 1 < N < CELL_MIN_N (the one-call system of
     :func:`kinematics_ewald_exact`) and the forces' range inside the pair cutoff."""
     lub = scene.lubrication

@@ -9,6 +9,7 @@
   counted exactly from the scheme.
 * A failing solve stops the loop before the step, and the composed path raises its diagnosis.
 """
+import os
 from dataclasses import replace
 
 import numpy as np
@@ -19,6 +20,12 @@ from sdrepro.engine import SDState, Simulation
 from sdrepro.hydro.lapack_nb import _factor_solve_nb, dpotrf_lower, dpotrs_lower
 from sdrepro.hydro.system import ResistanceError
 from sdrepro.scene import Electrostatic, FarField, Flow, Integrator, Lubrication, Particles, Scene
+
+#: the 300-step runs (four of them per test): a platform condition, not a guard of unlanded code:
+#: with NUMBA_DISABLE_JIT=1 (``make test-nojit``) a step of the pure-Python kernels takes ~2.5 s
+#: (N = 25, busy 2-core machine), ~40 min for these tests; ``make test`` (JIT on) always runs them
+jit_only = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"),
+                              reason="jit-only: ~40 min with NUMBA_DISABLE_JIT=1 (pure-Python kernels)")
 
 
 def test_numba_lapack_is_bitwise_scipys_lapack():
@@ -117,6 +124,7 @@ def _run(mode, sc, state, until=None, calls=None, checkpoints=None):
     return sim, rec
 
 
+@jit_only
 def test_loop_run_is_bitwise_the_run_stepped_one_step_at_a_time():
     sc = _scene()
     st0 = _straddling_state(sc)
@@ -157,6 +165,7 @@ def test_loop_run_is_bitwise_the_run_stepped_one_step_at_a_time():
     assert len(inside) >= 1, (crossings, calls[:5])
 
 
+@jit_only
 def test_loop_run_resumed_from_a_checkpoint_is_bitwise():
     sc = _scene()
     st0 = _straddling_state(sc)
@@ -175,10 +184,10 @@ def test_loop_run_resumed_from_a_checkpoint_is_bitwise():
 
 
 def test_a_failing_solve_stops_the_loop_and_the_composed_path_raises(monkeypatch):
-    """A far field that makes R_VV indefinite from the second anchor (strain 0.04) on: the loop
+    """A far field that makes R_VV indefinite from the second anchor (strain 0.01) on: the loop
     stops before the step, the composed path raises its diagnosis, ``sim.state`` is the last
     completed step."""
-    sc = _scene(duration=0.1)
+    sc = _scene(duration=0.1, t_inv=0.01)
     real = engine.far_field_resistance
 
     def broken(scene, positions, strain):
@@ -189,7 +198,7 @@ def test_a_failing_solve_stops_the_loop_and_the_composed_path_raises(monkeypatch
     sim = Simulation(sc)
     with pytest.raises(ResistanceError, match="not SPD"):
         sim.run()
-    assert sim.state.step == 40 and sim.state.strain == pytest.approx(0.04)
+    assert sim.state.step == 10 and sim.state.strain == pytest.approx(0.01)
 
 
 def test_loop_kernel_leaves_the_state_untouched_when_it_cannot_step():
