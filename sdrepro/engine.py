@@ -551,8 +551,8 @@ def _ab4_loop_nb(pos, hist, t, dt, max_steps, stops, counts, hx, hy, cutoff, fc,
                  factors):
     """Up to ``max_steps`` fast-path AB4 steps in one call (:meth:`Simulation.run`'s loop).
 
-    Each step is :meth:`Simulation._ab4_fast`'s: :func:`_kinematic_system_nb`, LAPACK
-    dpotrf/dpotrs on R_VV (``lapack_nb``, the routines of scipy's wrappers), the SPD check of
+    Each step (one step: :meth:`Simulation.step`'s fast path): :func:`_kinematic_system_nb`,
+    LAPACK dpotrf/dpotrs on R_VV (``lapack_nb``, the routines of scipy's wrappers), the SPD check of
     ``system.cholesky`` (info 0 and a finite last pivot), :func:`_ab4_finish_nb`, then the
     history rotated (newest first) and re-imaged on a y-boundary crossing, so the trajectory
     is bitwise that of one step at a time (tested). Before every step but the first it

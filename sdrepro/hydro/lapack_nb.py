@@ -119,7 +119,8 @@ def _dpotrs_lower_nb(c, b):
         m = c.shape[0]
         if (c.shape[1] != m or (m > 1 and c.strides[1] != 8 * m) or c.strides[0] != 8
                 or b.shape[0] != m or b.strides[0] != 8):
-            raise ValueError("dpotrs_lower: the factor must be square, Fortran-ordered float64 and b contiguous of its size")
+            raise ValueError("dpotrs_lower: the factor must be square, Fortran-ordered float64 "
+                             "and b contiguous of its size")
         uplo = np.empty(1, np.uint8)
         uplo[0] = 76  # "L"
         iw = np.empty(5, np.int32)  # n, nrhs, lda, ldb, info
