@@ -57,6 +57,7 @@ def main(argv: list[str] | None = None) -> int:
     stat = atlas.eta_statistical_error(cfg)
     ens = atlas.ensemble_statistics(args.ensembles if args.ensembles else args.results)
     standard = atlas.choose_standard(points, stat, ensemble=ens)
+    standard["eta_only"] = atlas.choose_standard(points, stat, atlas.ETA_OBSERVABLES, ens)["cheapest"]
     atomic_write_text(out / "standard.json", json.dumps(standard, indent=1, default=str) + "\n")
     wall = time.time() - t0
     present = {p.observable for p in points}  # this invocation's and earlier ones' (atlas.json)

@@ -137,6 +137,10 @@ def test_choose_standard_uses_ensemble_spreads_and_costs_judged_work_only(tmp_pa
     assert rows[("t_inv", "0.05")]["wall_s"] == pytest.approx(9.0)  # 3 judged points, floquet left out
     assert std["cheapest"]["value"] == "0.05" and std["unjudged"] == ["floquet"]
     assert "a tenth of the relative statistical error of eta-bar (5.00e-02" in atlas.render_markdown(pts, std)
+    # on the eta-bar observables alone the candidate without a growth point is judged, and cheapest
+    std["eta_only"] = atlas.choose_standard(pts, stat, atlas.ETA_OBSERVABLES, ens)["cheapest"]
+    assert std["eta_only"]["value"] == "c" and std["eta_only"]["wall_s"] == pytest.approx(1.0)
+    assert "alone (figure 3's claims): **candidate = c** (1.0 s)" in atlas.render_markdown(pts, std)
 
 
 def test_update_readme_replaces_between_markers(tmp_path):

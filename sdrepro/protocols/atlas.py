@@ -895,6 +895,11 @@ def ensemble_statistics(results=None, fidelity: str = "standard", rate: float = 
     return out
 
 
+#: The observables of figure 3's claims (V1-V8): the rule restricted to them picks the
+#: cheapest setting for the eta-bar figures alone (``standard.json``'s ``eta_only``).
+ETA_OBSERVABLES = ("eta_ordered", "eta_disordered")
+
+
 def choose_standard(points: Sequence, stat: Mapping, observables=("eta_ordered", "eta_disordered",
                                                                    "onset_time", "growth_rate"),
                     ensemble: Mapping | None = None) -> dict:
@@ -1051,6 +1056,10 @@ def render_markdown(points: Sequence, standard: Mapping | None = None, meta: Map
         c = standard["cheapest"]
         lines.append("Cheapest passing setting: " + ("none (no point passes every threshold)" if c is None
                      else f"**{c['knob']} = {c['value']}** ({c['wall_s']:.1f} s)") + ".")
+        if "eta_only" in standard:
+            e = standard["eta_only"]
+            lines.append("On the eta-bar observables alone (figure 3's claims): " + (
+                "none passes" if e is None else f"**{e['knob']} = {e['value']}** ({e['wall_s']:.1f} s)") + ".")
         if standard["per_knob"]:
             lines.append("Cheapest passing value per knob: " + "; ".join(
                 f"{k} = {r['value']} ({r['wall_s']:.1f} s)" for k, r in standard["per_knob"].items()) + ".")
