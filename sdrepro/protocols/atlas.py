@@ -458,12 +458,12 @@ def measure_onset_time(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
 def _growth_reference(cfg: AtlasConfig):
     """The reference setting's growth-rate run, its followed pair (:func:`on.pair_series`)
     and its fit (:func:`on.fit_growth`, None without a window): the pair and window every
-    setting's growth rate is measured on."""
+    setting's growth rate is measured on; and eta_0 of the ordered state (the onset rule's)."""
     _, eta0 = ordered_state(cfg)
     run, res = _supercritical(REFERENCE, cfg, SEED_SEQUENTIAL, cfg.growth_perturbation,
                               cfg.growth_duration, "growth")
     ps = on.pair_series(run, eta0)
-    return run, res, ps, on.fit_growth(ps.t, ps.delta_y)
+    return run, res, ps, on.fit_growth(ps.t, ps.delta_y), eta0
 
 
 def measure_growth_rate(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
@@ -481,8 +481,7 @@ def measure_growth_rate(kv: KnobValue, cfg: AtlasConfig) -> Measurement:
     fixed pair and window resolve into T_inv's own convergence). The setting's free fit
     is kept in ``detail``.
     """
-    _, eta0 = ordered_state(cfg)
-    ref_run, ref_res, ref_ps, ref_fit = _growth_reference(cfg)
+    ref_run, ref_res, ref_ps, ref_fit, eta0 = _growth_reference(cfg)
     if kv is REFERENCE:
         run, res = ref_run, ref_res
     else:
