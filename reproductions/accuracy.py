@@ -11,16 +11,24 @@ Exit status 1 when N1 or N2 misses.
 """
 from __future__ import annotations
 
-import argparse
-import json
-import sys
-import time
-from dataclasses import asdict
-from pathlib import Path
+import os
 
-from sdrepro.paths import figure_dir
-from sdrepro.protocols import atlas
-from sdrepro.validation import atomic_write_text
+# before numpy: small matrices, busy cores. Without it OpenBLAS threads the 6N x 6N far-field
+# inversion, which then costs ~50 ms instead of ~2 ms at N = 25 on a loaded 2-core machine,
+# and the atlas's wall times measure the thread contention (T_inv 0.01 most of all).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import sys  # noqa: E402
+import time  # noqa: E402
+from dataclasses import asdict  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from sdrepro.paths import figure_dir  # noqa: E402
+from sdrepro.protocols import atlas  # noqa: E402
+from sdrepro.validation import atomic_write_text  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

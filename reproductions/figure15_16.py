@@ -20,14 +20,19 @@ Writes ``figure15.png``, ``figure16.png``, ``figure16.csv`` (N, t, Delta y_D),
 """
 from __future__ import annotations
 
-import sys
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, busy cores
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from sdrepro.analysis import doublets as doub
-from sdrepro.evaluate import evaluate_doublets_all_n
-from sdrepro.protocols import histories, onset as po
-from sdrepro.validation import VerdictTable, load_claims, load_deviations
+import sys  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sdrepro.analysis import doublets as doub  # noqa: E402
+from sdrepro.evaluate import evaluate_doublets_all_n  # noqa: E402
+from sdrepro.protocols import histories, onset as po  # noqa: E402
+from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noqa: E402
 
 
 def snapshot(sr: po.SizeRun):

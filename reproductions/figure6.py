@@ -15,13 +15,18 @@ Writes ``figure6.png``, ``figure6.csv`` (rate, t, eta), ``onsets.csv`` and
 """
 from __future__ import annotations
 
-import sys
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, busy cores
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from sdrepro.evaluate import evaluate_onset
-from sdrepro.protocols import histories, onset as po
-from sdrepro.validation import VerdictTable, load_claims, load_deviations
+import sys  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sdrepro.evaluate import evaluate_onset  # noqa: E402
+from sdrepro.protocols import histories, onset as po  # noqa: E402
+from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noqa: E402
 
 
 def plot(runs: po.OnsetRuns, out, fidelity: str) -> None:

@@ -19,11 +19,16 @@ Writes ``figure7.png``, ``figure7.csv`` (panel, t, particle, x, y, in_doublet) a
 """
 from __future__ import annotations
 
-import sys
+import os
 
-from sdrepro.evaluate import evaluate_doublet_rotation
-from sdrepro.protocols import onset as po
-from sdrepro.validation import VerdictTable, load_claims, load_deviations
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, busy cores
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import sys  # noqa: E402
+
+from sdrepro.evaluate import evaluate_doublet_rotation  # noqa: E402
+from sdrepro.protocols import onset as po  # noqa: E402
+from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noqa: E402
 
 
 def plot(rot: po.RotationRun, where: str, out, fidelity: str) -> None:

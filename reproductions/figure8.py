@@ -19,13 +19,18 @@ Delta y_D), ``growth_rates.csv`` and ``verdicts.json`` under ``<results>/figure8
 """
 from __future__ import annotations
 
-import sys
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, busy cores
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from sdrepro.evaluate import evaluate_growth
-from sdrepro.protocols import onset as po
-from sdrepro.validation import VerdictTable, load_claims, load_deviations
+import sys  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sdrepro.evaluate import evaluate_growth  # noqa: E402
+from sdrepro.protocols import onset as po  # noqa: E402
+from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noqa: E402
 
 RATES = po.GROWTH_RATES
 

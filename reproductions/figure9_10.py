@@ -19,14 +19,19 @@ amplitude per window) and ``verdicts.json`` under ``<results>/figure9[-<fidelity
 """
 from __future__ import annotations
 
-import sys
+import os
 
-import numpy as np
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, busy cores
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from sdrepro.analysis import fourier as four
-from sdrepro.evaluate import evaluate_fourier
-from sdrepro.protocols import onset as po
-from sdrepro.validation import VerdictTable, load_claims, load_deviations
+import sys  # noqa: E402
+
+import numpy as np  # noqa: E402
+
+from sdrepro.analysis import fourier as four  # noqa: E402
+from sdrepro.evaluate import evaluate_fourier  # noqa: E402
+from sdrepro.protocols import onset as po  # noqa: E402
+from sdrepro.validation import VerdictTable, load_claims, load_deviations  # noqa: E402
 
 
 def plot(fr: po.FourierRun, sp, out, fidelity: str) -> None:

@@ -32,6 +32,7 @@ import os
 import sys
 
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from sdrepro.analysis.stability_plots import plot_floquet  # noqa: E402
 from sdrepro.cli_stability import dumps  # noqa: E402

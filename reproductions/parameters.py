@@ -13,16 +13,21 @@ status 1 when a claim misses.
 """
 from __future__ import annotations
 
-import argparse
-import math
-import sys
-from pathlib import Path
+import os
 
-from sdrepro import runs as rs
-from sdrepro.parameters import TABLE1, paper_values
-from sdrepro.paths import figure_dir
-from sdrepro.scene import Scene
-from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations, load_rules
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, busy cores
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import math  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from sdrepro import runs as rs  # noqa: E402
+from sdrepro.parameters import TABLE1, paper_values  # noqa: E402
+from sdrepro.paths import figure_dir  # noqa: E402
+from sdrepro.scene import Scene  # noqa: E402
+from sdrepro.validation import VerdictTable, judge, load_claims, load_deviations, load_rules  # noqa: E402
 
 
 def verdicts() -> VerdictTable:

@@ -21,16 +21,21 @@ this script only wires them together.
 """
 from __future__ import annotations
 
-import argparse
-import sys
-from pathlib import Path
+import os
 
-from sdrepro import stability as st
-from sdrepro.analysis import stability_plots as plots
-from sdrepro.cli_stability import dumps
-from sdrepro.evaluate_stability import stability_verdicts
-from sdrepro.paths import figure_dir
-from sdrepro.validation import atomic_write_text
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")  # before numpy: small matrices, busy cores
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+import argparse  # noqa: E402
+import sys  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from sdrepro import stability as st  # noqa: E402
+from sdrepro.analysis import stability_plots as plots  # noqa: E402
+from sdrepro.cli_stability import dumps  # noqa: E402
+from sdrepro.evaluate_stability import stability_verdicts  # noqa: E402
+from sdrepro.paths import figure_dir  # noqa: E402
+from sdrepro.validation import atomic_write_text  # noqa: E402
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -72,3 +72,33 @@ def test_one_blas_thread_unless_the_user_says_otherwise(given, expected):
 def test_python_dash_m_exits_with_the_commands_code():
     proc = subprocess.run([sys.executable, "-m", "sdrepro", "nope"], capture_output=True, text=True)
     assert proc.returncode == 2 and "unknown command 'nope'" in proc.stderr
+
+
+def test_every_reproduction_script_sets_one_blas_thread_before_numpy():
+    """Each script under reproductions/ defaults OPENBLAS_NUM_THREADS and OMP_NUM_THREADS to 1
+    before it imports anything outside the standard library (numpy reads them once, when it
+    loads OpenBLAS). A script without
+    them let OpenBLAS thread the far-field inversion, whose cost at N = 25 on a busy 2-core
+    machine then grew ~25-fold and set the accuracy atlas's T_inv = 0.01 wall times."""
+    import ast
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "reproductions"
+    scripts = sorted(root.glob("*.py"))
+    assert len(scripts) >= 10
+    for path in scripts:
+        body = ast.parse(path.read_text()).body
+        seen, before_other_imports = set(), True
+        for node in body:
+            if isinstance(node, (ast.Import, ast.ImportFrom)):
+                names = ({a.name for a in node.names} if isinstance(node, ast.Import)
+                         else {node.module})
+                if not all(n.split(".")[0] in sys.stdlib_module_names for n in names):
+                    before_other_imports = False
+            elif (before_other_imports and isinstance(node, ast.Expr)
+                  and isinstance(node.value, ast.Call)
+                  and ast.unparse(node.value.func) == "os.environ.setdefault"):
+                key, value = (ast.literal_eval(a) for a in node.value.args)
+                if value == "1":
+                    seen.add(key)
+        assert seen == {"OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS"}, (path.name, seen)
