@@ -33,8 +33,10 @@ script, :data:`FIDELITY`:
   Adams-Bashforth with dt = 1e-3 for ordered runs and dt = 7.8125e-6 for
   disordered ones, T_inv = 0.1, T_s = 500 ordered and 150 disordered.
 * ``standard`` — the same physics and durations with the adaptive integrator
-  (:mod:`sdrepro.integrate`, Bogacki-Shampine 3(2) with gap control).
-* ``quick`` — the adaptive integrator on fewer rates (each script picks its
+  (:mod:`sdrepro.integrate`, Bogacki-Shampine 3(2) with gap control); its disordered runs
+  rebuild the far field every 0.01 strain (Ewald tolerance 1e-6), the setting the accuracy
+  atlas chose (:data:`STANDARD_DISORDERED_FAR_FIELD`).
+* ``quick`` — the standard numerics on fewer rates (each script picks its
   subset through :attr:`Fidelity.quick`) and short runs (T_s = 30 ordered,
   20 disordered), for CI and a first look.
 
@@ -136,6 +138,8 @@ class Fidelity:
         quick: True when scripts should run their reduced rate sets.
         checkpoint_every: strain between checkpoints [strain].
         sample_every: strain between samples [strain].
+        far_field_disordered: ``[effects.far_field]`` entries that disordered runs set on top
+            of ``t_inv`` (e.g. ``{"t_inv": 0.01, "tol": 1e-6}``); empty: none.
     """
 
     name: str
@@ -147,6 +151,14 @@ class Fidelity:
     quick: bool = False
     checkpoint_every: float = 10.0
     sample_every: float = 0.1
+    far_field_disordered: Mapping[str, Any] = field(default_factory=dict)
+
+    def far_field(self, disordered: bool) -> dict[str, Any]:
+        """The ``[effects.far_field]`` entries of a run in the given regime (kind aside)."""
+        out: dict[str, Any] = {"t_inv": self.t_inv}
+        if disordered:
+            out.update(self.far_field_disordered)
+        return out
 
     def duration(self, disordered: bool) -> float:
         """T_s [strain] of a run in the given regime."""
@@ -157,7 +169,7 @@ class Fidelity:
         out: dict[str, Any] = {f"integrator.{k}": v for k, v in
                                (self.integrator_disordered if disordered
                                 else self.integrator_ordered).items()}
-        out["effects.far_field.t_inv"] = self.t_inv
+        out.update({f"effects.far_field.{k}": v for k, v in self.far_field(disordered).items()})
         out["duration"] = self.duration(disordered)
         out["checkpoint_every"] = self.checkpoint_every
         out["sample_every"] = self.sample_every
@@ -168,15 +180,27 @@ _ADAPTIVE = {"name": "adaptive", "dt": 1e-4, "dt_min": 1e-9, "dt_max": 1e-2,
              "gap_fraction": 0.1, "atol": 1e-6}
 _ADAPTIVE_DISORDERED = dict(_ADAPTIVE, dt_max=1e-3)
 
+#: The far field of the standard level's disordered runs, chosen from the accuracy atlas
+#: (issue 17 item 2; docs/findings.md, "Accuracy atlas"): at the paper's T_inv = 0.1 the
+#: Delta y_D growth rate at 20 1/s is 18 % low against T_inv -> 0 and the disordered eta-bar
+#: 8.3e-3 off, both above a tenth of their spreads over histories (2.3e-3, 4.5e-3); at
+#: T_inv = 0.01 they are 2.1e-3 and 1.1e-3 off. The Ewald tolerance 1e-6 changes no
+#: observable beyond 4e-5 (atlas) and makes the ten-fold rebuilds cheaper. Ordered runs keep
+#: T_inv = 0.1: their eta-bar is 1.2e-3 off there (the lubrication cutoff's), and T_inv = 0.01
+#: would cost their 500-strain runs 2.6x (a steady 30-strain run at 10 1/s, side by side).
+STANDARD_DISORDERED_FAR_FIELD: dict[str, Any] = {"t_inv": 0.01, "tol": 1e-6}
+
 #: The fidelity levels (module docstring). ``paper`` follows section 3's
 #: opening paragraph: AB4, dt = 1e-3 ordered / 7.8125e-6 disordered,
 #: T_inv = 0.1, T_s = 500 ordered / 150 disordered.
 FIDELITY: dict[str, Fidelity] = {
     "paper": Fidelity("paper", {"name": "ab4", "dt": 1e-3},
                       {"name": "ab4", "dt": 7.8125e-6}),
-    "standard": Fidelity("standard", _ADAPTIVE, _ADAPTIVE_DISORDERED),
+    "standard": Fidelity("standard", _ADAPTIVE, _ADAPTIVE_DISORDERED,
+                         far_field_disordered=STANDARD_DISORDERED_FAR_FIELD),
     "quick": Fidelity("quick", _ADAPTIVE, _ADAPTIVE_DISORDERED, duration_ordered=30.0,
-                      duration_disordered=20.0, quick=True, checkpoint_every=5.0),
+                      duration_disordered=20.0, quick=True, checkpoint_every=5.0,
+                      far_field_disordered=STANDARD_DISORDERED_FAR_FIELD),
 }
 FIDELITY_NAMES = tuple(FIDELITY)
 
@@ -251,7 +275,7 @@ def paper_scene(shear_rate: float, fidelity="standard", *, n: int = 25, init: st
     flow = {"gdot_star": "inf"} if shear_rate == math.inf else {"shear_rate": float(shear_rate)}
     effects: dict[str, Any] = {
         "stresslets": True,
-        "far_field": {"kind": "ewald", "t_inv": fid.t_inv},
+        "far_field": {"kind": "ewald", **fid.far_field(dis)},
         "lubrication": {"form": "exact", "cutoff": 4.0},
     }
     if shear_rate != math.inf:

@@ -281,3 +281,43 @@ def test_growth_rate_is_measured_on_the_reference_pair_and_window(tmp_path, monk
     assert m.detail["window"] == ref.detail["window"]
     assert ref.value == pytest.approx(0.15, rel=1e-6) and m.value == pytest.approx(0.12, rel=1e-6)
     assert m.detail["own_fit"]["rate"] == pytest.approx(0.2, rel=1e-6)
+
+
+def test_the_standard_levels_setting_is_judged_by_the_atlas(tmp_path):
+    """``choose_standard`` reports the row of the candidate ``FIDELITY["standard"]`` adopted,
+    pass or fail, and the table says which; the candidate sets exactly the standard's
+    disordered far field and nothing in the ordered regime."""
+    from sdrepro import runs as rs
+
+    a = atlas.ADOPTED
+    assert a.knob == "candidate" and a.overrides(False) == {}
+    assert a.overrides(True) == {f"effects.far_field.{k}": v
+                                 for k, v in rs.FIDELITY["standard"].far_field_disordered.items()}
+    stat = {"rel_std_error_150": 0.05, "run_length": 150.0, "converged": True}
+    for err, verdict in [(1e-3, "passes (2.0 s)"), (1e-2, "fails on eta_disordered (2.0 s)")]:
+        pts = [{"knob": a.knob, "value": a.value, "observable": o, "error": e, "wall_s": 1.0,
+                "steps": 1, "reference_values": []}
+               for o, e in (("eta_ordered", 1e-4), ("eta_disordered", err))]
+        std = atlas.choose_standard(pts, stat, observables=atlas.ETA_OBSERVABLES)
+        assert std["adopted"]["passes"] is (err < 5e-3)
+        assert f"**candidate = {a.value}**: {verdict}." in atlas.render_markdown(pts, std)
+    std = atlas.choose_standard([], stat, observables=atlas.ETA_OBSERVABLES)
+    assert std["adopted"] is None and "not measured." in atlas.render_markdown([], std)
+
+
+def test_the_atlas_base_is_pinned_to_the_pre_atlas_standard(monkeypatch):
+    """Every knob's base is T_inv 0.1 with the default Ewald tolerance in both regimes (the
+    standard before the atlas chose), and a change of the base changes the run points' spec
+    (so stored points are remeasured), not the Floquet points' (their scene is their own)."""
+    from dataclasses import replace
+
+    for dis in (False, True):
+        d = atlas.scene_for(atlas.BASE, 20.0, disordered=dis, duration=1.0, name="x",
+                            sample_every=0.1, init="lattice")
+        assert d["effects"]["far_field"] == {"kind": "ewald", "t_inv": 0.1}
+    cfg = atlas.AtlasConfig(Path("unused"))
+    before = {o: atlas.point_spec(atlas.BASE, o, cfg) for o in ("eta_ordered", "growth_rate", "floquet")}
+    monkeypatch.setattr(atlas, "ATLAS_BASE", replace(atlas.ATLAS_BASE, t_inv=0.05))
+    after = {o: atlas.point_spec(atlas.BASE, o, cfg) for o in before}
+    assert after["eta_ordered"] != before["eta_ordered"] and after["growth_rate"] != before["growth_rate"]
+    assert after["floquet"] == before["floquet"]

@@ -202,6 +202,16 @@ def test_fidelity_levels_by_name_and_their_scene_overrides():
     assert p.overrides(True) == {"integrator.name": "ab4", "integrator.dt": PAPER_DT_DISORDERED,
                                  "effects.far_field.t_inv": PAPER_T_INV, "duration": 150.0,
                                  "checkpoint_every": 10.0, "sample_every": 0.1}
+    # the standard level: the atlas's far field in disordered runs only; paper untouched
+    std = rs.FIDELITY["standard"]
+    assert std.far_field(False) == {"t_inv": PAPER_T_INV}
+    assert std.far_field(True) == {"t_inv": 0.01, "tol": 1e-6} == rs.STANDARD_DISORDERED_FAR_FIELD
+    assert rs.FIDELITY["quick"].far_field(True) == std.far_field(True)
+    for rate, dis, ff in [(5.0, False, {"kind": "ewald", "t_inv": PAPER_T_INV}),
+                          (20.0, True, {"kind": "ewald", "t_inv": 0.01, "tol": 1e-6})]:
+        assert rs.paper_scene(rate, "standard")["effects"]["far_field"] == ff
+        assert rs.paper_scene(rate, "paper")["effects"]["far_field"] == {"kind": "ewald", "t_inv": PAPER_T_INV}
+        assert std.overrides(dis)["effects.far_field.t_inv"] == ff["t_inv"]
 
 
 def test_completion_and_the_stored_duration_follow_the_store(tmp_path, stub):

@@ -59,7 +59,7 @@ import json
 import math
 import re
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Mapping, Sequence
 
@@ -94,9 +94,13 @@ DEFAULT_OBSERVABLES = ("eta_ordered", "eta_disordered", "floquet")
 #: The keys every atlas point has (issue 17 item 1) and the extras it may carry.
 POINT_KEYS = ("knob", "value", "observable", "error", "reference", "wall_s", "steps")
 
-_STD = rs.FIDELITY["standard"]
-_ORD_INT = dict(_STD.integrator_ordered)
-_DIS_INT = dict(_STD.integrator_disordered)
+#: The atlas's origin, every knob's "base" value: the standard level as it was before the
+#: atlas chose one (the adaptive integrator, T_inv = 0.1 and Ewald tolerance 1e-10 in both
+#: regimes). Pinned, so that the points keep their meaning when ``FIDELITY["standard"]``
+#: takes the atlas's choice; it enters every point's spec.
+ATLAS_BASE = replace(rs.FIDELITY["standard"], name="atlas-base", far_field_disordered={})
+_ORD_INT = dict(ATLAS_BASE.integrator_ordered)
+_DIS_INT = dict(ATLAS_BASE.integrator_disordered)
 
 
 # ----------------------------------------------------------------------------- knobs
@@ -237,7 +241,13 @@ CANDIDATES = (
     KnobValue("candidate", "T_inv 0.01 + tol 1e-6",
               {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-6},
               {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-6}),
+    # the ordered eta-bar meets its threshold at T_inv 0.1 (1.2e-3 against 4.5e-3, set by the
+    # lubrication cutoff), so the ten-fold builds are paid only where the growth rate is made
+    KnobValue("candidate", "disordered: T_inv 0.01 + tol 1e-6",
+              {}, {f"effects.far_field.{k}": v for k, v in rs.STANDARD_DISORDERED_FAR_FIELD.items()}),
 )
+#: The candidate that ``FIDELITY["standard"]`` adopted (:data:`sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD`).
+ADOPTED = CANDIDATES[-1]
 #: The reference: every knob at its most accurate value together (adaptive atol 1e-8,
 #: T_inv 0.01, Ewald tol 1e-12, z-cell 200 h, exact lubrication with cutoff 5 a: the scene
 #: refuses a cutoff above h/2 = 5.15 a at N = 25, so the issue's 6 a is out of reach).
@@ -351,7 +361,7 @@ def apply_overrides(d: dict, overrides: Mapping[str, Any]) -> dict:
 def scene_for(kv: KnobValue, rate: float, *, disordered: bool, duration: float, name: str,
               sample_every: float, **init) -> dict:
     """The base (standard) scene at ``rate`` with ``kv``'s overrides."""
-    d = rs.paper_scene(rate, "standard", disordered=disordered, duration=duration, name=name,
+    d = rs.paper_scene(rate, ATLAS_BASE, disordered=disordered, duration=duration, name=name,
                        **init)
     d["sample_every"] = sample_every
     d["checkpoint_every"] = max(duration / 4.0, sample_every)
@@ -581,6 +591,8 @@ def point_spec(kv: KnobValue, observable: str, cfg: AtlasConfig) -> str:
     spec = {"ord": kv.overrides(False), "dis": kv.overrides(True),
             "obs": observable, "cfg": lengths, "ref": ref.overrides(False),
             "ref_dis": ref.overrides(True)}
+    if observable != "floquet":  # the origin of the runs (the Floquet scene is its own)
+        spec["base"] = asdict(ATLAS_BASE)
     if observable in MEASURE_VERSIONS:  # a changed measurement recomputes its points (runs reused)
         spec["version"] = MEASURE_VERSIONS[observable]
     blob = json.dumps(spec, sort_keys=True, default=str)
@@ -919,7 +931,9 @@ def choose_standard(points: Sequence, stat: Mapping, observables=("eta_ordered",
     have an error below the threshold; its cost is the summed wall time of its points on
     the judged observables only, so that every setting is costed on the same work.
     Returns the thresholds, each setting's verdict, and the choice per knob (the cheapest
-    passing value) and overall (the cheapest passing setting).
+    passing value) and overall (the cheapest passing setting); ``adopted``: the row of
+    :data:`ADOPTED`, the setting ``FIDELITY["standard"]`` uses (None when not measured), so
+    that a new atlas says whether the standard still passes.
     """
     def get(p, k):
         return p[k] if isinstance(p, Mapping) else getattr(p, k)
@@ -974,10 +988,12 @@ def choose_standard(points: Sequence, stat: Mapping, observables=("eta_ordered",
     per_knob = {}
     for r in passing:
         per_knob.setdefault(r["knob"], r)
+    adopted = next((r for r in rows if (r["knob"], r["value"]) == (ADOPTED.knob, ADOPTED.value)), None)
     return {"thresholds": thr, "thresholds_source": source, "statistics": dict(stat),
             "ensemble": ensemble, "settings": rows, "absent": absent,
             "unjudged": [o for o in observables if o not in thr],
-            "per_knob": per_knob, "cheapest": passing[0] if passing else None}
+            "per_knob": per_knob, "cheapest": passing[0] if passing else None,
+            "adopted": adopted}
 
 
 # ----------------------------------------------------------------------------- README
@@ -1059,6 +1075,13 @@ def render_markdown(points: Sequence, standard: Mapping | None = None, meta: Map
             e = standard["eta_only"]
             lines.append("On the eta-bar observables alone (figure 3's claims): " + (
                 "none passes" if e is None else f"**{e['knob']} = {e['value']}** ({e['wall_s']:.1f} s)") + ".")
+        if "adopted" in standard:
+            a = standard["adopted"]
+            lines.append(f"The standard level's setting (`sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD`), "
+                         f"**{ADOPTED.knob} = {ADOPTED.value}**: " + (
+                             "not measured" if a is None else
+                             ("passes" if a["passes"] else "fails on " + ", ".join(
+                                 a["fails_on"] + a["missing"])) + f" ({a['wall_s']:.1f} s)") + ".")
         if standard["per_knob"]:
             lines.append("Cheapest passing value per knob: " + "; ".join(
                 f"{k} = {r['value']} ({r['wall_s']:.1f} s)" for k, r in standard["per_knob"].items()) + ".")
