@@ -73,8 +73,6 @@ def scaling_scene(n: int, state: str):
 
 def measure(n: int, state: str, steps: int) -> dict:
     """One point, in this process (call it in a fresh interpreter for ``peak_rss_mb``)."""
-    import resource
-
     import numpy as np
     from scipy.linalg.lapack import dpotrf
 
@@ -115,7 +113,25 @@ def measure(n: int, state: str, steps: int) -> dict:
                 step_to_floor3N=min(times) / floor, n_far_builds=sim.cache.n_far_builds,
                 pcg_step_s=min(pcg_times), pcg_step_mean_s=sum(pcg_times) / len(pcg_times),
                 pcg_refreshes=pcg.n_factor, pcg_solves=pcg.n_pcg, pcg_iterations=pcg.iterations,
-                peak_rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+                peak_rss_mb=peak_rss_mb())
+
+
+def peak_rss_mb() -> float:
+    """This process's peak resident memory [MB]: ``VmHWM`` of ``/proc/self/status``, the high
+    -water mark of its own address space. ``getrusage``'s ``ru_maxrss`` is no measure in a
+    child of pytest: Linux carries the maximum across ``fork`` and ``exec``, so every point
+    reported the parent's 1392 MB. Where ``/proc`` is absent (not Linux), ``ru_maxrss``."""
+    import resource
+
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith("VmHWM:"):
+                    return float(line.split()[1]) / 1024.0  # kB
+    except OSError:
+        pass
+    scale = 1024.0 if sys.platform != "darwin" else 1024.0 ** 2  # kB on Linux, bytes on macOS
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / scale
 
 
 _SCRIPT = r"""
