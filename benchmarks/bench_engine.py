@@ -161,28 +161,27 @@ def test_step_lubrication_only(benchmark, n):
 
 
 _MEMORY_SCRIPT = r"""
-import json, resource, sys
-sys.path.insert(0, {bench!r})
-from bench_engine import full_scene
+import importlib.util, json
+def load(path, name):
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+full_scene = load({engine!r}, "bench_engine").full_scene
 from sdrepro.engine import Simulation
 from sdrepro.observers import build_observers
 sc = full_scene(100)
 sim = Simulation(sc)
 obs = build_observers(("positions", "velocities", "gaps", "steps"))
 sim.run(0.02, observers=obs)
-# VmHWM: this process's own peak. ru_maxrss is kept across fork + execve on Linux, so it would
-# report the parent's (pytest's) resident memory whenever that is larger.
-try:
-    with open("/proc/self/status") as fh:
-        peak = next(int(ln.split()[1]) for ln in fh if ln.startswith("VmHWM:")) / 1024.0
-except (OSError, StopIteration):
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
-print(json.dumps({{"maxrss_mb": peak}}))
+print(json.dumps({{"maxrss_mb": load({memory!r}, "bench_memory").peak_rss_mb()}}))
 """
 
 
 def test_peak_memory_full_n100(benchmark):
-    script = _MEMORY_SCRIPT.format(bench=os.path.dirname(os.path.abspath(__file__)))
+    here = os.path.dirname(os.path.abspath(__file__))
+    script = _MEMORY_SCRIPT.format(engine=os.path.join(here, "bench_engine.py"),
+                                   memory=os.path.join(here, "memory.py"))
 
     def run():
         out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, check=True)

@@ -113,37 +113,32 @@ def measure(n: int, state: str, steps: int) -> dict:
                 step_to_floor3N=min(times) / floor, n_far_builds=sim.cache.n_far_builds,
                 pcg_step_s=min(pcg_times), pcg_step_mean_s=sum(pcg_times) / len(pcg_times),
                 pcg_refreshes=pcg.n_factor, pcg_solves=pcg.n_pcg, pcg_iterations=pcg.iterations,
-                peak_rss_mb=peak_rss_mb())
+                peak_rss_mb=_memory().peak_rss_mb())
 
 
-def peak_rss_mb() -> float:
-    """This process's peak resident memory [MB]: ``VmHWM`` of ``/proc/self/status``, the high
-    -water mark of its own address space. ``getrusage``'s ``ru_maxrss`` is no measure in a
-    child of pytest: Linux carries the maximum across ``fork`` and ``exec``, so every point
-    reported the parent's 1392 MB. Where ``/proc`` is absent (not Linux), ``ru_maxrss``."""
-    import resource
+def _memory():
+    """``benchmarks/memory.py`` (by path: this module also runs in a bare interpreter)."""
+    import importlib.util
 
-    try:
-        with open("/proc/self/status") as f:
-            for line in f:
-                if line.startswith("VmHWM:"):
-                    return float(line.split()[1]) / 1024.0  # kB
-    except OSError:
-        pass
-    scale = 1024.0 if sys.platform != "darwin" else 1024.0 ** 2  # kB on Linux, bytes on macOS
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / scale
+    path = os.path.join(os.path.dirname(os.path.abspath(__file__)), "memory.py")
+    spec = importlib.util.spec_from_file_location("bench_memory", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
 
 
 _SCRIPT = r"""
-import json, sys
-sys.path.insert(0, {bench!r})
-from bench_scaling import measure
-print(json.dumps(measure({n}, {state!r}, {steps})))
+import importlib.util, json
+spec = importlib.util.spec_from_file_location("bench_scaling", {path!r})
+mod = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(mod)
+print(json.dumps(mod.measure({n}, {state!r}, {steps})))
 """
 
 
 def measure_fresh(n: int, state: str, steps: int) -> dict:
-    script = _SCRIPT.format(bench=os.path.dirname(os.path.abspath(__file__)), n=n, state=state, steps=steps)
+    script = _SCRIPT.format(path=os.path.abspath(__file__), n=n, state=state, steps=steps)
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     if out.returncode != 0:
         raise RuntimeError(f"scaling point N = {n} ({state}) failed:\n{out.stderr[-3000:]}")

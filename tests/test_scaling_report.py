@@ -61,7 +61,7 @@ def test_report_names_missing_fields(tool, tmp_path):
 
 
 def test_a_scaling_points_peak_memory_is_its_own_not_its_parents():
-    """``bench_scaling.peak_rss_mb`` in a fresh child of a process that holds ~400 MB reports
+    """``benchmarks/memory.py``'s ``peak_rss_mb`` (the scaling and memory benchmarks') in a fresh child of a process that holds ~400 MB reports
     the child's own footprint (``ru_maxrss`` reported the parent's for every point)."""
     import subprocess
     import sys
@@ -70,7 +70,7 @@ def test_a_scaling_points_peak_memory_is_its_own_not_its_parents():
     held = np.ones(50_000_000)  # 400 MB, touched
     code = ("import importlib.util as u; s = u.spec_from_file_location('b', %r); m = u.module_from_spec(s); "
             "s.loader.exec_module(m); import numpy; x = numpy.ones(12_500_000); print(m.peak_rss_mb())"
-            % str(bench / "bench_scaling.py"))
+            % str(bench / "memory.py"))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     child = float(out.stdout.split()[-1])
     assert 100.0 < child < 300.0, child  # its own 100 MB array and numpy, not the parent's 400 MB
