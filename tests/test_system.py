@@ -12,6 +12,7 @@ from sdrepro.hydro.pair_correction import (
     ISOLATED_DIAGONAL,
     KINEMATIC_SCALARS,
     far_field_correction_table,
+    kinematic_correction_nb,
     kinematic_tables,
     pair_correction_table,
 )
@@ -120,3 +121,104 @@ def test_cholesky_diagnoses_an_indefinite_matrix():
     with pytest.raises(system.ResistanceError, match="non-finite"):
         system.solve_cholesky(c, np.array([np.nan, 1.0]))
     assert system.solve_cholesky(c, np.array([np.nan, 1.0]), check=False) is None
+
+
+def _kinematic_rows_by_6x6_blocks(rvv, rhs, i, j, dr, t11, t12):
+    """The kinematic rows as the 6 x 6 contract blocks give them (``system.pair_block_k_nb``,
+    the builder of releases before the kinematic-only kernel), in Python: per pair the blocks
+    (i, i), (j, j), (i, j) and the transpose (j, i), R_VV += blk[:3, :3], rhs += blk[:3, 4]/sqrt 2."""
+    s = 1.0 / np.sqrt(2.0)
+    blk = np.empty((6, 6))
+    for m in range(len(i)):
+        r = np.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
+        dx, dy = dr[m, 0] / r, dr[m, 1] / r
+        for k in range(3):
+            system.pair_block_k_nb(k, t11[m], t12[m], KK_TO_SD, dx, dy, blk)
+            a0 = j[m] if k == 1 else i[m]
+            b0 = i[m] if k == 0 else j[m]
+            for p in range(3):
+                rhs[3 * a0 + p] += s * blk[p, 4]
+                for q in range(3):
+                    rvv[3 * a0 + p, 3 * b0 + q] += blk[p, q]
+            if k == 2:
+                for p in range(3):
+                    rhs[3 * j[m] + p] += s * blk[4, p]
+                    for q in range(3):
+                        rvv[3 * j[m] + p, 3 * i[m] + q] += blk[q, p]
+
+
+def _sheared_contact_config(seed):
+    """Random pairs in a sheared cell (strain 0.37): tangent, near-contact (gaps 1e-12 .. 1e-3 a,
+    one below the gap floor) and pairs across the y boundary, besides ordinary ones."""
+    box = LeesEdwardsBox(11.0, 9.0)
+    strain = 0.37
+    rng = np.random.default_rng(seed)
+    x = rng.uniform(0.0, [11.0, 9.0], (24, 2))
+    for k, gap in enumerate([0.0, 1e-12, 1e-9, 1e-6, 1e-3, 0.5 * MIN_GAP]):  # pairs (2k, 2k + 1)
+        th = rng.uniform(0, 2 * np.pi)
+        x[2 * k + 1] = x[2 * k] + (2.0 + gap) * np.array([np.cos(th), np.sin(th)])
+    x[12] = [3.0, 0.2]  # across the bottom/top boundary: the image of 13 sits just below 12
+    x[13] = [3.0 + 0.37 * 11.0 + 0.4, 9.0 - 1.6]
+    x = box.wrap(x, strain)
+    i, j, dr = pairs_within(x, box, strain, 4.0)
+    r = np.sqrt(dr[:, 0] ** 2 + dr[:, 1] ** 2)  # as the builders take it (not hypot: the last bit)
+    y = x[:, 1]
+    across = np.abs(y[j] - y[i]) > 4.5  # the minimum image crosses the y boundary
+    return len(x), i, j, dr, r, across
+
+
+@pytest.mark.parametrize("seed", [3, 4, 5])
+def test_kinematic_kernel_is_bitwise_the_6x6_block_path(seed):
+    """The kinematic-only kernel (``pair_blocks.kinematic_entries_nb`` through
+    ``add_pairs_kinematic_nb`` / ``add_pairs_kinematic_exact_nb``) adds into R_VV and rhs
+    bitwise what the 6 x 6 blocks of ``pair_block_nb`` add, on random scalars and on the
+    exact pair scalars of tangent, near-contact, floored and boundary-crossing pairs."""
+    n, i, j, dr, r, across = _sheared_contact_config(seed)
+    assert np.any(across) and np.min(r) < 2.0 + MIN_GAP and len(i) > 40
+    rng = np.random.default_rng(seed)
+    rvv0 = rng.normal(size=(3 * n, 3 * n))  # a background to add onto (the far field's place)
+    rhs0 = rng.normal(size=3 * n)
+    # random scalars of every size (the M letters too: they must not enter)
+    t11 = rng.normal(size=(len(i), 11)) * 10.0 ** rng.uniform(-3, 6, (len(i), 1))
+    t12 = rng.normal(size=(len(i), 11)) * 10.0 ** rng.uniform(-3, 6, (len(i), 1))
+    ref_v, ref_r = rvv0.copy(), rhs0.copy()
+    _kinematic_rows_by_6x6_blocks(ref_v, ref_r, i, j, dr, t11, t12)
+    for order in ("C", "F"):
+        got_v, got_r = rvv0.copy(order=order), rhs0.copy()
+        system.add_pairs_kinematic_nb(got_v, got_r, i, j, dr, t11, t12, KK_TO_SD)
+        assert np.array_equal(got_v, ref_v) and np.array_equal(got_r, ref_r)
+    # the exact per-pair scalars (the engine's stepping system), gaps floored at MIN_GAP
+    tabs = kinematic_tables()
+    e11, e12 = np.zeros((len(i), 11)), np.zeros((len(i), 11))
+    floored = 0
+    for m in range(len(i)):
+        floored += kinematic_correction_nb(r[m], MIN_GAP, *tabs, np.empty(KINEMATIC_SCALARS),
+                                           np.empty(KINEMATIC_SCALARS), np.empty(22), e11[m], e12[m])
+    assert floored >= 2  # the tangent pair and the one below the floor
+    ref_v, ref_r = rvv0.copy(), rhs0.copy()
+    _kinematic_rows_by_6x6_blocks(ref_v, ref_r, i, j, dr, e11, e12)
+    assert np.max(np.abs(ref_v - rvv0)) > 1e5  # the near-contact pairs are there
+    got_v, got_r = np.asfortranarray(rvv0), rhs0.copy()
+    assert system.add_pairs_kinematic_exact_nb(got_v, got_r, i, j, dr, MIN_GAP, *tabs, KK_TO_SD) == floored
+    assert np.array_equal(got_v, ref_v) and np.array_equal(got_r, ref_r)
+
+
+def test_kinematic_entries_are_the_6x6_blocks_entries():
+    """Every entry ``pair_blocks.kinematic_entries_nb`` returns is bitwise its entry of
+    ``pair_block_nb``'s block (both blocks, both signs), over random scalars and directions."""
+    from sdrepro.hydro.pair_blocks import kinematic_entries_nb, pair_block_nb
+
+    rng = np.random.default_rng(7)
+    blk = np.empty((6, 6))
+    for _ in range(200):
+        s = rng.normal(size=11) * 10.0 ** rng.uniform(-3, 6)
+        th = rng.uniform(0, 2 * np.pi)
+        dx, dy = np.cos(th), np.sin(th)
+        a00, a11, a01, b0, b1, yc, g20, g21, h2 = kinematic_entries_nb(s, KK_TO_SD, dx, dy)
+        for off, sign in ((False, 1.0), (True, -1.0)):
+            pair_block_nb(s, KK_TO_SD, dx, dy, off, blk)
+            want = {(0, 0): a00, (1, 1): a11, (0, 1): a01, (1, 0): a01, (2, 0): b0, (2, 1): b1,
+                    (0, 2): sign * b0, (1, 2): sign * b1, (2, 2): yc, (4, 0): g20, (4, 1): g21,
+                    (0, 4): sign * g20, (1, 4): sign * g21, (4, 2): h2, (2, 4): h2}
+            for (p, q), v in want.items():
+                assert blk[p, q] == v, (p, q, off)

@@ -43,6 +43,7 @@ __all__ = [
     "KK_TO_SD",
     "SD_UNIT_FACTORS",
     "pair_block_nb",
+    "kinematic_entries_nb",
     "add_pair_blocks_nb",
     "pair_resistance_blocks",
 ]
@@ -64,6 +65,53 @@ _SQ6 = math.sqrt(6.0)
 
 
 @njit(cache=True)
+def _kinematic_core(s, factors, c, sn):
+    """The entries of :func:`pair_block_nb` the kinematic rows read, and what its other
+    entries reuse (the one definition of both; see :func:`kinematic_entries_nb`)."""
+    xa = s[0] * factors[0]
+    ya = s[1] * factors[0]
+    yb = s[2] * factors[1]
+    yc = s[4] * factors[2]
+    xg = s[5] * factors[3]
+    yg = s[6] * factors[3]
+    yh = s[7] * factors[4]
+    c2 = c * c - sn * sn
+    s2 = 2.0 * c * sn
+    # F <- U (A)
+    a00 = xa * c * c + ya * sn * sn
+    a11 = xa * sn * sn + ya * c * c
+    a01 = (xa - ya) * c * sn
+    # T_z <- U (B)
+    b0 = yb * sn
+    b1 = -yb * c
+    # S2 <- U (G)
+    q = xg - 2.0 * yg
+    g20 = q * (s2 / _SQ2) * c + _SQ2 * yg * sn
+    g21 = q * (s2 / _SQ2) * sn + _SQ2 * yg * c
+    # S2 <- Omega_z (H)
+    h2 = _SQ2 * yh * c2
+    return (a00, a11, a01, b0, b1, yc, g20, g21, h2), (c2, s2, xg, yg, yh, q)
+
+
+@njit(cache=True)
+def kinematic_entries_nb(s, factors, dx, dy):
+    """The entries of one :func:`pair_block_nb` block that the kinematic rows read, the very
+    same floating-point values (one definition, ``_kinematic_core``).
+
+    Args and the block: as :func:`pair_block_nb` (``out`` the block it writes). Returns
+    ``(a00, a11, a01, b0, b1, yc, g20, g21, h2)`` with, in that block,
+    ``out[0, 0] = a00``, ``out[1, 1] = a11``, ``out[0, 1] = out[1, 0] = a01`` (A),
+    ``out[2, 0] = b0``, ``out[2, 1] = b1``, ``out[0, 2] = sign·b0``, ``out[1, 2] = sign·b1`` (B),
+    ``out[2, 2] = yc`` (C), ``out[4, 0] = g20``, ``out[4, 1] = g21``, ``out[0, 4] = sign·g20``,
+    ``out[1, 4] = sign·g21`` (G, the S2 row and F <- E2 column), ``out[4, 2] = out[2, 4] = h2`` (H);
+    ``sign`` = −1 for the off-diagonal block, +1 else. These are the (U_x, U_y, Ω_z) rows and
+    columns (R_VV) and the E2 row and column (R_VE·E, E = (0, 1/√2, 0)).
+    """
+    kin, _ = _kinematic_core(s, factors, dx, dy)
+    return kin
+
+
+@njit(cache=True)
 def pair_block_nb(s, factors, dx, dy, off_diagonal, out):
     """Write one 6 × 6 monolayer block from eleven scalars (the single kernel).
 
@@ -76,30 +124,23 @@ def pair_block_nb(s, factors, dx, dy, off_diagonal, out):
             contribution to the αα (11) block; it decides the sign of the
             mirrored odd blocks (F ← Ω, F ← E).
         out: ``(6, 6)`` array, overwritten.
+
+    The entries the kinematic rows read come from ``_kinematic_core`` (also
+    :func:`kinematic_entries_nb`'s), the rest are written here.
     """
-    xa = s[0] * factors[0]
-    ya = s[1] * factors[0]
-    yb = s[2] * factors[1]
-    yc = s[4] * factors[2]
-    xg = s[5] * factors[3]
-    yg = s[6] * factors[3]
-    yh = s[7] * factors[4]
+    (a00, a11, a01, b0, b1, yc, g20, g21, h2), (c2, s2, xg, yg, yh, q) = _kinematic_core(s, factors, dx, dy)
     xm = s[8] * factors[5]
     ym = s[9] * factors[5]
     zm = s[10] * factors[5]
     c = dx
     sn = dy
-    c2 = c * c - sn * sn
-    s2 = 2.0 * c * sn
     sign = -1.0 if off_diagonal else 1.0
     # F <- U (A)
-    out[0, 0] = xa * c * c + ya * sn * sn
-    out[1, 1] = xa * sn * sn + ya * c * c
-    out[0, 1] = (xa - ya) * c * sn
+    out[0, 0] = a00
+    out[1, 1] = a11
+    out[0, 1] = a01
     out[1, 0] = out[0, 1]
     # T_z <- U (B) and its mirror F <- Omega_z
-    b0 = yb * sn
-    b1 = -yb * c
     out[2, 0] = b0
     out[2, 1] = b1
     out[0, 2] = sign * b0
@@ -107,11 +148,8 @@ def pair_block_nb(s, factors, dx, dy, off_diagonal, out):
     # T_z <- Omega_z (C)
     out[2, 2] = yc
     # S <- U (G) and its mirror F <- E
-    q = xg - 2.0 * yg
     g10 = q * (c2 / _SQ2) * c + _SQ2 * yg * c
     g11 = q * (c2 / _SQ2) * sn - _SQ2 * yg * sn
-    g20 = q * (s2 / _SQ2) * c + _SQ2 * yg * sn
-    g21 = q * (s2 / _SQ2) * sn + _SQ2 * yg * c
     g30 = xg * c / _SQ6
     g31 = xg * sn / _SQ6
     out[3, 0] = g10

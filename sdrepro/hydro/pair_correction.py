@@ -64,6 +64,7 @@ __all__ = [
     "pair_correction_table",
     "kinematic_tables",
     "kinematic_correction_nb",
+    "kinematic_correction_fused_nb",
 ]
 
 #: Isolated-sphere resistance per particle, SD units, order (U_x, U_y, Ω_z, E1, E2, E3).
@@ -242,18 +243,46 @@ def kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused
     (11,) receive the "11" and "12" scalars in ``pair_blocks.SCALAR11`` order, their
     M letters left as they are (they enter no kinematic entry).
     """
-    nk = g.shape[0]
-    r_floor = 2.0 + min_gap
+    floored = kinematic_correction_fused_nb(r, min_gap, g, fused, row, t11, t12)
+    if floored >= 0:
+        return floored
+    xi, floored = _floored_gap(r, min_gap)
+    _two_sum_correction_nb(r, xi, min_gap, g, near, panels, far, edges, coef, row, inf, inf_all, t11, t12)
+    return floored
+
+
+@njit(cache=True)
+def _floored_gap(r, min_gap):
+    """``(ξ, floored)``: the gap ``r − 2`` [a] floored at ``min_gap`` (1 if it was)."""
     xi = r - 2.0
-    floored = 0
     if not (xi >= min_gap):
-        xi = min_gap
-        floored = 1
+        return min_gap, 1
+    return xi, 0
+
+
+@njit(cache=True)
+def kinematic_correction_fused_nb(r, min_gap, g, fused, row, t11, t12):
+    """:func:`kinematic_correction_nb` where the floored gap is in the fused table's range
+    (``near_correction``), else nothing: returns 1 / 0 (floored or not) when it wrote
+    ``t11``/``t12``, −1 when the gap is out of range (nothing written; call
+    :func:`kinematic_correction_nb`). With its few arguments the cheap call of a pair loop's
+    hot path (a call with all the tables' ~100 arguments cost ~80 ns a pair, about what the
+    fused evaluation itself costs); :func:`kinematic_correction_nb` is built on it."""
+    xi, floored = _floored_gap(r, min_gap)
     if near_correction_into(xi, fused, g, row):
-        for k in range(nk // 2):
+        for k in range(g.shape[0] // 2):
             t11[k] = row[2 * k]
             t12[k] = row[2 * k + 1]
         return floored
+    return -1
+
+
+@njit(cache=True)
+def _two_sum_correction_nb(r, xi, min_gap, g, near, panels, far, edges, coef, row, inf, inf_all, t11, t12):
+    """:func:`kinematic_correction_nb` outside the fused table's range (``xi`` the floored gap):
+    the exact kernel minus R2B∞."""
+    nk = g.shape[0]
+    r_floor = 2.0 + min_gap
     exact_kernel(xi, g, near, panels, far, row)
     reff = r if r > r_floor else r_floor
     if edges[0] <= reff <= edges[edges.shape[0] - 1]:
@@ -265,4 +294,3 @@ def kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused
     for k in range(nk // 2):
         t11[k] = row[2 * k] - inf[2 * k]
         t12[k] = row[2 * k + 1] - inf[2 * k + 1]
-    return floored

@@ -15,7 +15,8 @@ contract). Three backends write them:
 * :func:`add_pairs_kinematic_nb` / :func:`add_pairs_kinematic_exact_nb`: only the
   kinematic block ``R_VV`` (3N × 3N) and ``rhs += R_VE·E`` (3N), the latter with the
   scalars made per pair (``pair_correction.kinematic_correction_nb``), without the 6N
-  matrix or the tables;
+  matrix or the tables; they make only the entries of B those rows read
+  (``pair_blocks.kinematic_entries_nb``, the same values as B's), bitwise the 6 × 6 blocks' sums;
 * :func:`pair_triplets_nb`: COO triplets of ``R_VV`` over ``R_iso`` and ``rhs`` for the
   sparse solve, with :func:`sparse_stresslets_nb` its stresslet rows.
 
@@ -37,8 +38,12 @@ import numpy as np
 from numba import njit
 from scipy.linalg.lapack import dpotrf, dpotrs
 
-from sdrepro.hydro.pair_blocks import pair_block_nb
-from sdrepro.hydro.pair_correction import ISOLATED_DIAGONAL, kinematic_correction_nb
+from sdrepro.hydro.pair_blocks import kinematic_entries_nb, pair_block_nb
+from sdrepro.hydro.pair_correction import (
+    ISOLATED_DIAGONAL,
+    kinematic_correction_fused_nb,
+    kinematic_correction_nb,
+)
 
 __all__ = [
     "ResistanceError",
@@ -227,32 +232,72 @@ def add_pairs_dense_nb(M, ii, jj, dr, table11, table12, factors):
 
 
 @njit(cache=True)
-def _add_kinematic(rvv, rhs, i, j, t11, t12, factors, dx, dy, blk):
-    """One pair's kinematic rows: R_VV blocks into ``rvv`` and R_VE·E into ``rhs``."""
+def _add_vv(rvv, r0, c0, a00, a11, a01, b0, b1, yc, sign, transpose):
+    """``rvv[r0:r0+3, c0:c0+3] += blk[:3, :3]`` of one contract block from its
+    ``pair_blocks.kinematic_entries_nb`` (``sign`` = −1 off the diagonal), or ``+= blk[:3, :3]ᵀ``
+    (``transpose``), as the 6 × 6 block would add it (column by column: ``rvv`` in Fortran order)."""
+    sb0 = sign * b0
+    sb1 = sign * b1
+    rvv[r0, c0] += a00
+    rvv[r0 + 1, c0] += a01
+    rvv[r0, c0 + 1] += a01
+    rvv[r0 + 1, c0 + 1] += a11
+    rvv[r0 + 2, c0 + 2] += yc
+    if transpose:
+        rvv[r0 + 2, c0] += sb0
+        rvv[r0 + 2, c0 + 1] += sb1
+        rvv[r0, c0 + 2] += b0
+        rvv[r0 + 1, c0 + 2] += b1
+    else:
+        rvv[r0 + 2, c0] += b0
+        rvv[r0 + 2, c0 + 1] += b1
+        rvv[r0, c0 + 2] += sb0
+        rvv[r0 + 1, c0 + 2] += sb1
+
+
+@njit(cache=True)
+def _add_kinematic(rvv, rhs, i, j, t11, t12, factors, dx, dy):
+    """One pair's kinematic rows: R_VV blocks into ``rvv`` and R_VE·E into ``rhs``.
+
+    Only the entries the kinematic rows read (``pair_blocks.kinematic_entries_nb``), the same
+    values and the same additions in the same order as the contract's 6 × 6 blocks
+    (:func:`pair_block_k_nb`) would make: ``rhs[3 i + p] += blk_ii[p, 4]/√2`` then
+    ``blk_ij[p, 4]/√2``, ``rhs[3 j + p] += blk_jj[p, 4]/√2`` then ``blk_ij[4, p]/√2``, one addition
+    per pair into each R_VV entry (bitwise the 6 × 6 path, tested)."""
     s = 1.0 / math.sqrt(2.0)
-    for k in range(3):
-        pair_block_k_nb(k, t11, t12, factors, dx, dy, blk)
-        a0 = j if k == 1 else i
-        b0 = i if k == 0 else j
-        for p in range(3):
-            rhs[3 * a0 + p] += s * blk[p, 4]
-            for q in range(3):
-                rvv[3 * a0 + p, 3 * b0 + q] += blk[p, q]
-        if k == 2:  # the transpose block (j, i)
-            for p in range(3):
-                rhs[3 * j + p] += s * blk[4, p]
-                for q in range(3):
-                    rvv[3 * j + p, 3 * i + q] += blk[q, p]
+    i3 = 3 * i
+    j3 = 3 * j
+    # (i, i) = B(s11, d)
+    a00, a11, a01, b0, b1, yc, g20, g21, h2 = kinematic_entries_nb(t11, factors, dx, dy)
+    _add_vv(rvv, i3, i3, a00, a11, a01, b0, b1, yc, 1.0, False)
+    rhs[i3] += s * g20
+    rhs[i3 + 1] += s * g21
+    rhs[i3 + 2] += s * h2
+    # (j, j) = B(s11, -d)
+    a00, a11, a01, b0, b1, yc, g20, g21, h2 = kinematic_entries_nb(t11, factors, -dx, -dy)
+    _add_vv(rvv, j3, j3, a00, a11, a01, b0, b1, yc, 1.0, False)
+    rhs[j3] += s * g20
+    rhs[j3 + 1] += s * g21
+    rhs[j3 + 2] += s * h2
+    # (i, j) = B(s12, d), off the diagonal, and its transpose (j, i)
+    a00, a11, a01, b0, b1, yc, g20, g21, h2 = kinematic_entries_nb(t12, factors, dx, dy)
+    _add_vv(rvv, i3, j3, a00, a11, a01, b0, b1, yc, -1.0, False)
+    _add_vv(rvv, j3, i3, a00, a11, a01, b0, b1, yc, -1.0, True)
+    rhs[i3] += s * -g20  # blk_ij[0, 4] = -g20 (sign -1, exact)
+    rhs[i3 + 1] += s * -g21
+    rhs[i3 + 2] += s * h2
+    rhs[j3] += s * g20
+    rhs[j3 + 1] += s * g21
+    rhs[j3 + 2] += s * h2
 
 
 @njit(cache=True)
 def add_pairs_kinematic_nb(rvv, rhs, ii, jj, dr, table11, table12, factors):
     """Kinematic backend: the pairs' R_VV blocks into ``rvv`` (3N, 3N) and R_VE·E into ``rhs``
     (3N), from scalar tables ``(P, 11)`` as :func:`add_pairs_dense_nb` takes them."""
-    blk = np.empty((6, 6))
     for m in range(ii.shape[0]):
         _, dx, dy = _unit(dr, m)
-        _add_kinematic(rvv, rhs, ii[m], jj[m], table11[m], table12[m], factors, dx, dy, blk)
+        _add_kinematic(rvv, rhs, ii[m], jj[m], table11[m], table12[m], factors, dx, dy)
 
 
 @njit(cache=True)
@@ -263,7 +308,6 @@ def add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels,
     the engine's stepping system: no 6N x 6N matrix, no (P, 22) tables. Gaps floored at
     ``min_gap`` [a]; returns the number of floored pairs."""
     nk = g.shape[0]
-    blk = np.empty((6, 6))
     row = np.empty(nk)
     inf = np.empty(nk)
     inf_all = np.empty(22)
@@ -272,9 +316,12 @@ def add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels,
     n_floored = 0
     for m in range(ii.shape[0]):
         r, dx, dy = _unit(dr, m)
-        n_floored += kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused, row,
-                                             inf, inf_all, t11, t12)
-        _add_kinematic(rvv, rhs, ii[m], jj[m], t11, t12, factors, dx, dy, blk)
+        floored = kinematic_correction_fused_nb(r, min_gap, g, fused, row, t11, t12)
+        if floored < 0:  # the gap beyond the fused table (a cutoff > 4 a): the two-sum path
+            floored = kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused, row,
+                                              inf, inf_all, t11, t12)
+        n_floored += floored
+        _add_kinematic(rvv, rhs, ii[m], jj[m], t11, t12, factors, dx, dy)
     return n_floored
 
 
