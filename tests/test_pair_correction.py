@@ -181,6 +181,34 @@ def test_kinematic_correction_floors_before_the_fused_table():
         assert np.max(np.abs(got - ref[n, :k]) / scale) < 1e-13, rv
 
 
+def test_fused_call_is_the_kinematic_correction_where_in_range():
+    """``kinematic_correction_fused_nb`` (the pair loops' cheap call) gives bitwise
+    ``kinematic_correction_nb``'s scalars and floored flag where the floored gap is in the
+    fused table's range, and -1 with nothing written outside it (below XI_MIN, at 2 a and
+    beyond), for the default floor and one inside the range."""
+    k = pc.KINEMATIC_SCALARS
+    tables = pc.kinematic_tables()
+    g, fused = tables[0], tables[6]
+    row, inf, inf_all = np.empty(k), np.empty(k), np.empty(22)
+    r = np.concatenate([[1.9, 2.0, 2.0 + 1e-9, 2.0 + 0.5 * XI_MIN, 2.0 + XI_MIN, 2.0 + 1e-5, 2.0 + FLOOR, 4.0, 4.5],
+                        np.random.default_rng(2).uniform(2.0, 4.2, 40)])
+    for floor in (two_sphere.MIN_GAP, FLOOR):
+        hits = 0
+        for rv in r:
+            t11, t12 = np.full(11, np.nan), np.full(11, np.nan)
+            f = pc.kinematic_correction_fused_nb(rv, floor, g, fused, row, t11, t12)
+            xi = max(rv - 2.0, floor)
+            if not (XI_MIN <= xi < 2.0):
+                assert f == -1 and np.all(np.isnan(t11)) and np.all(np.isnan(t12)), rv
+                continue
+            hits += 1
+            e11, e12 = np.full(11, np.nan), np.full(11, np.nan)
+            assert f == pc.kinematic_correction_nb(rv, floor, *tables, row, inf, inf_all, e11, e12) == int(
+                rv - 2.0 < floor), rv
+            assert np.array_equal(t11, e11, equal_nan=True) and np.array_equal(t12, e12, equal_nan=True), rv
+        assert hits >= 40
+
+
 @pytest.mark.parametrize("bad", [0.0, 1e-13, np.nan, "1e-9"])
 def test_bad_gap_floor_is_refused(bad):
     with pytest.raises(ValueError, match=r"^min_gap"):

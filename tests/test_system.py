@@ -149,21 +149,21 @@ def _kinematic_rows_by_6x6_blocks(rvv, rhs, i, j, dr, t11, t12):
 
 def _sheared_contact_config(seed):
     """Random pairs in a sheared cell (strain 0.37): tangent, near-contact (gaps 1e-12 .. 1e-3 a,
-    one below the gap floor) and pairs across the y boundary, besides ordinary ones."""
-    box = LeesEdwardsBox(11.0, 9.0)
+    one below the gap floor) and pairs across the y boundary, besides ordinary ones (to 5 a)."""
+    box = LeesEdwardsBox(11.0, 10.0)
     strain = 0.37
     rng = np.random.default_rng(seed)
-    x = rng.uniform(0.0, [11.0, 9.0], (24, 2))
+    x = rng.uniform(0.0, [11.0, 10.0], (24, 2))
     for k, gap in enumerate([0.0, 1e-12, 1e-9, 1e-6, 1e-3, 0.5 * MIN_GAP]):  # pairs (2k, 2k + 1)
         th = rng.uniform(0, 2 * np.pi)
         x[2 * k + 1] = x[2 * k] + (2.0 + gap) * np.array([np.cos(th), np.sin(th)])
     x[12] = [3.0, 0.2]  # across the bottom/top boundary: the image of 13 sits just below 12
-    x[13] = [3.0 + 0.37 * 11.0 + 0.4, 9.0 - 1.6]
+    x[13] = [3.0 + 0.37 * 11.0 + 0.4, 10.0 - 1.6]
     x = box.wrap(x, strain)
-    i, j, dr = pairs_within(x, box, strain, 4.0)
+    i, j, dr = pairs_within(x, box, strain, 5.0)  # gaps past 2 a too: the two-sum scalars
     r = np.sqrt(dr[:, 0] ** 2 + dr[:, 1] ** 2)  # as the builders take it (not hypot: the last bit)
     y = x[:, 1]
-    across = np.abs(y[j] - y[i]) > 4.5  # the minimum image crosses the y boundary
+    across = np.abs(y[j] - y[i]) > 5.0  # the minimum image crosses the y boundary
     return len(x), i, j, dr, r, across
 
 
@@ -174,7 +174,7 @@ def test_kinematic_kernel_is_bitwise_the_6x6_block_path(seed):
     bitwise what the 6 x 6 blocks of ``pair_block_nb`` add, on random scalars and on the
     exact pair scalars of tangent, near-contact, floored and boundary-crossing pairs."""
     n, i, j, dr, r, across = _sheared_contact_config(seed)
-    assert np.any(across) and np.min(r) < 2.0 + MIN_GAP and len(i) > 40
+    assert np.any(across) and np.min(r) < 2.0 + MIN_GAP and np.max(r) > 4.0 and len(i) > 40
     rng = np.random.default_rng(seed)
     rvv0 = rng.normal(size=(3 * n, 3 * n))  # a background to add onto (the far field's place)
     rhs0 = rng.normal(size=3 * n)
