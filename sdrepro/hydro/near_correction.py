@@ -143,7 +143,7 @@ def __getattr__(name):
 SINGULAR = np.ascontiguousarray(two_sphere.EXACT_G[:N_SCALARS])
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def near_correction_into(xi, powers, g, out):
     """R2B − R2B∞ (K&K, the N_SCALARS leading scalars) at gap ``xi`` into ``out``.
 

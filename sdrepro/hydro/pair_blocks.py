@@ -64,7 +64,7 @@ _SQ3 = math.sqrt(3.0)
 _SQ6 = math.sqrt(6.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _kinematic_core(s, factors, c, sn):
     """The entries of :func:`pair_block_nb` the kinematic rows read, and what its other
     entries reuse (the one definition of both; see :func:`kinematic_entries_nb`)."""
@@ -93,7 +93,7 @@ def _kinematic_core(s, factors, c, sn):
     return (a00, a11, a01, b0, b1, yc, g20, g21, h2), (c2, s2, xg, yg, yh, q)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def kinematic_entries_nb(s, factors, dx, dy):
     """The entries of one :func:`pair_block_nb` block that the kinematic rows read, the very
     same floating-point values (one definition, ``_kinematic_core``).

@@ -251,7 +251,7 @@ def kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused
     return floored
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _floored_gap(r, min_gap):
     """``(ξ, floored)``: the gap ``r − 2`` [a] floored at ``min_gap`` (1 if it was)."""
     xi = r - 2.0
@@ -260,7 +260,7 @@ def _floored_gap(r, min_gap):
     return xi, 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def kinematic_correction_fused_nb(r, min_gap, g, fused, row, t11, t12):
     """:func:`kinematic_correction_nb` where the floored gap is in the fused table's range
     (``near_correction``), else nothing: returns 1 / 0 (floored or not) when it wrote

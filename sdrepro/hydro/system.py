@@ -196,7 +196,7 @@ def pair_block_k_nb(k, t11, t12, factors, dx, dy, blk):
         pair_block_nb(t12, factors, dx, dy, True, blk)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _unit(dr, m):
     r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
     return r, dr[m, 0] / r, dr[m, 1] / r
@@ -231,7 +231,7 @@ def add_pairs_dense_nb(M, ii, jj, dr, table11, table12, factors):
                         M[b0 + q, a0 + p] += blk[p, q]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_vv(rvv, r0, c0, a00, a11, a01, b0, b1, yc, sign, transpose):
     """``rvv[r0:r0+3, c0:c0+3] += blk[:3, :3]`` of one contract block from its
     ``pair_blocks.kinematic_entries_nb`` (``sign`` = −1 off the diagonal), or ``+= blk[:3, :3]ᵀ``
@@ -255,7 +255,7 @@ def _add_vv(rvv, r0, c0, a00, a11, a01, b0, b1, yc, sign, transpose):
         rvv[r0 + 1, c0 + 2] += sb1
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _add_kinematic(rvv, rhs, i, j, t11, t12, factors, dx, dy):
     """One pair's kinematic rows: R_VV blocks into ``rvv`` and R_VE·E into ``rhs``.
 
