@@ -23,7 +23,7 @@ from numba import njit
 
 from sdrepro.box import LeesEdwardsBox, minimum_image_nb, offset_nb, wrap_nb
 
-__all__ = ["pairs_within", "pairs_within_unchecked", "all_pairs_nb", "CELL_MIN_N"]
+__all__ = ["pairs_within", "pairs_within_unchecked", "all_pairs_nb", "all_pairs_buffered_nb", "CELL_MIN_N"]
 
 #: The cell list is used from this many particles on (and with >= 3 rows and
 #: columns). Measured on this machine (cutoff 4 a, phi_a = 0.74): all pairs
@@ -34,21 +34,40 @@ CELL_MIN_N = 300
 
 @njit(cache=True)
 def all_pairs_nb(pos, hx, hy, delta, cutoff):
+    """Every pair ``i < j`` closer than ``cutoff`` (minimum image), in ``(i, j)`` order:
+    ``(ii, jj, dr)``; :func:`all_pairs_buffered_nb` with a buffer of its own."""
+    n = pos.shape[0]
+    return all_pairs_buffered_nb(pos, hx, hy, delta, cutoff, np.empty((n * (n - 1) // 2, 2)))
+
+
+@njit(cache=True)
+def all_pairs_buffered_nb(pos, hx, hy, delta, cutoff, buf):
+    """:func:`all_pairs_nb` with the minimum images of all ``N(N−1)/2`` pairs kept in ``buf``
+    (at least that many rows, 2 columns; a caller's work array), so that each is made once
+    (one pass over the pairs, then the list taken from ``buf``)."""
     n = pos.shape[0]
     c2 = cutoff * cutoff
-    count = 0
+    m = 0
     for i in range(n):
         for j in range(i + 1, n):
             dx, dy = minimum_image_nb(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], hx, hy, delta)
-            if dx * dx + dy * dy < c2:
-                count += 1
+            buf[m, 0] = dx
+            buf[m, 1] = dy
+            m += 1
+    count = 0
+    for k in range(m):
+        if buf[k, 0] * buf[k, 0] + buf[k, 1] * buf[k, 1] < c2:
+            count += 1
     ii = np.empty(count, np.int64)
     jj = np.empty(count, np.int64)
     dr = np.empty((count, 2))
     k = 0
+    m = 0
     for i in range(n):
         for j in range(i + 1, n):
-            dx, dy = minimum_image_nb(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], hx, hy, delta)
+            dx = buf[m, 0]
+            dy = buf[m, 1]
+            m += 1
             if dx * dx + dy * dy < c2:
                 ii[k] = i
                 jj[k] = j
