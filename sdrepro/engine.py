@@ -443,7 +443,7 @@ def solve_kinematics_sparse(scene, positions, strain, forces, box, want_stressle
 
 @njit(cache=True)
 def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs, forces,
-                         min_gap, g, near, panels, far, edges, coef, fused, factors, lower=False):
+                         min_gap, g, near, panels, far, edges, coef, fused, factors):
     """The stepping system of :func:`kinematics_ewald_exact` in one call (N < CELL_MIN_N).
 
     The same operations in the same order as its composed path (``pairs_within_unchecked``'s
@@ -451,8 +451,7 @@ def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0,
     ``rvv = rvv0``, ``rhs = rhs0 + F_p``, ``system.add_pairs_kinematic_exact_nb``), so the
     result is bitwise that of the composed path (tested), without five Python-level calls
     per evaluation. ``fc``: ``PairForceParams.kernel_constants``; ``min_gap``: the gap floor
-    [a]. Writes ``rvv`` (3N x 3N, Fortran order; with ``lower`` only its lower triangle, row >=
-    column, all a lower Cholesky reads), ``rhs`` (3N) and ``forces`` (N, 2); returns
+    [a]. Writes ``rvv`` (3N x 3N, Fortran order), ``rhs`` (3N) and ``forces`` (N, 2); returns
     ``(virial, n_pairs, n_floored)``.
     """
     n = pos.shape[0]
@@ -468,7 +467,7 @@ def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0,
             forces[a, 0] = 0.0
             forces[a, 1] = 0.0
     for b in range(3 * n):
-        for a in range(b if lower else 0, 3 * n):
+        for a in range(3 * n):
             rvv[a, b] = rvv0[a, b]
     for a in range(n):
         rhs[3 * a] = rhs0[3 * a] + forces[a, 0]
@@ -477,7 +476,7 @@ def _kinematic_system_nb(pos, hx, hy, strain, cutoff, fc, forces_on, rvv0, rhs0,
     n_floored = 0
     if ii.shape[0]:
         n_floored = add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges,
-                                                 coef, fused, factors, lower)
+                                                 coef, fused, factors)
     return virial, ii.shape[0], n_floored
 
 
@@ -552,8 +551,8 @@ def _ab4_loop_nb(pos, hist, t, dt, max_steps, stops, counts, hx, hy, cutoff, fc,
                  factors):
     """Up to ``max_steps`` fast-path AB4 steps in one call (:meth:`Simulation.run`'s loop).
 
-    Each step (one step: :meth:`Simulation.step`'s fast path): :func:`_kinematic_system_nb`
-    (R_VV's lower triangle only, bitwise the full build's there), LAPACK dpotrf/dpotrs on R_VV (``lapack_nb``, the routines of scipy's wrappers), the SPD check of
+    Each step (one step: :meth:`Simulation.step`'s fast path): :func:`_kinematic_system_nb`,
+    LAPACK dpotrf/dpotrs on R_VV (``lapack_nb``, the routines of scipy's wrappers), the SPD check of
     ``system.cholesky`` (info 0 and a finite last pivot), :func:`_ab4_finish_nb`, then the
     history rotated (newest first) and re-imaged on a y-boundary crossing, so the trajectory
     is bitwise that of one step at a time (tested). Before every step but the first it
@@ -588,7 +587,7 @@ def _ab4_loop_nb(pos, hist, t, dt, max_steps, stops, counts, hx, hy, cutoff, fc,
             return k, LOOP_SHORT, t
         _, _, n_floored = _kinematic_system_nb(pos, hx, hy, t, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs,
                                                forces, min_gap, g, near, panels, far, edges, coef, fused,
-                                               factors, True)  # lower triangle: dpotrf reads no more
+                                               factors)
         info = dpotrf_lower(rvv)
         if info != 0 or not math.isfinite(rvv[-1, -1]):
             return k, LOOP_NOT_SPD, t

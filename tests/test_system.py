@@ -201,17 +201,6 @@ def test_kinematic_kernel_is_bitwise_the_6x6_block_path(seed):
     got_v, got_r = np.asfortranarray(rvv0), rhs0.copy()
     assert system.add_pairs_kinematic_exact_nb(got_v, got_r, i, j, dr, MIN_GAP, *tabs, KK_TO_SD) == floored
     assert np.array_equal(got_v, ref_v) and np.array_equal(got_r, ref_r)
-    # the lower-triangle build (the compiled AB4 loop's): bitwise there, the upper triangle untouched,
-    # with pairs given either way round (i > j too)
-    low = np.tril(np.ones((3 * n, 3 * n), bool))
-    for swap in (False, True):
-        a, b = (j, i) if swap else (i, j)
-        ref_v, ref_r = rvv0.copy(), rhs0.copy()
-        _kinematic_rows_by_6x6_blocks(ref_v, ref_r, a, b, -dr if swap else dr, e11, e12)
-        got_v, got_r = np.asfortranarray(rvv0), rhs0.copy()
-        system.add_pairs_kinematic_exact_nb(got_v, got_r, a, b, -dr if swap else dr, MIN_GAP, *tabs, KK_TO_SD, True)
-        assert np.array_equal(got_v[low], ref_v[low]) and np.array_equal(got_r, ref_r)
-        assert np.array_equal(got_v[~low], rvv0[~low])
 
 
 def test_kinematic_entries_are_the_6x6_blocks_entries():

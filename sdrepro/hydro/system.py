@@ -232,65 +232,57 @@ def add_pairs_dense_nb(M, ii, jj, dr, table11, table12, factors):
 
 
 @njit(cache=True, inline="always")
-def _add_vv(rvv, r0, c0, a00, a11, a01, b0, b1, yc, sign, transpose, skip_upper):
+def _add_vv(rvv, r0, c0, a00, a11, a01, b0, b1, yc, sign, transpose):
     """``rvv[r0:r0+3, c0:c0+3] += blk[:3, :3]`` of one contract block from its
     ``pair_blocks.kinematic_entries_nb`` (``sign`` = −1 off the diagonal), or ``+= blk[:3, :3]ᵀ``
-    (``transpose``), as the 6 × 6 block would add it; ``skip_upper``: not the three entries above
-    the block's diagonal (a diagonal block of a lower-triangle build)."""
+    (``transpose``), as the 6 × 6 block would add it (column by column: ``rvv`` in Fortran order)."""
     sb0 = sign * b0
     sb1 = sign * b1
     rvv[r0, c0] += a00
     rvv[r0 + 1, c0] += a01
+    rvv[r0, c0 + 1] += a01
     rvv[r0 + 1, c0 + 1] += a11
     rvv[r0 + 2, c0 + 2] += yc
     if transpose:
         rvv[r0 + 2, c0] += sb0
         rvv[r0 + 2, c0 + 1] += sb1
-    else:
-        rvv[r0 + 2, c0] += b0
-        rvv[r0 + 2, c0 + 1] += b1
-    if skip_upper:
-        return
-    rvv[r0, c0 + 1] += a01
-    if transpose:
         rvv[r0, c0 + 2] += b0
         rvv[r0 + 1, c0 + 2] += b1
     else:
+        rvv[r0 + 2, c0] += b0
+        rvv[r0 + 2, c0 + 1] += b1
         rvv[r0, c0 + 2] += sb0
         rvv[r0 + 1, c0 + 2] += sb1
 
 
 @njit(cache=True, inline="always")
-def _add_kinematic(rvv, rhs, i, j, t11, t12, factors, dx, dy, lower):
+def _add_kinematic(rvv, rhs, i, j, t11, t12, factors, dx, dy):
     """One pair's kinematic rows: R_VV blocks into ``rvv`` and R_VE·E into ``rhs``.
 
     Only the entries the kinematic rows read (``pair_blocks.kinematic_entries_nb``), the same
     values and the same additions in the same order as the contract's 6 × 6 blocks
     (:func:`pair_block_k_nb`) would make: ``rhs[3 i + p] += blk_ii[p, 4]/√2`` then
     ``blk_ij[p, 4]/√2``, ``rhs[3 j + p] += blk_jj[p, 4]/√2`` then ``blk_ij[4, p]/√2``, one addition
-    per pair into each R_VV entry (bitwise the 6 × 6 path, tested). ``lower``: only R_VV's lower
-    triangle (row >= column), all that a lower Cholesky reads."""
+    per pair into each R_VV entry (bitwise the 6 × 6 path, tested)."""
     s = 1.0 / math.sqrt(2.0)
     i3 = 3 * i
     j3 = 3 * j
     # (i, i) = B(s11, d)
     a00, a11, a01, b0, b1, yc, g20, g21, h2 = kinematic_entries_nb(t11, factors, dx, dy)
-    _add_vv(rvv, i3, i3, a00, a11, a01, b0, b1, yc, 1.0, False, lower)
+    _add_vv(rvv, i3, i3, a00, a11, a01, b0, b1, yc, 1.0, False)
     rhs[i3] += s * g20
     rhs[i3 + 1] += s * g21
     rhs[i3 + 2] += s * h2
     # (j, j) = B(s11, -d)
     a00, a11, a01, b0, b1, yc, g20, g21, h2 = kinematic_entries_nb(t11, factors, -dx, -dy)
-    _add_vv(rvv, j3, j3, a00, a11, a01, b0, b1, yc, 1.0, False, lower)
+    _add_vv(rvv, j3, j3, a00, a11, a01, b0, b1, yc, 1.0, False)
     rhs[j3] += s * g20
     rhs[j3 + 1] += s * g21
     rhs[j3 + 2] += s * h2
     # (i, j) = B(s12, d), off the diagonal, and its transpose (j, i)
     a00, a11, a01, b0, b1, yc, g20, g21, h2 = kinematic_entries_nb(t12, factors, dx, dy)
-    if not lower or i > j:
-        _add_vv(rvv, i3, j3, a00, a11, a01, b0, b1, yc, -1.0, False, False)
-    if not lower or j > i:
-        _add_vv(rvv, j3, i3, a00, a11, a01, b0, b1, yc, -1.0, True, False)
+    _add_vv(rvv, i3, j3, a00, a11, a01, b0, b1, yc, -1.0, False)
+    _add_vv(rvv, j3, i3, a00, a11, a01, b0, b1, yc, -1.0, True)
     rhs[i3] += s * -g20  # blk_ij[0, 4] = -g20 (sign -1, exact)
     rhs[i3 + 1] += s * -g21
     rhs[i3 + 2] += s * h2
@@ -305,17 +297,16 @@ def add_pairs_kinematic_nb(rvv, rhs, ii, jj, dr, table11, table12, factors):
     (3N), from scalar tables ``(P, 11)`` as :func:`add_pairs_dense_nb` takes them."""
     for m in range(ii.shape[0]):
         _, dx, dy = _unit(dr, m)
-        _add_kinematic(rvv, rhs, ii[m], jj[m], table11[m], table12[m], factors, dx, dy, False)
+        _add_kinematic(rvv, rhs, ii[m], jj[m], table11[m], table12[m], factors, dx, dy)
 
 
 @njit(cache=True)
 def add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
-                                 fused, factors, lower=False):
+                                 fused, factors):
     """Kinematic backend with the scalars of ``R2B_exact − R2B∞`` made per pair
     (``pair_correction.kinematic_correction_nb``; tables ``pair_correction.kinematic_tables()``),
     the engine's stepping system: no 6N x 6N matrix, no (P, 22) tables. Gaps floored at
-    ``min_gap`` [a]; returns the number of floored pairs. ``lower``: only R_VV's lower triangle
-    (row >= column, what LAPACK's lower dpotrf reads; the upper one is left as it was)."""
+    ``min_gap`` [a]; returns the number of floored pairs."""
     nk = g.shape[0]
     row = np.empty(nk)
     inf = np.empty(nk)
@@ -330,7 +321,7 @@ def add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels,
             floored = kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused, row,
                                               inf, inf_all, t11, t12)
         n_floored += floored
-        _add_kinematic(rvv, rhs, ii[m], jj[m], t11, t12, factors, dx, dy, lower)
+        _add_kinematic(rvv, rhs, ii[m], jj[m], t11, t12, factors, dx, dy)
     return n_floored
 
 
