@@ -60,6 +60,16 @@ def t_copy(R, rvv0, rvv, rhs0, rhs, forces):
 
 
 @njit
+def t_fullcopy(R, A0, A):
+    n3 = A.shape[0]
+    for _ in range(R):
+        for b in range(n3):
+            for a in range(n3):
+                A[a, b] = A0[a, b]
+    return A[0, 0]
+
+
+@njit
 def t_scalars(R, dr, min_gap, g, near, panels, far, edges, coef, fused):
     nk = g.shape[0]
     row = np.empty(nk)
@@ -200,8 +210,9 @@ def main(n=25):
         "copy rvv0 -> rvv, rhs": (lambda r: t_copy(r, rvv0, rvv, rhs0, rhs, forces), R, 1),
         "per-pair scalars": (lambda r: t_scalars(r, dr, min_gap, *tabs), R, 1),
         "blocks + scatter": (lambda r: t_blocks(r, rvv, rhs, ii, jj, dr, T11, T12, KK_TO_SD), R, 1),
-        "(scalars + blocks: exact_nb)": (lambda r: t_exact(r, rvv, rhs, ii, jj, dr, min_gap, *tabs, KK_TO_SD), R, 1),
+        "scalars + blocks: exact_nb": (lambda r: t_exact(r, rvv, rhs, ii, jj, dr, min_gap, *tabs, KK_TO_SD), R, 1),
         "dpotrf (+copy)": (lambda r: t_potrf(r, A0, A), R, 1),
+        "(full copy, for dpotrf net)": (lambda r: t_fullcopy(r, A0, A), R, 1),
         "dpotrs": (lambda r: t_potrs(r, C, b0, v), R, 1),
         "AB4 finish": (lambda r: t_finish(r, pos, v, hist, dt, hx, hy, t + dt, np.empty((n, 2)),
                                           np.empty((n, 2)), np.empty((n, 2))), R, 1),
@@ -210,19 +221,18 @@ def main(n=25):
     for _ in range(ROUNDS):  # interleaved rounds, best of each
         for k, (fn, r, per) in cases.items():
             res[k] = min(res[k], best(fn, r, repeat=3) / per)
-    cp = res["copy rvv0 -> rvv, rhs"]
-    res["dpotrf (+copy) again"] = res["dpotrf (+copy)"]
-    potrf = min(res["dpotrf (+copy)"], res["dpotrf (+copy) again"]) - cp
-    parts = ["pair search (wrap + all pairs)", "forces", "copy rvv0 -> rvv, rhs", "per-pair scalars",
-             "blocks + scatter", "dpotrf (+copy)", "dpotrs", "AB4 finish"]
+    potrf = res["dpotrf (+copy)"] - res["(full copy, for dpotrf net)"]
+    parts = ["pair search (wrap + all pairs)", "forces", "copy rvv0 -> rvv, rhs",
+             "scalars + blocks: exact_nb", "dpotrs", "AB4 finish"]
     print(f"N = {n}, pairs = {P}, load {os.getloadavg()}")
     for k, val in res.items():
-        print(f"  {k:34s} {val:8.2f} us")
-    s = sum(res[k] for k in parts) - cp
-    print(f"  {'sum of parts (dpotrf net of copy)':34s} {s:8.2f} us")
-    print(f"  dpotrf net {potrf:.2f} us; loop/dpotrf = {res['loop step (20-step call)'] / potrf:.2f}; "
-          f"per pair: scalars {res['per-pair scalars'] / P * 1e3:.0f} ns, blocks {res['blocks + scatter'] / P * 1e3:.0f} ns")
-
+        print(f"  {k:38s} {val:8.2f} us")
+    print(f"  {'dpotrf net of its copy':38s} {potrf:8.2f} us")
+    s = sum(res[k] for k in parts) + potrf
+    print(f"  {'sum of the loop step parts':38s} {s:8.2f} us")
+    lp = min(res["loop step (20-step call)"], res["loop step (100-step call)"])
+    print(f"  loop / dpotrf net = {lp / potrf:.2f}; per pair: scalars {res['per-pair scalars'] / P * 1e3:.0f} ns, "
+          f"blocks {res['blocks + scatter'] / P * 1e3:.0f} ns")
 
 if __name__ == "__main__":
     main(int(sys.argv[1]) if len(sys.argv) > 1 else 25)
