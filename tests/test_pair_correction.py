@@ -185,7 +185,8 @@ def test_fused_call_is_the_kinematic_correction_where_in_range():
     """``kinematic_correction_fused_nb`` (the pair loops' cheap call) gives bitwise
     ``kinematic_correction_nb``'s scalars and floored flag where the floored gap is in the
     fused table's range, and -1 with nothing written outside it (below XI_MIN, at 2 a and
-    beyond), for the default floor and one inside the range."""
+    beyond), for the default floor and one inside the range; ``kinematic_correction_fused_pair_nb``
+    gives bitwise the same for two pairs at once."""
     k = pc.KINEMATIC_SCALARS
     tables = pc.kinematic_tables()
     g, fused = tables[0], tables[6]
@@ -207,6 +208,21 @@ def test_fused_call_is_the_kinematic_correction_where_in_range():
                 rv - 2.0 < floor), rv
             assert np.array_equal(t11, e11, equal_nan=True) and np.array_equal(t12, e12, equal_nan=True), rv
         assert hits >= 40
+        # two pairs at once (the pair loop's interleaved Horner): bitwise one at a time, or -1 and
+        # nothing written when either gap is out of range
+        for ra, rb in zip(r, np.roll(r, 3)):
+            one = []
+            for rv in (ra, rb):
+                t11, t12 = np.full(11, np.nan), np.full(11, np.nan)
+                one.append((pc.kinematic_correction_fused_nb(rv, floor, g, fused, row, t11, t12), t11, t12))
+            out = [np.full(11, np.nan) for _ in range(4)]
+            fa, fb = pc.kinematic_correction_fused_pair_nb(ra, rb, floor, g, fused, row, np.empty(k), *out)
+            if one[0][0] < 0 or one[1][0] < 0:
+                assert (fa, fb) == (-1, -1) and all(np.all(np.isnan(o)) for o in out), (ra, rb)
+                continue
+            assert (fa, fb) == (one[0][0], one[1][0])
+            for got, want in zip(out, (one[0][1], one[0][2], one[1][1], one[1][2])):
+                assert np.array_equal(got, want, equal_nan=True), (ra, rb)
 
 
 @pytest.mark.parametrize("bad", [0.0, 1e-13, np.nan, "1e-9"])

@@ -44,8 +44,8 @@ from sdrepro.hydro import two_sphere
 from sdrepro.hydro.two_body_far import r2b_inf_direct_table
 
 __all__ = ["N_SCALARS", "LEVELS", "SUBPANELS", "DEGREE", "XI_MIN", "XI_MAX", "FIT_ACCURACY",
-           "COEFFS", "POWERS", "SINGULAR", "fitted", "coefficients", "powers", "near_correction_into",
-           "near_correction_table"]
+           "COEFFS", "POWERS", "SINGULAR", "fitted", "coefficients", "powers", "in_range",
+           "near_correction_into", "near_correction_pair_into", "near_correction_table"]
 
 #: The leading scalars of SCALAR_NAMES the kinematic rows need (XA11 … YH12).
 N_SCALARS = 16
@@ -144,6 +144,28 @@ SINGULAR = np.ascontiguousarray(two_sphere.EXACT_G[:N_SCALARS])
 
 
 @njit(cache=True, inline="always")
+def in_range(xi):
+    """Whether the fused table covers gap ``xi`` [a]: ``XI_MIN <= xi < XI_MAX``."""
+    return XI_MIN <= xi < XI_MAX
+
+
+@njit(cache=True, inline="always")
+def _panel(xi):
+    """``(row of powers(), t)``: the sub-panel of gap ``xi`` and its local variable in [-1, 1)."""
+    mant, e = math.frexp(xi)  # xi = mant 2^e, 0.5 <= mant < 1: dyadic panel 1 - e
+    u = (2.0 * mant - 1.0) * SUBPANELS
+    s = min(int(u), SUBPANELS - 1)
+    return (1 - e) * SUBPANELS + s, 2.0 * (u - s) - 1.0
+
+
+@njit(cache=True, inline="always")
+def _singular(xi):
+    """``(1/ξ, ln(1/ξ), ξ ln(1/ξ))``, what the singular coefficients multiply."""
+    L = -math.log(xi)
+    return 1.0 / xi, L, xi * L
+
+
+@njit(cache=True, inline="always")
 def near_correction_into(xi, powers, g, out):
     """R2B − R2B∞ (K&K, the N_SCALARS leading scalars) at gap ``xi`` into ``out``.
 
@@ -155,13 +177,10 @@ def near_correction_into(xi, powers, g, out):
     Returns:
         True if ``XI_MIN <= xi < XI_MAX`` (written), else False (``out`` untouched).
     """
-    if not (XI_MIN <= xi < XI_MAX):
+    if not in_range(xi):
         return False
-    mant, e = math.frexp(xi)  # xi = mant 2^e, 0.5 <= mant < 1: dyadic panel 1 - e
-    u = (2.0 * mant - 1.0) * SUBPANELS
-    s = min(int(u), SUBPANELS - 1)
-    m = powers[(1 - e) * SUBPANELS + s]
-    t = 2.0 * (u - s) - 1.0  # local variable in [-1, 1)
+    p, t = _panel(xi)
+    m = powers[p]
     K = m.shape[0]
     nc = m.shape[1]
     for c in range(nc):  # Horner's rule, the scalars innermost (vectorised)
@@ -169,12 +188,35 @@ def near_correction_into(xi, powers, g, out):
     for j in range(1, K):
         for c in range(nc):
             out[c] = out[c] * t + m[j, c]
-    L = -math.log(xi)
-    inv = 1.0 / xi
-    xl = xi * L
+    inv, L, xl = _singular(xi)
     for c in range(nc):
         out[c] += g[c, 0] * inv + g[c, 1] * L + g[c, 2] * xl
     return True
+
+
+@njit(cache=True, inline="always")
+def near_correction_pair_into(xa, xb, powers, g, oa, ob):
+    """:func:`near_correction_into` at two gaps in range (:func:`in_range`, unchecked here) into
+    ``oa`` and ``ob``: the same operations per scalar (bitwise, tested), the two Horner
+    recurrences interleaved so that each hides the other's latency (~25 % faster a pair)."""
+    pa, ta = _panel(xa)
+    pb, tb = _panel(xb)
+    ma = powers[pa]
+    mb = powers[pb]
+    K = ma.shape[0]
+    nc = ma.shape[1]
+    for c in range(nc):
+        oa[c] = ma[0, c]
+        ob[c] = mb[0, c]
+    for j in range(1, K):
+        for c in range(nc):
+            oa[c] = oa[c] * ta + ma[j, c]
+            ob[c] = ob[c] * tb + mb[j, c]
+    inva, La, xla = _singular(xa)
+    invb, Lb, xlb = _singular(xb)
+    for c in range(nc):
+        oa[c] += g[c, 0] * inva + g[c, 1] * La + g[c, 2] * xla
+        ob[c] += g[c, 0] * invb + g[c, 1] * Lb + g[c, 2] * xlb
 
 
 def near_correction_table(r: np.ndarray) -> np.ndarray:

@@ -40,7 +40,7 @@ from numba import njit
 
 from sdrepro.hydro import near_correction
 from sdrepro.hydro import two_sphere
-from sdrepro.hydro.near_correction import near_correction_into
+from sdrepro.hydro.near_correction import in_range, near_correction_into, near_correction_pair_into
 from sdrepro.hydro.two_body_far import (
     CHEB_COEFFS,
     CHEB_EDGES,
@@ -65,6 +65,7 @@ __all__ = [
     "kinematic_tables",
     "kinematic_correction_nb",
     "kinematic_correction_fused_nb",
+    "kinematic_correction_fused_pair_nb",
 ]
 
 #: Isolated-sphere resistance per particle, SD units, order (U_x, U_y, Ω_z, E1, E2, E3).
@@ -270,11 +271,32 @@ def kinematic_correction_fused_nb(r, min_gap, g, fused, row, t11, t12):
     fused evaluation itself costs); :func:`kinematic_correction_nb` is built on it."""
     xi, floored = _floored_gap(r, min_gap)
     if near_correction_into(xi, fused, g, row):
-        for k in range(g.shape[0] // 2):
-            t11[k] = row[2 * k]
-            t12[k] = row[2 * k + 1]
+        _split(row, t11, t12)
         return floored
     return -1
+
+
+@njit(cache=True, inline="always")
+def kinematic_correction_fused_pair_nb(ra, rb, min_gap, g, fused, row, row_b, t11, t12, t11_b, t12_b):
+    """:func:`kinematic_correction_fused_nb` of two pairs at once (``near_correction_pair_into``,
+    the same values), into ``t11``/``t12`` and ``t11_b``/``t12_b``: returns their floored flags
+    ``(fa, fb)``, or ``(-1, -1)`` with nothing written when either gap is out of the table's range."""
+    xa, fa = _floored_gap(ra, min_gap)
+    xb, fb = _floored_gap(rb, min_gap)
+    if not (in_range(xa) and in_range(xb)):
+        return -1, -1
+    near_correction_pair_into(xa, xb, fused, g, row, row_b)
+    _split(row, t11, t12)
+    _split(row_b, t11_b, t12_b)
+    return fa, fb
+
+
+@njit(cache=True, inline="always")
+def _split(row, t11, t12):
+    """The interleaved "11"/"12" scalars of ``row`` (SCALAR_NAMES order) into ``t11`` and ``t12``."""
+    for k in range(row.shape[0] // 2):
+        t11[k] = row[2 * k]
+        t12[k] = row[2 * k + 1]
 
 
 @njit(cache=True)

@@ -42,6 +42,7 @@ from sdrepro.hydro.pair_blocks import kinematic_entries_nb, pair_block_nb
 from sdrepro.hydro.pair_correction import (
     ISOLATED_DIAGONAL,
     kinematic_correction_fused_nb,
+    kinematic_correction_fused_pair_nb,
     kinematic_correction_nb,
 )
 
@@ -309,19 +310,35 @@ def add_pairs_kinematic_exact_nb(rvv, rhs, ii, jj, dr, min_gap, g, near, panels,
     ``min_gap`` [a]; returns the number of floored pairs."""
     nk = g.shape[0]
     row = np.empty(nk)
+    row_b = np.empty(nk)
     inf = np.empty(nk)
     inf_all = np.empty(22)
     t11 = np.zeros(11)  # the letters beyond the tables (M) stay 0: they enter no kinematic entry
     t12 = np.zeros(11)
+    t11_b = np.zeros(11)
+    t12_b = np.zeros(11)
     n_floored = 0
-    for m in range(ii.shape[0]):
+    npairs = ii.shape[0]
+    m = 0
+    while m < npairs:
         r, dx, dy = _unit(dr, m)
+        if m + 1 < npairs:  # two pairs' scalars at once where both are in the fused table's range
+            r_b, dx_b, dy_b = _unit(dr, m + 1)
+            fa, fb = kinematic_correction_fused_pair_nb(r, r_b, min_gap, g, fused, row, row_b, t11, t12, t11_b,
+                                                        t12_b)
+            if fa >= 0:  # the pairs' additions in pair order, as one at a time
+                _add_kinematic(rvv, rhs, ii[m], jj[m], t11, t12, factors, dx, dy)
+                _add_kinematic(rvv, rhs, ii[m + 1], jj[m + 1], t11_b, t12_b, factors, dx_b, dy_b)
+                n_floored += fa + fb
+                m += 2
+                continue
         floored = kinematic_correction_fused_nb(r, min_gap, g, fused, row, t11, t12)
         if floored < 0:  # the gap beyond the fused table (a cutoff > 4 a): the two-sum path
             floored = kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused, row,
                                               inf, inf_all, t11, t12)
         n_floored += floored
         _add_kinematic(rvv, rhs, ii[m], jj[m], t11, t12, factors, dx, dy)
+        m += 1
     return n_floored
 
 
