@@ -21,7 +21,12 @@ from sdrepro.forces import pair_forces_kernel  # noqa: E402
 from sdrepro.hydro import system  # noqa: E402
 from sdrepro.hydro.lapack_nb import dpotrf_lower, dpotrs_lower  # noqa: E402
 from sdrepro.hydro.pair_blocks import KK_TO_SD  # noqa: E402
-from sdrepro.hydro.pair_correction import kinematic_correction_fused_nb, kinematic_correction_nb, kinematic_tables  # noqa: E402
+from sdrepro.hydro.pair_correction import (  # noqa: E402
+    kinematic_correction_fused_nb,
+    kinematic_correction_fused_pair_nb,
+    kinematic_correction_nb,
+    kinematic_tables,
+)
 from sdrepro.neighbors import all_pairs_nb  # noqa: E402
 
 
@@ -71,21 +76,37 @@ def t_fullcopy(R, A0, A):
 
 @njit
 def t_scalars(R, dr, min_gap, g, near, panels, far, edges, coef, fused):
+    """The scalars as add_pairs_kinematic_exact_nb takes them: two pairs at once where both gaps
+    are in the fused table's range, else one."""
     nk = g.shape[0]
     row = np.empty(nk)
+    row_b = np.empty(nk)
     inf = np.empty(nk)
     inf_all = np.empty(22)
     t11 = np.zeros(11)
     t12 = np.zeros(11)
+    t11_b = np.zeros(11)
+    t12_b = np.zeros(11)
     acc = 0.0
+    P = dr.shape[0]
     for _ in range(R):
-        for m in range(dr.shape[0]):
+        m = 0
+        while m < P:
             r = math.sqrt(dr[m, 0] ** 2 + dr[m, 1] ** 2)
-            f = kinematic_correction_fused_nb(r, min_gap, g, fused, row, t11, t12)  # as the loop takes them
+            if m + 1 < P:
+                r_b = math.sqrt(dr[m + 1, 0] ** 2 + dr[m + 1, 1] ** 2)
+                fa, fb = kinematic_correction_fused_pair_nb(r, r_b, min_gap, g, fused, row, row_b, t11, t12,
+                                                            t11_b, t12_b)
+                if fa >= 0:
+                    acc += t11[0] + t11_b[0]
+                    m += 2
+                    continue
+            f = kinematic_correction_fused_nb(r, min_gap, g, fused, row, t11, t12)
             if f < 0:
                 kinematic_correction_nb(r, min_gap, g, near, panels, far, edges, coef, fused, row, inf, inf_all,
                                         t11, t12)
             acc += t11[0]
+            m += 1
     return acc
 
 
