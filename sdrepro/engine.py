@@ -555,7 +555,9 @@ def _ab4_loop_nb(pos, hist, t, dt, max_steps, stops, counts, hx, hy, cutoff, fc,
     LAPACK dpotrf/dpotrs on R_VV (``lapack_nb``, the routines of scipy's wrappers), the SPD check of
     ``system.cholesky`` (info 0 and a finite last pivot), :func:`_ab4_finish_nb`, then the
     history rotated (newest first) and re-imaged on a y-boundary crossing, so the trajectory
-    is bitwise that of one step at a time (tested). Before every step but the first it
+    is bitwise that of one step at a time (tested). At N = 25 a step costs ~2.2x the
+    dpotrf of R_VV (issue 17 item 3; ``tools/profile_step_loop.py`` splits it; editing
+    this file also refreshes numba's on-disk cache of the loop after its callees change). Before every step but the first it
     stops if the far-field anchor is due (``t - far_strain >= far_thresh``, the rule of
     :func:`_with_anchor`), and before every step if it would have to be shortened
     (``target - t < cap_min``, the rule of :meth:`Simulation.step`). After each step it does
