@@ -148,7 +148,7 @@ floquet: install
 
 .PHONY: scaling
 ## Full-SD cost against N = 25 ... 1600 (benchmarks/bench_scaling.py: step, far-field refresh, peak
-## memory; ~20-40 min on 2 cores, ~2 GB at N = 1600), then the fitted exponents and
+## memory; 3.3 min on 2 cores beside other runs, 3.8 GB at N = 1600), then the fitted exponents and
 ## results/scaling/scaling.{json,png} (tools/scaling_report.py). A plain `make bench` stops at
 ## N = 400 (SDREPRO_SCALING_MAX_N, default 400).
 SCALING_MAX_N ?= 1600

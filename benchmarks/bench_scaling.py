@@ -22,8 +22,8 @@ numbers above are in its ``extra_info``. ``tools/scaling_report.py`` fits the
 log–log exponents from the saved benchmark JSON and draws
 ``results/scaling/scaling.png`` (``make scaling`` does both, to N = 1600).
 
-Cost control: N = 900 and 1600 take minutes each on 2 cores (the far field is O(N^3):
-a 9600 x 9600 inverse at N = 1600, ~2 GB), so a default ``make bench`` stops at
+Cost control: N = 900 and 1600 take 20 s and 67 s on 2 cores (the far field is O(N^3):
+a 9600 x 9600 inverse at N = 1600, 3.8 GB peak), so a default ``make bench`` stops at
 N = 400 (``SDREPRO_SCALING_MAX_N``, default 400; ``make scaling`` sets 1600). One BLAS
 thread unless OPENBLAS_NUM_THREADS says otherwise.
 """
