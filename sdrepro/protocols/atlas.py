@@ -97,7 +97,7 @@ POINT_KEYS = ("knob", "value", "observable", "error", "reference", "wall_s", "st
 #: The atlas's origin, every knob's "base" value: the standard level as it was before the
 #: atlas chose one (the adaptive integrator, T_inv = 0.1 and Ewald tolerance 1e-10 in both
 #: regimes). Pinned, so that the points keep their meaning when ``FIDELITY["standard"]``
-#: takes the atlas's choice; it enters every point's spec.
+#: takes the atlas's choice; it enters the spec of every point made from runs (not the Floquet ones).
 ATLAS_BASE = replace(rs.FIDELITY["standard"], name="atlas-base", far_field_disordered={})
 _ORD_INT = dict(ATLAS_BASE.integrator_ordered)
 _DIS_INT = dict(ATLAS_BASE.integrator_disordered)
