@@ -183,3 +183,34 @@ def test_workers_without_histories_only_where_a_protocol_has_independent_runs():
     with pytest.raises(ValueError, match="give --histories K >= 2"):
         hs.check_history_options(seven)
     assert hs.internal_cluster(seven) is None
+
+
+@pytest.mark.parametrize("fidelity", ["standard", "paper"])
+def test_the_d4_rerun_changes_only_the_step_and_the_repulsion(tmp_path, monkeypatch, fidelity):
+    """D4 (section 3.2) compares a supercritical run with its dt = 1e-3 rerun without the
+    overlap repulsion: the rerun must keep the far field of the run it is compared with
+    (the standard level rebuilds it every 0.01 strain in disordered runs, every 0.1 in
+    ordered ones, so a rerun built as an ordered run compared T_inv as well)."""
+    from types import SimpleNamespace
+
+    from sdrepro.engine import lattice_positions
+
+    path = tmp_path / "start.npz"  # any valid 25-particle start: the lattice at phi_a = 0.74
+    np.savez(path, positions=lattice_positions(25, 5 * math.sqrt(math.pi / 0.74)))
+    start = SimpleNamespace(name="start", path=path, traj=SimpleNamespace(n_particles=25))
+    seen = {}
+
+    def fake_ensure(runs, name, scene, quiet=True):
+        seen[name] = scene
+        return SimpleNamespace(name=name)
+
+    monkeypatch.setattr(po, "ensure", fake_ensure)
+    cfg = po.OnsetConfig(fidelity, runs=tmp_path)
+    po.supercritical(cfg, 30.0, start, duration=10.0)
+    po.d4_check(cfg, 30.0, start)
+    ref, d4 = (seen[k] for k in sorted(seen, key=lambda k: "_d4_" in k))
+    assert d4["effects"]["far_field"] == ref["effects"]["far_field"]
+    assert d4["integrator"] == {"name": "ab4", "dt": 1e-3}
+    assert "overlap_repulsion" in ref["effects"] and "overlap_repulsion" not in d4["effects"]
+    differ = {k for k in ref["effects"] if ref["effects"][k] != d4["effects"].get(k)}
+    assert differ == {"overlap_repulsion"}

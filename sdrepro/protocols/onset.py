@@ -479,13 +479,16 @@ def supercritical(cfg: OnsetConfig, rate: float, start: RunData, n: int = 25,
 
 
 def d4_check(cfg: OnsetConfig, rate: float, start: RunData) -> RunData:
-    """D4 rerun: AB4 dt = 1e-3, no overlap repulsion, ``D4_DURATIONS`` strain units."""
+    """D4 rerun: AB4 dt = 1e-3, no overlap repulsion, ``D4_DURATIONS`` strain units; the far
+    field of the supercritical run it is compared with (:func:`supercritical`, the
+    disordered regime's), so that only the step and the repulsion differ (section 3.2)."""
     n = start.traj.n_particles
     name = f"n{n}_{store.rate_label(rate)}_d4_from_{start.name}"
     scene = store.paper_scene(rate, cfg.fidelity, n=n, **_source(start),
                               disordered=False, name=name,
                               duration=D4_DURATIONS[cfg.fidelity][rate])
     scene["integrator"] = {"name": "ab4", "dt": 1e-3}
+    scene["effects"]["far_field"].update(store.get_fidelity(cfg.fidelity).far_field(True))
     return ensure(cfg.runs_dir, name, scene, cfg.quiet)
 
 
