@@ -321,3 +321,15 @@ def test_the_atlas_base_is_pinned_to_the_pre_atlas_standard(monkeypatch):
     after = {o: atlas.point_spec(atlas.BASE, o, cfg) for o in before}
     assert after["eta_ordered"] != before["eta_ordered"] and after["growth_rate"] != before["growth_rate"]
     assert after["floquet"] == before["floquet"]
+
+
+def test_the_onset_error_pairs_histories_of_one_seed():
+    """A setting whose histories equal the reference's first two has error 0, whatever the
+    reference's third history does to its median; a history without an onset gives None;
+    the onset is the one paired observable."""
+    ref = [21.5, 31.4, 30.5]
+    assert atlas._paired_rel([21.5, 31.4], ref) == 0.0
+    assert atlas._rel(float(np.median([21.5, 31.4])), float(np.median(ref))) > 0.13  # the unpaired reading
+    assert atlas._paired_rel([21.5, 34.54], ref) == pytest.approx(0.05)  # median of 0 and 0.1
+    assert atlas._paired_rel([None, 31.4], ref) is None and atlas._paired_rel([], ref) is None
+    assert atlas.PAIRED == ("onset_time",) and atlas.MEASURE_VERSIONS["onset_time"] == 2

@@ -578,8 +578,9 @@ class Point:
 
 
 #: Observables whose measurement changed after points were stored: version 2 of the growth
-#: rate is measured on the reference's pair and window (:func:`measure_growth_rate`).
-MEASURE_VERSIONS = {"growth_rate": 2}
+#: rate is measured on the reference's pair and window (:func:`measure_growth_rate`);
+#: version 2 of the onset time pairs the histories (:data:`PAIRED`).
+MEASURE_VERSIONS = {"growth_rate": 2, "onset_time": 2}
 
 
 def point_spec(kv: KnobValue, observable: str, cfg: AtlasConfig) -> str:
@@ -619,6 +620,24 @@ def _rel(x, ref) -> float | None:
     return abs(x - ref) / abs(ref)
 
 
+#: Observables measured over seeded histories whose seeds are shared by every setting
+#: (history k is ``history_seeds(SEED_SEQUENTIAL, K)[k]`` for all): their error pairs the
+#: setting's history k with the reference's history k.
+PAIRED = ("onset_time",)
+
+
+def _paired_rel(values, ref_values) -> float | None:
+    """Median over the shared histories of |x_k - ref_k| / |ref_k| (None when a history
+    has no value). Comparing the medians of K = 2 and 3 histories instead measures how the
+    median moves with K: the reference's onsets 21.5, 31.4, 30.5 give 30.5 against 26.5 for
+    the first two, an "error" of 13 % with the numerics unchanged."""
+    k = min(len(values), len(ref_values))
+    errs = [_rel(x, r) for x, r in zip(values[:k], ref_values[:k])]
+    if not errs or any(e is None for e in errs):
+        return None
+    return float(np.median(errs))
+
+
 def run_point(kv: KnobValue, observable: str, cfg: AtlasConfig, reference: Measurement | None = None,
               *, measure: Callable | None = None, log=print) -> Point:
     """The point of ``kv`` on ``observable``: read from disk when its spec matches (resume),
@@ -633,7 +652,8 @@ def run_point(kv: KnobValue, observable: str, cfg: AtlasConfig, reference: Measu
         reference = reference()
     ref = reference if reference is not None else measure(REFERENCE, cfg)
     m = measure(kv, cfg)
-    pt = Point(kv.knob, kv.value, observable, _rel(m.value, ref.value), ref.value, float(m.wall_s),
+    err = _paired_rel(m.values, ref.values) if observable in PAIRED else _rel(m.value, ref.value)
+    pt = Point(kv.knob, kv.value, observable, err, ref.value, float(m.wall_s),
                int(m.steps), m.value, list(m.values), list(ref.values), spec, dict(m.detail))
     path.parent.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, json.dumps(asdict(pt), indent=1, default=float) + "\n")
