@@ -226,6 +226,11 @@ BASE = KnobValue("base", "standard", base=True)
 #: anything loosened. Measured as their own points (knob "candidate") on the default
 #: observables (all with ``--full``).
 _CUT5 = {"effects.lubrication.cutoff": 5.0}
+#: The candidate that ``FIDELITY["standard"]`` adopted (:data:`sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD`):
+#: the ordered eta-bar meets its threshold at T_inv 0.1 (1.2e-3 against 4.5e-3, set by the
+#: lubrication cutoff), so the ten-fold builds are paid only where the growth rate is made.
+ADOPTED = KnobValue("candidate", "disordered: T_inv 0.01 + tol 1e-6", {},
+                    {f"effects.far_field.{k}": v for k, v in rs.STANDARD_DISORDERED_FAR_FIELD.items()})
 CANDIDATES = (
     KnobValue("candidate", "T_inv 0.05 + cutoff 5 a",
               {"effects.far_field.t_inv": 0.05, **_CUT5}, {"effects.far_field.t_inv": 0.05, **_CUT5}),
@@ -241,13 +246,8 @@ CANDIDATES = (
     KnobValue("candidate", "T_inv 0.01 + tol 1e-6",
               {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-6},
               {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-6}),
-    # the ordered eta-bar meets its threshold at T_inv 0.1 (1.2e-3 against 4.5e-3, set by the
-    # lubrication cutoff), so the ten-fold builds are paid only where the growth rate is made
-    KnobValue("candidate", "disordered: T_inv 0.01 + tol 1e-6",
-              {}, {f"effects.far_field.{k}": v for k, v in rs.STANDARD_DISORDERED_FAR_FIELD.items()}),
+    ADOPTED,
 )
-#: The candidate that ``FIDELITY["standard"]`` adopted (:data:`sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD`).
-ADOPTED = CANDIDATES[-1]
 #: The reference: every knob at its most accurate value together (adaptive atol 1e-8,
 #: T_inv 0.01, Ewald tol 1e-12, z-cell 200 h, exact lubrication with cutoff 5 a: the scene
 #: refuses a cutoff above h/2 = 5.15 a at N = 25, so the issue's 6 a is out of reach).
