@@ -51,12 +51,19 @@ def t_forces(R, n, ii, jj, dr, fc, forces):
 
 
 @njit
+def _copy_nb(A0, A):
+    """A[:] = A0, column by column, as the loop copies R_VV's far-field part."""
+    n3 = A.shape[0]
+    for b in range(n3):
+        for a in range(n3):
+            A[a, b] = A0[a, b]
+
+
+@njit
 def t_copy(R, rvv0, rvv, rhs0, rhs, forces):
     n3 = rvv.shape[0]
     for _ in range(R):
-        for b in range(n3):
-            for a in range(n3):
-                rvv[a, b] = rvv0[a, b]
+        _copy_nb(rvv0, rvv)
         for a in range(n3 // 3):
             rhs[3 * a] = rhs0[3 * a] + forces[a, 0]
             rhs[3 * a + 1] = rhs0[3 * a + 1] + forces[a, 1]
@@ -66,11 +73,8 @@ def t_copy(R, rvv0, rvv, rhs0, rhs, forces):
 
 @njit
 def t_fullcopy(R, A0, A):
-    n3 = A.shape[0]
     for _ in range(R):
-        for b in range(n3):
-            for a in range(n3):
-                A[a, b] = A0[a, b]
+        _copy_nb(A0, A)
     return A[0, 0]
 
 
@@ -143,11 +147,8 @@ def t_exact(R, rvv, rhs, ii, jj, dr, min_gap, g, near, panels, far, edges, coef,
 
 @njit
 def t_potrf(R, A0, A):
-    n3 = A.shape[0]
     for _ in range(R):
-        for b in range(n3):
-            for a in range(n3):
-                A[a, b] = A0[a, b]
+        _copy_nb(A0, A)
         dpotrf_lower(A)
     return A[0, 0]
 
