@@ -24,6 +24,7 @@ import math
 from collections import defaultdict
 
 import numpy as np
+import scipy.linalg.lapack
 import pytest
 
 from conftest import traceless_basis5
@@ -594,6 +595,12 @@ def test_resistance_is_inverse_and_spd():
     np.testing.assert_allclose(R @ M, np.eye(M.shape[0]), atol=1e-8)
     np.testing.assert_allclose(R, R.T, atol=0)
     assert np.linalg.eigvalsh(R).min() > 0
+    # C-ordered (the engine's kernels are compiled for it), and its lower triangle is the
+    # LAPACK inverse's own: dpotri of the Cholesky factor, read independently here
+    assert R.flags.c_contiguous
+    chol, _ = scipy.linalg.lapack.dpotrf(M, lower=True)
+    inv, _ = scipy.linalg.lapack.dpotri(chol, lower=True)
+    np.testing.assert_array_equal(np.tril(R), np.tril(inv))
 
 
 def test_resistance_rejects_non_positive_definite_mobility():

@@ -35,6 +35,7 @@ import math
 import numpy as np
 import scipy.linalg
 import scipy.linalg.lapack
+from numba import njit
 
 from sdrepro.box import LeesEdwardsBox, lees_edwards_offset
 from sdrepro.hydro import ewald_sums
@@ -318,5 +319,16 @@ def resistance(
     inv, info = scipy.linalg.lapack.dpotri(chol, lower=True)
     if info != 0:
         raise ValueError(f"inverting the Cholesky factor of M∞ failed (info = {info}).")
-    R = np.tril(inv) + np.tril(inv, -1).T
-    return R
+    _mirror_lower_nb(inv)  # in place: np.tril(inv) + np.tril(inv, -1).T cost 0.3 s at N = 400
+    # symmetric now, so a Fortran-ordered result's transpose is the same matrix, C-ordered
+    return inv.T if inv.flags.f_contiguous and not inv.flags.c_contiguous else inv
+
+
+@njit(cache=True)
+def _mirror_lower_nb(a):
+    """Copy the lower triangle of the square ``a`` onto its upper one, in place (the
+    entries are copied, not recomputed: the same values as ``tril(a) + tril(a, -1).T``)."""
+    n = a.shape[0]
+    for j in range(n):
+        for i in range(j + 1, n):
+            a[j, i] = a[i, j]
