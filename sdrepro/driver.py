@@ -619,7 +619,7 @@ class RunDriver:
                                         "[{elapsed}<{remaining}{postfix}]")
         try:
             self.save_checkpoint()  # a resumable point exists from the very start
-            sim = self._sim = engine.Simulation(self.scene, self.state)
+            sim = self._sim = engine.Simulation(self.scene, self.state, solver=self.scene.integrator.solver)
             for target in checkpoint_strains(float(self.state.strain), self.end_strain,
                                              self.scene.checkpoint_every):
                 sim.run(until_strain=target, observers=self.observers, checkpoint_cb=None,

@@ -46,6 +46,7 @@ TOML layout (every table and key is listed in ``_SCHEMA`` below)::
     name = "ab4"              # ab4 | adaptive (| ab2 | euler baselines)
     dt = 1e-3                 # [strain]; adaptive: the first trial step
     # adaptive only: dt_min, dt_max [strain], gap_fraction [-], atol [a]
+    # solver = "direct"       # direct | pcg (far field + exact lubrication, large N)
 
 An effect that is absent, or switched off with ``kind = "none"`` or
 ``enabled = false`` (the same two switches in every effect table; lubrication
@@ -99,6 +100,8 @@ __all__ = [
 INIT_KINDS = ("lattice", "random", "file", "run")
 #: Integrators known to the engine (``sdrepro.integrate.INTEGRATORS``).
 INTEGRATOR_NAMES = ("ab4", "adaptive", "rosenbrock", "ab2", "euler")
+#: The stepping solve of R_VV V = b (``sdrepro.engine.Simulation``'s ``solver``).
+SOLVER_NAMES = ("direct", "pcg")
 #: Observers a scene may declare (``sdrepro.observers.OBSERVERS``).
 OBSERVER_NAMES = ("positions", "velocities", "viscosity", "gaps", "steps")
 FAR_FIELD_KINDS = ("ewald", "none")
@@ -530,6 +533,13 @@ class Integrator:
         gap_fraction: adaptive scheme: bound on the per-step change of every
             near gap as a fraction of that gap [-], in (0, 1).
         atol: adaptive scheme: local error tolerance on positions per step [a].
+        solver: the stepping solve of the kinematic system R_VV V = b: "direct" (a
+            Cholesky factorisation every evaluation; bitwise resumable; the default) or
+            "pcg" (conjugate gradients preconditioned by an earlier evaluation's factor,
+            ``sdrepro.engine.PCGSolver``: for large N, where the factorisation is the step;
+            agrees with "direct" to the solver's tolerance, not bitwise, and a resumed run
+            is not bitwise the uninterrupted one). "pcg" needs the Ewald far field with
+            exact lubrication, the scenes whose solve it replaces.
 
     "rosenbrock" is the adaptive ROS2 W-method with the pair-force Jacobian
     treated implicitly (``sdrepro.integrate``); it uses the same controls.
@@ -542,6 +552,7 @@ class Integrator:
     dt_max: float = 1e-2
     gap_fraction: float = 0.1
     atol: float = 1e-6
+    solver: str = "direct"
 
     def __post_init__(self):
         p = "integrator"
@@ -550,6 +561,8 @@ class Integrator:
             object.__setattr__(self, "atol", _float(f"{p}.atol", self.atol, positive=True))
         with errs:
             _choice(f"{p}.name", self.name, INTEGRATOR_NAMES)
+        with errs:
+            _choice(f"{p}.solver", self.solver, SOLVER_NAMES)
         for name in ("dt", "dt_min", "dt_max"):
             with errs:
                 object.__setattr__(self, name, _float(f"{p}.{name}", getattr(self, name),
@@ -703,6 +716,15 @@ class Scene:
                                      f"use xi_cell_factor <= {XI_MAX * self.cell_size:.4g} here, "
                                      "or leave it out")
         with errs:
+            if self.integrator.solver == "pcg" and (
+                    self.far_field is None or self.lubrication is None
+                    or self.lubrication.form != "exact"):
+                raise SceneError("integrator.solver",
+                                 "\"pcg\" replaces the solve of the Ewald far field with exact "
+                                 "lubrication, which this scene does not have",
+                                 "use solver = \"direct\", or add [effects.far_field] and "
+                                 "[effects.lubrication] with form = \"exact\"")
+        with errs:
             if self.lubrication is not None and self.lubrication.cutoff > 0.5 * self.cell_size:
                 raise SceneError("effects.lubrication.cutoff",
                                  f"{self.lubrication.cutoff} exceeds half the cell, "
@@ -778,6 +800,10 @@ class Scene:
             o = self.overlap_repulsion
             effects["overlap_repulsion"] = {"tau1": o.tau1, "gdot1_star": o.gdot1_star}
         i = self.integrator
+        integrator = {"name": i.name, "dt": i.dt, "dt_min": i.dt_min, "dt_max": i.dt_max,
+                      "gap_fraction": i.gap_fraction, "atol": i.atol}
+        if i.solver != "direct":  # the default is left out: older hashes hold
+            integrator["solver"] = i.solver
         return {
             "name": self.name,
             "duration": self.duration,
@@ -788,8 +814,7 @@ class Scene:
             "particles": particles,
             "flow": flow,
             "effects": effects,
-            "integrator": {"name": i.name, "dt": i.dt, "dt_min": i.dt_min, "dt_max": i.dt_max,
-                           "gap_fraction": i.gap_fraction, "atol": i.atol},
+            "integrator": integrator,
         }
 
     @classmethod
@@ -939,7 +964,7 @@ _SCHEMA: dict[str, Any] = {
         "overlap_repulsion": {"kind": None, "enabled": None, "tau1": None, "gdot1_star": None},
     },
     "integrator": {"name": None, "dt": None, "dt_min": None, "dt_max": None, "gap_fraction": None,
-                   "atol": None},
+                   "atol": None, "solver": None},
 }
 
 

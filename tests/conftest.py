@@ -226,7 +226,7 @@ class StubEngine:
         return StubState(positions=x)
 
     class Simulation:
-        def __init__(self, scene, state):
+        def __init__(self, scene, state, solver="direct"):
             self.scene, self.state = scene, state
 
         def run(self, until_strain, observers=(), checkpoint_cb=None, progress_cb=None):

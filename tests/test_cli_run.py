@@ -71,7 +71,7 @@ class StandInEngine:
         return StandInState(positions=x, rng=np.random.default_rng(rng.integers(2**63)))
 
     class Simulation:
-        def __init__(self, scene, state):
+        def __init__(self, scene, state, solver="direct"):
             self.scene, self.state = scene, state
 
         def velocities(self, x, t):

@@ -130,3 +130,29 @@ def test_run_scene_writes_offsets_and_refuses_to_overwrite(tmp_path):
     (tmp_path / "file").write_text("")
     with pytest.raises(SceneError, match="is not a directory"):
         driver.run_scene(scene, tmp_path / "file", progress=False)
+
+
+def test_run_scene_steps_with_the_scene_s_solver(tmp_path, monkeypatch):
+    """``integrator.solver = "pcg"`` reaches the engine: its CG solves run (counted), and the
+    trajectory agrees with the direct solve's to the CG tolerance (not bitwise)."""
+    from sdrepro import engine, runs
+    from sdrepro.scene import Scene
+
+    calls = {"n": 0}
+    solve = engine.PCGSolver.solve
+
+    def counted(self, *a, **k):
+        calls["n"] += 1
+        return solve(self, *a, **k)
+
+    monkeypatch.setattr(engine.PCGSolver, "solve", counted)
+    d = runs.paper_scene(20.0, "standard", n=25, init="random", seed=3, disordered=True, duration=0.02)
+    final = {}
+    for solver in ("direct", "pcg"):
+        d["integrator"]["solver"] = solver
+        before = calls["n"]
+        driver.run_scene(Scene.from_dict(d), tmp_path / solver, progress=False)
+        with np.load(tmp_path / solver / "trajectory.npz") as z:
+            final[solver] = z["positions"][-1]
+        assert (calls["n"] > before) == (solver == "pcg")
+    np.testing.assert_allclose(final["pcg"], final["direct"], rtol=0, atol=1e-8)

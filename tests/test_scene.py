@@ -416,3 +416,27 @@ def test_every_problem_is_reported_at_once():
     with pytest.raises(SceneErrors) as info:
         Scene.from_dict(d)
     assert [e.path for e in info.value.errors] == ["sample_every", "effects.stresslets"]
+
+
+# --- the stepping solver (integrator.solver) ------------------------------------
+
+
+def test_solver_defaults_to_direct_and_is_left_out_of_the_dict():
+    s = Scene.from_dict(minimal(effects={"far_field": {"kind": "ewald"},
+                                         "lubrication": {"form": "exact"}}))
+    assert s.integrator.solver == "direct"
+    assert "solver" not in s.to_dict()["integrator"]  # stored runs' hashes are unchanged
+    p = Scene.from_dict(nested(s.to_dict(), "integrator.solver", "pcg"))
+    assert p.integrator.solver == "pcg" and p.to_dict()["integrator"]["solver"] == "pcg"
+    assert Scene.from_dict(p.to_dict()) == p
+
+
+def test_solver_rejects_unknown_names_and_scenes_it_does_not_serve():
+    with pytest.raises(SceneError, match=r"integrator\.solver"):
+        Scene.from_dict(nested(minimal(), "integrator.solver", "gmres"))
+    # no far field: there is no solve for pcg to replace
+    with pytest.raises(SceneError, match=r"integrator\.solver.*Ewald far field"):
+        Scene.from_dict(nested(minimal(), "integrator.solver", "pcg"))
+    singular = minimal(effects={"far_field": {"kind": "ewald"}, "lubrication": {"form": "singular"}})
+    with pytest.raises(SceneError, match=r"integrator\.solver"):
+        Scene.from_dict(nested(singular, "integrator.solver", "pcg"))

@@ -166,7 +166,7 @@ class _FailingEngine:
         return engine.initial_state(scene, rng)
 
     class Simulation:
-        def __init__(self, scene, state):
+        def __init__(self, scene, state, solver="direct"):
             self.scene, self.state = scene, state
 
         def run(self, until_strain, observers=(), checkpoint_cb=None, progress_cb=None):
