@@ -40,7 +40,8 @@ no stresslets between samples (:class:`EngineCache` counts each).
 Between the stops of a run (samples, checkpoints, the end, far-field refreshes) the
 AB4 steps of a far field + exact lubrication scene are taken by one compiled loop
 (:func:`_ab4_loop_nb`, LAPACK through :mod:`sdrepro.hydro.lapack_nb`), bitwise the
-steps one at a time.
+steps one at a time; so are the adaptive (Bogacki–Shampine) steps, gap controls included
+(:func:`_bs_loop_nb`).
 
 The engine never prints or writes files: :class:`Simulation` reports through
 callbacks.
@@ -1167,11 +1168,204 @@ def gap_ratio_nb(xa, xb, dt, ii, jj, dr0, image_shift, h0, allow):
     return worst
 
 
+def _gap_watch_cutoff(box) -> float:
+    """Centre distance [a] within which the adaptive gap controls watch a pair: GAP_WATCH,
+    at most half the smaller cell side."""
+    return float(min(GAP_WATCH, 0.5 * min(box.hx, box.hy)))
+
+
 def _near_pairs(scene, positions, strain, box=None):
     box = scene.box if box is None else box
-    cut = min(GAP_WATCH, 0.5 * min(box.hx, box.hy))
     pos = np.asarray(positions, dtype=float)
-    return pairs_within_unchecked(pos, box, strain, float(cut))
+    return pairs_within_unchecked(pos, box, strain, _gap_watch_cutoff(box))
+
+
+_judge_core_nb = njit(cache=True)(integrate.judge_core)
+_next_step_nb = njit(cache=True)(integrate.next_step)
+_BS_C, _BS_B3, _BS_B2 = integrate._BS_C, integrate._BS_B3, integrate._BS_B2
+_JUDGE_FORCED, _JUDGE_RETRY = integrate.JUDGE_FORCED, integrate.JUDGE_RETRY
+#: :func:`_bs_loop_nb`'s status: more than ``max_tries`` rejections (the composed path raises)
+LOOP_TRIES = -3
+
+
+@njit(cache=True)
+def _bs_eval_nb(x, t, U, hx, hy, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs, forces, min_gap, g, near,
+                panels, far, edges, coef, fused, factors):
+    """One right-hand side f(t, x) of the adaptive step, the composed path's ``_evaluate`` ->
+    ``kinematics_ewald_exact`` (its one-call branch, :func:`_kinematic_system_nb`, LAPACK
+    dpotrf/dpotrs and ``system.cholesky``'s SPD check, ``U = V[:, :2] + (y, 0)``) in the same
+    operations. Writes ``U`` (N, 2); returns the floored pairs, or -1 (nothing usable written)
+    when ``x`` or the solution is not finite or R_VV is not SPD (the composed path decides)."""
+    n = x.shape[0]
+    for a in range(n):
+        if not (math.isfinite(x[a, 0]) and math.isfinite(x[a, 1])):
+            return -1
+    _, _, n_floored = _kinematic_system_nb(x, hx, hy, t, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs, forces,
+                                           min_gap, g, near, panels, far, edges, coef, fused, factors)
+    info = dpotrf_lower(rvv)
+    if info != 0 or not math.isfinite(rvv[-1, -1]):
+        return -1
+    if dpotrs_lower(rvv, rhs) != 0:
+        return -1
+    for m in range(rhs.shape[0]):
+        if not math.isfinite(rhs[m]):
+            return -1
+    for a in range(n):
+        U[a, 0] = rhs[3 * a] + x[a, 1]
+        U[a, 1] = rhs[3 * a + 1]
+    return n_floored
+
+
+@njit(cache=True)
+def _bs_loop_nb(pos, hist, t, dt_try, max_steps, stops, ctrl, counts, out, hx, hy, gap_cut, cutoff, fc,
+                forces_on, rvv0, rhs0, rvv, rhs, forces, xs, k2, k3, k4, x3, wrapped, min_gap, g, near, panels,
+                far, edges, coef, fused, factors):
+    """Up to ``max_steps`` adaptive (Bogacki–Shampine 3(2)) steps of :meth:`Simulation.run` in one call.
+
+    Each step is :meth:`Simulation.step` with ``integrate.BogackiShampine.step`` in the same
+    floating-point operations in the same order, so the trajectory is bitwise the composed
+    path's (tested): the gap controls of ``Simulation._controls`` (near pairs of
+    ``_near_pairs`` at the step's start, :func:`gap_dt_nb` before the tries,
+    :func:`gap_ratio_nb` after each), FSAL ``k1`` from the history, three evaluations per try
+    (:func:`_bs_eval_nb`), the error ``max |x3 - x2| / atol``, ``integrate.judge_core`` and
+    ``integrate.next_step`` compiled from their own source, ``dt_cap = target - t``; then the
+    wrap at ``t + h``, the history (k4) re-imaged on a y-boundary crossing, and what
+    :meth:`Simulation.run` does after a step (the strain snapped to ``target`` within ``tol``,
+    a stop where the run has work). Before every step but the first it stops when the
+    far-field anchor is due (the rule of :func:`_with_anchor`). A step it cannot finish (a
+    solve that fails, anything non-finite, more than ``max_tries`` rejections) is not taken:
+    it returns, and the composed path takes that step and raises its usual error.
+
+    Args:
+        pos: (N, 2) positions [a] (updated in place).
+        hist: (1, N, 2) FSAL history f(t, x) [gdot a] (updated in place).
+        t, dt_try: strain and the step to try first (the state's ``dt_next``) [strain].
+        stops: (8,) ``target, tol, t_sample, sample_live, t_checkpoint, until, far_strain,
+            far_thresh``.
+        ctrl: (5,) ``atol, dt_min, dt_max, gap_fraction, max_tries`` (the scene's integrator).
+        counts: (6,) int64, ``n_assemblies``, ``n_force_evals``, ``n_floored``, ``n_evals``,
+            ``n_rejected``, ``n_forced`` of the steps taken, added here.
+        out: (2,) float, the last step and the proposed next step (written when a step was taken).
+        gap_cut: ``_gap_watch_cutoff(box)``.
+        the rest: :func:`_kinematic_system_nb`'s arguments, work arrays ``xs, k2, k3, k4, x3,
+            wrapped`` (N, 2).
+
+    Returns:
+        ``(steps, status, t)``: steps taken, why it stopped (``LOOP_*``), the new strain.
+    """
+    target, tol, t_sample, sample_live = stops[0], stops[1], stops[2], stops[3] != 0.0
+    t_ck, until, far_strain, far_thresh = stops[4], stops[5], stops[6], stops[7]
+    atol, dt_min, dt_max, frac, max_tries = ctrl[0], ctrl[1], ctrl[2], ctrl[3], int(ctrl[4])
+    b30, b31, b32 = _BS_B3
+    b20, b21, b22, b23 = _BS_B2
+    c1, c2 = _BS_C[1], _BS_C[2]
+    n = pos.shape[0]
+    k1 = hist[0]
+    k = 0
+    while k < max_steps:
+        if k > 0 and t - far_strain >= far_thresh:
+            return k, LOOP_ANCHOR, t
+        # Simulation._controls: the near pairs at the step's start
+        delta = offset_nb(t, hx, hy)
+        wrap_nb(pos, hx, hy, delta, wrapped)
+        ii, jj, dr0 = all_pairs_nb(wrapped, hx, hy, delta, gap_cut)
+        npairs = ii.shape[0]
+        r0 = np.empty(npairs)
+        h0 = np.empty(npairs)
+        allow = np.empty(npairs)
+        image_shift = np.empty(npairs)
+        for m in range(npairs):
+            r0[m] = math.hypot(dr0[m, 0], dr0[m, 1])
+            h0[m] = r0[m] - 2.0
+            allow[m] = frac * max(h0[m], GAP_FLOOR)
+            image_shift[m] = dr0[m, 1] - (pos[jj[m], 1] - pos[ii[m], 1])
+        # BogackiShampine.step
+        proposal = min(max(dt_try, dt_min), dt_max)
+        gdt = math.inf if npairs == 0 else GAP_SAFETY * gap_dt_nb(pos, k1, ii, jj, dr0, r0, allow)
+        proposal = min(proposal, max(gdt, dt_min))
+        dt_cap = target - t
+        rejected = 0
+        evals = 0
+        floored = 0
+        while True:
+            h = min(proposal, dt_cap)
+            for a in range(n):
+                for c in range(2):
+                    xs[a, c] = pos[a, c] + (h * 0.5) * k1[a, c]
+            nf = _bs_eval_nb(xs, t + c1 * h, k2, hx, hy, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs, forces,
+                             min_gap, g, near, panels, far, edges, coef, fused, factors)
+            if nf < 0:
+                return k, LOOP_NOT_SPD, t
+            floored += nf
+            for a in range(n):
+                for c in range(2):
+                    xs[a, c] = pos[a, c] + (h * 0.75) * k2[a, c]
+            nf = _bs_eval_nb(xs, t + c2 * h, k3, hx, hy, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs, forces,
+                             min_gap, g, near, panels, far, edges, coef, fused, factors)
+            if nf < 0:
+                return k, LOOP_NOT_SPD, t
+            floored += nf
+            for a in range(n):
+                for c in range(2):
+                    x3[a, c] = pos[a, c] + h * ((b30 * k1[a, c] + b31 * k2[a, c]) + b32 * k3[a, c])
+            nf = _bs_eval_nb(x3, t + h, k4, hx, hy, cutoff, fc, forces_on, rvv0, rhs0, rvv, rhs, forces,
+                             min_gap, g, near, panels, far, edges, coef, fused, factors)
+            if nf < 0:
+                return k, LOOP_NOT_SPD, t
+            floored += nf
+            evals += 3
+            err = 0.0
+            for a in range(n):
+                for c in range(2):
+                    x2 = pos[a, c] + h * (((b20 * k1[a, c] + b21 * k2[a, c]) + b22 * k3[a, c]) + b23 * k4[a, c])
+                    d = abs(x3[a, c] - x2)
+                    if not math.isfinite(d):
+                        return k, LOOP_NONFINITE, t
+                    if d > err:
+                        err = d
+            err = err / atol
+            gr = 0.0 if npairs == 0 else gap_ratio_nb(pos, x3, h, ii, jj, dr0, image_shift, h0, allow)
+            if not (math.isfinite(err) and math.isfinite(gr)):
+                return k, LOOP_NONFINITE, t
+            verdict, fac, retry = _judge_core_nb(err, gr, 1.0 / 3.0, h, dt_min)
+            if verdict != _JUDGE_RETRY:
+                forced = verdict == _JUDGE_FORCED
+                break
+            rejected += 1
+            if rejected > max_tries:
+                return k, LOOP_TRIES, t
+            proposal = retry
+        dt_next = _next_step_nb(h, proposal, fac, dt_min, dt_max)
+        # Simulation.step: wrap at t + h, the history re-imaged on a y-boundary crossing
+        t_new = t + h
+        wrap_nb(x3, hx, hy, offset_nb(t_new, hx, hy), wrapped)
+        crossed = False
+        for a in range(n):
+            if wrapped[a, 1] != x3[a, 1]:
+                crossed = True
+            for c in range(2):
+                pos[a, c] = wrapped[a, c]
+                k1[a, c] = k4[a, c]
+        if crossed:
+            _reimage_nb(hist, x3, wrapped)
+        counts[0] += evals
+        if forces_on:
+            counts[1] += evals
+        counts[2] += floored
+        counts[3] += evals
+        counts[4] += rejected
+        if forced:
+            counts[5] += 1
+        out[0] = h
+        out[1] = dt_next
+        dt_try = dt_next
+        k += 1
+        t = t_new
+        if abs(t - target) <= tol:
+            t = target
+        if (sample_live and t >= t_sample - tol) or t >= t_ck - tol or t >= until - tol:
+            return k, LOOP_TARGET, t
+    return k, LOOP_DONE, t
 
 
 @dataclass(frozen=True)
@@ -1223,7 +1417,10 @@ class Simulation:
             self.cache.pcg = PCGSolver(pcg_rtol, pcg_max_iter, pcg_refresh_iterations)
         self._fast_ab4 = (solver == "direct"
                           and _fast_ab4_eligible(scene, self.integrator, len(self.state.positions), self.cache))
+        self._fast_bs = (solver == "direct"
+                         and _fast_bs_eligible(scene, self.integrator, len(self.state.positions), self.cache))
         self._work = None
+        self._bs_work = None
 
     #: most steps one call of the compiled loop takes (then Python looks in: Ctrl-C, callbacks)
     loop_max_steps = 1000
@@ -1299,6 +1496,70 @@ class Simulation:
             new, status = self._ab4_steps(state, dt, self.loop_max_steps if dt == dt_scene else 1, stops)
             if new is None:
                 self.state = state
+                return taken
+            self.state = new
+            taken += new.step - state.step
+            if status != LOOP_DONE and status != LOOP_ANCHOR:
+                return taken
+
+    def _bs_steps(self, state: SDState, max_steps: int, stops: np.ndarray):
+        """Up to ``max_steps`` adaptive steps in one numba call (:func:`_bs_loop_nb`), bitwise
+        :meth:`step` with ``integrate.BogackiShampine`` (tested). ``state`` carries the current
+        far-field anchor and an FSAL history; ``stops``: :func:`_bs_loop_nb`'s. The counters
+        (steps, evaluations, rejections, forced steps, assemblies, force evaluations, floored
+        pairs) grow by what the steps did. Returns ``(new state or None when no step was
+        taken, status)``."""
+        scene, cache = self.scene, self.cache
+        r_inf = r_inf_for(scene, state, cache)
+        params, box = cache.force_params, cache.box
+        n = len(state.positions)
+        rvv0, rhs0 = _kin_inf(cache, r_inf, n)
+        if self._bs_work is None:  # work arrays and the constant arguments, made once
+            integ = scene.integrator
+            self._bs_work = ((np.empty((3 * n, 3 * n), order="F"), np.empty(3 * n))
+                             + tuple(np.empty((n, 2)) for _ in range(7)),
+                             params.kernel_constants,
+                             (float(scene.lubrication.gap_floor),) + tuple(kinematic_tables()) + (KK_TO_SD,),
+                             float(scene.lubrication.cutoff), _gap_watch_cutoff(box),
+                             np.array([integ.atol, integ.dt_min, integ.dt_max, integ.gap_fraction, 0.0]))
+        work, fc, tables, cutoff, gap_cut, ctrl = self._bs_work
+        ctrl[4] = integrate.MAX_TRIES  # read at call time, as BogackiShampine.step reads it
+        pos = np.array(state.positions, dtype=np.float64)  # fresh: the loop writes them in place
+        hist = np.array(state.history.derivs[:1], dtype=np.float64)
+        dt_try = state.dt_next if math.isfinite(state.dt_next) else scene.integrator.dt
+        counts = np.zeros(6, np.int64)
+        out = np.empty(2)
+        k, status, t = _bs_loop_nb(pos, hist, float(state.strain), float(dt_try), int(max_steps), stops, ctrl,
+                                   counts, out, box.hx, box.hy, gap_cut, cutoff, fc, params.active, rvv0, rhs0,
+                                   *work, *tables)
+        if k == 0:
+            return None, status
+        cache.n_assemblies += int(counts[0])
+        cache.n_force_evals += int(counts[1])
+        cache.n_floored += int(counts[2])
+        h = float(out[0])
+        new = _evolve(state, positions=pos, strain=float(t), step=state.step + k, history=History(h, (hist[0],)),
+                      dt=h, dt_next=float(out[1]), n_evals=state.n_evals + int(counts[3]),
+                      n_rejected=state.n_rejected + int(counts[4]), n_forced=state.n_forced + int(counts[5]))
+        return new, status
+
+    def _bs_run(self, target: float, t_sample: float, t_checkpoint: float, until: float, tol: float) -> int:
+        """The adaptive steps of :meth:`run` up to its next stop, in compiled calls of
+        :meth:`_bs_steps` (``loop_max_steps`` each, then Python looks in: Ctrl-C); the
+        counterpart of :meth:`_ab4_run` (the same stops, the T_inv anchor refresh made here
+        between calls). Returns how many steps it took (0: none; the caller takes
+        :meth:`step`: the first step, which has no FSAL history, or a step the loop cannot
+        finish, where the composed path raises its error)."""
+        scene = self.scene
+        taken = 0
+        while True:
+            state = _with_anchor(scene, self.state)
+            if not state.history.derivs:
+                return taken
+            stops = np.array([target, tol, t_sample, float(t_sample <= until + tol), t_checkpoint, until,
+                              state.far_strain, scene.far_field.t_inv * (1 - 1e-9)])
+            new, status = self._bs_steps(state, self.loop_max_steps, stops)
+            if new is None:  # self.state stays the last completed step, as the composed path leaves it
                 return taken
             self.state = new
             taken += new.step - state.step
@@ -1454,6 +1715,9 @@ class Simulation:
             target = min(t for t in targets if t > state.strain + tol)
             if f0 is None and self._fast_ab4 and self._ab4_run(target, targets[1], targets[2], until, tol):
                 continue  # the compiled loop took the steps up to the next stop
+            # (the adaptive step takes f from its FSAL history, so a sample's f0 is not needed)
+            if self._fast_bs and self._bs_run(target, targets[1], targets[2], until, tol):
+                continue
             new = self.step(dt_cap=target - state.strain, f0=f0)
             if abs(new.strain - target) <= tol:
                 self.state = replace(new, strain=float(target)) if new.strain != target else new
@@ -1467,9 +1731,23 @@ def _fast_ab4_eligible(scene, integrator, n: int, cache: EngineCache) -> bool:
     :meth:`Simulation.run` its compiled loop (``Simulation._ab4_run``):
     AB4, Ewald far field with exact lubrication, 1 < N < CELL_MIN_N (the one-call system of
     :func:`kinematics_ewald_exact`) and the forces' range inside the pair cutoff."""
-    lub = scene.lubrication
     if not (isinstance(integrator, integrate.AdamsBashforth) and integrator.order == 4):
         return False
+    return _one_call_system_eligible(scene, n, cache)
+
+
+def _fast_bs_eligible(scene, integrator, n: int, cache: EngineCache) -> bool:
+    """Whether :meth:`Simulation.run` may take its adaptive steps in the compiled loop
+    (``Simulation._bs_run``): Bogacki–Shampine ("adaptive") on the scenes of
+    :func:`_one_call_system_eligible`."""
+    return isinstance(integrator, integrate.BogackiShampine) and _one_call_system_eligible(scene, n, cache)
+
+
+def _one_call_system_eligible(scene, n: int, cache: EngineCache) -> bool:
+    """Ewald far field with exact lubrication, 1 < N < CELL_MIN_N and the forces' range inside
+    the pair cutoff: the scenes whose stepping system :func:`_kinematic_system_nb` makes in
+    one call (the branch of :func:`kinematics_ewald_exact`), so a compiled step loop applies."""
+    lub = scene.lubrication
     if scene.far_field is None or lub is None or lub.form != "exact" or not (1 < n < CELL_MIN_N):
         return False
     params, _ = _cached_params(scene, cache)

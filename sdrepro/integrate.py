@@ -88,6 +88,41 @@ AB4_COEFFS = (55.0, -59.0, 37.0, -9.0)
 RHS = Callable[[float, np.ndarray], np.ndarray]
 
 
+#: :func:`judge_core`'s verdicts: accept, forced (accepted at dt_min despite a failed control), retry
+JUDGE_ACCEPT, JUDGE_FORCED, JUDGE_RETRY = 0, 1, 2
+#: rejections of one adaptive step before it gives up (RuntimeError)
+MAX_TRIES = 60
+
+
+def judge_core(err: float, gr: float, exponent: float, h: float, dt_min: float):
+    """The arithmetic of :func:`_judge_step` (float operations only, so numba compiles this
+    same source for the engine's compiled adaptive loop, ``sdrepro.engine._bs_loop_nb``).
+
+    Returns ``(verdict, fac, retry)``: :data:`JUDGE_ACCEPT`, :data:`JUDGE_FORCED` or
+    :data:`JUDGE_RETRY`; the step-size factor the errors ask for; the next trial step
+    (``h`` unless retry).
+    """
+    if not (math.isfinite(err) and math.isfinite(gr)):
+        err = gr = math.inf
+    fac_err = 5.0 if err == 0 else 0.9 * err ** (-exponent)
+    fac_gap = 5.0 if gr == 0 else 0.9 / gr
+    fac = min(5.0, fac_err, fac_gap)
+    if err <= 1.0 and gr <= 1.0:
+        return JUDGE_ACCEPT, fac, h
+    if h <= dt_min * (1 + 1e-12):
+        return JUDGE_FORCED, fac, h
+    return JUDGE_RETRY, fac, max(h * max(0.1, min(0.5, fac)), dt_min)
+
+
+def next_step(h: float, proposal: float, fac: float, dt_min: float, dt_max: float) -> float:
+    """The adaptive step proposed after an accepted step ``h`` (growth factor ``fac``, at most
+    5x, at least 0.2x); a step shortened by dt_cap (``h < proposal``) says nothing about the
+    step size: the proposal is kept. Clipped to [dt_min, dt_max]. Float operations only (numba
+    compiles it for ``sdrepro.engine._bs_loop_nb``)."""
+    dt_next = proposal if h < proposal else h * max(0.2, fac)
+    return min(max(dt_next, dt_min), dt_max)
+
+
 def _judge_step(name: str, err: float, gr: float, exponent: float, h: float, t: float,
                 dt_min: float, rejected: int, max_tries: int):
     """The accept/reject decision shared by the adaptive and rosenbrock steps.
@@ -96,21 +131,17 @@ def _judge_step(name: str, err: float, gr: float, exponent: float, h: float, t: 
     (accept at <= 1), ``exponent`` 1/(order + 1) of the error estimate.
     Returns ``(verdict, fac, rejected, retry)``: verdict "accept", "forced"
     (rejected but already at dt_min) or "retry" (with the next trial step
-    ``retry``); ``fac`` the step-size factor the errors ask for.
+    ``retry``); ``fac`` the step-size factor the errors ask for (:func:`judge_core`).
 
     Raises:
         FloatingPointError: a non-finite state at dt_min.
         RuntimeError: more than ``max_tries`` rejections.
     """
-    if not (math.isfinite(err) and math.isfinite(gr)):
-        err = gr = math.inf
-    fac_err = 5.0 if err == 0 else 0.9 * err ** (-exponent)
-    fac_gap = 5.0 if gr == 0 else 0.9 / gr
-    fac = min(5.0, fac_err, fac_gap)
-    if err <= 1.0 and gr <= 1.0:
+    verdict, fac, retry = judge_core(err, gr, exponent, h, dt_min)
+    if verdict == JUDGE_ACCEPT:
         return "accept", fac, rejected, None
-    if h <= dt_min * (1 + 1e-12):
-        if not math.isfinite(err):
+    if verdict == JUDGE_FORCED:
+        if not (math.isfinite(err) and math.isfinite(gr)):
             raise FloatingPointError(
                 f"{name} step at dt_min = {dt_min} gives a non-finite state at t = {t}; "
                 "lower integrator.dt_min or check the forces")
@@ -119,7 +150,7 @@ def _judge_step(name: str, err: float, gr: float, exponent: float, h: float, t: 
     if rejected > max_tries:
         raise RuntimeError(f"{name} step rejected {rejected} times at t = {t} (dt = {h}); "
                            "raise integrator.dt_min or the tolerance")
-    return "retry", fac, rejected, max(h * max(0.1, min(0.5, fac)), dt_min)
+    return "retry", fac, rejected, retry
 
 
 @dataclass(frozen=True)
@@ -261,7 +292,7 @@ class BogackiShampine(Integrator):
         gap_dt: callable (x, v) -> largest step allowed by the approach rates
             (or None).
         gap_ratio: callable (x_old, x_new, dt) -> gap change / allowance (or None).
-        max_tries: give up (RuntimeError) after this many rejections (default 60).
+        max_tries: give up (RuntimeError) after this many rejections (default :data:`MAX_TRIES`).
     """
 
     name = "adaptive"
@@ -269,10 +300,11 @@ class BogackiShampine(Integrator):
     adaptive = True
 
     def step(self, f, t, x, dt, history, f0=None, *, atol=1e-6, dt_min=1e-12, dt_max=math.inf,
-             dt_cap=math.inf, gap_dt=None, gap_ratio=None, max_tries=60, **unused):
+             dt_cap=math.inf, gap_dt=None, gap_ratio=None, max_tries=None, **unused):
         if not (atol > 0 and dt_min > 0 and dt_max >= dt_min):
             raise ValueError(f"need atol > 0 and 0 < dt_min <= dt_max; got atol={atol}, "
                              f"dt_min={dt_min}, dt_max={dt_max}")
+        max_tries = MAX_TRIES if max_tries is None else max_tries  # read at call time (tunable)
         evals = 0
         if history.derivs:
             # FSAL: f at the current point from the last step (preferred over f0 so that a
@@ -304,9 +336,7 @@ class BogackiShampine(Integrator):
                 forced = int(verdict == "forced")
                 break
             proposal = retry
-        # a step shortened by dt_cap says nothing about the step size: keep the proposal
-        dt_next = proposal if h < proposal else h * max(0.2, fac)
-        dt_next = min(max(dt_next, dt_min), dt_max)
+        dt_next = next_step(h, proposal, fac, dt_min, dt_max)
         return StepResult(x3, t + h, h, dt_next, History(h, (k4,)), evals, rejected, forced)
 
 
@@ -373,10 +403,11 @@ class Rosenbrock2(Integrator):
 
     def step(self, f, t, x, dt, history, f0=None, *, jac_f=None, atol=1e-6, dt_min=1e-12,
              dt_max=math.inf, dt_cap=math.inf, gap_dt=None, gap_ratio=None, gap_err=None,
-             gap_rtol=ROS2_GAP_RTOL, max_tries=60, **unused):
+             gap_rtol=ROS2_GAP_RTOL, max_tries=None, **unused):
         if not (atol > 0 and dt_min > 0 and dt_max >= dt_min):
             raise ValueError(f"need atol > 0 and 0 < dt_min <= dt_max; got atol={atol}, "
                              f"dt_min={dt_min}, dt_max={dt_max}")
+        max_tries = MAX_TRIES if max_tries is None else max_tries
         g = ROS2_GAMMA
         if jac_f is None:
             fx, solve, ft = f(t, x), (lambda gh, rhs: rhs), None
