@@ -8,7 +8,9 @@
   (issue 17 item 3: target <= 2.5 at N = 25). ``test_step_loop_full_sd``: the same steps as
   ``Simulation.run`` takes them between its stops, in the compiled multi-step loop
   (``ratio_loop20_to_floor3N``, ``ratio_loop100_to_floor3N``: best per-step mean of a 20- /
-  100-step call over floor3N, N = 25 and 100).
+  100-step call over floor3N, N = 25 and 100). ``test_step_loop_adaptive``: the same for the
+  adaptive (Bogacki–Shampine) steps of the standard disordered N = 25 scene, the compiled
+  loop (``engine._bs_loop_nb``) beside the composed path (``ratio_composed_to_loop``).
 * Lubrication only (no far field: sparse solve): N = 100, 400, 1000 at phi_a = 0.3 with
   the near-field forms (cutoff 2.1), overlap repulsion on. Floor: SuperLU of the same
   3N x 3N sparse kinematic block.
@@ -134,6 +136,52 @@ def test_step_loop_full_sd(benchmark, n):
                                 ratio_loop20_to_floor3N=loop20 / floor3,
                                 ratio_loop100_to_floor3N=loop100 / floor3,
                                 loop20_call_min_per_step_us=benchmark.stats.stats.min * 1e6 / 20)
+
+
+def test_step_loop_adaptive(benchmark):
+    """The adaptive (Bogacki–Shampine) steps of ``Simulation.run`` between its stops in the
+    compiled loop (``engine._bs_loop_nb`` through ``Simulation._bs_steps``, no run targets)
+    beside the same steps by the composed path (``Simulation.step``, the loop off): the
+    standard disordered N = 25 scene at 20 1/s (random start, seed 5, electrostatics and
+    overlap repulsion, gap controls; the far field cached, no T_inv refresh), 20 steps from the
+    same state at strain 0.05 each call.
+    ``loop20_us`` / ``composed20_us``: best per-step mean of a 20-step call / of 20 composed
+    steps; ``evals20``: the evaluations of those 20 steps (3 a try); the pytest-benchmark
+    stats are of one 20-step loop call."""
+    from sdrepro.runs import paper_scene
+
+    d = paper_scene(20.0, "standard", n=25, init="random", seed=5, disordered=True, duration=1.0)
+    d["effects"]["far_field"]["t_inv"] = 1e6  # built once: the cached far field between refreshes
+    sc = Scene.from_dict(d)
+    sim = Simulation(sc)
+    sim.run(0.05)
+    start = sim.state
+    tol = 1e-9 * sc.integrator.dt
+    stops = np.array([math.inf, tol, math.inf, 0.0, math.inf, math.inf, start.far_strain, math.inf])
+    done = {}
+
+    def loop():
+        new, _ = sim._bs_steps(start, 20, stops)
+        assert new.step == start.step + 20
+        done["loop"] = new
+
+    ref = Simulation(sc, start)
+    ref._fast_bs = False
+
+    def composed():
+        ref.state = start
+        for _ in range(20):
+            ref.step()
+        done["composed"] = ref.state
+
+    loop20 = _best_us(loop, number=1, repeat=40) / 20
+    composed20 = _best_us(composed, number=1, repeat=15) / 20
+    a, b = done["loop"], done["composed"]
+    assert np.array_equal(a.positions, b.positions) and a.n_evals == b.n_evals  # the same steps
+    benchmark.pedantic(loop, rounds=30, iterations=1, warmup_rounds=1)
+    benchmark.extra_info.update(loop20_us=loop20, composed20_us=composed20,
+                                ratio_composed_to_loop=composed20 / loop20, evals20=a.n_evals - start.n_evals,
+                                rejected20=a.n_rejected - start.n_rejected)
 
 
 @pytest.mark.parametrize("n", [100, 400, 1000])
