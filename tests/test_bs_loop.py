@@ -212,23 +212,35 @@ def test_loop_run_resumed_from_a_checkpoint_is_bitwise():
 
 
 def test_a_failing_solve_leaves_the_step_to_the_composed_path_which_raises(monkeypatch):
-    """A far field that makes R_VV indefinite from the second anchor (strain 0.01) on: the loop
-    takes no step there and the composed path raises its diagnosis, at the state it reaches too."""
-    sc = _disordered(duration=0.05)
+    """A far field that makes R_VV indefinite from the second anchor (T_inv = 0.002 here) on:
+    the loop takes the steps before it, then no step (LOOP_NOT_SPD), and the composed path
+    raises its diagnosis, at the state the composed run reaches too."""
+    d = paper_scene(20.0, "standard", n=25, init="random", seed=5, disordered=True, duration=0.05)
+    d["effects"]["far_field"]["t_inv"] = 0.002
+    sc = Scene.from_dict(d)
     real = engine.far_field_resistance
     monkeypatch.setattr(engine, "far_field_resistance",
                         lambda scene, positions, strain: -real(scene, positions, strain) if strain > 0
                         else real(scene, positions, strain))
-    states = []
+    sims, calls = [], []
     for fast in (True, False):
         sim = Simulation(sc)
         sim._fast_bs = fast
+        if fast:
+            real_steps = sim._bs_steps
+
+            def spy(state, max_steps, stops, real_steps=real_steps):
+                new, status = real_steps(state, max_steps, stops)
+                calls.append((0 if new is None else new.step - state.step, status))
+                return new, status
+
+            sim._bs_steps = spy
         with pytest.raises(ResistanceError, match="not SPD"):
             sim.run()
-        states.append(sim)
-    assert states[0].state.strain == pytest.approx(0.01, abs=2e-3) and states[0].state.step > 1
-    fa, fb = _fingerprint(states[0]), _fingerprint(states[1])
-    _assert_same(fa, fb)
+        sims.append(sim)
+    assert calls[-1] == (0, engine.LOOP_NOT_SPD) and sum(k for k, _ in calls) == sims[0].state.step - 1 >= 1
+    assert sims[0].state.strain >= 0.002 * (1 - 1e-9)
+    _assert_same(_fingerprint(sims[0]), _fingerprint(sims[1]))
 
 
 def test_too_many_rejections_leave_the_step_to_the_composed_path_which_raises(monkeypatch):
