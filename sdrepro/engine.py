@@ -1270,15 +1270,12 @@ def _bs_loop_nb(pos, hist, t, dt_try, max_steps, stops, ctrl, counts, out, hx, h
         wrap_nb(pos, hx, hy, delta, wrapped)
         ii, jj, dr0 = all_pairs_nb(wrapped, hx, hy, delta, gap_cut)
         npairs = ii.shape[0]
-        r0 = np.empty(npairs)
-        h0 = np.empty(npairs)
-        allow = np.empty(npairs)
-        image_shift = np.empty(npairs)
-        for m in range(npairs):
-            r0[m] = math.hypot(dr0[m, 0], dr0[m, 1])
-            h0[m] = r0[m] - 2.0
-            allow[m] = frac * max(h0[m], GAP_FLOOR)
-            image_shift[m] = dr0[m, 1] - (pos[jj[m], 1] - pos[ii[m], 1])
+        # the array expressions of Simulation._controls (np.hypot, not math.hypot: with the
+        # JIT off CPython's math.hypot is not libm's hypot, which np.hypot is)
+        r0 = np.hypot(dr0[:, 0], dr0[:, 1])
+        h0 = r0 - 2.0
+        allow = frac * np.maximum(h0, GAP_FLOOR)
+        image_shift = dr0[:, 1] - (pos[jj, 1] - pos[ii, 1])
         # BogackiShampine.step
         proposal = min(max(dt_try, dt_min), dt_max)
         gdt = math.inf if npairs == 0 else GAP_SAFETY * gap_dt_nb(pos, k1, ii, jj, dr0, r0, allow)

@@ -11,9 +11,13 @@ crossings and far-field anchor refreshes inside the loop's calls occur (counted 
 same with dt_min raised so that steps are forced; an ordered lattice run; a resume from a
 checkpoint. A step the loop cannot finish (a non-SPD R_VV, more than max_tries rejections)
 is left to the composed path, which raises its usual error.
+
+Not skipped with NUMBA_DISABLE_JIT=1 (the loop is then plain Python and must still be bitwise:
+that is how CPython's math.hypot, which is not libm's hypot, was caught): the file took 7 min
+there (the three disordered 0.3-strain tests 100-140 s each, the lattice 31 s; busy 2-core
+machine), 5-12 s with the JIT.
 """
 import math
-import os
 from dataclasses import replace
 
 import numpy as np
@@ -24,12 +28,6 @@ from sdrepro.engine import SDState, Simulation
 from sdrepro.hydro.system import ResistanceError
 from sdrepro.runs import paper_scene
 from sdrepro.scene import Scene
-
-#: a platform condition, not a guard of unlanded code: with NUMBA_DISABLE_JIT=1 the pure-Python
-#: kernels take seconds a step (see tests/test_step_loop.py); ``make test`` (JIT on) runs these
-jit_only = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT", "0") not in ("", "0"),
-                              reason="jit-only: pure-Python kernels far too slow for these runs")
-
 
 def _disordered(duration=0.3, **integ):
     d = paper_scene(20.0, "standard", n=25, init="random", seed=5, disordered=True, duration=duration)
@@ -153,7 +151,6 @@ def _assert_runs_same(a, b):
             assert np.array_equal(x[k], y[k], equal_nan=True), k
 
 
-@jit_only
 def test_disordered_loop_run_is_bitwise_the_composed_run():
     sc = _disordered()
     st0 = _near_the_boundary(sc)
@@ -180,7 +177,6 @@ def test_disordered_loop_run_is_bitwise_the_composed_run():
     assert [r[0] for r in loop[1].rows] == [0.0, 0.1, 0.2, 0.3]
 
 
-@jit_only
 def test_forced_steps_at_dt_min_are_bitwise_too():
     """dt_min = 6e-4 (above the steps the controls ask for near contacts): forced steps."""
     sc = _disordered(dt_min=6e-4, dt=6e-4)
@@ -189,7 +185,6 @@ def test_forced_steps_at_dt_min_are_bitwise_too():
     assert loop[0].state.n_forced >= 1 and loop[0].state.n_rejected >= 1
 
 
-@jit_only
 def test_ordered_lattice_loop_run_is_bitwise_the_composed_run():
     sc = _ordered()
     calls = []
@@ -198,7 +193,6 @@ def test_ordered_lattice_loop_run_is_bitwise_the_composed_run():
     assert sum(k for _, k, _, _ in calls) == loop[0].state.step - 1 >= 20
 
 
-@jit_only
 def test_loop_run_resumed_from_a_checkpoint_is_bitwise():
     sc = _disordered()
     full = _run("loop", sc)
