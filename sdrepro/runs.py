@@ -33,9 +33,10 @@ script, :data:`FIDELITY`:
   Adams-Bashforth with dt = 1e-3 for ordered runs and dt = 7.8125e-6 for
   disordered ones, T_inv = 0.1, T_s = 500 ordered and 150 disordered.
 * ``standard`` — the same physics and durations with the adaptive integrator
-  (:mod:`sdrepro.integrate`, Bogacki-Shampine 3(2) with gap control); its disordered runs
-  rebuild the far field every 0.01 strain (Ewald tolerance 1e-6), the setting the accuracy
-  atlas chose (:data:`STANDARD_DISORDERED_FAR_FIELD`).
+  (:mod:`sdrepro.integrate`, Bogacki-Shampine 3(2) with gap control) and its step caps
+  (:data:`STANDARD_DT_MAX`); its disordered runs rebuild the far field every 0.01 strain
+  (Ewald tolerance 1e-6), the setting the accuracy atlas chose
+  (:data:`STANDARD_DISORDERED_FAR_FIELD`).
 * ``quick`` — the standard numerics on fewer rates (each script picks its
   subset through :attr:`Fidelity.quick`) and short runs (T_s = 30 ordered,
   20 disordered), for CI and a first look.
@@ -176,9 +177,18 @@ class Fidelity:
         return out
 
 
-_ADAPTIVE = {"name": "adaptive", "dt": 1e-4, "dt_min": 1e-9, "dt_max": 1e-2,
+#: The adaptive integrator's step caps [strain] at the standard level, ordered and disordered
+#: runs, chosen from the accuracy atlas (issue 17 item 2; docs/findings.md, "Accuracy atlas"):
+#: 4x the caps the atlas started from (1e-2, 1e-3). At the atlas's base they change no
+#: observable (the Delta y_D growth rate 0.12528 against 0.12528 per strain, the same onsets
+#: to the 0.1-strain sample) and, with the disordered far field below, the setting passes every
+#: threshold of the rule (growth rate 2.08e-3, onset time 1.59e-3, eta-bar 1.2e-3 ordered and
+#: 1.5e-3 disordered) in a third of the steps of a growth run; 10x fails on the growth rate
+#: (7.2e-3): its 1e-2 steps reach T_inv = 0.01.
+STANDARD_DT_MAX: dict[str, float] = {"ordered": 4e-2, "disordered": 4e-3}
+_ADAPTIVE = {"name": "adaptive", "dt": 1e-4, "dt_min": 1e-9, "dt_max": STANDARD_DT_MAX["ordered"],
              "gap_fraction": 0.1, "atol": 1e-6}
-_ADAPTIVE_DISORDERED = dict(_ADAPTIVE, dt_max=1e-3)
+_ADAPTIVE_DISORDERED = dict(_ADAPTIVE, dt_max=STANDARD_DT_MAX["disordered"])
 
 #: The far field of the standard level's disordered runs, chosen from the accuracy atlas
 #: (issue 17 item 2; docs/findings.md, "Accuracy atlas"): at the paper's T_inv = 0.1 the

@@ -285,14 +285,21 @@ def test_growth_rate_is_measured_on_the_reference_pair_and_window(tmp_path, monk
 
 def test_the_standard_levels_setting_is_judged_by_the_atlas(tmp_path):
     """``choose_standard`` reports the row of the candidate ``FIDELITY["standard"]`` adopted,
-    pass or fail, and the table says which; the candidate sets exactly the standard's
-    disordered far field and nothing in the ordered regime."""
+    pass or fail, and the table says which; the candidate over the atlas's base is exactly
+    the standard level's numerics (integrator and far field) in both regimes."""
     from sdrepro import runs as rs
 
     a = atlas.ADOPTED
-    assert a.knob == "candidate" and a.overrides(False) == {}
-    assert a.overrides(True) == {f"effects.far_field.{k}": v
-                                 for k, v in rs.FIDELITY["standard"].far_field_disordered.items()}
+    assert a.knob == "candidate" and a in atlas.CANDIDATES
+    for dis, rate in ((False, 10.0), (True, 20.0)):
+        d = atlas.scene_for(a, rate, disordered=dis, duration=1.0, name="x", sample_every=0.1,
+                            init="lattice")
+        std = rs.paper_scene(rate, "standard", disordered=dis, duration=1.0)
+        assert d["integrator"] == std["integrator"]
+        assert d["effects"]["far_field"] == std["effects"]["far_field"]
+        base = atlas.scene_for(atlas.BASE, rate, disordered=dis, duration=1.0, name="x",
+                               sample_every=0.1, init="lattice")
+        assert base["integrator"] != std["integrator"]  # the atlas's base stays pinned
     stat = {"rel_std_error_150": 0.05, "run_length": 150.0, "converged": True}
     for err, verdict in [(1e-3, "passes (2.0 s)"), (1e-2, "fails on eta_disordered (2.0 s)")]:
         pts = [{"knob": a.knob, "value": a.value, "observable": o, "error": e, "wall_s": 1.0,

@@ -98,7 +98,12 @@ POINT_KEYS = ("knob", "value", "observable", "error", "reference", "wall_s", "st
 #: atlas chose one (the adaptive integrator, T_inv = 0.1 and Ewald tolerance 1e-10 in both
 #: regimes). Pinned, so that the points keep their meaning when ``FIDELITY["standard"]``
 #: takes the atlas's choice; it enters the spec of every point made from runs (not the Floquet ones).
-ATLAS_BASE = replace(rs.FIDELITY["standard"], name="atlas-base", far_field_disordered={})
+#: The adaptive integrator of the pre-atlas standard: step caps 1e-2 ordered, 1e-3 disordered [strain].
+_PRE_ATLAS_INTEGRATOR = {"name": "adaptive", "dt": 1e-4, "dt_min": 1e-9, "dt_max": 1e-2,
+                         "gap_fraction": 0.1, "atol": 1e-6}
+ATLAS_BASE = replace(rs.FIDELITY["standard"], name="atlas-base", far_field_disordered={},
+                     integrator_ordered=_PRE_ATLAS_INTEGRATOR,
+                     integrator_disordered=dict(_PRE_ATLAS_INTEGRATOR, dt_max=1e-3))
 _ORD_INT = dict(ATLAS_BASE.integrator_ordered)
 _DIS_INT = dict(ATLAS_BASE.integrator_disordered)
 
@@ -169,10 +174,15 @@ KNOBS: tuple[Knob, ...] = (
                   {"integrator": {"name": "ab4", "dt": 7.8125e-6}}, costly=True),
         _integ("adaptive atol 1e-5", atol=1e-5),
         _integ("rosenbrock", name="rosenbrock"),
-    ), (
-        _integ("adaptive atol 1e-7", atol=1e-7),
+        # the step caps (ordered 1e-2, disordered 1e-3): the disordered runs' steps sit at theirs
+        KnobValue("integrator", "adaptive dt_max x2", {"integrator": dict(_ORD_INT, dt_max=2e-2)},
+                  {"integrator": dict(_DIS_INT, dt_max=2e-3)}),
         KnobValue("integrator", "adaptive dt_max x4", {"integrator": dict(_ORD_INT, dt_max=4e-2)},
                   {"integrator": dict(_DIS_INT, dt_max=4e-3)}),
+        KnobValue("integrator", "adaptive dt_max x10", {"integrator": dict(_ORD_INT, dt_max=1e-1)},
+                  {"integrator": dict(_DIS_INT, dt_max=1e-2)}),
+    ), (
+        _integ("adaptive atol 1e-7", atol=1e-7),
     )),
     Knob("t_inv", "effects.far_field.t_inv", (
         _base("t_inv", "0.1"),
@@ -226,11 +236,16 @@ BASE = KnobValue("base", "standard", base=True)
 #: anything loosened. Measured as their own points (knob "candidate") on the default
 #: observables (all with ``--full``).
 _CUT5 = {"effects.lubrication.cutoff": 5.0}
-#: The candidate that ``FIDELITY["standard"]`` adopted (:data:`sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD`):
-#: the ordered eta-bar meets its threshold at T_inv 0.1 (1.2e-3 against 4.5e-3, set by the
-#: lubrication cutoff), so the ten-fold builds are paid only where the growth rate is made.
-ADOPTED = KnobValue("candidate", "disordered: T_inv 0.01 + tol 1e-6", {},
-                    {f"effects.far_field.{k}": v for k, v in rs.STANDARD_DISORDERED_FAR_FIELD.items()})
+_ADOPTED_FAR = {f"effects.far_field.{k}": v for k, v in rs.STANDARD_DISORDERED_FAR_FIELD.items()}
+#: The candidate that ``FIDELITY["standard"]`` adopted (:data:`sdrepro.runs.STANDARD_DT_MAX`,
+#: :data:`sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD`): the base's step caps x4 in both regimes
+#: and the far field rebuilt every 0.01 strain in disordered runs. The ordered eta-bar meets its
+#: threshold at T_inv 0.1 (1.2e-3 against 4.5e-3, set by the lubrication cutoff), so the
+#: ten-fold builds are paid only where the growth rate is made; the caps change no observable
+#: at the base and the disordered steps sit at them.
+ADOPTED = KnobValue("candidate", "dt_max x4 + disordered: T_inv 0.01 + tol 1e-6",
+                    {"integrator": dict(_ORD_INT, dt_max=rs.STANDARD_DT_MAX["ordered"])},
+                    {**_ADOPTED_FAR, "integrator": dict(_DIS_INT, dt_max=rs.STANDARD_DT_MAX["disordered"])})
 CANDIDATES = (
     KnobValue("candidate", "T_inv 0.05 + cutoff 5 a",
               {"effects.far_field.t_inv": 0.05, **_CUT5}, {"effects.far_field.t_inv": 0.05, **_CUT5}),
@@ -246,7 +261,15 @@ CANDIDATES = (
     KnobValue("candidate", "T_inv 0.01 + tol 1e-6",
               {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-6},
               {"effects.far_field.t_inv": 0.01, "effects.far_field.tol": 1e-6}),
+    # the standard before the step caps were raised (adopted until the dt_max points)
+    KnobValue("candidate", "disordered: T_inv 0.01 + tol 1e-6", {}, _ADOPTED_FAR),
+    # the step caps change no observable at the base (the integrator knob's dt_max points)
+    # and the disordered runs' steps sit at theirs: the far field above with both caps raised;
+    # x10 fails on the growth rate (its 1e-2 steps reach T_inv = 0.01)
     ADOPTED,
+    KnobValue("candidate", "dt_max x10 + disordered: T_inv 0.01 + tol 1e-6",
+              {"integrator": dict(_ORD_INT, dt_max=10 * _ORD_INT["dt_max"])},
+              {**_ADOPTED_FAR, "integrator": dict(_DIS_INT, dt_max=10 * _DIS_INT["dt_max"])}),
 )
 #: The reference: every knob at its most accurate value together (adaptive atol 1e-8,
 #: T_inv 0.01, Ewald tol 1e-12, z-cell 200 h, exact lubrication with cutoff 5 a: the scene
@@ -1097,7 +1120,7 @@ def render_markdown(points: Sequence, standard: Mapping | None = None, meta: Map
                 "none passes" if e is None else f"**{e['knob']} = {e['value']}** ({e['wall_s']:.1f} s)") + ".")
         if "adopted" in standard:
             a = standard["adopted"]
-            lines.append(f"The standard level's setting (`sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD`), "
+            lines.append(f"The standard level's setting (`sdrepro.runs.STANDARD_DT_MAX`, `STANDARD_DISORDERED_FAR_FIELD`), "
                          f"**{ADOPTED.knob} = {ADOPTED.value}**: " + (
                              "not measured" if a is None else
                              ("passes" if a["passes"] else "fails on " + ", ".join(
