@@ -340,3 +340,15 @@ def test_the_onset_error_pairs_histories_of_one_seed():
     assert atlas._paired_rel([21.5, 34.54], ref) == pytest.approx(0.05)  # median of 0 and 0.1
     assert atlas._paired_rel([None, 31.4], ref) is None and atlas._paired_rel([], ref) is None
     assert atlas.PAIRED == ("onset_time",) and atlas.MEASURE_VERSIONS["onset_time"] == 2
+
+
+def test_a_choice_made_without_an_observable_says_so():
+    """The default ``make accuracy`` measures no growth rate or onset time: its cheapest
+    setting is judged on the eta observables alone, and the table's line must say so."""
+    stat = {"rel_std_error_150": 0.05, "run_length": 150.0, "converged": True}
+    pts = [{"knob": "k", "value": "v", "observable": o, "error": 1e-4, "wall_s": 1.0, "steps": 1,
+            "reference_values": []} for o in ("eta_ordered", "eta_disordered")]
+    std = atlas.choose_standard(pts, stat)
+    assert std["absent"] == ["onset_time", "growth_rate"] and std["cheapest"]["value"] == "v"
+    text = atlas.render_markdown(pts, std)
+    assert "Cheapest passing setting (judged without onset_time, growth_rate): **k = v**" in text

@@ -1112,7 +1112,8 @@ def render_markdown(points: Sequence, standard: Mapping | None = None, meta: Map
                          f"measured but without a threshold: "
                          f"{', '.join(standard.get('unjudged', [])) or 'none'}.")
         c = standard["cheapest"]
-        lines.append("Cheapest passing setting: " + ("none (no point passes every threshold)" if c is None
+        partial = " (judged without " + ", ".join(standard["absent"]) + ")" if standard.get("absent") else ""
+        lines.append(f"Cheapest passing setting{partial}: " + ("none (no point passes every threshold)" if c is None
                      else f"**{c['knob']} = {c['value']}** ({c['wall_s']:.1f} s)") + ".")
         if "eta_only" in standard:
             e = standard["eta_only"]
