@@ -14,7 +14,6 @@ References used here (copied, with their sources):
 import numpy as np
 import pytest
 
-from sdrepro.hydro import two_sphere
 from sdrepro.hydro.two_body_far import (
     CHEB_ACCURACY,
     CHEB_EDGES,
