@@ -321,3 +321,34 @@ def traceless_basis5():
     e[3, 0, 2] = e[3, 2, 0] = 1 / s2
     e[4, 1, 2] = e[4, 2, 1] = 1 / s2
     return e
+
+
+class SampleRecord:
+    """An observer that keeps (strain, step, positions, U, eta) of every sample (the step-loop
+    tests compare the compiled loops' samples with the composed path's, bitwise)."""
+
+    def __init__(self):
+        self.rows = []
+
+    def sample(self, scene, state, kin):
+        self.rows.append((state.strain, state.step, state.positions.copy(), kin.U.copy(), kin.eta))
+
+
+def run_fingerprint(sim):
+    """Everything a bitwise-equal continuation must share: the state, its counters, the cache's."""
+    st, c = sim.state, sim.cache
+    return dict(positions=st.positions, strain=st.strain, step=st.step, dt=st.dt, dt_next=st.dt_next,
+                hist_dt=st.history.dt, history=np.stack(st.history.derivs), n_evals=st.n_evals,
+                n_rejected=st.n_rejected, n_forced=st.n_forced, next_sample=st.next_sample,
+                next_checkpoint=st.next_checkpoint, far_positions=st.far_positions, far_strain=st.far_strain,
+                counters=(c.n_assemblies, c.n_force_evals, c.n_floored, c.n_far_builds, c.n_stresslets))
+
+
+def assert_same_run(a, b):
+    """Two :func:`run_fingerprint` dicts equal, arrays bitwise."""
+    assert a.keys() == b.keys()
+    for k in a:
+        if isinstance(a[k], np.ndarray):
+            assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k]), k
+        else:
+            assert a[k] == b[k], k

@@ -28,6 +28,7 @@ from sdrepro.engine import SDState, Simulation
 from sdrepro.hydro.system import ResistanceError
 from sdrepro.runs import paper_scene
 from sdrepro.scene import Scene
+from conftest import SampleRecord, assert_same_run, run_fingerprint
 
 def _disordered(duration=0.3, **integ):
     d = paper_scene(20.0, "standard", n=25, init="random", seed=5, disordered=True, duration=duration)
@@ -49,32 +50,6 @@ def _ordered(duration=0.5):
     d = paper_scene(5.0, "standard", n=25, init="lattice", disordered=False, duration=duration)
     d["checkpoint_every"] = 0.25
     return Scene.from_dict(d)
-
-
-class _Record:
-    def __init__(self):
-        self.rows = []
-
-    def sample(self, scene, state, kin):
-        self.rows.append((state.strain, state.step, state.positions.copy(), kin.U.copy(), kin.eta))
-
-
-def _fingerprint(sim):
-    st, c = sim.state, sim.cache
-    return dict(positions=st.positions, strain=st.strain, step=st.step, dt=st.dt, dt_next=st.dt_next,
-                hist_dt=st.history.dt, history=np.stack(st.history.derivs), n_evals=st.n_evals,
-                n_rejected=st.n_rejected, n_forced=st.n_forced, next_sample=st.next_sample,
-                next_checkpoint=st.next_checkpoint, far_positions=st.far_positions, far_strain=st.far_strain,
-                counters=(c.n_assemblies, c.n_force_evals, c.n_floored, c.n_far_builds, c.n_stresslets))
-
-
-def _assert_same(a, b):
-    assert a.keys() == b.keys()
-    for k in a:
-        if isinstance(a[k], np.ndarray):
-            assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k]), k
-        else:
-            assert a[k] == b[k], k
 
 
 def _spy_controls(sim, log):
@@ -132,14 +107,14 @@ def _run(mode, sc, state=None, calls=None, log=None, until=None):
                 return new, status
 
             sim._bs_steps = spy
-    rec, cks = _Record(), []
+    rec, cks = SampleRecord(), []
     sim.run(until, observers=[rec], checkpoint_cb=lambda s: cks.append(s.to_arrays()))
     return sim, rec, cks
 
 
 def _assert_runs_same(a, b):
     (sa, ra, ca), (sb, rb, cb) = a, b
-    _assert_same(_fingerprint(sa), _fingerprint(sb))
+    assert_same_run(run_fingerprint(sa), run_fingerprint(sb))
     assert len(ra.rows) == len(rb.rows) > 0
     for x, y in zip(ra.rows, rb.rows):
         assert x[:2] == y[:2] and np.array_equal(x[2], y[2]) and np.array_equal(x[3], y[3])
@@ -199,9 +174,9 @@ def test_loop_run_resumed_from_a_checkpoint_is_bitwise():
     mid = SDState.from_arrays(full[2][2])  # strain 0.15
     assert mid.strain == 0.15
     resumed = _run("loop", sc, state=mid)
-    a, b = _fingerprint(full[0]), _fingerprint(resumed[0])
+    a, b = run_fingerprint(full[0]), run_fingerprint(resumed[0])
     a.pop("counters"), b.pop("counters")  # the cache counts the resumed part only
-    _assert_same(a, b)
+    assert_same_run(a, b)
     assert [r[0] for r in resumed[1].rows] == [0.2, 0.3]
 
 
@@ -234,7 +209,7 @@ def test_a_failing_solve_leaves_the_step_to_the_composed_path_which_raises(monke
         sims.append(sim)
     assert calls[-1] == (0, engine.LOOP_NOT_SPD) and sum(k for k, _ in calls) == sims[0].state.step - 1 >= 1
     assert sims[0].state.strain >= 0.002 * (1 - 1e-9)
-    _assert_same(_fingerprint(sims[0]), _fingerprint(sims[1]))
+    assert_same_run(run_fingerprint(sims[0]), run_fingerprint(sims[1]))
 
 
 def test_too_many_rejections_leave_the_step_to_the_composed_path_which_raises(monkeypatch):

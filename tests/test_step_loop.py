@@ -20,6 +20,7 @@ from sdrepro.engine import SDState, Simulation
 from sdrepro.hydro.lapack_nb import _factor_solve_nb, dpotrf_lower, dpotrs_lower
 from sdrepro.hydro.system import ResistanceError
 from sdrepro.scene import Electrostatic, FarField, Flow, Integrator, Lubrication, Particles, Scene
+from conftest import SampleRecord, assert_same_run, run_fingerprint
 
 #: the 300-step runs (four of them per test): a platform condition, not a guard of unlanded code:
 #: with NUMBA_DISABLE_JIT=1 (``make test-nojit``) a step of the pure-Python kernels takes ~2.5 s
@@ -74,32 +75,6 @@ def _straddling_state(sc):
     return replace(st, positions=sc.box.wrap(x, 0.0), far_positions=None, far_strain=None)
 
 
-class _Record:
-    def __init__(self):
-        self.rows = []
-
-    def sample(self, scene, state, kin):
-        self.rows.append((state.strain, state.step, state.positions.copy(), kin.U.copy(), kin.eta))
-
-
-def _fingerprint(sim):
-    st, c = sim.state, sim.cache
-    return dict(positions=st.positions, strain=st.strain, step=st.step, dt=st.dt, dt_next=st.dt_next,
-                hist_dt=st.history.dt, history=np.stack(st.history.derivs), n_evals=st.n_evals,
-                next_sample=st.next_sample, next_checkpoint=st.next_checkpoint,
-                far_positions=st.far_positions, far_strain=st.far_strain,
-                counters=(c.n_assemblies, c.n_force_evals, c.n_floored, c.n_far_builds, c.n_stresslets))
-
-
-def _assert_same(a, b):
-    assert a.keys() == b.keys()
-    for k in a:
-        if isinstance(a[k], np.ndarray):
-            assert a[k].shape == b[k].shape and np.array_equal(a[k], b[k]), k
-        else:
-            assert a[k] == b[k], k
-
-
 def _run(mode, sc, state, until=None, calls=None, checkpoints=None):
     sim = Simulation(sc, state)
     assert sim._fast_ab4
@@ -118,7 +93,7 @@ def _run(mode, sc, state, until=None, calls=None, checkpoints=None):
             return new, status
 
         sim._ab4_steps = spy
-    rec = _Record()
+    rec = SampleRecord()
     cb = None if checkpoints is None else (lambda s: checkpoints.append(s.to_arrays()))
     sim.run(until, observers=[rec], checkpoint_cb=cb)
     return sim, rec
@@ -131,9 +106,9 @@ def test_loop_run_is_bitwise_the_run_stepped_one_step_at_a_time():
     calls = []
     loop, rec_loop = _run("loop", sc, st0, calls=calls)
     ref = {mode: _run(mode, sc, st0) for mode in ("composed", "step")}
-    fp = _fingerprint(loop)
+    fp = run_fingerprint(loop)
     for mode, (sim, rec) in ref.items():
-        _assert_same(fp, _fingerprint(sim))
+        assert_same_run(fp, run_fingerprint(sim))
         assert len(rec.rows) == len(rec_loop.rows) == 4  # samples at 0, 0.1, 0.2, 0.3
         for ra, rb in zip(rec_loop.rows, rec.rows):
             assert ra[:2] == rb[:2] and np.array_equal(ra[2], rb[2]) and np.array_equal(ra[3], rb[3])
@@ -175,9 +150,9 @@ def test_loop_run_resumed_from_a_checkpoint_is_bitwise():
     mid = SDState.from_arrays(cks[2])  # strain 0.15: between anchors (0.12, 0.16) and samples
     assert float(cks[2]["far_strain"]) == pytest.approx(0.12)
     resumed, rec_res = _run("loop", sc, mid)
-    a, b = _fingerprint(full), _fingerprint(resumed)
+    a, b = run_fingerprint(full), run_fingerprint(resumed)
     a.pop("counters"), b.pop("counters")  # the cache counts the resumed part only
-    _assert_same(a, b)
+    assert_same_run(a, b)
     assert [r[0] for r in rec_res.rows] == [0.2, 0.3]
     for ra, rb in zip(rec_full.rows[2:], rec_res.rows):
         assert ra[:2] == rb[:2] and np.array_equal(ra[2], rb[2]) and np.array_equal(ra[3], rb[3])
