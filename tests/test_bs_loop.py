@@ -23,12 +23,13 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from conftest import SampleRecord, assert_same_run, run_fingerprint
 from sdrepro import engine, integrate
 from sdrepro.engine import SDState, Simulation
 from sdrepro.hydro.system import ResistanceError
 from sdrepro.runs import paper_scene
 from sdrepro.scene import Scene
-from conftest import SampleRecord, assert_same_run, run_fingerprint
+
 
 def _disordered(duration=0.3, **integ):
     d = paper_scene(20.0, "standard", n=25, init="random", seed=5, disordered=True, duration=duration)

@@ -15,12 +15,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from conftest import SampleRecord, assert_same_run, run_fingerprint
 from sdrepro import engine
 from sdrepro.engine import SDState, Simulation
 from sdrepro.hydro.lapack_nb import _factor_solve_nb, dpotrf_lower, dpotrs_lower
 from sdrepro.hydro.system import ResistanceError
 from sdrepro.scene import Electrostatic, FarField, Flow, Integrator, Lubrication, Particles, Scene
-from conftest import SampleRecord, assert_same_run, run_fingerprint
 
 #: the 300-step runs (four of them per test): a platform condition, not a guard of unlanded code:
 #: with NUMBA_DISABLE_JIT=1 (``make test-nojit``) a step of the pure-Python kernels takes ~2.5 s
