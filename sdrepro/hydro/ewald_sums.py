@@ -380,19 +380,9 @@ def add_multipliers(kx, ky, kz, lam, w, C, S):
 
 
 @njit(cache=True)
-def kz_presum(kpar, weight, zc, lam, k_cut, C, S):
-    """Sum the multipliers over k_z = 2πm/z_cell for each in-plane k, |k| ≤ k_cut.
-
-    With all centres at z = 0, e^{ik·r} does not depend on k_z, so this sum
-    is done once per in-plane wave vector. Even-sector entries are even in
-    k_z, so m and −m are added together. k = 0 is excluded.
-
-    Args:
-        kpar: ``(K, 2)`` in-plane wave vectors [1/a].
-        weight: ``(K,)`` weights (1/V, or 2/V for one of a ±k pair).
-        zc: z period [a]; lam: λ [1/a]; k_cut: cutoff [1/a].
-        C, S: ``(K, 6, 6)`` accumulators.
-    """
+def kz_presum_direct(kpar, weight, zc, lam, k_cut, C, S):
+    """:func:`kz_presum` term by term: :func:`add_multipliers` at every k_z (the reference the
+    moment form is tested against; 3-10x slower)."""
     dk = 2.0 * math.pi / zc
     for q in range(kpar.shape[0]):
         kx = kpar[q, 0]
@@ -408,8 +398,133 @@ def kz_presum(kpar, weight, zc, lam, k_cut, C, S):
 
 
 @njit(cache=True)
+def kz_presum(kpar, weight, zc, lam, k_cut, C, S):
+    """Sum the multipliers over k_z = 2πm/z_cell for each in-plane k, |k| ≤ k_cut.
+
+    With all centres at z = 0, e^{ik·r} does not depend on k_z, so this sum
+    is done once per in-plane wave vector. Even-sector entries are even in
+    k_z, so m and −m are added together. k = 0 is excluded.
+
+    The terms are those of :func:`add_multipliers`, regrouped: at fixed (k_x, k_y) every
+    entry is a polynomial in k_x, k_y times one of thirteen k_z sums of scalar functions of
+    k² and k_z² (φ, φ(1 − k²/3)/k², … below), so the 6 × 6 blocks are formed once per
+    in-plane vector from those sums, and exp(−k²/4λ²) = exp(−k_∥²/4λ²) exp(−k_z²/4λ²)
+    with the second factor tabulated once. The same sum, reordered (tested against
+    :func:`kz_presum_direct` to round-off).
+
+    Args:
+        kpar: ``(K, 2)`` in-plane wave vectors [1/a].
+        weight: ``(K,)`` weights (1/V, or 2/V for one of a ±k pair).
+        zc: z period [a]; lam: λ [1/a]; k_cut: cutoff [1/a].
+        C, S: ``(K, 6, 6)`` accumulators.
+    """
+    dk = 2.0 * math.pi / zc
+    i4l2 = 1.0 / (4.0 * lam * lam)
+    mtop = int(math.floor(k_cut / dk))
+    ez = np.empty(mtop + 1)  # exp(-kz^2 / 4 lam^2), kz = m dk
+    kz2 = np.empty(mtop + 1)
+    for m in range(mtop + 1):
+        kz2[m] = (m * dk) * (m * dk)
+        ez[m] = math.exp(-kz2[m] * i4l2)
+    pi = math.pi
+    for q in range(kpar.shape[0]):
+        kx = kpar[q, 0]
+        ky = kpar[q, 1]
+        q2 = kx * kx + ky * ky
+        rem = k_cut * k_cut - q2
+        if rem < 0.0:
+            continue
+        mmax = int(math.floor(math.sqrt(rem) / dk))
+        eq = math.exp(-q2 * i4l2)
+        sa = sa1 = sb = sp = spz = sg = sg1 = sgz = sm = sm1 = smz = smz0 = smzz = 0.0
+        m0 = 0 if q2 != 0.0 else 1
+        for m in range(m0, mmax + 1):
+            z2 = kz2[m]
+            k2 = q2 + z2
+            x = k2 * i4l2
+            phi = (1.0 + x + 2.0 * x * x) * (eq * ez[m])
+            if m > 0:
+                phi *= 2.0
+            ik2 = 1.0 / k2
+            b = phi * ik2
+            a = b * (1.0 - k2 / 3.0)
+            g = b * (1.0 - 4.0 * k2 / 15.0)
+            mk = b * (1.0 - k2 / 5.0)
+            sa += a
+            sa1 += a * ik2
+            sb += b
+            sp += phi
+            spz += z2 * b
+            sg += g
+            sg1 += g * ik2
+            sgz += z2 * g * ik2
+            sm += mk
+            sm1 += mk * ik2
+            smz += z2 * mk * ik2
+            smz0 += z2 * mk
+            smzz += z2 * z2 * mk * ik2
+        w = weight[q]
+        Cq = C[q]
+        Sq = S[q]
+        A = 6.0 * pi * w
+        Cq[0, 0] += A * (sa - kx * kx * sa1)
+        Cq[1, 1] += A * (sa - ky * ky * sa1)
+        axy = -A * kx * ky * sa1
+        Cq[0, 1] += axy
+        Cq[1, 0] += axy
+        Bk = 3.0 * pi * w * sb
+        Sq[0, 2] += -Bk * ky
+        Sq[1, 2] += Bk * kx
+        Sq[2, 0] += Bk * ky
+        Sq[2, 1] += -Bk * kx
+        Cq[2, 2] += 1.5 * pi * w * (sp - spz)
+        t = 3.0 * pi * w
+        for bb in range(3):
+            sxx, syy, szz, sxy = _stresslet_basis(bb)
+            skx = sxx * kx + sxy * ky
+            sky = sxy * kx + syy * ky
+            qb = kx * skx + ky * sky
+            col = 3 + bb
+            gk = qb * sg1 + szz * sgz  # sum of G k.S.k / k^2 over k_z, over 3 pi w
+            ux = t * (2.0 * skx * sg - 2.0 * kx * gk)
+            uy = t * (2.0 * sky * sg - 2.0 * ky * gk)
+            Sq[0, col] += ux
+            Sq[1, col] += uy
+            Sq[col, 0] -= ux
+            Sq[col, 1] -= uy
+            oz = Bk * (kx * sky - ky * skx)
+            Cq[2, col] += oz
+            Cq[col, 2] += oz
+            mkk = qb * sm1 + szz * smz  # sum of M k.S.k / k^2
+            exx = t * (2.0 * skx * kx * sm - 2.0 * kx * kx * mkk)
+            eyy = t * (2.0 * sky * ky * sm - 2.0 * ky * ky * mkk)
+            ezz = t * (2.0 * szz * smz0 - 2.0 * (qb * smz + szz * smzz))
+            exy = t * ((skx * ky + kx * sky) * sm - 2.0 * kx * ky * mkk)
+            Cq[3, col] += (exx - eyy) / _SQ2
+            Cq[4, col] += _SQ2 * exy
+            Cq[5, col] += (exx + eyy - 2.0 * ezz) / _SQ6
+
+
+#: Rows/columns of the even sector, per particle, whose Fourier multipliers are cosine
+#: (C) within a class and sine (S) across classes: class 0 = (U_x, U_y) / (F_x, F_y),
+#: class 1 = (Ω_z, E1, E2, E3) / (T_z, S1, S2, S3). The force-velocity and the torque-stresslet
+#: couplings are even in k, the force-(rotation, strain) ones odd (:func:`add_multipliers`).
+PARITY_CLASS = np.array([0, 0, 1, 1, 1, 1])
+_ENTRIES = sorted(((a, b) for a in range(6) for b in range(6)),
+                  key=lambda e: PARITY_CLASS[e[0]] != PARITY_CLASS[e[1]])
+_ENTRY_ROW = np.array([a for a, _ in _ENTRIES])
+_ENTRY_COL = np.array([b for _, b in _ENTRIES])
+#: number of within-class (cosine) entries of a 6 x 6 block
+NC = int(sum(PARITY_CLASS[a] == PARITY_CLASS[b] for a, b in _ENTRIES))
+
+
+@njit(cache=True)
 def reciprocal_pair_sum(pos, kpar, C, S, M):
     """Add Σ_k [C_k cos(k·r) + S_k sin(k·r)] for all pairs, r = x_α − x_β.
+
+    C_k is zero across the two classes of :data:`PARITY_CLASS` and S_k within them (as
+    :func:`kz_presum` makes them; tested), so each entry takes one product per k: the
+    within-class entries C cos, the cross-class ones S sin.
 
     Args:
         pos: ``(N, 2)`` centres [a].
@@ -427,20 +542,35 @@ def reciprocal_pair_sum(pos, kpar, C, S, M):
             ph = kpar[q, 0] * pos[a, 0] + kpar[q, 1] * pos[a, 1]
             cs[a, q] = math.cos(ph)
             sn[a, q] = math.sin(ph)
-    acc = np.zeros((6, 6))
+    # the within-class entries' C (cosine) and the cross-class entries' S (sine), (K, NC), (K, 36 - NC)
+    Dc = np.empty((nk, NC))
+    Ds = np.empty((nk, 36 - NC))
+    for q in range(nk):
+        for e in range(36):
+            a = _ENTRY_ROW[e]
+            b = _ENTRY_COL[e]
+            if e < NC:
+                Dc[q, e] = C[q, a, b]
+            else:
+                Ds[q, e - NC] = S[q, a, b]
+    # row al's pairs (al, be >= al): cos k.r and sin k.r, then both sums as matrix products
+    cq = np.empty((n, nk))
+    sq = np.empty((n, nk))
     for al in range(n):
-        for be in range(al, n):
-            for a in range(6):
-                for b in range(6):
-                    acc[a, b] = 0.0
+        m = n - al
+        for t in range(m):
+            be = al + t
             for q in range(nk):
-                cq = cs[al, q] * cs[be, q] + sn[al, q] * sn[be, q]
-                sq = sn[al, q] * cs[be, q] - cs[al, q] * sn[be, q]
-                for a in range(6):
-                    for b in range(6):
-                        acc[a, b] += C[q, a, b] * cq + S[q, a, b] * sq
-            for a in range(6):
-                for b in range(6):
-                    M[6 * al + a, 6 * be + b] += acc[a, b]
-                    if al != be:
-                        M[6 * be + b, 6 * al + a] += acc[a, b]
+                cq[t, q] = cs[al, q] * cs[be, q] + sn[al, q] * sn[be, q]
+                sq[t, q] = sn[al, q] * cs[be, q] - cs[al, q] * sn[be, q]
+        ac = np.dot(cq[:m], Dc)
+        ss = np.dot(sq[:m], Ds)
+        for t in range(m):
+            be = al + t
+            for e in range(36):
+                a = _ENTRY_ROW[e]
+                b = _ENTRY_COL[e]
+                v = ac[t, e] if e < NC else ss[t, e - NC]
+                M[6 * al + a, 6 * be + b] += v
+                if al != be:
+                    M[6 * be + b, 6 * al + a] += v

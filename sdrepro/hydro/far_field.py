@@ -37,7 +37,7 @@ import scipy.linalg
 import scipy.linalg.lapack
 from numba import njit
 
-from sdrepro.box import LeesEdwardsBox, lees_edwards_offset
+from sdrepro.box import LeesEdwardsBox, lees_edwards_offset, minimum_image_nb
 from sdrepro.hydro import ewald_sums
 
 __all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "self_block", "SCHEMES",
@@ -130,17 +130,27 @@ def _check_inputs(positions, cell, strain, z_cell, tol, xi, scheme):
 
 
 def _check_distinct(pos, box, strain):
-    n = pos.shape[0]
-    if n < 2:
-        return
-    i, j = np.triu_indices(n, 1)
-    d = box.minimum_image(pos[j] - pos[i], strain)
-    r2 = d[:, 0] ** 2 + d[:, 1] ** 2
-    k = int(np.argmin(r2))
-    if r2[k] < 1e-20:
+    i, j, r2 = _closest_pair_nb(pos, box.hx, box.hy, box.offset(strain))
+    if r2 < 1e-20:
         raise ValueError(
-            f"positions {i[k]} and {j[k]} coincide (modulo the lattice); the far field "
+            f"positions {i} and {j} coincide (modulo the lattice); the far field "
             "needs distinct centres.")
+
+
+@njit(cache=True)
+def _closest_pair_nb(pos, hx, hy, delta):
+    """The pair (i < j) of smallest minimum-image distance and its square [a^2] ((0, 0, inf)
+    for one centre); the first such pair in (i, j) order on ties."""
+    n = pos.shape[0]
+    bi = bj = 0
+    best = math.inf
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx, dy = minimum_image_nb(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1], hx, hy, delta)
+            r2 = dx * dx + dy * dy
+            if r2 < best:
+                best, bi, bj = r2, i, j
+    return bi, bj, best
 
 
 def _wave_vectors(hx, hy, delta, k_cut):
@@ -150,8 +160,22 @@ def _wave_vectors(hx, hy, delta, k_cut):
     (docs/theory.md §6). Returns ``(kpar (K, 2), weight (K,))``: k = 0 first
     (weight 1), then one of each ±k pair (weight 2).
     """
-    out = [(0.0, 0.0, 1.0)]
+    return _wave_vectors_nb(hx, hy, delta, k_cut)
+
+
+@njit(cache=True)
+def _wave_vectors_nb(hx, hy, delta, k_cut):
     n1max = int(math.floor(k_cut * hx / (2.0 * math.pi)))
+    cap = 1
+    for n1 in range(0, n1max + 1):  # an upper bound on the count: the rows' n2 ranges
+        kx = 2.0 * math.pi * n1 / hx
+        rem = k_cut * k_cut - kx * kx
+        if rem >= 0.0:
+            cap += int(2.0 * math.sqrt(rem) * hy / (2.0 * math.pi)) + 2
+    kpar = np.zeros((cap, 2))
+    weight = np.zeros(cap)
+    weight[0] = 1.0
+    m = 1
     for n1 in range(0, n1max + 1):
         kx = 2.0 * math.pi * n1 / hx
         rem = k_cut * k_cut - kx * kx
@@ -166,9 +190,11 @@ def _wave_vectors(hx, hy, delta, k_cut):
                 continue
             ky = shift + 2.0 * math.pi * n2 / hy
             if kx * kx + ky * ky <= k_cut * k_cut:
-                out.append((kx, ky, 2.0))
-    arr = np.array(out)
-    return np.ascontiguousarray(arr[:, :2]), arr[:, 2]
+                kpar[m, 0] = kx
+                kpar[m, 1] = ky
+                weight[m] = 2.0
+                m += 1
+    return kpar[:m].copy(), weight[:m].copy()
 
 
 def self_block(lam: float) -> np.ndarray:
@@ -278,10 +304,17 @@ def _mobility_offset(pos, hx, hy, delta, zc, lam, r_cut, k_cut, paper):
     S = np.zeros((kpar.shape[0], 6, 6))
     ewald_sums.kz_presum(kpar, weight / (hx * hy * zc), zc, lam, k_cut, C, S)
     ewald_sums.reciprocal_pair_sum(pos, kpar, C, S, M)
-    blk = self_block(lam)
-    for a in range(n):
-        M[6 * a:6 * a + 6, 6 * a:6 * a + 6] += blk
+    _add_self_blocks_nb(M, self_block(lam))
     return M
+
+
+@njit(cache=True)
+def _add_self_blocks_nb(M, blk):
+    """M[6a:6a+6, 6a:6a+6] += blk for every particle a."""
+    for a in range(M.shape[0] // 6):
+        for i in range(6):
+            for j in range(6):
+                M[6 * a + i, 6 * a + j] += blk[i, j]
 
 
 def resistance(
