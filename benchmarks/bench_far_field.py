@@ -11,7 +11,10 @@ Configuration: the paper's density, square lattice at φ_a = 0.74 (spacing
 * Cholesky: ``scipy.linalg.cho_factor`` of R∞ = (M∞)⁻¹, 6N × 6N (the cost of
   factorising R depends only on its size);
 * resistance: :func:`sdrepro.hydro.far_field.resistance` (build, Cholesky of
-  M∞, inverse).
+  M∞, inverse);
+* resistance at the standard level's disordered far field (tol 1e-6, rebuilt every
+  0.01 strain: ``sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD``), N = 25: the rebuild that
+  figure 3's disordered runs repeat 15,000 times each.
 """
 
 import math
@@ -62,4 +65,16 @@ def test_bench_resistance(benchmark, n):
     far_field.resistance(pos, cell, 0.3)
     R = benchmark.pedantic(far_field.resistance, args=(pos, cell, 0.3), rounds=_rounds(n),
                            iterations=1, warmup_rounds=0)
+    assert R.shape == (6 * n, 6 * n)
+
+
+@pytest.mark.parametrize("n", [25])
+def test_bench_resistance_standard_disordered(benchmark, n):
+    from sdrepro.runs import STANDARD_DISORDERED_FAR_FIELD
+
+    tol = STANDARD_DISORDERED_FAR_FIELD["tol"]
+    pos, cell = _config(n)
+    far_field.resistance(pos, cell, 0.3, tol=tol)
+    R = benchmark.pedantic(far_field.resistance, args=(pos, cell, 0.3), kwargs={"tol": tol},
+                           rounds=200, iterations=1, warmup_rounds=0)
     assert R.shape == (6 * n, 6 * n)
