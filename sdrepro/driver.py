@@ -293,12 +293,19 @@ def available_memory() -> int | None:
 #: 556 us at N = 100 (``benchmarks/bench_engine.py``, single-threaded BLAS; it gives 104 us at
 #: N = 36 against the measured 93 us). The N^3 term is the 3N x 3N Cholesky.
 STEP_A1, STEP_A3 = 2.488e-6, 3.072e-10
-#: Adaptive (and Rosenbrock) steps cost this many AB4 steps: the README's disordered N = 25
-#: runs take 50-65 s for 150 strain at ~1300 steps per strain, 256-333 us per step.
-ADAPTIVE_STEP_FACTOR = 5.0
-#: One far-field rebuild [s] at N = 25 (README: 2.5 ms), scaled as N^2 (the Ewald pair sums;
-#: an assumption, not a fit) and made every T_inv strain units.
-FAR_BUILD_25 = 2.5e-3
+#: Adaptive (and Rosenbrock) steps cost this many AB4 steps. Measured with the compiled adaptive
+#: loop (``engine._bs_loop_nb``): a disordered N = 25 run at 20 1/s, the standard's numerics,
+#: 6 strain, one BLAS thread, idle machine, took 6969 steps, the loop 1.68 ms per 0.01 strain
+#: for ~11.6 steps, i.e. ~145 us per step against the model's 67 us AB4 step (2.2x; it was
+#: 5x, 256-333 us per step, before the loop was compiled). Together with the lower bound
+#: duration / dt_max on the steps, the estimate stays below the measured cost where the gap
+#: control, not the cap, sets the step (disordered runs: ~3x the bound).
+ADAPTIVE_STEP_FACTOR = 2.2
+#: One far-field rebuild [s] at N = 25, scaled as N^2 (the Ewald pair sums; an assumption,
+#: not a fit) and made every T_inv strain units: 2.1 ms in a run at the default Ewald
+#: tolerance 1e-10 (1.3 ms at 1e-6; docs/findings.md, "Accuracy atlas"), measured with the
+#: restructured reciprocal sum (it was 2.5-3.5 ms before).
+FAR_BUILD_25 = 2.1e-3
 
 
 #: The name of the observers' share in :attr:`Cost.memory_parts`.
