@@ -52,6 +52,7 @@ __all__ = [
     "RunError", "RunInterrupted", "RunCrashed", "SceneRunError",
     "RunDriver", "run_scene", "preflight", "check_runnable", "estimate_cost", "Cost",
     "checkpoint_strains", "build_initial_state", "RUN_OVERLAP_TOL", "diagnose_resistance_failure",
+    "LayerCollapse", "collapse_diagnosis",
     "available_memory", "pairwise_translation_eigenvalue", "gib", "FIXED_STEP_INTEGRATORS",
 ]
 
@@ -112,6 +113,32 @@ class SceneRunError(RunError):
     def __init__(self, message: str, *, out: Path, strain: float, cause: str, fix: str):
         self.cause, self.fix = cause, fix
         super().__init__(message, out=out, strain=strain)
+
+
+class LayerCollapse(RuntimeError):
+    """A sample found pairs overlapping deeper than :data:`RUN_OVERLAP_TOL` (the state jammed)."""
+
+    def __init__(self, strain: float, min_gap: float, n_overlap: int | None):
+        self.strain, self.min_gap, self.n_overlap = float(strain), float(min_gap), n_overlap
+        pairs = f"{n_overlap} pairs overlap" if n_overlap is not None else "pairs overlap"
+        super().__init__(f"{pairs}, the deepest by {-self.min_gap:.3g} a, at strain {self.strain:.6g} "
+                         f"(a run stops below -{RUN_OVERLAP_TOL:g} a)")
+
+
+def collapse_diagnosis(scene: Scene) -> tuple[str, str]:
+    """``(cause, fix)`` of a :class:`LayerCollapse` in a run of ``scene``."""
+    rep = scene.overlap_repulsion
+    if rep is not None:
+        cause = ("the layer jammed: a compressed force chain overcame the overlap repulsion of eq. (6), "
+                 f"which is bounded (at most tau1/gdot1* = {rep.tau1 / rep.gdot1_star:.3g} per pair), "
+                 "and the gaps reached the lubrication floor; the run would go on at dt_min without end")
+        fix = ("a resume replays the collapse bitwise: run another history (another seed or "
+               "perturbation), or raise effects.overlap_repulsion.tau1 / gdot1_star")
+    else:
+        cause = ("the layer jammed: pairs were pressed into overlap with no overlap repulsion "
+                 "to stop them (effects.overlap_repulsion is off)")
+        fix = "switch effects.overlap_repulsion on (paper: tau1 = 1e6, gdot1* = 1)"
+    return cause, fix
 
 
 def _is_resistance_error(exc: BaseException) -> bool:
@@ -191,6 +218,9 @@ def _rng_for(scene: Scene) -> np.random.Generator:
 
 #: Deepest overlap [a] accepted in the initial state of a continuation (``particles.init =
 #: "run"``): a run's final state, not user input (module comment in :func:`build_initial_state`).
+#: A run whose sample finds a deeper overlap stops (:class:`LayerCollapse`): its state could
+#: not seed a continuation, and a jammed layer goes on only at dt_min (docs/findings.md,
+#: "Hard cases: a jammed layer").
 RUN_OVERLAP_TOL = 1e-3
 
 
@@ -576,6 +606,20 @@ class RunDriver:
 
     # -- progress ------------------------------------------------------------
 
+    def _check_collapse(self, *args, **kwargs) -> None:
+        gap = self._latest("min_gap")
+        info = args[0] if args else None
+        if gap is None:
+            gap = _finite_or_none(getattr(info, "min_gap", None))
+        if gap is not None and gap < -RUN_OVERLAP_TOL:
+            strain = getattr(info, "strain", info) if info is not None else kwargs.get("strain")
+            try:
+                strain = float(strain)
+            except (TypeError, ValueError):
+                strain = float(self.live_state.strain)
+            n_over = self._latest("n_overlap")
+            raise LayerCollapse(strain, gap, None if n_over is None else int(n_over))
+
     def _latest(self, column: str):
         for obs in self.observers:
             if column in obs.columns and len(obs):
@@ -583,7 +627,10 @@ class RunDriver:
         return None
 
     def _progress(self, *args, **kwargs) -> None:
-        """Progress callback for the engine: accepts a state (``.strain``) or a strain."""
+        """Progress callback for the engine (after every sample): accepts a state (``.strain``)
+        or a strain. Raises :class:`LayerCollapse` when the sample's minimum gap is below
+        ``-RUN_OVERLAP_TOL`` (from the gaps observer, else the engine's report)."""
+        self._check_collapse(*args, **kwargs)
         if self._bar is None:
             return
         strain = kwargs.get("strain")
@@ -708,6 +755,11 @@ def run_scene(scene: Scene, out, *, resume: bool = False, force: bool = False,
     except Exception as exc:  # noqa: BLE001 - every engine failure becomes a typed RunError
         _safe_partial(driver, f"{type(exc).__name__}: {exc}")
         at = float(driver.live_state.strain)
+        if isinstance(exc, LayerCollapse):
+            cause, fix = collapse_diagnosis(scene)
+            raise SceneRunError(
+                f"the run failed at strain {exc.strain:.6g}: {exc}; likely cause: {cause}; fix: {fix}",
+                out=out, strain=at, cause=cause, fix=fix) from exc
         if _is_resistance_error(exc):
             cause, fix = diagnose_resistance_failure(scene, driver.live_state, exc)
             raise SceneRunError(

@@ -231,6 +231,8 @@ def format_ensemble_table(table: Mapping) -> str:
     part = f" (partial: {meta['histories']} of {meta['histories_requested']} finished)" \
         if meta.get("partial") else ""
     lines = [f"{table.get('name', 'ensemble')}: verdicts over {meta.get('histories', '?')} histories{part}"]
+    for f in meta.get("failed") or []:
+        lines.append(f"  history {f['history']} FAILED and is not counted: {f['error'].splitlines()[-1][:300]}")
     for cid, v in table["verdicts"].items():
         frac = "" if v.get("pass_fraction") is None else f"{v['pass_fraction']:.2f}"
         lines.append(f"  {cid:32s} {v['verdict'].upper():9s} pass fraction {frac:>5s}  {v['reason']}")
@@ -262,15 +264,32 @@ class ClusterSpec:
             raise ValueError(f"scheduler = {self.scheduler!r}: give an address such as tcp://host:8786")
 
 
+@dataclass(frozen=True)
+class TaskFailed:
+    """The result of a task that raised (after its retries), with ``keep_going``.
+
+    Attributes:
+        index: the task's position in ``items``.
+        error: ``"ExceptionType: message"``, the message's last 1000 characters.
+    """
+
+    index: int
+    error: str
+
+
 def run_tasks(fn: Callable, items: Sequence, *, cluster: ClusterSpec | None = None,
               progress: bool = True, desc: str = "histories", log: Callable[[str], None] = print,
-              on_done: Callable[[int, Any], None] | None = None) -> list:
+              on_done: Callable[[int, Any], None] | None = None, keep_going: bool = False) -> list:
     """Run ``fn(item)`` for every item on a dask cluster; results in item order.
 
     ``fn`` must be resumable (a rerun after a crash continues from its checkpoint, as the
     run store's runs do) and importable by the workers (a module-level function of an
     installed package). Prints the dashboard link; shows progress per finished task and
     calls ``on_done(index, result)`` as each task finishes (in finishing order).
+
+    A task that raises (after ``cluster.retries``) raises here, the other tasks cancelled;
+    with ``keep_going`` its result is a :class:`TaskFailed` instead (logged, ``on_done`` not
+    called) and the other tasks go on.
     """
     from distributed import Client, LocalCluster, as_completed  # noqa: PLC0415 - ensembles only
 
@@ -299,9 +318,14 @@ def run_tasks(fn: Callable, items: Sequence, *, cluster: ClusterSpec | None = No
         try:
             for fut in as_completed(futures):
                 i = index[fut.key]
-                results[i] = fut.result()
-                if on_done is not None:
-                    on_done(i, results[i])
+                if keep_going and fut.status == "error":
+                    exc = fut.exception()
+                    results[i] = TaskFailed(i, f"{type(exc).__name__}: {str(exc)[-1000:]}")
+                    log(f"  task {i} failed: {results[i].error.splitlines()[0][:200]}")
+                else:
+                    results[i] = fut.result()
+                    if on_done is not None:
+                        on_done(i, results[i])
                 if bar is not None:
                     bar.update(1)
         finally:

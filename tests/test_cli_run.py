@@ -53,6 +53,7 @@ class StandInEngine:
 
     interrupt_at: float | None = None  # raise KeyboardInterrupt when a step passes this strain
     fail_at: float | None = None  # raise RuntimeError there
+    collapse_at: float | None = None  # past this strain, put particle 1 0.01 a into particle 0
     sleep_per_step: float = 0.0
 
     @staticmethod
@@ -131,6 +132,10 @@ class StandInEngine:
                 if StandInEngine.sleep_per_step:
                     time.sleep(StandInEngine.sleep_per_step)
                 self.step(dt)
+                if StandInEngine.collapse_at is not None and self.state.strain > StandInEngine.collapse_at:
+                    x = self.state.positions.copy()
+                    x[1] = x[0] + np.array([1.99, 0.0])
+                    self.state = dataclasses.replace(self.state, positions=x)
                 if abs(self.state.strain - target) <= tol:
                     self.state = dataclasses.replace(self.state, strain=float(target))
 
@@ -146,6 +151,7 @@ def install_stand_in(monkeypatch=None):
     monkeypatch.setattr(sio, "TRUSTED_MODULES", trusted)
     monkeypatch.setattr(StandInEngine, "interrupt_at", None)
     monkeypatch.setattr(StandInEngine, "fail_at", None)
+    monkeypatch.setattr(StandInEngine, "collapse_at", None)
     monkeypatch.setattr(StandInEngine, "sleep_per_step", 0.0)
 
 
@@ -413,6 +419,23 @@ def test_engine_failure_exits_1_without_a_summary(tmp_path, scene_file, monkeypa
     assert not (out / "summary.json").exists()
     meta = json.loads((out / "metadata.json").read_text())
     assert not meta["complete"] and "RuntimeError" in meta["error"]
+
+
+def test_a_collapsed_layer_stops_the_run_with_its_cause(tmp_path, scene_file, monkeypatch, capsys):
+    # a sample that finds an overlap deeper than RUN_OVERLAP_TOL ends the run (exit 2: a
+    # resume would replay it), names the cause, and keeps the last checkpoint
+    install_stand_in(monkeypatch)
+    StandInEngine.collapse_at = 0.45
+    out = tmp_path / "o"
+    assert run([scene_file, "--out", out, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "jammed" in err and "the deepest by 0.01 a" in err and "1 pairs overlap" in err
+    assert not (out / "summary.json").exists()
+    meta = json.loads((out / "metadata.json").read_text())
+    assert not meta["complete"] and "LayerCollapse" in meta["error"]
+    assert (out / "checkpoint.npz").is_file()
+    # an overlap within the tolerance does not stop it
+    assert driver.RUN_OVERLAP_TOL > 1e-5
 
 
 def test_progress_bar_runs(tmp_path, scene_file, monkeypatch, capsys):

@@ -319,6 +319,34 @@ def test_killed_worker_loses_no_finished_task_and_its_task_resumes(tmp_path):
     assert s["pid"] != killed[0]
 
 
+def test_a_failed_task_is_named_and_the_others_go_on_with_keep_going(tmp_path):
+    """keep_going: the task that raises becomes a TaskFailed with its error, the others
+    finish; without it the failure raises."""
+    from sdrepro.ensemble import TaskFailed
+
+    ok = {"path": str(tmp_path / "ok.txt"), "steps": 2, "delay": 0.0}
+    bad = {"path": str(tmp_path / "bad.txt"), "steps": -1, "delay": 0.0}
+    logged = []
+    results = run_tasks(_failing_canary, [ok, bad], cluster=ClusterSpec(workers=2, retries=0),
+                        progress=False, log=logged.append, desc="canary", keep_going=True)
+    assert results[0]["steps"] == 2
+    assert isinstance(results[1], TaskFailed) and results[1].index == 1
+    assert "ValueError: jammed (stand-in)" in results[1].error
+    assert any("task 1 failed" in s for s in logged)
+    with pytest.raises(ValueError, match="jammed"):
+        run_tasks(_failing_canary, [bad], cluster=ClusterSpec(workers=1, retries=0),
+                  progress=False, log=lambda s: None, desc="canary")
+
+
+def _failing_canary(spec):
+    """canary_task, raising for ``steps < 0`` (a history that fails)."""
+    from sdrepro.ensemble import canary_task as task
+
+    if spec["steps"] < 0:
+        raise ValueError("jammed (stand-in)")
+    return task(spec)
+
+
 def _pid_noting_canary(spec):
     """canary_task that notes its worker's pid beside its checkpoint (for the kill)."""
     from pathlib import Path
@@ -376,3 +404,50 @@ def test_report_finished_judges_the_finished_histories_and_runs_nothing(tmp_path
     assert f"| fig-quick (partial: 2 of 4) | {cid} |" in collect_report(tmp_path)
     with pytest.raises(ValueError, match="--report-finished: give --histories"):
         hs.check_history_options(p.parse_args(["--report-finished"]))
+
+
+def test_a_failed_history_is_named_and_left_out_of_the_verdicts(tmp_path, monkeypatch):
+    """dispatch: a history whose task failed (a jammed layer) is listed in the table's meta
+    and its report, the verdicts are over the others (partial); all failing is an error."""
+    import argparse
+
+    from sdrepro import ensemble
+    from sdrepro.protocols import histories as hs
+    from sdrepro.validation import VerdictTable, judge
+
+    cid = "S3_critical_shear_rate"
+    p = argparse.ArgumentParser()
+    p.add_argument("--fidelity", default="quick")
+    p.add_argument("--results", default=str(tmp_path))
+    hs.add_history_options(p)
+    args = p.parse_args(["--histories", "2"])
+
+    def fake_run_tasks(fn, tasks, *, keep_going=False, **kw):
+        assert keep_going
+        out = []
+        for i, t in enumerate(tasks):
+            if i == 1:
+                out.append(ensemble.TaskFailed(i, "RuntimeError: history 1 exited 2; ...\nlikely cause: the layer jammed"))
+                continue
+            d = Path(t.folder)
+            d.mkdir(parents=True, exist_ok=True)
+            VerdictTable("fig", [judge(cid, 40.0, claims=CLAIMS, deviations={})]).write_json(d / "verdicts.json")
+            out.append({"k": i, "folder": t.folder, "exit_code": 0, "wall_s": 0.0})
+        return out
+
+    monkeypatch.setattr(ensemble, "run_tasks", fake_run_tasks)
+    lines = []
+    ens = hs.dispatch(args, [], script="x.py", figure="fig", log=lines.append)
+    meta = ens.table["meta"]
+    assert [h.name for h in ens.history_dirs] == ["h00"] and meta["partial"] is True
+    assert meta["failed"] == [{"history": "h01", "error": "RuntimeError: history 1 exited 2; ...\n"
+                                                         "likely cause: the layer jammed"}]
+    assert ens.table["verdicts"][cid]["values"] == [40.0]
+    assert any("history h01 FAILED and is not counted: likely cause: the layer jammed" in s for s in lines)
+
+    def all_fail(fn, tasks, **kw):
+        return [ensemble.TaskFailed(i, "RuntimeError: boom") for i in range(len(tasks))]
+
+    monkeypatch.setattr(ensemble, "run_tasks", all_fail)
+    with pytest.raises(RuntimeError, match="every history failed"):
+        hs.dispatch(args, [], script="x.py", figure="fig2", log=lambda s: None)

@@ -382,7 +382,7 @@ def dispatch(args, argv: Sequence[str] | None, *, script: str | Path, figure: st
     check_history_options(args)
     if args.history is not None or args.histories == 1:
         return None
-    from sdrepro.ensemble import (ClusterSpec, ensemble_table, format_ensemble_table, run_tasks,
+    from sdrepro.ensemble import (ClusterSpec, TaskFailed, ensemble_table, format_ensemble_table, run_tasks,
                                   write_ensemble_table)
 
     argv = list(sys.argv[1:] if argv is None else argv)
@@ -410,12 +410,23 @@ def dispatch(args, argv: Sequence[str] | None, *, script: str | Path, figure: st
             raise ValueError(f"--report-finished: no history under {folder} has finished "
                              "(no h<kk>/verdicts.json yet); run the ensemble without it")
         log(f"{len(hdirs)} of {args.histories} histories finished: {', '.join(h.name for h in hdirs)}")
-    else:
-        run_tasks(run_script_history, tasks, cluster=ClusterSpec(scheduler=args.scheduler, workers=args.workers),
-                  desc=f"{figure} histories", on_done=done, log=log)
+    failed = []
+    if not getattr(args, "report_finished", False):
+        # a history that fails (e.g. a jammed layer: a scene error a resume replays) is
+        # named in the table and left out of the verdicts, not the end of the ensemble
+        results = run_tasks(run_script_history, tasks,
+                            cluster=ClusterSpec(scheduler=args.scheduler, workers=args.workers),
+                            desc=f"{figure} histories", on_done=done, log=log, keep_going=True)
+        failed = [{"history": hdirs[r.index].name, "error": r.error} for r in results
+                  if isinstance(r, TaskFailed)]
+        bad = {f["history"] for f in failed}
+        hdirs = [h for h in hdirs if h.name not in bad]
+        if not hdirs:
+            raise RuntimeError(f"{figure}: every history failed; the first: {failed[0]['error']}")
     tables = [json.loads((h / "verdicts.json").read_text()) for h in hdirs]
     meta = {"fidelity": fid, "figure": figure, "history_dirs": [h.name for h in hdirs],
             "histories_requested": args.histories, "partial": len(hdirs) < args.histories,
+            "failed": failed,
             "scheduler": None if getattr(args, "report_finished", False) else
             args.scheduler or f"LocalCluster({args.workers or os.cpu_count()} workers)",
             "command": [Path(script).name, *base]}
