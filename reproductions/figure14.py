@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> int:
         res = zs.run_system_size(spec, out, runs_from, progress=not args.quiet,
                                  cluster=hs.internal_cluster(args))
     except rs.RunFailed as exc:
-        print(f"figure14.py: {exc}\nfigure14.py: rerun the same command to resume.",
+        print(f"figure14.py: {exc}\nfigure14.py: {exc.advice}.",
               file=sys.stderr)
         return 1
     rows, hist_rows = res.rows, res.history_rows

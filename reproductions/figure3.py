@@ -110,7 +110,7 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         result = sq.run_sequential(spec, out, progress=not args.quiet, jobs=args.jobs)
     except rs.RunFailed as exc:
-        print(f"figure3.py: {exc}\nfigure3.py: rerun the same command to resume.", file=sys.stderr)
+        print(f"figure3.py: {exc}\nfigure3.py: {exc.advice}.", file=sys.stderr)
         return 1
     rows = result.rows
     verdicts, missing = evaluate_viscosity(rows)

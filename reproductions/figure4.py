@@ -73,7 +73,7 @@ def main(argv: list[str] | None = None) -> int:
                                                out / "runs" / "gdot_12_continued",
                                                progress=not args.quiet)
     except rs.RunFailed as exc:
-        print(f"figure4.py: {exc}\nfigure4.py: rerun the same command to resume.", file=sys.stderr)
+        print(f"figure4.py: {exc}\nfigure4.py: {exc.advice}.", file=sys.stderr)
         return 1
     wins = {g: res.window(g) for g in PANEL_RATES}
     r0 = res.runs[10.0].scene.cell_size / 5.0  # R0 = (pi/phi_a)^(1/2): 5 layers, N = 25

@@ -63,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
                                                     args.history or 0), runs_from,
                                 progress=not args.quiet).runs
     except rs.RunFailed as exc:
-        print(f"figure5.py: {exc}\nfigure5.py: rerun the same command to resume.", file=sys.stderr)
+        print(f"figure5.py: {exc}\nfigure5.py: {exc.advice}.", file=sys.stderr)
         return 1
     tr10, tr15 = res[10.0].trajectory, res[15.0].trajectory
     r0 = res[10.0].scene.cell_size / 5.0

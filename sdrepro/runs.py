@@ -124,6 +124,14 @@ class RunFailed(RuntimeError):
     def __reduce__(self):  # picklable, so that it crosses a process pool (figure3 --jobs)
         return (type(self), (self.run_dir, self.exit_code, str(self)))
 
+    @property
+    def advice(self) -> str:
+        """What to do next: resume (exit code 1), or not (2: the scene is the cause, and a
+        rerun would replay the failure)."""
+        if self.exit_code == 2:
+            return "a rerun would replay this failure: the scene or this history is the cause (above)"
+        return "rerun the same command to resume"
+
 
 @dataclass(frozen=True)
 class Fidelity:

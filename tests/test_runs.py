@@ -192,6 +192,11 @@ def test_run_failed_crosses_a_process_boundary():
     assert (back.run_dir, back.exit_code, str(back)) == (exc.run_dir, 1, str(exc))
 
 
+def test_run_failed_says_resume_only_where_a_resume_helps():
+    assert rs.RunFailed(Path("/r"), 1, "interrupted").advice == "rerun the same command to resume"
+    assert "would replay" in rs.RunFailed(Path("/r"), 2, "jammed").advice
+
+
 def test_fidelity_levels_by_name_and_their_scene_overrides():
     assert rs.get_fidelity("quick") is rs.FIDELITY["quick"]
     assert rs.get_fidelity(rs.FIDELITY["paper"]) is rs.FIDELITY["paper"]

@@ -977,7 +977,7 @@ def run_main(main) -> int:
     try:
         return main()
     except store.RunFailed as exc:
-        print(f"{prog}: {exc}\n{prog}: rerun the same command to resume.", file=sys.stderr)
+        print(f"{prog}: {exc}\n{prog}: {exc.advice}.", file=sys.stderr)
         return 1
     except MissingStart as exc:  # a precondition, not a claim that misses: exit 2
         print(f"{prog}: {exc}", file=sys.stderr)
