@@ -52,7 +52,7 @@ __all__ = [
     "RunError", "RunInterrupted", "RunCrashed", "SceneRunError",
     "RunDriver", "run_scene", "preflight", "check_runnable", "estimate_cost", "Cost",
     "checkpoint_strains", "build_initial_state", "RUN_OVERLAP_TOL", "diagnose_resistance_failure",
-    "LayerCollapse", "collapse_diagnosis",
+    "LayerCollapse", "collapse_diagnosis", "FORCED_STEPS_PER_SAMPLE",
     "available_memory", "pairwise_translation_eigenvalue", "gib", "FIXED_STEP_INTEGRATORS",
 ]
 
@@ -115,14 +115,29 @@ class SceneRunError(RunError):
         super().__init__(message, out=out, strain=strain)
 
 
-class LayerCollapse(RuntimeError):
-    """A sample found pairs overlapping deeper than :data:`RUN_OVERLAP_TOL` (the state jammed)."""
+#: Steps forced at dt_min (accepted with a failed error control) between two samples above
+#: which a run stops (:class:`LayerCollapse`): no run of the standard's figures had one until
+#: jammed layers, which took ~1e4 per 0.1 strain (docs/findings.md, "Hard cases").
+FORCED_STEPS_PER_SAMPLE = 1000
 
-    def __init__(self, strain: float, min_gap: float, n_overlap: int | None):
-        self.strain, self.min_gap, self.n_overlap = float(strain), float(min_gap), n_overlap
+
+class LayerCollapse(RuntimeError):
+    """A sample found pairs overlapping deeper than :data:`RUN_OVERLAP_TOL`, or more than
+    :data:`FORCED_STEPS_PER_SAMPLE` steps forced at dt_min since the previous sample (the
+    state jammed)."""
+
+    def __init__(self, strain: float, min_gap: float | None, n_overlap: int | None, forced: int = 0):
+        self.strain, self.n_overlap, self.forced = float(strain), n_overlap, int(forced)
+        self.min_gap = None if min_gap is None else float(min_gap)
         pairs = f"{n_overlap} pairs overlap" if n_overlap is not None else "pairs overlap"
-        super().__init__(f"{pairs}, the deepest by {-self.min_gap:.3g} a, at strain {self.strain:.6g} "
-                         f"(a run stops below -{RUN_OVERLAP_TOL:g} a)")
+        deep = "" if self.min_gap is None else f", the deepest by {-self.min_gap:.3g} a"
+        if self.forced:
+            what = (f"{self.forced} steps were forced at dt_min since the previous sample ({pairs}{deep}) "
+                    f"at strain {self.strain:.6g} (a run stops above {FORCED_STEPS_PER_SAMPLE})")
+        else:
+            what = (f"{pairs}{deep}, at strain {self.strain:.6g} "
+                    f"(a run stops below -{RUN_OVERLAP_TOL:g} a)")
+        super().__init__(what)
 
 
 def collapse_diagnosis(scene: Scene) -> tuple[str, str]:
@@ -534,6 +549,7 @@ class RunDriver:
         self._bar = None
         self._last_postfix = 0.0
         self._sim = None
+        self._forced_seen = None  # n_forced at the previous sample (the collapse guard)
 
     @property
     def live_state(self):
@@ -611,14 +627,21 @@ class RunDriver:
         info = args[0] if args else None
         if gap is None:
             gap = _finite_or_none(getattr(info, "min_gap", None))
-        if gap is not None and gap < -RUN_OVERLAP_TOL:
+        forced_now = int(getattr(self.live_state, "n_forced", 0) or 0)
+        if self._forced_seen is None:
+            self._forced_seen = forced_now
+        forced = forced_now - self._forced_seen
+        self._forced_seen = forced_now
+        deep = gap is not None and gap < -RUN_OVERLAP_TOL
+        if deep or forced > FORCED_STEPS_PER_SAMPLE:
             strain = getattr(info, "strain", info) if info is not None else kwargs.get("strain")
             try:
                 strain = float(strain)
             except (TypeError, ValueError):
                 strain = float(self.live_state.strain)
             n_over = self._latest("n_overlap")
-            raise LayerCollapse(strain, gap, None if n_over is None else int(n_over))
+            raise LayerCollapse(strain, gap, None if n_over is None else int(n_over),
+                                forced=0 if deep else forced)
 
     def _latest(self, column: str):
         for obs in self.observers:

@@ -46,6 +46,7 @@ class StandInState:
     rng: np.random.Generator | None = None
     next_sample: int = 0
     dt: float = math.nan
+    n_forced: int = 0
 
 
 class StandInEngine:
@@ -54,6 +55,7 @@ class StandInEngine:
     interrupt_at: float | None = None  # raise KeyboardInterrupt when a step passes this strain
     fail_at: float | None = None  # raise RuntimeError there
     collapse_at: float | None = None  # past this strain, put particle 1 0.01 a into particle 0
+    force_from: float | None = None  # past this strain, count 600 forced steps per step
     sleep_per_step: float = 0.0
 
     @staticmethod
@@ -132,6 +134,8 @@ class StandInEngine:
                 if StandInEngine.sleep_per_step:
                     time.sleep(StandInEngine.sleep_per_step)
                 self.step(dt)
+                if StandInEngine.force_from is not None and self.state.strain > StandInEngine.force_from:
+                    self.state = dataclasses.replace(self.state, n_forced=self.state.n_forced + 600)
                 if StandInEngine.collapse_at is not None and self.state.strain > StandInEngine.collapse_at:
                     x = self.state.positions.copy()
                     x[1] = x[0] + np.array([1.99, 0.0])
@@ -152,6 +156,7 @@ def install_stand_in(monkeypatch=None):
     monkeypatch.setattr(StandInEngine, "interrupt_at", None)
     monkeypatch.setattr(StandInEngine, "fail_at", None)
     monkeypatch.setattr(StandInEngine, "collapse_at", None)
+    monkeypatch.setattr(StandInEngine, "force_from", None)
     monkeypatch.setattr(StandInEngine, "sleep_per_step", 0.0)
 
 
@@ -436,6 +441,21 @@ def test_a_collapsed_layer_stops_the_run_with_its_cause(tmp_path, scene_file, mo
     assert (out / "checkpoint.npz").is_file()
     # an overlap within the tolerance does not stop it
     assert driver.RUN_OVERLAP_TOL > 1e-5
+
+
+def test_a_run_stuck_at_dt_min_stops_with_its_cause(tmp_path, scene_file, monkeypatch, capsys):
+    # more than FORCED_STEPS_PER_SAMPLE forced steps between two samples end the run (exit 2)
+    install_stand_in(monkeypatch)
+    StandInEngine.force_from = 0.45
+    out = tmp_path / "o"
+    assert run([scene_file, "--out", out, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "steps were forced at dt_min since the previous sample" in err and "jammed" in err
+    meta = json.loads((out / "metadata.json").read_text())
+    assert not meta["complete"] and "LayerCollapse" in meta["error"]
+    # a few forced steps per sample do not stop a run
+    monkeypatch.setattr(driver, "FORCED_STEPS_PER_SAMPLE", 10 ** 9)
+    assert run([scene_file, "--out", tmp_path / "p", "--quiet"]) == 0
 
 
 def test_progress_bar_runs(tmp_path, scene_file, monkeypatch, capsys):
