@@ -232,7 +232,7 @@ def format_ensemble_table(table: Mapping) -> str:
         if meta.get("partial") else ""
     lines = [f"{table.get('name', 'ensemble')}: verdicts over {meta.get('histories', '?')} histories{part}"]
     for f in meta.get("failed") or []:
-        lines.append(f"  history {f['history']} FAILED and is not counted: {f['error'].splitlines()[-1][:300]}")
+        lines.append(f"  history {f['history']} FAILED and is not counted: {failure_line(f['error'])}")
     for cid, v in table["verdicts"].items():
         frac = "" if v.get("pass_fraction") is None else f"{v['pass_fraction']:.2f}"
         lines.append(f"  {cid:32s} {v['verdict'].upper():9s} pass fraction {frac:>5s}  {v['reason']}")
@@ -262,6 +262,17 @@ class ClusterSpec:
             raise ValueError(f"workers = {self.workers}: give at least 1 worker (or None for one per core)")
         if self.scheduler is not None and "://" not in self.scheduler and ":" not in self.scheduler:
             raise ValueError(f"scheduler = {self.scheduler!r}: give an address such as tcp://host:8786")
+
+
+def failure_line(error: str, width: int = 300) -> str:
+    """The line of a failed task's error that says where its run failed (``the run failed at
+    strain ...``), else its last non-empty line; cut to ``width`` characters."""
+    lines = [ln.strip() for ln in error.splitlines() if ln.strip()]
+    for ln in reversed(lines):
+        k = ln.find("the run failed at strain")
+        if k >= 0:
+            return ln[k:k + width]
+    return (lines[-1] if lines else error)[:width]
 
 
 @dataclass(frozen=True)

@@ -444,6 +444,9 @@ def test_a_failed_history_is_named_and_left_out_of_the_verdicts(tmp_path, monkey
                                                          "likely cause: the layer jammed"}]
     assert ens.table["verdicts"][cid]["values"] == [40.0]
     assert any("history h01 FAILED and is not counted: likely cause: the layer jammed" in s for s in lines)
+    from sdrepro.ensemble import failure_line
+    err = "junk |███| 50/150\nfigure3.py: x: the run failed at strain 89.1: 53 pairs overlap\nfigure3.py: a rerun would replay"
+    assert failure_line(err) == "the run failed at strain 89.1: 53 pairs overlap"
 
     def all_fail(fn, tasks, **kw):
         return [ensemble.TaskFailed(i, "RuntimeError: boom") for i in range(len(tasks))]
