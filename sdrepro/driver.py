@@ -116,8 +116,10 @@ class SceneRunError(RunError):
 
 
 #: Steps forced at dt_min (accepted with a failed error control) between two samples above
-#: which a run stops (:class:`LayerCollapse`): no run of the standard's figures had one until
-#: jammed layers, which took ~1e4 per 0.1 strain (docs/findings.md, "Hard cases").
+#: which a run stops (:class:`LayerCollapse`). None of 187 stored runs (figures 3-9, 14, 15
+#: at the standard, the pre-atlas ensembles) had a single forced step; the two jammed layers
+#: of the current standard's figure-3 ensemble took ~1e4 per 0.1 strain (docs/findings.md,
+#: "Hard cases: a jammed layer").
 FORCED_STEPS_PER_SAMPLE = 1000
 
 
@@ -652,7 +654,8 @@ class RunDriver:
     def _progress(self, *args, **kwargs) -> None:
         """Progress callback for the engine (after every sample): accepts a state (``.strain``)
         or a strain. Raises :class:`LayerCollapse` when the sample's minimum gap is below
-        ``-RUN_OVERLAP_TOL`` (from the gaps observer, else the engine's report)."""
+        ``-RUN_OVERLAP_TOL`` (from the gaps observer, else the engine's report) or more than
+        ``FORCED_STEPS_PER_SAMPLE`` steps were forced since the previous call."""
         self._check_collapse(*args, **kwargs)
         if self._bar is None:
             return
