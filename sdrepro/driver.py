@@ -151,9 +151,9 @@ def collapse_diagnosis(scene: Scene) -> tuple[str, str]:
                  "and the gaps reached the lubrication floor; the run would go on at dt_min without end")
         fix = ("a resume replays the collapse bitwise: run another history (another seed or "
                "perturbation), or raise effects.overlap_repulsion.tau1 / gdot1_star")
-    else:
-        cause = ("the layer jammed: pairs were pressed into overlap with no overlap repulsion "
-                 "to stop them (effects.overlap_repulsion is off)")
+    else:  # only the forced-step stall stops a run without repulsion
+        cause = ("the integrator is stuck at dt_min: pairs were pressed into overlap with no "
+                 "overlap repulsion to stop them (effects.overlap_repulsion is off)")
         fix = "switch effects.overlap_repulsion on (paper: tau1 = 1e6, gdot1* = 1)"
     return cause, fix
 
@@ -634,7 +634,9 @@ class RunDriver:
             self._forced_seen = forced_now
         forced = forced_now - self._forced_seen
         self._forced_seen = forced_now
-        deep = gap is not None and gap < -RUN_OVERLAP_TOL
+        # without an overlap repulsion overlaps are the scene's (e.g. D4's rerun of section 3.2):
+        # only a stall at dt_min stops such a run
+        deep = (gap is not None and gap < -RUN_OVERLAP_TOL and self.scene.overlap_repulsion is not None)
         if deep or forced > FORCED_STEPS_PER_SAMPLE:
             strain = getattr(info, "strain", info) if info is not None else kwargs.get("strain")
             try:
@@ -654,8 +656,9 @@ class RunDriver:
     def _progress(self, *args, **kwargs) -> None:
         """Progress callback for the engine (after every sample): accepts a state (``.strain``)
         or a strain. Raises :class:`LayerCollapse` when the sample's minimum gap is below
-        ``-RUN_OVERLAP_TOL`` (from the gaps observer, else the engine's report) or more than
-        ``FORCED_STEPS_PER_SAMPLE`` steps were forced since the previous call."""
+        ``-RUN_OVERLAP_TOL`` (from the gaps observer, else the engine's report) in a scene with
+        an overlap repulsion, or when more than ``FORCED_STEPS_PER_SAMPLE`` steps were forced
+        since the previous call."""
         self._check_collapse(*args, **kwargs)
         if self._bar is None:
             return

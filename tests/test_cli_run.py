@@ -427,12 +427,15 @@ def test_engine_failure_exits_1_without_a_summary(tmp_path, scene_file, monkeypa
 
 
 def test_a_collapsed_layer_stops_the_run_with_its_cause(tmp_path, scene_file, monkeypatch, capsys):
-    # a sample that finds an overlap deeper than RUN_OVERLAP_TOL ends the run (exit 2: a
-    # resume would replay it), names the cause, and keeps the last checkpoint
+    # with an overlap repulsion, a sample that finds an overlap deeper than RUN_OVERLAP_TOL
+    # ends the run (exit 2: a resume would replay it), names the cause, keeps the last checkpoint
     install_stand_in(monkeypatch)
     StandInEngine.collapse_at = 0.45
+    assert run([scene_file, "--out", tmp_path / "free", "--quiet"]) == 0  # no repulsion: overlaps are the scene's
+    repulsive = tmp_path / "repulsive.toml"
+    repulsive.write_text(SCENE + "\n[effects.overlap_repulsion]\ntau1 = 1e6\ngdot1_star = 1.0\n")
     out = tmp_path / "o"
-    assert run([scene_file, "--out", out, "--quiet"]) == 2
+    assert run([repulsive, "--out", out, "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "jammed" in err and "the deepest by 0.01 a" in err and "1 pairs overlap" in err
     assert not (out / "summary.json").exists()
@@ -450,7 +453,7 @@ def test_a_run_stuck_at_dt_min_stops_with_its_cause(tmp_path, scene_file, monkey
     out = tmp_path / "o"
     assert run([scene_file, "--out", out, "--quiet"]) == 2
     err = capsys.readouterr().err
-    assert "steps were forced at dt_min since the previous sample" in err and "jammed" in err
+    assert "steps were forced at dt_min since the previous sample" in err and "stuck at dt_min" in err
     meta = json.loads((out / "metadata.json").read_text())
     assert not meta["complete"] and "LayerCollapse" in meta["error"]
     # a few forced steps per sample do not stop a run
