@@ -638,10 +638,8 @@ class RunDriver:
         # only a stall at dt_min stops such a run
         deep = (gap is not None and gap < -RUN_OVERLAP_TOL and self.scene.overlap_repulsion is not None)
         if deep or forced > FORCED_STEPS_PER_SAMPLE:
-            strain = getattr(info, "strain", info) if info is not None else kwargs.get("strain")
-            try:
-                strain = float(strain)
-            except (TypeError, ValueError):
+            strain = _strain_of(args, kwargs)
+            if strain is None:
                 strain = float(self.live_state.strain)
             n_over = self._latest("n_overlap")
             raise LayerCollapse(strain, gap, None if n_over is None else int(n_over),
@@ -662,12 +660,8 @@ class RunDriver:
         self._check_collapse(*args, **kwargs)
         if self._bar is None:
             return
-        strain = kwargs.get("strain")
-        if strain is None and args:
-            strain = getattr(args[0], "strain", args[0])
-        try:
-            strain = float(strain)
-        except (TypeError, ValueError):
+        strain = _strain_of(args, kwargs)
+        if strain is None:
             return
         self._bar.n = min(strain, self.end_strain)
         now = time.perf_counter()
@@ -715,6 +709,18 @@ class RunDriver:
         finally:
             if self._bar is not None:
                 self._bar.close()
+
+
+def _strain_of(args, kwargs) -> float | None:
+    """The strain a progress call reports: ``strain=``, else its argument's ``.strain`` (a state
+    or a RunInfo), else the argument itself; None when it is not a number."""
+    strain = kwargs.get("strain")
+    if strain is None and args:
+        strain = getattr(args[0], "strain", args[0])
+    try:
+        return float(strain)
+    except (TypeError, ValueError):
+        return None
 
 
 def run_scene(scene: Scene, out, *, resume: bool = False, force: bool = False,

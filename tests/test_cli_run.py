@@ -442,8 +442,6 @@ def test_a_collapsed_layer_stops_the_run_with_its_cause(tmp_path, scene_file, mo
     meta = json.loads((out / "metadata.json").read_text())
     assert not meta["complete"] and "LayerCollapse" in meta["error"]
     assert (out / "checkpoint.npz").is_file()
-    # an overlap within the tolerance does not stop it
-    assert driver.RUN_OVERLAP_TOL > 1e-5
 
 
 def test_a_run_stuck_at_dt_min_stops_with_its_cause(tmp_path, scene_file, monkeypatch, capsys):

@@ -96,6 +96,19 @@ def _cell(n, strain, tol, aspect=1.0):
     return hx, hy, delta, 100.0 * hy, lam, kc
 
 
+def _multipliers(n, strain, tol, aspect, presum):
+    """The cell's wave vectors and its multipliers summed over k_z by ``presum``:
+    ``(hx, kpar, C, S)``."""
+    from sdrepro.hydro import far_field
+
+    hx, hy, delta, zc, lam, kc = _cell(n, strain, tol, aspect)
+    kpar, w = far_field._wave_vectors(hx, hy, delta, kc)
+    C = np.zeros((kpar.shape[0], 6, 6))
+    S = np.zeros_like(C)
+    presum(kpar, w / (hx * hy * zc), zc, lam, kc, C, S)
+    return hx, kpar, C, S
+
+
 CELLS = [(25, 0.3, 1e-6, 1.0), (25, 0.77, 1e-10, 1.0), (9, -1.4, 1e-10, 1.3), (100, 0.2, 1e-8, 1.0)]
 
 
@@ -119,13 +132,7 @@ def test_kz_presum_moment_form_is_the_term_by_term_sum(n, strain, tol, aspect):
 @pytest.mark.parametrize("n, strain, tol, aspect", CELLS[:2])
 def test_multipliers_are_cosine_within_and_sine_across_the_parity_classes(n, strain, tol, aspect):
     # reciprocal_pair_sum reads C only within the classes and S only across them
-    from sdrepro.hydro import far_field
-
-    hx, hy, delta, zc, lam, kc = _cell(n, strain, tol, aspect)
-    kpar, w = far_field._wave_vectors(hx, hy, delta, kc)
-    C = np.zeros((kpar.shape[0], 6, 6))
-    S = np.zeros_like(C)
-    es.kz_presum_direct(kpar, w / (hx * hy * zc), zc, lam, kc, C, S)
+    _, _, C, S = _multipliers(n, strain, tol, aspect, es.kz_presum_direct)
     same = es.PARITY_CLASS[:, None] == es.PARITY_CLASS[None, :]
     assert np.all(C[:, ~same] == 0.0) and np.all(S[:, same] == 0.0)
     assert np.all(np.abs(C[1:, same]).max(axis=0) > 0.0)  # every within-class entry is used
@@ -134,13 +141,7 @@ def test_multipliers_are_cosine_within_and_sine_across_the_parity_classes(n, str
 
 @pytest.mark.parametrize("n, strain, tol, aspect", CELLS[:3])
 def test_reciprocal_pair_sum_is_the_cos_sin_contraction_over_all_pairs(n, strain, tol, aspect):
-    from sdrepro.hydro import far_field
-
-    hx, hy, delta, zc, lam, kc = _cell(n, strain, tol, aspect)
-    kpar, w = far_field._wave_vectors(hx, hy, delta, kc)
-    C = np.zeros((kpar.shape[0], 6, 6))
-    S = np.zeros_like(C)
-    es.kz_presum(kpar, w / (hx * hy * zc), zc, lam, kc, C, S)
+    hx, kpar, C, S = _multipliers(n, strain, tol, aspect, es.kz_presum)
     pos = np.random.default_rng(n).uniform(0.0, hx, (n, 2))
     ph = pos @ kpar.T  # (n, K)
     r = ph[:, None, :] - ph[None, :, :]  # k . (x_al - x_be)

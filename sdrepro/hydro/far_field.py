@@ -129,8 +129,8 @@ def _check_inputs(positions, cell, strain, z_cell, tol, xi, scheme):
     return pos, hx, hy, zc
 
 
-def _check_distinct(pos, box, strain):
-    i, j, r2 = _closest_pair_nb(pos, box.hx, box.hy, box.offset(strain))
+def _check_distinct(pos, hx, hy, delta):
+    i, j, r2 = _closest_pair_nb(pos, hx, hy, delta)
     if r2 < 1e-20:
         raise ValueError(
             f"positions {i} and {j} coincide (modulo the lattice); the far field "
@@ -281,7 +281,7 @@ def mobility(
     pos, hx, hy, zc = _check_inputs(positions, cell, strain, z_cell, tol, xi, scheme)
     box = LeesEdwardsBox(hx, hy)
     delta = box.offset(strain)
-    _check_distinct(pos, box, strain)
+    _check_distinct(pos, hx, hy, delta)
     lam, r_cut, k_cut = ewald_parameters(hx, hy, tol, xi)
     if scheme == "paper":  # image cells are counted from the computational cell
         pos = np.ascontiguousarray(box.wrap(pos, strain))
