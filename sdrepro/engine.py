@@ -214,7 +214,9 @@ class EngineCache:
     """Reusable work between evaluations, with counters of what was computed.
 
     Attributes:
-        r_inf: cached (M_inf)^-1 (6N x 6N) for the anchor (far_strain, far_key).
+        r_inf: cached (M_inf)^-1 for the anchor (far_strain, far_key): the 6N x 6N matrix,
+            or from FACTORED_FAR_MIN_N particles on its factored form
+            (``far_field.KinematicFarField``, :func:`far_field_anchor`).
         n_far_builds: (M_inf)^-1 builds.
         n_assemblies: resistance assemblies.
         n_force_evals: interparticle-force evaluations (pair searches).
@@ -225,7 +227,7 @@ class EngineCache:
             far field (3N x 3N and 3N), taken out of ``r_inf`` once per anchor.
     """
 
-    r_inf: np.ndarray | None = field(default=None, repr=False)
+    r_inf: object = field(default=None, repr=False)
     far_strain: float | None = None
     far_key: bytes | None = field(default=None, repr=False)
     far_obj: object = field(default=None, repr=False)
@@ -267,6 +269,33 @@ def far_field_resistance(scene, positions, strain):
                                 z_cell=ff.z_cell_factor * box.hy, tol=ff.tol, xi=ff.splitting(box.hx, box.hy))
 
 
+#: From this N on the engine keeps the far field factored (``far_field.kinematic_resistance``):
+#: a rebuild forms only R_VV_inf and (R_VE.E)_inf, the 6N x 6N inverse only when a stresslet
+#: evaluation asks for it. One rebuild, one BLAS thread, idle 2-core machine: N = 100 33 ->
+#: 20 ms, N = 400 0.67 -> 0.42 s. Below it the full inverse is kept, so runs at N <= 100 stay
+#: bitwise those of earlier releases (the factored form agrees to ~1e-13, not bitwise).
+FACTORED_FAR_MIN_N = 200
+
+
+def far_field_anchor(scene, positions, strain):
+    """The far field as the engine caches it: :func:`far_field_resistance` below
+    FACTORED_FAR_MIN_N particles, its factored form (``far_field.KinematicFarField``) from it."""
+    if len(positions) < FACTORED_FAR_MIN_N:
+        return far_field_resistance(scene, positions, strain)
+    from sdrepro.hydro import far_field
+
+    box = scene.box
+    ff = scene.far_field
+    return far_field.kinematic_resistance(np.asarray(positions, dtype=float), (box.hx, box.hy),
+                                          strain=float(strain), z_cell=ff.z_cell_factor * box.hy, tol=ff.tol,
+                                          xi=ff.splitting(box.hx, box.hy))
+
+
+def dense_far_field(r_inf):
+    """The 6N x 6N (M_inf)^-1 of a cached far field (formed from the factor if it is factored)."""
+    return r_inf if r_inf is None or isinstance(r_inf, np.ndarray) else r_inf.matrix()
+
+
 def assemble(scene, positions, strain, r_inf, box=None, cache: EngineCache | None = None):
     """Full 6N x 6N resistance and its pair list (``sdrepro.hydro.resistance.build_resistance``).
 
@@ -279,6 +308,7 @@ def assemble(scene, positions, strain, r_inf, box=None, cache: EngineCache | Non
     """
     from sdrepro.hydro.resistance import build_resistance
 
+    r_inf = dense_far_field(r_inf)
     lub = scene.lubrication
     if (r_inf is not None and scene.far_field is not None and lub is not None and lub.form == "exact"
             and len(positions) > 1):
@@ -784,6 +814,9 @@ class PCGSolver:
 def _kin_inf(cache: EngineCache, r_inf, n):
     """``((R_VV)_inf, (R_VE.E)_inf)`` of the cached far field, taken out of ``r_inf`` once per anchor."""
     if cache.kin_inf is None or cache.kin_inf[0] is not r_inf:
+        if not isinstance(r_inf, np.ndarray):  # factored: formed with it
+            cache.kin_inf = (r_inf, r_inf.rvv, r_inf.rhs)
+            return r_inf.rvv, r_inf.rhs
         rvv0 = np.empty((3 * n, 3 * n), order="F")
         rhs0 = np.empty(3 * n)
         kinematic_system_nb(r_inf, np.zeros((n, 3)), rvv0, rhs0)
@@ -833,12 +866,15 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
     params, box = _cached_params(scene, cache)
     lub = scene.lubrication
     fast = None
-    if (not want_stresslets and r_inf is not None and scene.far_field is not None and lub is not None
-            and lub.form == "exact" and n > 1):
+    factored = r_inf is not None and not isinstance(r_inf, np.ndarray)
+    if ((not want_stresslets or factored) and r_inf is not None and scene.far_field is not None
+            and lub is not None and lub.form == "exact" and n > 1):
         # None when R_VV is not SPD: the full path below then raises its diagnosis
         fast = kinematics_ewald_exact(positions, box, strain, r_inf, lub.cutoff, params, cache, lub.gap_floor)
     if fast is not None:
         (v, fres), stress = fast, None
+        if want_stresslets:
+            stress = _factored_stresslets(r_inf, v, positions, box, strain, lub, cache)
     else:
         sparse = scene.far_field is None and lub is not None and n >= SPARSE_MIN_N
         if sparse:
@@ -863,6 +899,25 @@ def _evaluate(scene, positions, strain, cache: EngineCache, r_inf, want_stressle
     vis = rheology.viscosity(stress, fres.virial, scene.particles.phi_a, n)
     return Kinematics(U, omega, v, fres.forces, fres.virial, stress, vis.eta, vis.eta_hydro,
                       vis.eta_interparticle)
+
+
+def _factored_stresslets(r_inf, v, positions, box, strain, lub, cache: EngineCache):
+    """Eq. (8) stresslets with a factored far field (no 6N x 6N matrix): the far field's part
+    by one solve with its factor (``KinematicFarField.stresslets``) plus the pairs' part of
+    R2B_exact - R2B_inf within the lubrication cutoff (``system.pair_stresslets_nb``, the
+    blocks ``assemble_ewald_exact`` adds). The same S as ``solve_kinematics`` on the
+    assembled matrix for the same V (tested)."""
+    from sdrepro.hydro.system import pair_stresslets_nb
+
+    stress = r_inf.stresslets(v)
+    i, j, dr = pairs_within(positions, box, strain, lub.cutoff)
+    if len(i):
+        r = np.sqrt(dr[:, 0] * dr[:, 0] + dr[:, 1] * dr[:, 1])
+        table, n_floored = far_field_correction_table(r, "exact", return_floored=True, min_gap=lub.gap_floor)
+        cache.n_floored += n_floored
+        pair_stresslets_nb(i, j, dr, np.ascontiguousarray(table[:, 0::2]), np.ascontiguousarray(table[:, 1::2]),
+                           KK_TO_SD, np.ascontiguousarray(v).ravel(), stress)
+    return stress
 
 
 class _WSolver:
@@ -996,7 +1051,7 @@ def r_inf_for(scene, state: SDState, cache: EngineCache):
     key = np.ascontiguousarray(state.far_positions).tobytes()
     cache.far_obj = state.far_positions
     if cache.r_inf is None or cache.far_strain != state.far_strain or cache.far_key != key:
-        cache.r_inf = far_field_resistance(scene, state.far_positions, state.far_strain)
+        cache.r_inf = far_field_anchor(scene, state.far_positions, state.far_strain)
         cache.far_strain, cache.far_key = state.far_strain, key
         cache.n_far_builds += 1
     return cache.r_inf

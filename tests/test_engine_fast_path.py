@@ -368,3 +368,39 @@ def test_scene_splitting_reaches_the_far_field_and_leaves_it_unchanged(monkeypat
     # R = M^-1: a mobility change dM moves R by about R dM R
     bound = 1e-10 * np.linalg.norm(r0, 2) ** 2 * r0.shape[0]
     assert not np.array_equal(r0, r1) and np.max(np.abs(r1 - r0)) < bound
+
+
+def test_factored_far_field_gives_the_dense_engine_run(monkeypatch):
+    """From FACTORED_FAR_MIN_N on the engine keeps the far field factored
+    (``far_field.KinematicFarField``) and makes the stresslets by a solve with its factor
+    plus the pairs' part. Lowered to 1 here, a random 16-sphere start at φ_a = 0.74 (far field,
+    exact lubrication, electrostatics, viscosity samples) must give the dense engine's
+    velocities, stresslets, viscosity and trajectory, and never form the 6N x 6N inverse."""
+    import sdrepro.engine as eng
+    from conftest import make_scene, run_scene
+    from sdrepro.hydro.far_field import KinematicFarField
+
+    sc = make_scene(n=16, phi=0.74, init="random", seed=3, far=True, lub="exact", cutoff=4.0, elec=True,
+                    gdot_star=6.575, overlap=True, integ="adaptive", atol=1e-8, duration=0.03, sample=0.01,
+                    t_inv=0.01)
+    st = eng.initial_state(sc)
+    dense = eng.velocities(sc, st, stresslets=True)
+    dense_run, dense_obs = run_scene(sc)
+    assert isinstance(dense_run.cache.r_inf, np.ndarray)
+    monkeypatch.setattr(eng, "FACTORED_FAR_MIN_N", 1)
+    cache = eng.EngineCache()
+    fact = eng.velocities(sc, st, cache, stresslets=True)
+    assert isinstance(cache.r_inf, KinematicFarField) and cache.r_inf.n_full == 0
+    scale = np.abs(dense.stresslets).max()
+    np.testing.assert_allclose(fact.V, dense.V, rtol=0, atol=1e-9 * np.abs(dense.V).max())
+    np.testing.assert_allclose(fact.stresslets, dense.stresslets, rtol=0, atol=1e-9 * scale)
+    assert fact.eta == pytest.approx(dense.eta, rel=1e-9)
+    assert abs(dense.eta - 1.0) > 0.1  # the pair and far-field parts are really there
+    run, obs = run_scene(sc)
+    assert isinstance(run.cache.r_inf, KinematicFarField) and run.cache.r_inf.n_full == 0
+    assert run.state.step == dense_run.state.step and run.cache.n_far_builds == dense_run.cache.n_far_builds
+    np.testing.assert_allclose(run.state.positions, dense_run.state.positions, rtol=0, atol=1e-9)
+    eta_d = dense_obs["viscosity"].series()["eta"]
+    eta_f = obs["viscosity"].series()["eta"]
+    assert len(eta_f) == len(eta_d) >= 3
+    np.testing.assert_allclose(eta_f, eta_d, rtol=1e-8)

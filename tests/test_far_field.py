@@ -609,6 +609,51 @@ def test_resistance_rejects_non_positive_definite_mobility():
         resistance(pos, (10.0, 10.0), z_cell=100.0)
 
 
+def test_kinematic_resistance_blocks_are_those_of_the_inverse():
+    """The factored far field's R_VV and R_VE.E are the blocks of (M∞)⁻¹, the inverse here by
+    numpy's LU (another route than the Cholesky of the package), and its matrix() is R∞."""
+    rng = np.random.default_rng(3)
+    pos, (hx, hy) = hex_configuration(0.74, 3, 3, 0.05, rng)  # 9 spheres, 6N = 54
+    n = len(pos)
+    M = mobility(pos, (hx, hy), strain=0.7)
+    inv = np.linalg.inv(M)
+    kin = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()  # U_x, U_y, Ω_z of each sphere
+    e2 = 6 * np.arange(n) + 4
+    K = far_field.kinematic_resistance(pos, (hx, hy), strain=0.7)
+    scale = np.abs(inv).max()
+    np.testing.assert_allclose(K.rvv, inv[np.ix_(kin, kin)], rtol=0, atol=1e-11 * scale)
+    np.testing.assert_allclose(K.rhs, inv[np.ix_(kin, e2)].sum(axis=1) / math.sqrt(2), rtol=0,
+                               atol=1e-11 * scale)
+    np.testing.assert_array_equal(K.rvv, K.rvv.T)
+    assert K.rvv.flags.f_contiguous and K.n_full == 0
+    R = K.matrix()
+    assert K.matrix() is R and K.n_full == 1  # formed once
+    np.testing.assert_allclose(R, resistance(pos, (hx, hy), strain=0.7), rtol=0, atol=1e-11 * scale)
+
+
+def test_kinematic_resistance_rejects_non_positive_definite_mobility():
+    pos = np.array([[0.0, 0.0], [0.6, 0.0]])
+    with pytest.raises(ValueError, match="positive definite"):
+        far_field.kinematic_resistance(pos, (10.0, 10.0), z_cell=100.0)
+
+
+def test_parallel_real_space_sum_is_bitwise_the_serial_one():
+    """Both triangles, odd and even N, the converged and the paper's image sets."""
+    rng = np.random.default_rng(4)
+    for nx, ny in ((3, 3), (4, 2)):
+        pos, (hx, hy) = hex_configuration(0.74, nx, ny, 0.1, rng)
+        lam, rc, _ = far_field.ewald_parameters(hx, hy, 1e-8, None)
+        c, p = ewald_sums.erfc_iterate_coefficients(lam)
+        for paper in (False, True):
+            out = []
+            for fn in (ewald_sums.real_space_sum, ewald_sums.real_space_sum_parallel):
+                m = np.zeros((6 * len(pos), 6 * len(pos)))
+                fn(pos, hx, hy, 0.3, 50.0, lam, rc, c, p, paper, 2, m)
+                out.append(m)
+            assert np.abs(out[0]).max() > 0
+            np.testing.assert_array_equal(out[0], out[1])
+
+
 @pytest.mark.parametrize("kwargs, match", [
     (dict(positions=np.zeros((2, 3)) + [0, 0, 1.0]), "positions\\[:, 2\\]"),
     (dict(positions=np.zeros((2, 4))), "positions must have shape"),

@@ -7,7 +7,7 @@ repulsion), from the square lattice ("layered": the state the Delta y_D growth r
 from) or a random start ("disordered"), once per solver (``integrator.solver``: the direct
 Cholesky and the PCG of ``sdrepro.engine.PCGSolver``), in this one process, one after the
 other. For each it prints the counts (steps, evaluations, far-field rebuilds; exact) and the
-wall time split into the far-field rebuilds (``far_field.resistance``, timed by wrapping it)
+wall time split into the far-field rebuilds (``engine.far_field_anchor``, timed by wrapping it)
 and the rest, then the same per strain unit and for a 150-strain run.
 
 Run: OPENBLAS_NUM_THREADS=1 .venv/bin/python tools/large_n_cost.py [--n 400] [--strain 0.05]
@@ -22,7 +22,6 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from sdrepro import engine, runs  # noqa: E402
-from sdrepro.hydro import far_field  # noqa: E402
 from sdrepro.scene import Scene  # noqa: E402
 
 #: the shear rate of item 4's target run [1/s] (supercritical, paper section 3.2)
@@ -41,7 +40,7 @@ def measure(n: int, start: str, solver: str, strain: float, warm: float) -> dict
     if warm > 0:  # past the start (the random start's first steps are short)
         sim.run(warm)
     spent = {"far": 0.0}
-    real = far_field.resistance
+    real = engine.far_field_anchor
 
     def timed(*a, **k):
         t0 = time.perf_counter()
@@ -54,13 +53,13 @@ def measure(n: int, start: str, solver: str, strain: float, warm: float) -> dict
     builds0 = sim.cache.n_far_builds
     p = sim.cache.pcg
     pcg0 = None if p is None else (p.n_factor, p.n_pcg, p.iterations)
-    far_field.resistance = timed
+    engine.far_field_anchor = timed
     try:
         t0 = time.perf_counter()
         sim.run(s0.strain + strain)
         wall = time.perf_counter() - t0
     finally:
-        far_field.resistance = real
+        engine.far_field_anchor = real
     st = sim.state
     out = {"n": n, "start": start, "solver": solver, "strain": st.strain - s0.strain,
            "steps": st.step - s0.step, "evals": st.n_evals - s0.n_evals,

@@ -40,7 +40,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from sdrepro.box import minimum_image_nb
 from sdrepro.hydro.pair_blocks import pair_block_nb
@@ -273,47 +273,82 @@ def real_space_sum(pos, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg, M):
     acc = np.zeros((6, 6))
     for al in range(n):
         for be in range(al, n):
-            for a in range(6):
-                for b in range(6):
-                    acc[a, b] = 0.0
-            rx = pos[al, 0] - pos[be, 0]
-            ry = pos[al, 1] - pos[be, 1]
-            if all_images:
-                for i in range(-nimg, nimg + 1):
-                    for j in range(-nimg, nimg + 1):
-                        for k in range(-nimg, nimg + 1):
-                            if al == be and i == 0 and j == 0 and k == 0:
-                                continue
-                            _add_image(rx - i * hx - j * delta, ry - j * hy, -k * zc,
-                                       lam, c, p, F, s, ones, blk, acc)
-            else:
-                # minimum image first (docs/theory.md §6), then all images in rc
-                rx, ry = minimum_image_nb(rx, ry, hx, hy, delta)
-                jmax = int(math.ceil(rc / hy)) + 1
-                kmax = int(math.floor(rc / zc))
-                rc2 = rc * rc
-                for k in range(-kmax, kmax + 1):
-                    rz = -k * zc
-                    for j in range(-jmax, jmax + 1):
-                        ryj = ry - j * hy
-                        if ryj * ryj + rz * rz >= rc2:
-                            continue
-                        rxj = rx - j * delta
-                        ilo = int(math.ceil((rxj - rc) / hx))
-                        ihi = int(math.floor((rxj + rc) / hx))
-                        for i in range(ilo, ihi + 1):
-                            rxi = rxj - i * hx
-                            r2 = rxi * rxi + ryj * ryj + rz * rz
-                            if r2 >= rc2:
-                                continue
-                            if al == be and i == 0 and j == 0 and k == 0:
-                                continue
-                            _add_image(rxi, ryj, rz, lam, c, p, F, s, ones, blk, acc)
-            for a in range(6):
-                for b in range(6):
-                    M[6 * al + a, 6 * be + b] += acc[a, b]
-                    if al != be:
-                        M[6 * be + b, 6 * al + a] += acc[a, b]
+            _real_space_pair(pos, al, be, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg,
+                             F, s, ones, blk, acc, M)
+
+
+@njit(cache=True, parallel=True)
+def real_space_sum_parallel(pos, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg, M):
+    """:func:`real_space_sum` on numba's threads (``NUMBA_NUM_THREADS``), bitwise the same.
+
+    Each pair's block is made by the same :func:`_real_space_pair` in the same order and
+    written to its own two blocks of ``M``, so no two threads touch one entry. Rows are
+    taken in pairs (α, N − 1 − α) of N + 1 pair blocks together, so the threads' shares of
+    the triangle are equal.
+    """
+    n = pos.shape[0]
+    for q in prange((n + 1) // 2):
+        F = np.zeros(KMAX + 1)
+        s = np.zeros(11)
+        ones = np.ones(6)
+        blk = np.zeros((6, 6))
+        acc = np.zeros((6, 6))
+        for be in range(q, n):
+            _real_space_pair(pos, q, be, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg,
+                             F, s, ones, blk, acc, M)
+        al = n - 1 - q
+        if al != q:
+            for be in range(al, n):
+                _real_space_pair(pos, al, be, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg,
+                                 F, s, ones, blk, acc, M)
+
+
+@njit(cache=True)
+def _real_space_pair(pos, al, be, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg,
+                     F, s, ones, blk, acc, M):
+    """The real-space block of the pair α ≤ β (:func:`real_space_sum`), added into its αβ
+    and βα blocks of ``M``; F, s, ones, blk, acc are scratch."""
+    for a in range(6):
+        for b in range(6):
+            acc[a, b] = 0.0
+    rx = pos[al, 0] - pos[be, 0]
+    ry = pos[al, 1] - pos[be, 1]
+    if all_images:
+        for i in range(-nimg, nimg + 1):
+            for j in range(-nimg, nimg + 1):
+                for k in range(-nimg, nimg + 1):
+                    if al == be and i == 0 and j == 0 and k == 0:
+                        continue
+                    _add_image(rx - i * hx - j * delta, ry - j * hy, -k * zc,
+                               lam, c, p, F, s, ones, blk, acc)
+    else:
+        # minimum image first (docs/theory.md §6), then all images in rc
+        rx, ry = minimum_image_nb(rx, ry, hx, hy, delta)
+        jmax = int(math.ceil(rc / hy)) + 1
+        kmax = int(math.floor(rc / zc))
+        rc2 = rc * rc
+        for k in range(-kmax, kmax + 1):
+            rz = -k * zc
+            for j in range(-jmax, jmax + 1):
+                ryj = ry - j * hy
+                if ryj * ryj + rz * rz >= rc2:
+                    continue
+                rxj = rx - j * delta
+                ilo = int(math.ceil((rxj - rc) / hx))
+                ihi = int(math.floor((rxj + rc) / hx))
+                for i in range(ilo, ihi + 1):
+                    rxi = rxj - i * hx
+                    r2 = rxi * rxi + ryj * ryj + rz * rz
+                    if r2 >= rc2:
+                        continue
+                    if al == be and i == 0 and j == 0 and k == 0:
+                        continue
+                    _add_image(rxi, ryj, rz, lam, c, p, F, s, ones, blk, acc)
+    for a in range(6):
+        for b in range(6):
+            M[6 * al + a, 6 * be + b] += acc[a, b]
+            if al != be:
+                M[6 * be + b, 6 * al + a] += acc[a, b]
 
 
 @njit(cache=True)

@@ -40,7 +40,7 @@ from numba import njit
 from sdrepro.box import LeesEdwardsBox, lees_edwards_offset, minimum_image_nb
 from sdrepro.hydro import ewald_sums
 
-__all__ = ["mobility", "resistance", "lees_edwards_offset", "ewald_parameters", "self_block", "SCHEMES",
+__all__ = ["mobility", "resistance", "kinematic_resistance", "KinematicFarField", "lees_edwards_offset", "ewald_parameters", "self_block", "SCHEMES",
            "XI_CELL_FACTOR", "XI_CELL_FACTOR_MIN", "XI_MAX"]
 
 #: Image schemes: ``"ewald"`` converged to ``tol``; ``"paper"`` the paper's
@@ -67,6 +67,12 @@ XI_CELL_FACTOR_MIN = 0.25
 #: default's to ``tol``. (The default λ = 3/h itself exceeds it for h < 5 a, N <= 5 at
 #: phi_a = 0.74.)
 XI_MAX = 0.6
+
+#: From this N on the real-space sum runs on numba's threads
+#: (``ewald_sums.real_space_sum_parallel``, bitwise the serial sum; ``NUMBA_NUM_THREADS``,
+#: default the machine's cores). Below it a build is milliseconds and the threads' start-up
+#: and an ensemble's oversubscribed cores would cost more than they give.
+PARALLEL_MIN_N = 200
 
 #: Image range of the paper's scheme: cells that abut the computational cell
 #: "or abut those" (paper §2), i.e. |n_1|, |n_2| ≤ 2, and z images up to ±2.
@@ -297,8 +303,8 @@ def _mobility_offset(pos, hx, hy, delta, zc, lam, r_cut, k_cut, paper):
     n = pos.shape[0]
     M = np.zeros((6 * n, 6 * n))
     c, p = ewald_sums.erfc_iterate_coefficients(lam)
-    ewald_sums.real_space_sum(pos, hx, hy, delta, zc, lam, r_cut, c, p, paper,
-                          PAPER_IMAGE_RANGE, M)
+    real = ewald_sums.real_space_sum_parallel if n >= PARALLEL_MIN_N else ewald_sums.real_space_sum
+    real(pos, hx, hy, delta, zc, lam, r_cut, c, p, paper, PAPER_IMAGE_RANGE, M)
     kpar, weight = _wave_vectors(hx, hy, delta, k_cut)
     C = np.zeros((kpar.shape[0], 6, 6))
     S = np.zeros((kpar.shape[0], 6, 6))
@@ -365,3 +371,124 @@ def _mirror_lower_nb(a):
     for j in range(n):
         for i in range(j + 1, n):
             a[j, i] = a[i, j]
+
+
+def _kinematic_last(n: int) -> np.ndarray:
+    """Row/column order of the 6N coordinates with the 3N stresslet ones (S1, S2, S3 per
+    particle) first and the 3N kinematic ones (U_x, U_y, Ω_z per particle) last, each
+    particle-major: entry 3N + 3a + p of the new order is 6a + p of the old."""
+    idx = np.arange(6 * n).reshape(n, 6)
+    return np.concatenate([idx[:, 3:].ravel(), idx[:, :3].ravel()])
+
+
+class KinematicFarField:
+    """R∞ = (M∞)⁻¹ held as the Cholesky factor of M∞, with the parts a step needs formed.
+
+    With the kinematic coordinates ordered last (:func:`_kinematic_last`), M∞ = L Lᵀ and
+    L = [[L11, 0], [L21, L22]], the inverse's kinematic block is (M∞⁻¹)_VV = L22⁻ᵀ L22⁻¹
+    (L⁻¹ is lower triangular with L22⁻¹ as its last diagonal block), so R∞_VV is the inverse
+    of a 3N × 3N factor: (3N)³/3 flops of dpotri against (6N)³/3 for the whole inverse,
+    after the same dpotrf. R∞_VE·E = (M∞⁻¹ e)_V is two triangular solves (e: 1/√2 on every
+    E2 coordinate, system.kinematic_system_nb's convention). The 6N × 6N R∞ is formed from
+    the same factor only when asked (:meth:`matrix`: stresslets, other assemblies).
+
+    Attributes:
+        n: number of particles.
+        rvv: ``(3N, 3N)`` R∞_VV, full symmetric, Fortran order; rows (F_x, F_y, T_z),
+            columns (U_x − U∞_x, U_y − U∞_y, Ω_z − Ω∞_z) per particle (SD units).
+        rhs: ``(3N,)`` R∞_VE·E, the kinematic rows of R∞ applied to the imposed shear.
+        n_full: how often :meth:`matrix` formed R∞ (0 or 1).
+
+    Equal to :func:`resistance` to round-off (tests/test_far_field.py), not bitwise: the
+    factorisation runs in another order.
+    """
+
+    def __init__(self, chol: np.ndarray, order: np.ndarray):
+        self._chol = chol
+        self._order = order
+        m = chol.shape[0]
+        self.n = m // 6
+        k = 3 * self.n
+        l22 = np.array(chol[k:, k:], order="F")
+        rvv, info = scipy.linalg.lapack.dpotri(l22, lower=True, overwrite_c=True)
+        if info != 0:
+            raise ValueError(f"inverting the kinematic block of the factor of M∞ failed (info = {info}).")
+        _mirror_lower_nb(rvv)
+        self.rvv = np.asfortranarray(rvv)
+        e = np.zeros(m)
+        e[1:k:3] = 1.0 / math.sqrt(2.0)  # S2 of every particle in the stresslet-first order
+        x, info = scipy.linalg.lapack.dpotrs(chol, e, lower=True)
+        if info != 0:
+            raise ValueError(f"the solve with the factor of M∞ failed (info = {info}).")
+        self.rhs = np.ascontiguousarray(x[k:])
+        self._full = None
+        self.n_full = 0
+
+    def stresslets(self, v: np.ndarray) -> np.ndarray:
+        """The far field's part of eq. (8), S∞ = −R∞_SV·V + R∞_SE·E, by one solve with the
+        factor (no 6N × 6N inverse): (R∞ y)_S with y = (−V, E) per particle.
+
+        Args:
+            v: ``(3N,)`` or ``(N, 3)`` velocities relative to the imposed flow
+                (U_x − U∞_x, U_y − U∞_y, Ω_z − Ω∞_z) per particle.
+
+        Returns:
+            ``(N, 3)`` stresslets in the (e1, e2, e3) basis (system.stresslets_nb's layout).
+        """
+        n, k = self.n, 3 * self.n
+        y = np.zeros(6 * n)
+        y[k:] = -np.asarray(v, dtype=float).ravel()  # the kinematic coordinates, ordered last
+        y[1:k:3] = 1.0 / math.sqrt(2.0)               # E2 of every particle
+        x, info = scipy.linalg.lapack.dpotrs(self._chol, y, lower=True)
+        if info != 0:
+            raise ValueError(f"the solve with the factor of M∞ failed (info = {info}).")
+        return x[:k].reshape(n, 3).copy()
+
+    def matrix(self) -> np.ndarray:
+        """R∞ (6N × 6N, the layout of :func:`resistance`), formed once from the factor."""
+        if self._full is None:
+            inv, info = scipy.linalg.lapack.dpotri(self._chol, lower=True)
+            if info != 0:
+                raise ValueError(f"inverting the Cholesky factor of M∞ failed (info = {info}).")
+            _mirror_lower_nb(inv)
+            full = np.empty_like(inv, order="C")
+            full[np.ix_(self._order, self._order)] = inv
+            self._full = full
+            self.n_full += 1
+        return self._full
+
+
+def kinematic_resistance(positions: np.ndarray, cell: tuple[float, float], strain: float = 0.0,
+                         **kw) -> KinematicFarField:
+    """R∞ for stepping: its kinematic block and R∞_VE·E from one factorisation of M∞.
+
+    Args and errors as :func:`resistance`; returns a :class:`KinematicFarField`, whose
+    :meth:`~KinematicFarField.matrix` is :func:`resistance`'s matrix (to round-off).
+    At N = 400 (6N = 2400) this skips the 6N dpotri, most of a rebuild.
+    """
+    M = mobility(positions, cell, strain, **kw)
+    if not np.all(np.isfinite(M)):
+        raise ValueError("far-field mobility M∞ has non-finite entries; check positions.")
+    order = _kinematic_last(M.shape[0] // 6)
+    Mp = np.empty(M.shape, order="F")
+    _gather_lower_nb(M, order, Mp)  # dpotrf(lower) reads only the lower triangle
+    del M
+    chol, info = scipy.linalg.lapack.dpotrf(Mp, lower=True, clean=False, overwrite_a=True)
+    if info != 0:
+        raise ValueError(
+            "far-field mobility M∞ is not positive definite (leading minor "
+            f"{info} of {Mp.shape[0]} in the stresslet-first order): overlapping spheres, or "
+            "too loose a tol; check positions or lower tol.")
+    return KinematicFarField(chol, order)
+
+
+@njit(cache=True)
+def _gather_lower_nb(a, order, out):
+    """out[i, j] = a[order[i], order[j]] for i >= j, for a symmetric ``a`` (C order) and a
+    Fortran-ordered ``out``: column j is read from row order[j] of ``a``. The upper
+    triangle of ``out`` is left as it was."""
+    m = order.shape[0]
+    for j in range(m):
+        r = order[j]
+        for i in range(j, m):
+            out[i, j] = a[r, order[i]]

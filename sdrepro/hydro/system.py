@@ -59,6 +59,7 @@ __all__ = [
     "add_pairs_kinematic_exact_nb",
     "pair_triplets_nb",
     "sparse_stresslets_nb",
+    "pair_stresslets_nb",
     "kinematic_system_nb",
     "stresslets_nb",
 ]
@@ -389,11 +390,20 @@ def pair_triplets_nb(n, ii, jj, dr, t11, t12, factors, fp, rows, cols, vals, rhs
 def sparse_stresslets_nb(n, ii, jj, dr, t11, t12, factors, v, out):
     """S = −R_SV·V + R_SE·E (eq. 8) for R = R_iso + Σ pairs; ``v`` is (3N,), ``out`` (N, 3)."""
     s = 1.0 / math.sqrt(2.0)
-    blk = np.empty((6, 6))
     for a in range(n):
         out[a, 0] = 0.0
         out[a, 1] = ISOLATED_DIAGONAL[3] * s
         out[a, 2] = 0.0
+    pair_stresslets_nb(ii, jj, dr, t11, t12, factors, v, out)
+
+
+@njit(cache=True)
+def pair_stresslets_nb(ii, jj, dr, t11, t12, factors, v, out):
+    """Add the pairs' part of S = −R_SV·V + R_SE·E (eq. 8) into ``out`` (N, 3): the pair
+    blocks of tables ``t11``, ``t12`` (any two-sphere terms: R2B for
+    :func:`sparse_stresslets_nb`, R2B − R2B∞ for the engine's factored far field)."""
+    s = 1.0 / math.sqrt(2.0)
+    blk = np.empty((6, 6))
     for m in range(ii.shape[0]):
         i = ii[m]
         j = jj[m]
