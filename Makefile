@@ -190,3 +190,7 @@ ACCURACY_ARGS ?=
 .PHONY: accuracy
 accuracy: install
 	$(VPY) reproductions/accuracy.py $(ACCURACY_ARGS)
+
+# issue 17 item 5: Delta y_D growth at 20 1/s for N = 400 (long: ~1 h layered on 2 cores, resumable)
+large-n: install
+	OPENBLAS_NUM_THREADS=2 $(VPY) reproductions/large_n.py $(LARGE_N_ARGS)

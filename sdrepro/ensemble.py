@@ -307,6 +307,7 @@ def run_tasks(fn: Callable, items: Sequence, *, cluster: ClusterSpec | None = No
     cluster = cluster or ClusterSpec()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # one core per worker (the N >= 200 far field is threaded)
     local = None
     if cluster.scheduler is None:
         n = cluster.workers or os.cpu_count() or 1

@@ -322,7 +322,7 @@ def run_script_history(task: ScriptHistory) -> dict:
     folder = Path(task.folder)
     folder.mkdir(parents=True, exist_ok=True)
     log = folder / "history.log"
-    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1")
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1", OMP_NUM_THREADS="1", NUMBA_NUM_THREADS="1")
     t0 = time.perf_counter()
     with open(log, "ab") as fh:
         fh.write(f"\n# {time.strftime('%Y-%m-%dT%H:%M:%S')} {task.script} "

@@ -1,0 +1,167 @@
+"""The Delta y_D growth at a supercritical rate for a large cell (issue 17 item 5; ``make large-n``).
+
+Paper section 3.2 measures the growth of Delta y_D (figure 8) for N = 25; section 3.4 could
+not afford supercritical runs beyond N = 36. This protocol runs one for N = 400 (20 x 20)
+at 20 s^-1 with the standard level's numerics, and judges nothing: it reports the fitted
+growth rate, its window and the onset beside N = 25's (figure 8's store, if present).
+
+Protocol, and where it departs from figure 8's (stated in the output):
+
+1. **Ordered start**: the square lattice sheared at ``start_rate`` (10 s^-1, section 3.2's
+   start rate for N = 25) for ``start_length`` strain units with the layered numerics. The
+   paper's start is the sequential protocol's state after 500 strain (section 3); a lattice
+   relaxes to the sliding layers within ~2 strain units and is then periodic in strain
+   (:data:`sdrepro.protocols.onset.ORDERED_DURATION`), and the sequential protocol at
+   N = 400 would cost days. eta_0 for the onset rule is this run's mean eta
+   (:func:`sdrepro.protocols.onset.ordered_eta`).
+2. **Perturbation**: its final state displaced by N(0, ``perturbation`` a) per component
+   (:func:`sdrepro.protocols.histories.perturbed_positions`, history ``history``). A
+   perfect lattice slides affinely and never disorders; the ensembles' 1e-10 a seeds a
+   growth of ~10 decades (~110 strain at N = 25, 20 s^-1), 1e-6 a one of ~6 decades, the
+   same linear growth in fewer strain units.
+3. **Supercritical run**: ``rate`` with the overlap repulsion and the disordered numerics
+   (:func:`sdrepro.protocols.onset.supercritical`), in segments of ``segment`` strain, each a
+   complete run in the store (a longer segment resumes the shorter), until the onset rule
+   fires and ``after_onset`` strain units follow it, or ``max_strain`` is reached.
+4. **Analysis**: figure 8's pair choice and growth window
+   (:func:`sdrepro.protocols.onset.pair_series`, :func:`~sdrepro.protocols.onset.fit_growth`).
+
+Costs are recorded per segment (wall time, steps, far-field rebuilds). Units: lengths in a,
+time in strain, rates in 1/s.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from sdrepro import paths
+from sdrepro import runs as store
+from sdrepro.protocols import onset as po
+
+__all__ = ["LargeNSpec", "LargeNResult", "run_large_n", "FOLDER"]
+
+#: Results folder (``<results>/large_n``).
+FOLDER = "large_n"
+
+
+@dataclass(frozen=True)
+class LargeNSpec:
+    """What :func:`run_large_n` runs (module docstring). Defaults: issue 17 item 5."""
+
+    n: int = 400
+    rate: float = 20.0
+    start_rate: float = 10.0
+    start_length: float = 4.0
+    perturbation: float = 1e-6
+    history: int = 1
+    segment: float = 20.0
+    max_strain: float = 100.0
+    after_onset: float = 5.0
+    fidelity: str = "standard"
+    results: Path | None = None
+    quiet: bool = False
+
+    def __post_init__(self):
+        m = math.isqrt(self.n) if isinstance(self.n, int) and self.n > 0 else 0
+        if m * m != self.n or m < 2:
+            raise ValueError(f"n: the lattice start needs a square number >= 4, got {self.n!r}")
+        for name in ("rate", "start_rate", "start_length", "perturbation", "segment", "max_strain"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+                raise ValueError(f"{name}: need a positive number, got {v!r}")
+        if not (math.isfinite(self.after_onset) and self.after_onset >= 0):
+            raise ValueError(f"after_onset: need a number >= 0, got {self.after_onset!r}")
+        if abs(self.start_length - round(self.start_length)) > 1e-12:
+            raise ValueError(f"start_length: need a whole number of strain units (a Lees-Edwards "
+                             f"period, for the perturbed file start), got {self.start_length!r}")
+        if isinstance(self.history, bool) or not isinstance(self.history, int) or self.history < 1:
+            raise ValueError(f"history: need an integer >= 1 (the perturbation's seed), got {self.history!r}")
+        if self.fidelity not in store.FIDELITY:
+            raise ValueError(f"fidelity: unknown level {self.fidelity!r}; choose one of "
+                             f"{', '.join(store.FIDELITY)}")
+
+    @property
+    def folder(self) -> Path:
+        return paths.results_root(self.results) / FOLDER
+
+
+@dataclass
+class LargeNResult:
+    """What :func:`run_large_n` found (``to_json`` writes it)."""
+
+    spec: dict
+    eta0: float
+    onset: float | None
+    strain: float
+    pair: tuple[int, int]
+    how: str
+    fit: dict | None
+    segments: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+    t: np.ndarray = field(default=None, repr=False)
+    delta_y: np.ndarray = field(default=None, repr=False)
+    eta_t: np.ndarray = field(default=None, repr=False)
+    eta: np.ndarray = field(default=None, repr=False)
+
+    def to_json(self) -> dict:
+        return {k: v for k, v in asdict(self).items() if k not in ("t", "delta_y", "eta_t", "eta")}
+
+
+def _segment_costs(run: po.RunData) -> dict:
+    meta = json.loads((run.path / "metadata.json").read_text()) if (run.path / "metadata.json").is_file() else {}
+    keep = ("wall_s", "steps", "n_evals", "far_builds", "n_far_builds", "strain")
+    out = {k: meta[k] for k in keep if k in meta}
+    out["strain_reached"] = float(run.traj.t[-1])
+    out["wall_s"] = float(run.wall_s)
+    return out
+
+
+def run_large_n(spec: LargeNSpec = LargeNSpec()) -> LargeNResult:
+    """Run (or reuse) the ordered start, its perturbed copy and the supercritical segments."""
+    from sdrepro.protocols import histories
+
+    cfg = po.OnsetConfig(fidelity=spec.fidelity, results=spec.results, runs=spec.folder / "runs",
+                         quiet=spec.quiet)
+    name = f"n{spec.n}_{store.rate_label(spec.start_rate)}_lattice_{spec.start_length:g}"
+    scene = store.paper_scene(spec.start_rate, spec.fidelity, n=spec.n, init="lattice", disordered=False,
+                              duration=float(spec.start_length), name=name)
+    start = po.ensure(cfg.runs_dir, name, scene, spec.quiet)
+    eta0 = po.ordered_eta(start)
+    path = histories.perturbed_start_file(start.path, spec.history, cfg.runs_dir / "starts", spec.n,
+                                          scale=spec.perturbation)
+    seeded = po.RunData(f"{start.name}_p{spec.perturbation:g}_h{spec.history:02d}", path, start.traj,
+                        start.t_start, start.wall_s, start.reused)
+    segments = []
+    length = 0.0
+    onset = None
+    while length < spec.max_strain - 1e-9:
+        length = min(spec.max_strain, length + spec.segment)
+        run = po.supercritical(cfg, spec.rate, seeded, n=spec.n, duration=length, extend=False)
+        segments.append({"length": length, **_segment_costs(run)})
+        onset = po.onset_of(run, eta0)
+        if onset is not None and run.traj.t[-1] >= onset + spec.after_onset - 1e-9:
+            break
+    ps = po.pair_series(run, eta0)
+    fit = po.fit_growth(ps.t, ps.delta_y)
+    fit_d = None
+    if fit is not None:
+        fit_d = {k: float(getattr(fit, k)) for k in ("rate", "stderr", "log_amplitude", "r2", "t_start", "t_stop")}
+        fit_d["n_points"] = int(fit.n_points)
+        fit_d["decades"] = float(fit.decades)
+    notes = [
+        f"ordered start: the lattice sheared {spec.start_length:g} strain at {spec.start_rate:g} 1/s "
+        "(figure 8 starts from the sequential protocol's state)",
+        f"perturbation N(0, {spec.perturbation:g} a) per component, history {spec.history} "
+        "(the ensembles use 1e-10 a)",
+    ]
+    if onset is None:
+        notes.append(f"no onset by strain {run.traj.t[-1]:.1f} (max_strain {spec.max_strain:g})")
+    return LargeNResult(spec={k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(spec).items()},
+                        eta0=eta0, onset=onset, strain=float(run.traj.t[-1]),
+                        pair=tuple(int(m) for m in ps.track.members), how=ps.how, fit=fit_d,
+                        segments=segments, notes=notes, t=ps.t, delta_y=ps.delta_y,
+                        eta_t=run.traj.t, eta=run.traj.eta)
