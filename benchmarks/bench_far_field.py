@@ -12,6 +12,10 @@ Configuration: the paper's density, square lattice at φ_a = 0.74 (spacing
   factorising R depends only on its size);
 * resistance: :func:`sdrepro.hydro.far_field.resistance` (build, Cholesky of
   M∞, inverse);
+* kinematic resistance: :func:`sdrepro.hydro.far_field.kinematic_resistance` (build,
+  Cholesky of M∞ in the stresslet-first order, inverse of its kinematic 3N × 3N factor
+  block, one solve), the rebuild the engine makes from ``engine.FACTORED_FAR_MIN_N`` on;
+  beside ``resistance`` at the same N it is the saving of not forming the 6N × 6N inverse;
 * resistance at the standard level's disordered far field (tol 1e-6, rebuilt every
   0.01 strain: ``sdrepro.runs.STANDARD_DISORDERED_FAR_FIELD``), N = 25: the rebuild that
   figure 3's disordered runs repeat 15,000 times each.
@@ -66,6 +70,15 @@ def test_bench_resistance(benchmark, n):
     R = benchmark.pedantic(far_field.resistance, args=(pos, cell, 0.3), rounds=_rounds(n),
                            iterations=1, warmup_rounds=0)
     assert R.shape == (6 * n, 6 * n)
+
+
+@pytest.mark.parametrize("n", NS)
+def test_bench_kinematic_resistance(benchmark, n):
+    pos, cell = _config(n)
+    far_field.kinematic_resistance(pos, cell, 0.3)
+    K = benchmark.pedantic(far_field.kinematic_resistance, args=(pos, cell, 0.3), rounds=_rounds(n),
+                           iterations=1, warmup_rounds=0)
+    assert K.rvv.shape == (3 * n, 3 * n) and K.n_full == 0
 
 
 @pytest.mark.parametrize("n", [25])

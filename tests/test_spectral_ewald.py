@@ -62,3 +62,56 @@ def test_bad_input_named():
     op = SpectralEwaldMobility(np.array([[0.0, 0.0], [2.5, 2.5]]), (5.0, 5.0), z_cell=20.0)
     with pytest.raises(ValueError, match="loads"):
         op.apply(np.zeros(6))
+
+
+def test_sparse_real_space_is_the_dense_sum(n100):
+    """The pair blocks within r_c (a cell list) applied to loads give the dense real-space sum
+    plus the self terms applied to them; and a cell smaller than 2 r_c (every pair, several
+    images each) too."""
+    from sdrepro.hydro import ewald_sums
+    from sdrepro.hydro.far_field import self_block
+
+    for pos, h, op in (n100, (*_jittered_lattice(9, seed=7), None)):
+        if op is None:
+            op = SpectralEwaldMobility(pos, (h, h), strain=0.21, z_cell=10 * h)
+            assert 2 * op.r_cut >= h  # the all-pairs branch
+        else:
+            assert 2 * op.r_cut < h and len(op.pairs[0]) < pos.shape[0] ** 2 / 4  # sparse
+        n = pos.shape[0]
+        dense = np.zeros((6 * n, 6 * n))
+        c, p = ewald_sums.erfc_iterate_coefficients(op.lam)
+        ewald_sums.real_space_sum(np.ascontiguousarray(pos), h, h, op.delta, op.zc, op.lam, op.r_cut, c, p,
+                                  False, 0, dense)
+        dense += np.kron(np.eye(n), self_block(op.lam))
+        loads = np.random.default_rng(4).normal(size=6 * n)
+        ref = dense @ loads
+        np.testing.assert_allclose(op.apply_real(loads), ref, rtol=0, atol=1e-13 * np.abs(ref).max())
+
+
+def test_integral_kz_presum_is_the_sum():
+    """The k_z integral (Poisson summation, Gauss–Legendre in asinh) against the explicit
+    k_z sum of the dense code, z_c = 25 h and 100 h, the smallest in-plane vectors of a
+    1600-sphere cell (|k_par| = 2 pi / 82 a) up to the cutoff; the k_par = 0 vector keeps its sum."""
+    from sdrepro.hydro import ewald_sums
+
+    lam, kc = 1.0, 2.0 * (math.sqrt(math.log(1e10)) + 1.0)
+    kpar = np.array([[0.0, 0.0], [2 * math.pi / 82.3, 0.0], [0.3, -0.2], [1.7, 2.2], [0.0, 0.95 * kc]])
+    x, w = np.polynomial.legendre.leggauss(ewald_sums.KZ_INTEGRAL_NODES)
+    for zc in (25 * 20.6, 100 * 20.6):
+        weight = np.full(len(kpar), 1.0 / (20.6 * 20.6 * zc))
+        ref_c, ref_s = np.zeros((2, len(kpar), 6, 6))
+        got_c, got_s = np.zeros((2, len(kpar), 6, 6))
+        ewald_sums.kz_presum_direct(kpar, weight, zc, lam, kc, ref_c, ref_s)
+        ewald_sums.kz_presum_integral(kpar, weight, zc, lam, kc, x, w, got_c, got_s)
+        # per entry against the largest multiplier (the Ewald tolerance is absolute per entry):
+        # near the cutoff the sum's sharp end differs from the integral by ~1e-15 of that
+        scale = max(np.abs(ref_c).max(), np.abs(ref_s).max())
+        for q in range(1, len(kpar)):
+            assert np.abs(ref_c[q]).max() > 0
+            assert np.abs(got_c[q] - ref_c[q]).max() <= 1e-12 * scale, (zc, q)
+            assert np.abs(got_s[q] - ref_s[q]).max() <= 1e-12 * scale, (zc, q)
+        # and the smallest vectors, which carry most of the sum, to 1e-12 of their own size
+        for q in (1, 2):
+            own = max(np.abs(ref_c[q]).max(), np.abs(ref_s[q]).max())
+            assert np.abs(got_c[q] - ref_c[q]).max() <= 1e-12 * own, (zc, q)
+        np.testing.assert_array_equal(got_c[0], ref_c[0])  # k_par = 0: the same sum

@@ -42,6 +42,9 @@ ROWS = {
     "test_step_lubrication_only": ("one AB4 step, lubrication only (phi_a = 0.3, sparse solve)",
                                    "floor_splu_us", "SuperLU of the 3N x 3N block"),
     "test_far_field_refresh": ("one (M_inf)^-1 build (every T_inv = 0.1 strain)", None, ""),
+    "test_bench_resistance": ("one (M_inf)^-1 build, the full 6N x 6N inverse (tol 1e-10)", None, ""),
+    "test_bench_kinematic_resistance": (
+        "the same rebuild in factored form (R_VV_inf and R_VE.E only; the engine's from N = 200)", None, ""),
     "test_bench_resistance_standard_disordered": (
         "one (M_inf)^-1 build, the standard's disordered far field (tol 1e-6, every 0.01 strain)", None, ""),
 }

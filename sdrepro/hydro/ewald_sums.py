@@ -308,6 +308,19 @@ def _real_space_pair(pos, al, be, hx, hy, delta, zc, lam, rc, c, p, all_images, 
                      F, s, ones, blk, acc, M):
     """The real-space block of the pair α ≤ β (:func:`real_space_sum`), added into its αβ
     and βα blocks of ``M``; F, s, ones, blk, acc are scratch."""
+    _real_space_block(pos, al, be, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg, F, s, ones, blk, acc)
+    for a in range(6):
+        for b in range(6):
+            M[6 * al + a, 6 * be + b] += acc[a, b]
+            if al != be:
+                M[6 * be + b, 6 * al + a] += acc[a, b]
+
+
+@njit(cache=True)
+def _real_space_block(pos, al, be, hx, hy, delta, zc, lam, rc, c, p, all_images, nimg,
+                      F, s, ones, blk, acc):
+    """``acc`` = the real-space 6 × 6 block αβ: every image of β within rc of α (n = 0
+    left out for α = β), or exactly the images |n_i| <= nimg for ``all_images``."""
     for a in range(6):
         for b in range(6):
             acc[a, b] = 0.0
@@ -344,11 +357,43 @@ def _real_space_pair(pos, al, be, hx, hy, delta, zc, lam, rc, c, p, all_images, 
                     if al == be and i == 0 and j == 0 and k == 0:
                         continue
                     _add_image(rxi, ryj, rz, lam, c, p, F, s, ones, blk, acc)
-    for a in range(6):
-        for b in range(6):
-            M[6 * al + a, 6 * be + b] += acc[a, b]
-            if al != be:
-                M[6 * be + b, 6 * al + a] += acc[a, b]
+
+
+@njit(cache=True)
+def real_space_blocks(pos, ii, jj, hx, hy, delta, zc, lam, rc, c, p, B):
+    """``B[m]`` = the real-space block of the pair (ii[m], jj[m]) (:func:`_real_space_block`,
+    all images within rc): the sparse form of :func:`real_space_sum` for a pair list that
+    holds every pair with an image within rc (block βα = block αβ transposed)."""
+    F = np.zeros(KMAX + 1)
+    s = np.zeros(11)
+    ones = np.ones(6)
+    blk = np.zeros((6, 6))
+    acc = np.zeros((6, 6))
+    for m in range(ii.shape[0]):
+        _real_space_block(pos, ii[m], jj[m], hx, hy, delta, zc, lam, rc, c, p, False, 0, F, s, ones, blk, acc)
+        for a in range(6):
+            for b in range(6):
+                B[m, a, b] = acc[a, b]
+
+
+@njit(cache=True)
+def apply_blocks(ii, jj, B, L, out):
+    """out += Σ_m (block αβ · L_β and, for α ≠ β, block αβᵀ · L_α) for the pair blocks
+    ``B`` of (α, β) = (ii[m], jj[m]); ``L`` and ``out`` are (6N,) particle-major."""
+    for m in range(ii.shape[0]):
+        al = ii[m]
+        be = jj[m]
+        for a in range(6):
+            acc = 0.0
+            for b in range(6):
+                acc += B[m, a, b] * L[6 * be + b]
+            out[6 * al + a] += acc
+        if al != be:
+            for b in range(6):
+                acc = 0.0
+                for a in range(6):
+                    acc += B[m, a, b] * L[6 * al + a]
+                out[6 * be + b] += acc
 
 
 @njit(cache=True)
@@ -430,6 +475,47 @@ def kz_presum_direct(kpar, weight, zc, lam, k_cut, C, S):
             add_multipliers(kx, ky, 0.0, lam, weight[q], C[q], S[q])
         for m in range(1, mmax + 1):
             add_multipliers(kx, ky, m * dk, lam, 2.0 * weight[q], C[q], S[q])
+
+
+#: Gauss–Legendre nodes of :func:`kz_presum_integral` (in u = asinh(k_z/|k_∥|)): the
+#: integrand is analytic in the strip |Im u| < π/2, so the rule converges geometrically;
+#: 40 nodes reach 1e-14 of the sum for |k_∥| >= 0.07/a (a 1600-sphere cell at φ_a = 0.74;
+#: tests/test_spectral_ewald.py).
+KZ_INTEGRAL_NODES = 40
+
+
+@njit(cache=True)
+def kz_presum_integral(kpar, weight, zc, lam, k_cut, x, w, C, S):
+    """:func:`kz_presum` with the k_z sum of every k_∥ ≠ 0 replaced by its integral.
+
+    By Poisson summation Σ_m f(2πm/z_c) = (z_c/2π) Σ_j f̂(j z_c), and the j ≠ 0 terms (the
+    z images of the smooth kernel) decay as exp(−|k_∥| z_c), below 1e-100 for |k_∥| >= 2π/h
+    and z_c >= 25 h. So Σ_m f = (z_c/π) ∫_0^{k_max} f dk_z (f is even in k_z; k_max the
+    cutoff's sqrt(k_c² − k_∥²)), integrated by Gauss–Legendre in u = asinh(k_z/|k_∥|)
+    (nodes ``x``, weights ``w`` on [−1, 1]). The k_∥ = 0 vector (the mean-field terms)
+    keeps the explicit sum. Cost O(nodes) per in-plane vector against O(k_c z_c) terms for
+    the sum (3800 at N = 100, z_c = 100 h): the set-up of the matrix-free far field
+    (:mod:`sdrepro.hydro.spectral_ewald`)."""
+    dk = 2.0 * math.pi / zc
+    for q in range(kpar.shape[0]):
+        kx = kpar[q, 0]
+        ky = kpar[q, 1]
+        kp2 = kx * kx + ky * ky
+        rem = k_cut * k_cut - kp2
+        if rem < 0.0:
+            continue
+        if kp2 == 0.0:
+            mmax = int(math.floor(math.sqrt(rem) / dk))
+            for m in range(1, mmax + 1):
+                add_multipliers(kx, ky, m * dk, lam, 2.0 * weight[q], C[q], S[q])
+            continue
+        kp = math.sqrt(kp2)
+        half = 0.5 * math.asinh(math.sqrt(rem) / kp)
+        for j in range(x.shape[0]):
+            u = half * (x[j] + 1.0)
+            kz = kp * math.sinh(u)
+            jac = kp * math.cosh(u) * half
+            add_multipliers(kx, ky, kz, lam, weight[q] * (zc / math.pi) * w[j] * jac, C[q], S[q])
 
 
 @njit(cache=True)

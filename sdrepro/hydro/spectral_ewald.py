@@ -17,10 +17,15 @@ the reciprocal part:
   k·x = 2π(n1 s + n2 t), so L̂ and the back-transform are a 2D type-1 and type-2
   non-uniform FFT on a regular mode grid (FINUFFT, Barnett, Magland & af Klinteberg 2019):
   O(N log N + K) instead of O(N K);
-* real-space part: the erfc-screened kernels within r_c. Here it is still built densely
-  (``ewald_sums.real_space_sum``) — this prototype checks the reciprocal route; with λ fixed
-  (independent of the cell) r_c is fixed and a cell-list build gives O(N) non-zero blocks;
-* self terms: :func:`sdrepro.hydro.far_field.self_block`.
+* real-space part: the erfc-screened kernels within r_c, as sparse 6 × 6 pair blocks
+  (``ewald_sums.real_space_blocks``, the dense sum's per-pair kernel) for the pairs a cell
+  list finds within r_c (``neighbors.pairs_within``); with λ fixed (independent of the
+  cell) r_c is fixed, so there are O(N) blocks. A cell too small for that (2 r_c >= its
+  shorter side, where a pair may have several images within r_c) takes every pair;
+* self terms: :func:`sdrepro.hydro.far_field.self_block`;
+* the k_z sum per in-plane wave vector by its integral (``ewald_sums.kz_presum_integral``:
+  exact to exp(−|k_∥| z_c) by Poisson summation), O(1) work per vector instead of the
+  O(k_c z_c) terms of the explicit sum.
 
 The mean-field k_∥ = 0, k_z ≠ 0 terms of the tall cell are kept, as in the dense
 mobility, so the product is the same operator to the Ewald tolerance and the NUFFT
@@ -54,8 +59,9 @@ class SpectralEwaldMobility:
         nufft_eps: relative tolerance of the non-uniform FFTs.
 
     Attributes:
-        n_modes: ``(M1, M2)`` reciprocal mode grid; ``real``: the dense real-space + self
-            part (prototype); ``kernel``: ``(6, 6, M1, M2)`` complex multipliers C − iS.
+        n_modes: ``(M1, M2)`` reciprocal mode grid; ``kernel``: ``(6, 6, M1, M2)`` complex
+            multipliers C − iS; ``pairs``: ``(ii, jj)`` of the real-space blocks ``blocks``
+            ``(P, 6, 6)``; ``self_blk``: the 6 × 6 self term.
     """
 
     def __init__(self, positions, cell, strain: float = 0.0, z_cell: float | None = None,
@@ -79,14 +85,35 @@ class SpectralEwaldMobility:
         self._v = np.mod(2.0 * math.pi * t + math.pi, 2.0 * math.pi) - math.pi
         self.kernel, self.n_modes = self._kernel()
         self._plans = None
-        # real space (dense in this prototype) and self terms
+        # real space: sparse pair blocks within r_c, and the self terms
+        self.pairs, self.blocks = self._real_space(pos)
+        self.self_blk = self_block(self.lam)
+
+    def _real_space(self, pos):
+        """``((ii, jj), blocks)``: every pair with an image within r_c, and its real-space block."""
+        from sdrepro.neighbors import pairs_within
+
+        n, hx, hy = self.n, self.hx, self.hy
+        if 2.0 * self.r_cut < min(hx, hy):  # at most one image within r_c: the minimum image
+            box = LeesEdwardsBox(hx, hy)
+            strain = self.delta / hy  # an offset with the same lattice
+            ii, jj, _ = pairs_within(pos, box, strain, self.r_cut)
+        else:
+            ii, jj = np.triu_indices(n)
+        ii = np.ascontiguousarray(ii, dtype=np.int64)
+        jj = np.ascontiguousarray(jj, dtype=np.int64)
         c, p = ewald_sums.erfc_iterate_coefficients(self.lam)
-        real = np.zeros((6 * self.n, 6 * self.n))
-        ewald_sums.real_space_sum(pos, hx, hy, self.delta, zc, self.lam, self.r_cut, c, p, False, 0, real)
-        blk = self_block(self.lam)
-        for a in range(self.n):
-            real[6 * a:6 * a + 6, 6 * a:6 * a + 6] += blk
-        self.real = real
+        blocks = np.empty((len(ii), 6, 6))
+        ewald_sums.real_space_blocks(pos, ii, jj, hx, hy, self.delta, self.zc, self.lam, self.r_cut, c, p,
+                                     blocks)
+        return (ii, jj), blocks
+
+    def apply_real(self, loads: np.ndarray) -> np.ndarray:
+        """Real-space and self part of M∞·L for loads ``(6N,)`` (sparse blocks)."""
+        L = np.ascontiguousarray(loads, dtype=np.float64)
+        out = (L.reshape(self.n, 6) @ self.self_blk.T).ravel()
+        ewald_sums.apply_blocks(self.pairs[0], self.pairs[1], self.blocks, L, out)
+        return out
 
     def _kernel(self):
         """Multipliers C_k − i S_k on the full mode grid (zero beyond k_c), k_z presummed."""
@@ -103,7 +130,8 @@ class SpectralEwaldMobility:
         weight = np.full(kpar.shape[0], 1.0 / (hx * hy * self.zc))
         C = np.zeros((kpar.shape[0], 6, 6))
         S = np.zeros((kpar.shape[0], 6, 6))
-        ewald_sums.kz_presum(kpar, weight, self.zc, self.lam, self.k_cut, C, S)
+        x, w = np.polynomial.legendre.leggauss(ewald_sums.KZ_INTEGRAL_NODES)
+        ewald_sums.kz_presum_integral(kpar, weight, self.zc, self.lam, self.k_cut, x, w, C, S)
         kern = np.zeros((6, 6, m1, m2), dtype=np.complex128)
         kern[:, :, inside] = np.transpose(C - 1j * S, (1, 2, 0))
         return kern, (m1, m2)
@@ -134,8 +162,8 @@ class SpectralEwaldMobility:
         return np.ascontiguousarray(out.real.T).reshape(6 * self.n)
 
     def apply(self, loads: np.ndarray) -> np.ndarray:
-        """M∞·L for loads ``(6N,)``: real space and self (dense here) plus the NUFFT reciprocal part."""
+        """M∞·L for loads ``(6N,)``: real space and self (sparse blocks) plus the NUFFT reciprocal part."""
         loads = np.asarray(loads, dtype=np.float64)
         if loads.shape != (6 * self.n,):
             raise ValueError(f"loads: expected shape ({6 * self.n},), got {loads.shape}")
-        return self.real @ loads + self.apply_reciprocal(loads)
+        return self.apply_real(loads) + self.apply_reciprocal(loads)
