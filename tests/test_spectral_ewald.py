@@ -115,3 +115,48 @@ def test_integral_kz_presum_is_the_sum():
             own = max(np.abs(ref_c[q]).max(), np.abs(ref_s[q]).max())
             assert np.abs(got_c[q] - ref_c[q]).max() <= 1e-12 * own, (zc, q)
         np.testing.assert_array_equal(got_c[0], ref_c[0])  # k_par = 0: the same sum
+
+
+def test_near_field_matrix_is_the_engines_pair_part():
+    """The sparse R_nf is the pair part that ``engine.assemble_ewald_exact`` adds to (M∞)⁻¹
+    (a jittered lattice with overlapping, floored pairs: entries up to ~1/MIN_GAP)."""
+    from sdrepro.box import LeesEdwardsBox
+    from sdrepro.engine import assemble_ewald_exact
+    from sdrepro.hydro.spectral_ewald import near_field_matrix
+
+    pos, h = _jittered_lattice(25, seed=8)
+    box = LeesEdwardsBox(h, h)
+    rnf = near_field_matrix(pos, box, 0.3, cutoff=4.0)
+    dense, _ = assemble_ewald_exact(pos, box, 0.3, np.zeros((150, 150)), 4.0)
+    assert rnf.nnz > 0
+    # the same blocks; the sparse matrix sums a sphere's pairs in another order
+    np.testing.assert_allclose(rnf.toarray(), dense, rtol=0, atol=1e-14 * np.abs(dense).max())
+
+
+def test_saddle_point_solve_gives_the_dense_velocities():
+    """GMRES on the saddle point (matrix-free M∞, sparse R_nf) against the dense solve of
+    ((M∞)⁻¹ + R_nf)_VV V = R_VE ℰ + F_p, a random 36-sphere state at φ_a = 0.74 with forces."""
+    from sdrepro.box import LeesEdwardsBox
+    from sdrepro.engine import random_positions
+    from sdrepro.hydro.far_field import resistance
+    from sdrepro.hydro.spectral_ewald import near_field_matrix, solve_saddle_point
+    from sdrepro.hydro.system import kinematic_system_nb
+
+    n = 36
+    h = math.sqrt(n * math.pi / 0.74)
+    box = LeesEdwardsBox(h, h)
+    pos = random_positions(n, box, np.random.default_rng(5))
+    op = SpectralEwaldMobility(pos, (h, h), strain=0.0)
+    rnf = near_field_matrix(pos, box, 0.0)
+    forces = np.random.default_rng(1).normal(size=(n, 2))
+    v, iterations = solve_saddle_point(op, rnf, forces, rtol=1e-11)
+    R = resistance(pos, (h, h), 0.0, z_cell=100 * h, tol=1e-10) + rnf.toarray()
+    fp = np.zeros((n, 3))
+    fp[:, :2] = forces
+    rvv, rhs = np.empty((3 * n, 3 * n), order="F"), np.empty(3 * n)
+    kinematic_system_nb(R, fp, rvv, rhs)
+    ref = np.linalg.solve(rvv, rhs).reshape(n, 3)
+    assert 2 < iterations < 200
+    np.testing.assert_allclose(v, ref, rtol=0, atol=1e-8 * np.abs(ref).max())
+    with pytest.raises(RuntimeError, match="maxiter"):
+        solve_saddle_point(op, rnf, forces, rtol=1e-11, maxiter=3)

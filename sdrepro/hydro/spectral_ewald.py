@@ -167,3 +167,111 @@ class SpectralEwaldMobility:
         if loads.shape != (6 * self.n,):
             raise ValueError(f"loads: expected shape ({6 * self.n},), got {loads.shape}")
         return self.apply_real(loads) + self.apply_reciprocal(loads)
+
+
+def near_field_matrix(positions, box, strain: float, cutoff: float = 4.0, min_gap: float | None = None):
+    """R_nf = Σ_pairs (R2B_exact − R2B∞) within ``cutoff`` [a] as a sparse 6N × 6N CSR matrix
+    (the pair blocks ``engine.assemble_ewald_exact`` adds to the dense (M∞)⁻¹; gaps floored at
+    ``min_gap``, default ``two_sphere.MIN_GAP``)."""
+    import scipy.sparse as sp
+
+    from sdrepro.hydro.pair_blocks import KK_TO_SD
+    from sdrepro.hydro.pair_correction import far_field_correction_table
+    from sdrepro.hydro.system import pair_triplets_full_nb
+    from sdrepro.hydro.two_sphere import MIN_GAP
+    from sdrepro.neighbors import pairs_within
+
+    pos = np.asarray(positions, dtype=np.float64)
+    n = len(pos)
+    i, j, dr = pairs_within(pos, box, strain, cutoff)
+    nnz = 144 * len(i)
+    rows = np.empty(nnz, np.int64)
+    cols = np.empty(nnz, np.int64)
+    vals = np.empty(nnz)
+    if len(i):
+        r = np.hypot(dr[:, 0], dr[:, 1])
+        table = far_field_correction_table(r, "exact", min_gap=MIN_GAP if min_gap is None else float(min_gap))
+        pair_triplets_full_nb(np.ascontiguousarray(i, np.int64), np.ascontiguousarray(j, np.int64),
+                              np.ascontiguousarray(dr), np.ascontiguousarray(table[:, 0::2]),
+                              np.ascontiguousarray(table[:, 1::2]), KK_TO_SD, rows, cols, vals)
+    return sp.csr_matrix((vals, (rows, cols)), shape=(6 * n, 6 * n))
+
+
+#: The isolated sphere's mobility in the even sector (U_x, U_y, Ω_z, E1, E2, E3 per
+#: sphere; docs/theory.md §1.4): the diagonal far-field approximation of the preconditioner.
+ISOLATED_MOBILITY = np.array([1.0, 1.0, 0.75, 0.9, 0.9, 0.9])
+
+
+def solve_saddle_point(op: SpectralEwaldMobility, rnf, forces, rtol: float = 1e-10, maxiter: int = 400):
+    """The kinematic solve of the engine (paper eq. 5) without (M∞)⁻¹: GMRES on the saddle point.
+
+    Unknowns: the far-field loads λ = (M∞)⁻¹ y (6N) and the velocities V (3N) relative to the
+    imposed flow, with y = P_Kᵀ V + y₀ the 6N kinematic vector (y₀: −ℰ on the strain
+    coordinates, ℰ = (0, 1/√2, 0), docs/theory.md §5). The system
+
+        [ M∞    −P_Kᵀ  ] [ λ ]   [ y₀                     ]
+        [ P_K   R_nf,KK ] [ V ] = [ F_p − P_K R_nf y₀       ]
+
+    (P_K picks the kinematic coordinates) has V equal to the solution of
+    ((M∞)⁻¹ + R_nf)_VV V = (R∞_VE + R_nf,VE) ℰ + F_p. Each GMRES iteration is one matrix-free
+    M∞ product (``op.apply``) and one sparse R_nf product. Preconditioner (right, block upper
+    triangular, as the block LU of the system): M∞ ≈ the isolated sphere's diagonal
+    (:data:`ISOLATED_MOBILITY`), the Schur complement R_nf,KK + P_K M∞⁻¹ P_Kᵀ ≈ R_nf,KK +
+    diag(1, 1, 4/3), factorised once by SuperLU (the near-field-plus-diagonal-far-field
+    preconditioner of Fast Stokesian Dynamics, Fiore & Swan 2019).
+
+    Args:
+        op: the far-field operator of the configuration.
+        rnf: ``(6N, 6N)`` sparse near-field correction (:func:`near_field_matrix`).
+        forces: ``(N, 2)`` interparticle forces F_p [6πηa²γ̇].
+        rtol: GMRES relative residual tolerance.
+        maxiter: GMRES iteration cap (restart = maxiter: no restarts).
+
+    Returns:
+        ``(V (N, 3), iterations)``.
+
+    Raises:
+        RuntimeError: no convergence within ``maxiter``.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse.linalg import LinearOperator, gmres, splu
+
+    n = op.n
+    kin = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()  # P_K: U_x, U_y, Ω_z of each sphere
+    rnf = sp.csr_matrix(rnf)
+    rkk = rnf[kin][:, kin].tocsc()
+    y0 = np.zeros(6 * n)
+    y0[6 * np.arange(n) + 4] = -1.0 / math.sqrt(2.0)
+    fp = np.zeros((n, 3))
+    fp[:, :2] = forces
+    b = np.concatenate([y0, fp.ravel() - (rnf @ y0)[kin]])
+
+    def matvec(z):
+        lam, v = z[:6 * n], z[6 * n:]
+        top = op.apply(lam)
+        top[kin] -= v
+        return np.concatenate([top, lam[kin] + rkk @ v])
+
+    minv = np.tile(1.0 / ISOLATED_MOBILITY, n)
+    lu = splu((rkk + sp.diags(minv[kin])).tocsc())
+
+    def precond(z):  # [[M~, -P_K^T], [0, S~]]^-1 z
+        v = lu.solve(z[6 * n:])
+        top = z[:6 * n].copy()
+        top[kin] += v
+        return np.concatenate([minv * top, v])
+
+    m = 9 * n
+    A = LinearOperator((m, m), matvec=matvec, dtype=np.float64)
+    P = LinearOperator((m, m), matvec=precond, dtype=np.float64)
+    count = [0]
+
+    def cb(_):
+        count[0] += 1
+
+    z, info = gmres(A, b, M=P, rtol=rtol, atol=0.0, restart=maxiter, maxiter=maxiter, callback=cb,
+                    callback_type="pr_norm")
+    if info != 0:
+        raise RuntimeError(f"solve_saddle_point: GMRES did not reach rtol {rtol:g} in {maxiter} iterations "
+                           f"(info {info}); raise maxiter or check the configuration")
+    return z[6 * n:].reshape(n, 3), count[0]

@@ -55,6 +55,7 @@ __all__ = [
     "solve_cholesky",
     "pair_block_k_nb",
     "add_pairs_dense_nb",
+    "pair_triplets_full_nb",
     "add_pairs_kinematic_nb",
     "add_pairs_kinematic_exact_nb",
     "pair_triplets_nb",
@@ -231,6 +232,37 @@ def add_pairs_dense_nb(M, ii, jj, dr, table11, table12, factors):
                 for p in range(6):
                     for q in range(6):
                         M[b0 + q, a0 + p] += blk[p, q]
+
+
+@njit(cache=True)
+def pair_triplets_full_nb(ii, jj, dr, table11, table12, factors, rows, cols, vals):
+    """The pairs' 6N × 6N blocks of :func:`add_pairs_dense_nb` as triplets (144 a pair:
+    (i, i), (j, j), (i, j) and its transpose (j, i)), for a sparse matrix
+    (``rows``, ``cols``, ``vals`` of length 144 P; duplicates are summed by the caller's
+    COO → CSR conversion)."""
+    blk = np.empty((6, 6))
+    t = 0
+    for m in range(ii.shape[0]):
+        i = ii[m]
+        j = jj[m]
+        _, dx, dy = _unit(dr, m)
+        for k in range(3):
+            pair_block_k_nb(k, table11[m], table12[m], factors, dx, dy, blk)
+            a0 = 6 * (j if k == 1 else i)
+            b0 = 6 * (i if k == 0 else j)
+            for p in range(6):
+                for q in range(6):
+                    rows[t] = a0 + p
+                    cols[t] = b0 + q
+                    vals[t] = blk[p, q]
+                    t += 1
+            if k == 2:
+                for p in range(6):
+                    for q in range(6):
+                        rows[t] = b0 + q
+                        cols[t] = a0 + p
+                        vals[t] = blk[p, q]
+                        t += 1
 
 
 @njit(cache=True, inline="always")
