@@ -131,7 +131,9 @@ def run_large_n(spec: LargeNSpec = LargeNSpec()) -> LargeNResult:
                               duration=float(spec.start_length), name=name)
     start = po.ensure(cfg.runs_dir, name, scene, spec.quiet)
     eta0 = po.ordered_eta(start)
-    path = histories.perturbed_start_file(start.path, spec.history, cfg.runs_dir / "starts", spec.n,
+    # one folder per perturbation size: the file's name carries only the history
+    path = histories.perturbed_start_file(start.path, spec.history,
+                                          cfg.runs_dir / "starts" / f"p{spec.perturbation:g}", spec.n,
                                           scale=spec.perturbation)
     seeded = po.RunData(f"{start.name}_p{spec.perturbation:g}_h{spec.history:02d}", path, start.traj,
                         start.t_start, start.wall_s, start.reused)

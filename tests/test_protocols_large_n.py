@@ -1,0 +1,69 @@
+"""The large-N growth protocol (issue 17 item 5; :mod:`sdrepro.protocols.large_n`).
+
+Its spec names every bad field before any run; a tiny real run (N = 16, a few strain units)
+goes through every stage: the lattice start, its perturbed copy, supercritical segments
+each stored complete (the second resumes the first), and the pair analysis; the script
+writes its files. The N = 400 run itself is ``make large-n`` (an hour and more).
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from sdrepro import io as sdio
+from sdrepro.protocols.large_n import LargeNSpec, run_large_n
+
+REPO = Path(__file__).resolve().parents[1]
+
+needs_jit = pytest.mark.skipif(os.environ.get("NUMBA_DISABLE_JIT") == "1",
+                               reason="real engine runs: far too slow without numba")
+
+
+@pytest.mark.parametrize("kw, field", [
+    (dict(n=15), "n"), (dict(n=1), "n"), (dict(rate=0.0), "rate"), (dict(segment=-1.0), "segment"),
+    (dict(perturbation=float("nan")), "perturbation"), (dict(start_length=2.5), "start_length"),
+    (dict(history=0), "history"), (dict(after_onset=-1.0), "after_onset"), (dict(fidelity="best"), "fidelity"),
+])
+def test_bad_spec_names_the_field(kw, field):
+    with pytest.raises(ValueError, match=f"^{field}:"):
+        LargeNSpec(**kw)
+
+
+@needs_jit
+def test_tiny_run_goes_through_every_stage(tmp_path):
+    spec = LargeNSpec(n=16, start_length=2.0, segment=1.5, max_strain=3.0, fidelity="quick",
+                      results=tmp_path, quiet=True)
+    res = run_large_n(spec)
+    assert [s["length"] for s in res.segments] == [1.5, 3.0]  # no onset: every segment
+    assert res.strain == pytest.approx(3.0) and res.onset is None
+    assert [s["strain_reached"] for s in res.segments] == pytest.approx([1.5, 3.0])
+    runs = spec.folder / "runs"
+    files = list((runs / "starts").rglob("*.npz"))
+    assert len(files) == 1 and files[0].parent.name == "p1e-06"
+    # the perturbed start is the start run's final state displaced by ~N(0, 1e-6 a)
+    d = np.load(files[0])["positions"] - sdio.load_final_positions(runs / "n16_gdot_10_lattice_2", 16)
+    assert 0.5e-6 < d.std() < 2e-6
+    assert len(res.t) == len(res.delta_y) > 10 and res.pair[0] != res.pair[1]
+    again = run_large_n(spec)  # everything stored: reused, the same result
+    np.testing.assert_array_equal(again.delta_y, res.delta_y)
+    json.dumps(res.to_json(), default=str)
+
+
+@needs_jit
+def test_script_writes_its_files(tmp_path):
+    proc = subprocess.run([sys.executable, str(REPO / "reproductions" / "large_n.py"), "--n", "16",
+                           "--max-strain", "1.5", "--segment", "1.5", "--results", str(tmp_path),
+                           "--quiet", "--no-plot"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=600, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    out = tmp_path / "large_n"
+    rec = json.loads((out / "large_n.json").read_text())
+    assert rec["spec"]["n"] == 16 and rec["strain"] == pytest.approx(1.5)
+    assert (out / "growth.csv").is_file() and (out / "eta.csv").is_file()
+    assert "N = 16, 20 1/s" in proc.stdout
