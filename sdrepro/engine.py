@@ -719,7 +719,8 @@ class PCGSolver:
     amortised cost stays within 2x of the best refresh interval; default 3N/36, the
     measured dpotrf / (dpotrs + R_VV product) time ratio at N = 400, floored at
     ``max_iter``); otherwise CG (Hestenes & Stiefel 1952; preconditioned form, Saad 2003,
-    Iterative Methods for Sparse Linear Systems, alg. 9.1) starts from V = 0 and stops at
+    Iterative Methods for Sparse Linear Systems, alg. 9.1) starts from the previous solve's V
+    (``warm_start``, default; V = 0 without it or for the first solve) and stops at
     ``||b - R_VV V||_2 <= rtol ||b||_2``. With the factor of the same matrix it stops after
     exactly one iteration (the preconditioned system is the identity).
 
@@ -735,7 +736,8 @@ class PCGSolver:
     iterations, 0 for a refresh, -1 for a failed try).
     """
 
-    def __init__(self, rtol: float = 1e-10, max_iter: int = 20, refresh_iterations: int | None = None):
+    def __init__(self, rtol: float = 1e-10, max_iter: int = 20, refresh_iterations: int | None = None,
+                 warm_start: bool = True):
         if not (0 < rtol < 1) or int(max_iter) < 1 or (refresh_iterations is not None
                                                          and int(refresh_iterations) < 1):
             raise ValueError(f"PCGSolver: need 0 < rtol < 1, max_iter >= 1 and refresh_iterations >= 1, "
@@ -743,8 +745,10 @@ class PCGSolver:
         self.rtol = float(rtol)
         self.max_iter = int(max_iter)
         self.refresh_iterations = None if refresh_iterations is None else int(refresh_iterations)
+        self.warm_start = bool(warm_start)
         self.factor = None
         self._anchor = None
+        self._x = None
         self.n_factor = 0
         self.n_pcg = 0
         self.iterations = 0
@@ -761,11 +765,16 @@ class PCGSolver:
 
     def _cg(self, A, b):
         c = self.factor
-        x = np.zeros_like(b)
-        r = b.copy()
         bn = float(np.linalg.norm(b))
         if bn == 0.0:
-            return x, 0
+            return np.zeros_like(b), 0
+        x0 = self._x
+        if self.warm_start and x0 is not None and x0.shape == b.shape:
+            x = x0.copy()
+            r = b - A @ x
+        else:
+            x = np.zeros_like(b)
+            r = b.copy()
         z = _dpotrs(c, r, lower=1)[0]
         p = z.copy()
         rz = float(r @ z)
@@ -797,6 +806,7 @@ class PCGSolver:
                 self.since += k
                 self.last = k
                 self.log.append(k)
+                self._x = x
                 return x
             self.n_failed += 1
             self.log.append(-1)
@@ -808,6 +818,7 @@ class PCGSolver:
         self.n_factor += 1
         self.last = self.since = 0
         self.log.append(0)
+        self._x = v
         return v
 
 
@@ -1452,12 +1463,13 @@ class Simulation:
 
     def __init__(self, scene, state: SDState | None = None, integrator: str | None = None,
                  solver: str = "direct", pcg_rtol: float = 1e-10, pcg_max_iter: int = 20,
-                 pcg_refresh_iterations: int | None = None):
+                 pcg_refresh_iterations: int | None = None, pcg_warm_start: bool = True):
         """``integrator`` overrides ``scene.integrator.name`` (same controls), e.g. "rosenbrock".
 
         ``solver``: the stepping solve of a far field + exact lubrication scene: "direct"
         (Cholesky every evaluation; bitwise resumable) or "pcg" (:class:`PCGSolver` with
-        ``pcg_rtol``, ``pcg_max_iter``, ``pcg_refresh_iterations``: for large N, not bitwise).
+        ``pcg_rtol``, ``pcg_max_iter``, ``pcg_refresh_iterations``, ``pcg_warm_start``: for
+        large N, not bitwise).
         """
         if solver not in ("direct", "pcg"):
             raise ValueError(f"solver: {solver!r}; choose 'direct' or 'pcg'")
@@ -1466,7 +1478,7 @@ class Simulation:
         self.cache = EngineCache(force_params=force_params(scene), box=scene.box)
         self.integrator = get_integrator(scene.integrator.name if integrator is None else integrator)
         if solver == "pcg":
-            self.cache.pcg = PCGSolver(pcg_rtol, pcg_max_iter, pcg_refresh_iterations)
+            self.cache.pcg = PCGSolver(pcg_rtol, pcg_max_iter, pcg_refresh_iterations, pcg_warm_start)
         self._fast_ab4 = (solver == "direct"
                           and _fast_ab4_eligible(scene, self.integrator, len(self.state.positions), self.cache))
         self._fast_bs = (solver == "direct"

@@ -44,15 +44,22 @@ def test_exact_preconditioner_takes_one_iteration_and_a_stale_one_more():
 def test_pcg_run_agrees_with_the_direct_run_and_counts_every_solve():
     """AB4 on a disordered N = 25 state (near contacts; far field refreshed every 30 steps):
     positions within 1e-9 a of the direct run after 60 steps (the scenes' adaptive atol is 1e-6);
-    every stepping evaluation is either a refresh or a converged CG solve; with ``max_iter = 1``
-    no stale factor converges (each is refreshed), so the run is bitwise the direct run."""
+    every stepping evaluation is either a refresh or a converged CG solve; the warm start (CG
+    from the previous V) takes fewer iterations than a cold one (from V = 0) on the same steps;
+    cold and with ``max_iter = 1`` no stale factor converges (each is refreshed), so the run
+    is bitwise the direct run."""
     sc = _scene(t_inv=0.003)
     direct = Simulation(sc)
     pcg = Simulation(sc, solver="pcg", pcg_rtol=1e-10, pcg_max_iter=12, pcg_refresh_iterations=10**6)
-    one = Simulation(sc, solver="pcg", pcg_max_iter=1)
+    cold = Simulation(sc, solver="pcg", pcg_rtol=1e-10, pcg_max_iter=12, pcg_refresh_iterations=10**6,
+                      pcg_warm_start=False)
+    one = Simulation(sc, solver="pcg", pcg_max_iter=1, pcg_warm_start=False)
     for _ in range(60):
-        a, b, c = direct.step(), pcg.step(), one.step()
+        a, b, c, d = direct.step(), pcg.step(), one.step(), cold.step()
     assert np.max(np.abs(b.positions - a.positions)) < 1e-9
+    assert np.max(np.abs(d.positions - a.positions)) < 1e-9
+    w, k = pcg.cache.pcg, cold.cache.pcg
+    assert w.n_pcg >= 40 and k.n_pcg >= 40 and w.iterations < k.iterations
     assert b.n_evals == a.n_evals == 3 * 4 + 57  # RK4 start-up, then one evaluation per AB4 step
     s = pcg.cache.pcg
     assert s.n_factor + s.n_pcg == b.n_evals
