@@ -307,12 +307,14 @@ def run_tasks(fn: Callable, items: Sequence, *, cluster: ClusterSpec | None = No
     cluster = cluster or ClusterSpec()
     os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")  # one core per worker (the N >= 200 far field is threaded)
     local = None
     if cluster.scheduler is None:
         n = cluster.workers or os.cpu_count() or 1
+        # one core per worker: the N >= 200 far field's numba threads too (set for the worker
+        # processes only: numba refuses a new NUMBA_NUM_THREADS once its threads run here)
         local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                             dashboard_address=":0", silence_logs=40)
+                             dashboard_address=":0", silence_logs=40,
+                             env={"NUMBA_NUM_THREADS": os.environ.get("NUMBA_NUM_THREADS", "1")})
         client = Client(local)
     else:
         client = Client(cluster.scheduler)
