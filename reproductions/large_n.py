@@ -2,11 +2,13 @@
 
 Protocol and its departures from figure 8's: :mod:`sdrepro.protocols.large_n`. Nothing is
 judged against the paper (it has no supercritical run beyond N = 36); the output states the
-fitted growth rate, its window, the onset and the cost per segment, and, when figure 8's
-results are present (``make figure8``), N = 25's rate at the same shear rate beside it.
+fitted growth rate, its window, the onset and the cost per segment, for N and, by the same
+protocol, for the paper's N = 25 (``--reference-n``; ~30 s), and, when figure 8's results
+are present (``make figure8``), figure 8's N = 25 rate (a different start: the sequential
+protocol's layered state).
 
-Writes ``large_n.json``, ``growth.csv`` (t, Delta y_D), ``eta.csv`` (t, eta) and
-``growth.png`` under ``<results>/large_n``. Long: ~35 s per strain unit while layered, ~10x
+Writes ``large_n_n<N>.json``, ``growth_n<N>.csv`` (t, Delta y_D; also for the reference N),
+``eta_n<N>.csv`` (t, eta) and ``growth_n<N>.png`` under ``<results>/large_n``. Long: ~35 s per strain unit while layered, ~10x
 that once disordered, on 2 cores (``make large-n`` uses both: OPENBLAS_NUM_THREADS=2).
 Interrupted, it resumes from the last checkpoint.
 """
@@ -18,6 +20,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import argparse  # noqa: E402
+import dataclasses  # noqa: E402
 import csv  # noqa: E402
 import json  # noqa: E402
 import sys  # noqa: E402
@@ -41,7 +44,16 @@ def n25_rate(results, rate: float):
     return None
 
 
-def plot(res, out: Path) -> None:
+def summary(res) -> str:
+    fit = res.fit
+    return (f"N = {res.spec['n']}, {res.spec['rate']:g} 1/s: strain {res.strain:.1f}, onset "
+            f"{'none' if res.onset is None else f'{res.onset:.1f}'}, pair {res.pair} ({res.how}); growth "
+            + ("no window" if fit is None else
+               f"{fit['rate']:.4f} +- {fit['stderr']:.4f} per strain over {fit['t_start']:.1f}-{fit['t_stop']:.1f}"
+               f" ({fit['decades']:.1f} decades, R^2 {fit['r2']:.4f})"))
+
+
+def plot(res, ref, out: Path) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -49,12 +61,14 @@ def plot(res, out: Path) -> None:
     import numpy as np
 
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(6.4, 6.0), sharex=True)
-    a1.semilogy(res.t, res.delta_y, lw=0.8)
+    a1.semilogy(res.t, res.delta_y, lw=0.8, label=f"N = {res.spec['n']}")
+    if ref is not None:
+        a1.semilogy(ref.t, ref.delta_y, lw=0.6, color="0.5", label=f"N = {ref.spec['n']}, same protocol")
     if res.fit is not None:
         f = res.fit
         tt = np.linspace(f["t_start"], f["t_stop"], 50)
         a1.semilogy(tt, np.exp(f["log_amplitude"] + f["rate"] * tt), "k--", lw=1, label=f"fit: {f['rate']:.3f} per strain")
-        a1.legend(fontsize=8)
+    a1.legend(fontsize=8)
     a1.set_ylabel(r"$\Delta y_D$ [a]")
     a1.set_title(f"N = {res.spec['n']}, {res.spec['rate']:g} 1/s: pair {res.pair[0]}-{res.pair[1]} ({res.how})",
                  fontsize=9)
@@ -66,7 +80,7 @@ def plot(res, out: Path) -> None:
     a2.set_xlabel("strain since the rate was switched on")
     a2.set_ylabel(r"$\eta$")
     fig.tight_layout()
-    fig.savefig(out / "growth.png", dpi=120)
+    fig.savefig(out / f"growth_n{res.spec['n']}.png", dpi=120)
     plt.close(fig)
 
 
@@ -77,6 +91,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--max-strain", type=float, default=d.max_strain, help="longest supercritical run [strain]")
     p.add_argument("--segment", type=float, default=d.segment, help="strain per stored segment")
     p.add_argument("--perturbation", type=float, default=d.perturbation, help="start perturbation [a]")
+    p.add_argument("--reference-n", type=int, default=25, help="the same protocol at this N beside (0: none)")
     p.add_argument("--results", type=Path, default=None, help="results root (default results/)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-plot", action="store_true")
@@ -84,22 +99,26 @@ def main(argv: list[str] | None = None) -> int:
     spec = LargeNSpec(n=a.n, max_strain=a.max_strain, segment=a.segment, perturbation=a.perturbation,
                       results=a.results, quiet=a.quiet)
     res = run_large_n(spec)
+    ref = None
+    if a.reference_n and a.reference_n != spec.n:
+        ref = run_large_n(dataclasses.replace(spec, n=a.reference_n))
     out = spec.folder
     out.mkdir(parents=True, exist_ok=True)
     rec = res.to_json()
-    rec["n25"] = n25_rate(a.results, spec.rate)
-    sdio.atomic_write_text(out / "large_n.json", json.dumps(rec, indent=1, default=str) + "\n")
-    write_csv(out / "growth.csv", ["t", "delta_y_d"], list(zip(res.t, res.delta_y)))
-    write_csv(out / "eta.csv", ["t", "eta"], list(zip(res.eta_t, res.eta)))
+    rec["reference"] = None if ref is None else ref.to_json()
+    rec["figure8_n25"] = n25_rate(a.results, spec.rate)
+    sdio.atomic_write_text(out / f"large_n_n{spec.n}.json", json.dumps(rec, indent=1, default=str) + "\n")
+    write_csv(out / f"growth_n{spec.n}.csv", ["t", "delta_y_d"], list(zip(res.t, res.delta_y)))
+    write_csv(out / f"eta_n{spec.n}.csv", ["t", "eta"], list(zip(res.eta_t, res.eta)))
+    if ref is not None:
+        write_csv(out / f"growth_n{ref.spec['n']}.csv", ["t", "delta_y_d"], list(zip(ref.t, ref.delta_y)))
     if not a.no_plot:
-        plot(res, out)
-    fit = res.fit
-    print(f"N = {spec.n}, {spec.rate:g} 1/s: strain {res.strain:.1f}, onset "
-          f"{'none' if res.onset is None else f'{res.onset:.1f}'}, pair {res.pair} ({res.how}); growth "
-          + ("no window" if fit is None else
-             f"{fit['rate']:.4f} +- {fit['stderr']:.4f} per strain over {fit['t_start']:.1f}-{fit['t_stop']:.1f}"
-             f" ({fit['decades']:.1f} decades, R^2 {fit['r2']:.4f})")
-          + ("" if rec["n25"] is None else f"; N = 25 (figure 8): {rec['n25']['rate']:.4f}"))
+        plot(res, ref, out)
+    for r in (res, ref):
+        if r is not None:
+            print(summary(r))
+    if rec["figure8_n25"] is not None:
+        print(f"figure 8, N = 25 from the sequential start: {rec['figure8_n25']['rate']:.4f} per strain")
     print(f"wrote {out}")
     return 0
 

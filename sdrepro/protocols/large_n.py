@@ -3,7 +3,9 @@
 Paper section 3.2 measures the growth of Delta y_D (figure 8) for N = 25; section 3.4 could
 not afford supercritical runs beyond N = 36. This protocol runs one for N = 400 (20 x 20)
 at 20 s^-1 with the standard level's numerics, and judges nothing: it reports the fitted
-growth rate, its window and the onset beside N = 25's (figure 8's store, if present).
+growth rate, its window and the onset; ``reproductions/large_n.py`` runs the same protocol for
+N = 25 beside it (figure 8's N = 25 rate starts from another state, the sequential
+protocol's, and is quoted only as that).
 
 Protocol, and where it departs from figure 8's (stated in the output):
 
