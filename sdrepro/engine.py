@@ -271,8 +271,9 @@ def far_field_resistance(scene, positions, strain):
 
 #: From this N on the engine keeps the far field factored (``far_field.kinematic_resistance``):
 #: a rebuild forms only R_VV_inf and (R_VE.E)_inf, the 6N x 6N inverse only when a stresslet
-#: evaluation asks for it. One rebuild, one BLAS thread, idle 2-core machine: N = 100 33 ->
-#: 20 ms, N = 400 0.67 -> 0.42 s. Below it the full inverse is kept, so runs at N <= 100 stay
+#: evaluation asks for it. One rebuild, tol 1e-10, one BLAS thread (the benchmark baseline,
+#: ``test_bench_kinematic_resistance`` against ``test_bench_resistance``): N = 100 21.6 ->
+#: 16.2 ms, N = 400 0.53 -> 0.30 s. Below it the full inverse is kept, so runs at N <= 100 stay
 #: bitwise those of earlier releases (the factored form agrees to ~1e-13, not bitwise).
 FACTORED_FAR_MIN_N = 200
 
