@@ -114,9 +114,11 @@ class LargeNResult:
 
 
 def _segment_costs(run: po.RunData) -> dict:
-    meta = json.loads((run.path / "metadata.json").read_text()) if (run.path / "metadata.json").is_file() else {}
-    keep = ("wall_s", "steps", "n_evals", "far_builds", "n_far_builds", "strain")
-    out = {k: meta[k] for k in keep if k in meta}
+    """The run's cumulative counts after a segment (its ``metadata.json``): engine wall time [s],
+    steps, evaluations, rejected and forced steps, and the strain reached."""
+    f = run.path / "metadata.json"
+    meta = json.loads(f.read_text()) if f.is_file() else {}
+    out = {k: meta[k] for k in ("steps", "n_evals", "n_rejected", "n_forced") if k in meta}
     out["strain_reached"] = float(run.traj.t[-1])
     out["wall_s"] = float(run.wall_s)
     return out
