@@ -270,8 +270,9 @@ def far_field_resistance(scene, positions, strain):
 
 
 #: From this N on the engine keeps the far field factored (``far_field.kinematic_resistance``):
-#: a rebuild forms only R_VV_inf and (R_VE.E)_inf, the 6N x 6N inverse only when a stresslet
-#: evaluation asks for it. One rebuild, tol 1e-10, one BLAS thread (the benchmark baseline,
+#: a rebuild forms only R_VV_inf and (R_VE.E)_inf; a stresslet sample takes one solve with the
+#: factor; the 6N x 6N inverse is formed only when an assembly asks for it (the Rosenbrock
+#: solver, a non-exact lubrication form, a diagnosis). One rebuild, tol 1e-10, one BLAS thread (the benchmark baseline,
 #: ``test_bench_kinematic_resistance`` against ``test_bench_resistance``): N = 100 21.6 ->
 #: 16.2 ms, N = 400 0.53 -> 0.30 s. Below it the full inverse is kept, so runs at N <= 100 stay
 #: bitwise those of earlier releases (the factored form agrees to ~1e-13, not bitwise).

@@ -610,8 +610,8 @@ def test_resistance_rejects_non_positive_definite_mobility():
 
 
 def test_kinematic_resistance_blocks_are_those_of_the_inverse():
-    """The factored far field's R_VV and R_VE.E are the blocks of (M∞)⁻¹, the inverse here by
-    numpy's LU (another route than the Cholesky of the package), and its matrix() is R∞."""
+    """The factored far field's R_VV, R_VE.E and stresslets are those of (M∞)⁻¹, the inverse here
+    by numpy's LU (another route than the Cholesky of the package), and its matrix() is R∞."""
     rng = np.random.default_rng(3)
     pos, (hx, hy) = hex_configuration(0.74, 3, 3, 0.05, rng)  # 9 spheres, 6N = 54
     n = len(pos)
@@ -626,6 +626,14 @@ def test_kinematic_resistance_blocks_are_those_of_the_inverse():
                                atol=1e-11 * scale)
     np.testing.assert_array_equal(K.rvv, K.rvv.T)
     assert K.rvv.flags.f_contiguous and K.n_full == 0
+    # the far field's stresslets by one solve: system.stresslets_nb on the explicit inverse
+    from sdrepro.hydro.system import stresslets_nb
+
+    v = np.random.default_rng(6).normal(size=3 * n)
+    ref = np.empty((n, 3))
+    stresslets_nb(np.ascontiguousarray(inv), v, ref)
+    np.testing.assert_allclose(K.stresslets(v), ref, rtol=0, atol=1e-11 * scale * np.abs(v).max())
+    assert K.n_full == 0
     R = K.matrix()
     assert K.matrix() is R and K.n_full == 1  # formed once
     np.testing.assert_allclose(R, resistance(pos, (hx, hy), strain=0.7), rtol=0, atol=1e-11 * scale)

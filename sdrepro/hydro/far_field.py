@@ -40,7 +40,8 @@ from numba import njit
 from sdrepro.box import LeesEdwardsBox, lees_edwards_offset, minimum_image_nb
 from sdrepro.hydro import ewald_sums
 
-__all__ = ["mobility", "resistance", "kinematic_resistance", "KinematicFarField", "lees_edwards_offset", "ewald_parameters", "self_block", "SCHEMES",
+__all__ = ["mobility", "resistance", "kinematic_resistance", "KinematicFarField", "lees_edwards_offset",
+           "ewald_parameters", "self_block", "SCHEMES",
            "XI_CELL_FACTOR", "XI_CELL_FACTOR_MIN", "XI_MAX"]
 
 #: Image schemes: ``"ewald"`` converged to ``tol``; ``"paper"`` the paper's
@@ -390,7 +391,8 @@ class KinematicFarField:
     of a 3N × 3N factor: (3N)³/3 flops of dpotri against (6N)³/3 for the whole inverse,
     after the same dpotrf. R∞_VE·E = (M∞⁻¹ e)_V is two triangular solves (e: 1/√2 on every
     E2 coordinate, system.kinematic_system_nb's convention). The 6N × 6N R∞ is formed from
-    the same factor only when asked (:meth:`matrix`: stresslets, other assemblies).
+    the same factor only when asked (:meth:`matrix`, for the assemblies that need the whole
+    matrix); the far field's part of the stresslets takes one solve (:meth:`stresslets`).
 
     Attributes:
         n: number of particles.
