@@ -7,6 +7,7 @@ writes its files. The N = 400 run itself is ``make large-n`` (an hour and more).
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import subprocess
@@ -50,8 +51,14 @@ def test_tiny_run_goes_through_every_stage(tmp_path):
     d = np.load(files[0])["positions"] - sdio.load_final_positions(runs / "n16_gdot_10_lattice_2", 16)
     assert 0.5e-6 < d.std() < 2e-6
     assert len(res.t) == len(res.delta_y) > 10 and res.pair[0] != res.pair[1]
-    again = run_large_n(spec)  # everything stored: reused, the same result
+    assert not any(seg["reused"] for seg in res.segments)
+    again = run_large_n(spec)  # everything stored: one reused run of the stored length
+    assert [(seg["length"], seg["reused"]) for seg in again.segments] == [(3.0, True)]
     np.testing.assert_array_equal(again.delta_y, res.delta_y)
+    longer = run_large_n(dataclasses.replace(spec, max_strain=4.5))  # extends, from 3.0 on
+    assert [(seg["length"], seg["reused"]) for seg in longer.segments] == [(3.0, True), (4.5, False)]
+    assert longer.strain == pytest.approx(4.5)
+    np.testing.assert_array_equal(longer.delta_y[:len(res.delta_y)], res.delta_y)
     json.dumps(res.to_json(), default=str)
 
 

@@ -23,8 +23,9 @@ Protocol, and where it departs from figure 8's (stated in the output):
    same linear growth in fewer strain units.
 3. **Supercritical run**: ``rate`` with the overlap repulsion and the disordered numerics
    (:func:`sdrepro.protocols.onset.supercritical`), in segments of ``segment`` strain, each a
-   complete run in the store (a longer segment resumes the shorter), until the onset rule
-   fires and ``after_onset`` strain units follow it, or ``max_strain`` is reached.
+   complete run in the store (a longer segment resumes the shorter; a rerun starts from the
+   stored length, so nothing finished is run again), until the onset rule fires and
+   ``after_onset`` strain units follow it, or ``max_strain`` is reached.
 4. **Analysis**: figure 8's pair choice and growth window
    (:func:`sdrepro.protocols.onset.pair_series`, :func:`~sdrepro.protocols.onset.fit_growth`).
 
@@ -121,6 +122,7 @@ def _segment_costs(run: po.RunData) -> dict:
     out = {k: meta[k] for k in ("steps", "n_evals", "n_rejected", "n_forced") if k in meta}
     out["strain_reached"] = float(run.traj.t[-1])
     out["wall_s"] = float(run.wall_s)
+    out["reused"] = bool(run.reused)
     return out
 
 
@@ -142,10 +144,15 @@ def run_large_n(spec: LargeNSpec = LargeNSpec()) -> LargeNResult:
     seeded = po.RunData(f"{start.name}_p{spec.perturbation:g}_h{spec.history:02d}", path, start.traj,
                         start.t_start, start.wall_s, start.reused)
     segments = []
-    length = 0.0
     onset = None
-    while length < spec.max_strain - 1e-9:
-        length = min(spec.max_strain, length + spec.segment)
+    # a rerun starts at the length the store last asked for: asking a stored run for less
+    # than it holds would start it again (runs.ensure_run), so finished segments are reused
+    # and an interrupted one resumes
+    stored = store.stored_duration(cfg.runs_dir / po.supercritical_name(spec.rate, seeded, spec.n))
+    cap = spec.max_strain if stored is None else max(spec.max_strain, stored)
+    length = 0.0 if stored is None else max(0.0, stored - spec.segment)
+    while length < cap - 1e-9:
+        length = min(cap, length + spec.segment)
         run = po.supercritical(cfg, spec.rate, seeded, n=spec.n, duration=length, extend=False)
         segments.append({"length": length, **_segment_costs(run)})
         onset = po.onset_of(run, eta0)
@@ -166,6 +173,9 @@ def run_large_n(spec: LargeNSpec = LargeNSpec()) -> LargeNResult:
     ]
     if onset is None:
         notes.append(f"no onset by strain {run.traj.t[-1]:.1f} (max_strain {spec.max_strain:g})")
+    if stored is not None and stored > spec.max_strain + 1e-9:
+        notes.append(f"the stored run is {stored:g} strain long, beyond max_strain {spec.max_strain:g}: "
+                     "reused at its length")
     return LargeNResult(spec={k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(spec).items()},
                         eta0=eta0, onset=onset, strain=float(run.traj.t[-1]),
                         pair=tuple(int(m) for m in ps.track.members), how=ps.how, fit=fit_d,

@@ -437,6 +437,11 @@ def onset_of(run: RunData, eta0: float):
                                eta_ordered=eta0).onset
 
 
+def supercritical_name(rate: float, start: RunData, n: int = 25) -> str:
+    """The run-store name of :func:`supercritical`'s run of ``start`` at ``rate`` [1/s]."""
+    return f"n{n}_{store.rate_label(rate)}_from_{start.name}"
+
+
 def supercritical(cfg: OnsetConfig, rate: float, start: RunData, n: int = 25,
                   duration: float | None = None, extend: bool | None = None) -> RunData:
     """Shear ``start``'s final state at ``rate`` [1/s] with the overlap repulsion on.
@@ -447,7 +452,7 @@ def supercritical(cfg: OnsetConfig, rate: float, start: RunData, n: int = 25,
     extended length, so every script sees the same run.
     """
     runs = cfg.runs_dir
-    name = f"n{n}_{store.rate_label(rate)}_from_{start.name}"
+    name = supercritical_name(rate, start, n)
     base = DURATIONS[cfg.fidelity][rate] if duration is None else float(duration)
     if extend is None:
         extend = duration is None and not cfg.quick
