@@ -460,6 +460,15 @@ def add_multipliers(kx, ky, kz, lam, w, C, S):
 
 
 @njit(cache=True)
+def _add_kz_terms(kx, ky, rem, dk, lam, w, C, S):
+    """Add the k_z = ±m dk terms, m = 1 … floor(sqrt(rem)/dk), of one in-plane vector
+    (m and −m together, weight 2w; ``rem`` = k_cut² − k_∥²)."""
+    mmax = int(math.floor(math.sqrt(rem) / dk))
+    for m in range(1, mmax + 1):
+        add_multipliers(kx, ky, m * dk, lam, 2.0 * w, C, S)
+
+
+@njit(cache=True)
 def kz_presum_direct(kpar, weight, zc, lam, k_cut, C, S):
     """:func:`kz_presum` term by term: :func:`add_multipliers` at every k_z (the reference the
     moment form is tested against; 3-10x slower)."""
@@ -470,11 +479,9 @@ def kz_presum_direct(kpar, weight, zc, lam, k_cut, C, S):
         rem = k_cut * k_cut - kx * kx - ky * ky
         if rem < 0.0:
             continue
-        mmax = int(math.floor(math.sqrt(rem) / dk))
         if kx != 0.0 or ky != 0.0:
             add_multipliers(kx, ky, 0.0, lam, weight[q], C[q], S[q])
-        for m in range(1, mmax + 1):
-            add_multipliers(kx, ky, m * dk, lam, 2.0 * weight[q], C[q], S[q])
+        _add_kz_terms(kx, ky, rem, dk, lam, weight[q], C[q], S[q])
 
 
 #: Gauss–Legendre nodes of :func:`kz_presum_integral` (in u = asinh(k_z/|k_∥|)): the
@@ -505,9 +512,7 @@ def kz_presum_integral(kpar, weight, zc, lam, k_cut, x, w, C, S):
         if rem < 0.0:
             continue
         if kp2 == 0.0:
-            mmax = int(math.floor(math.sqrt(rem) / dk))
-            for m in range(1, mmax + 1):
-                add_multipliers(kx, ky, m * dk, lam, 2.0 * weight[q], C[q], S[q])
+            _add_kz_terms(kx, ky, rem, dk, lam, weight[q], C[q], S[q])
             continue
         kp = math.sqrt(kp2)
         half = 0.5 * math.asinh(math.sqrt(rem) / kp)

@@ -197,11 +197,6 @@ def near_field_matrix(positions, box, strain: float, cutoff: float = 4.0, min_ga
     return sp.csr_matrix((vals, (rows, cols)), shape=(6 * n, 6 * n))
 
 
-#: The isolated sphere's mobility in the even sector (U_x, U_y, Ω_z, E1, E2, E3 per
-#: sphere; docs/theory.md §1.4): the diagonal far-field approximation of the preconditioner.
-ISOLATED_MOBILITY = np.array([1.0, 1.0, 0.75, 0.9, 0.9, 0.9])
-
-
 def solve_saddle_point(op: SpectralEwaldMobility, rnf, forces, rtol: float = 1e-10, maxiter: int = 400):
     """The kinematic solve of the engine (paper eq. 5) without (M∞)⁻¹: GMRES on the saddle point.
 
@@ -215,9 +210,9 @@ def solve_saddle_point(op: SpectralEwaldMobility, rnf, forces, rtol: float = 1e-
     (P_K picks the kinematic coordinates) has V equal to the solution of
     ((M∞)⁻¹ + R_nf)_VV V = (R∞_VE + R_nf,VE) ℰ + F_p. Each GMRES iteration is one matrix-free
     M∞ product (``op.apply``) and one sparse R_nf product. Preconditioner (right, block upper
-    triangular, as the block LU of the system): M∞ ≈ the isolated sphere's diagonal
-    (:data:`ISOLATED_MOBILITY`), the Schur complement R_nf,KK + P_K M∞⁻¹ P_Kᵀ ≈ R_nf,KK +
-    diag(1, 1, 4/3), factorised once by SuperLU (the near-field-plus-diagonal-far-field
+    triangular, as the block LU of the system): M∞ ≈ the isolated sphere's diagonal mobility,
+    the inverse of ``pair_correction.ISOLATED_DIAGONAL`` (docs/theory.md §1.4), and the Schur
+    complement R_nf,KK + P_K M∞⁻¹ P_Kᵀ ≈ R_nf,KK + diag(1, 1, 4/3), factorised once by SuperLU (the near-field-plus-diagonal-far-field
     preconditioner of Fast Stokesian Dynamics, Fiore & Swan 2019).
 
     Args:
@@ -252,7 +247,9 @@ def solve_saddle_point(op: SpectralEwaldMobility, rnf, forces, rtol: float = 1e-
         top[kin] -= v
         return np.concatenate([top, lam[kin] + rkk @ v])
 
-    minv = np.tile(1.0 / ISOLATED_MOBILITY, n)
+    from sdrepro.hydro.pair_correction import ISOLATED_DIAGONAL
+
+    minv = np.tile(ISOLATED_DIAGONAL, n)  # M~^-1: the isolated sphere's resistance
     lu = splu((rkk + sp.diags(minv[kin])).tocsc())
 
     def precond(z):  # [[M~, -P_K^T], [0, S~]]^-1 z

@@ -205,6 +205,13 @@ def _unit(dr, m):
     return r, dr[m, 0] / r, dr[m, 1] / r
 
 
+@njit(cache=True, inline="always")
+def _block_origin(k, i, j):
+    """Row and column of block k of pair (i, j) in the 6N × 6N matrix (:func:`pair_block_k_nb`'s
+    numbering: 0 → (i, i), 1 → (j, j), 2 → (i, j); its transpose goes to (j, i))."""
+    return 6 * (j if k == 1 else i), 6 * (i if k == 0 else j)
+
+
 @njit(cache=True)
 def add_pairs_dense_nb(M, ii, jj, dr, table11, table12, factors):
     """Dense backend: the pairs' blocks added into ``M`` (6N, 6N).
@@ -223,8 +230,7 @@ def add_pairs_dense_nb(M, ii, jj, dr, table11, table12, factors):
         _, dx, dy = _unit(dr, m)
         for k in range(3):
             pair_block_k_nb(k, table11[m], table12[m], factors, dx, dy, blk)
-            a0 = 6 * (j if k == 1 else i)
-            b0 = 6 * (i if k == 0 else j)
+            a0, b0 = _block_origin(k, i, j)
             for p in range(6):
                 for q in range(6):
                     M[a0 + p, b0 + q] += blk[p, q]
@@ -248,8 +254,7 @@ def pair_triplets_full_nb(ii, jj, dr, table11, table12, factors, rows, cols, val
         _, dx, dy = _unit(dr, m)
         for k in range(3):
             pair_block_k_nb(k, table11[m], table12[m], factors, dx, dy, blk)
-            a0 = 6 * (j if k == 1 else i)
-            b0 = 6 * (i if k == 0 else j)
+            a0, b0 = _block_origin(k, i, j)
             for p in range(6):
                 for q in range(6):
                     rows[t] = a0 + p
