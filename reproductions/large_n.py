@@ -7,8 +7,9 @@ protocol, for the paper's N = 25 (``--reference-n``; ~30 s), and, when figure 8'
 are present (``make figure8``), figure 8's N = 25 rate (a different start: the sequential
 protocol's layered state).
 
-Writes ``large_n_n<N>.json``, ``growth_n<N>.csv`` (t, Delta y_D; also for the reference N),
-``eta_n<N>.csv`` (t, eta) and ``growth_n<N>.png`` under ``<results>/large_n``. Long: ~35 s per strain unit while layered, ~10x
+Writes ``large_n_<tag>.json``, ``growth_<tag>.csv`` (t, Delta y_D; also for the reference N),
+``eta_<tag>.csv`` (t, eta) and ``growth_<tag>.png`` under ``<results>/large_n``, the tag
+``n<N>_gdot_<rate>`` (e.g. ``n400_gdot_20``; ``--rate`` picks another supercritical rate). Long: ~35 s per strain unit while layered, ~10x
 that once disordered, on 2 cores (``make large-n`` uses both: OPENBLAS_NUM_THREADS=2).
 Interrupted, it resumes from the last checkpoint.
 """
@@ -28,8 +29,14 @@ from pathlib import Path  # noqa: E402
 
 from sdrepro import io as sdio  # noqa: E402
 from sdrepro import paths  # noqa: E402
+from sdrepro.runs import rate_label  # noqa: E402
 from sdrepro.protocols.large_n import LargeNSpec, run_large_n  # noqa: E402
 from sdrepro.protocols.onset import run_main, write_csv  # noqa: E402
+
+
+def tag(n: int, rate: float) -> str:
+    """The output files' tag of one N and rate, e.g. ``n400_gdot_20``."""
+    return f"n{n}_{rate_label(rate)}"
 
 
 def n25_rate(results, rate: float):
@@ -80,7 +87,7 @@ def plot(res, ref, out: Path) -> None:
     a2.set_xlabel("strain since the rate was switched on")
     a2.set_ylabel(r"$\eta$")
     fig.tight_layout()
-    fig.savefig(out / f"growth_n{res.spec['n']}.png", dpi=120)
+    fig.savefig(out / f"growth_{tag(res.spec['n'], res.spec['rate'])}.png", dpi=120)
     plt.close(fig)
 
 
@@ -88,6 +95,7 @@ def main(argv: list[str] | None = None) -> int:
     d = LargeNSpec()
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--n", type=int, default=d.n, help="particles (a square number)")
+    p.add_argument("--rate", type=float, default=d.rate, help="shear rate of the run [1/s]")
     p.add_argument("--max-strain", type=float, default=d.max_strain, help="longest supercritical run [strain]")
     p.add_argument("--segment", type=float, default=d.segment, help="strain per stored segment")
     p.add_argument("--perturbation", type=float, default=d.perturbation, help="start perturbation [a]")
@@ -96,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--quiet", action="store_true", help="no progress bars")
     p.add_argument("--no-plot", action="store_true")
     a = p.parse_args(argv)
-    spec = LargeNSpec(n=a.n, max_strain=a.max_strain, segment=a.segment, perturbation=a.perturbation,
+    spec = LargeNSpec(n=a.n, rate=a.rate, max_strain=a.max_strain, segment=a.segment, perturbation=a.perturbation,
                       results=a.results, quiet=a.quiet)
     res = run_large_n(spec)
     ref = None
@@ -107,11 +115,13 @@ def main(argv: list[str] | None = None) -> int:
     rec = res.to_json()
     rec["reference"] = None if ref is None else ref.to_json()
     rec["figure8_n25"] = n25_rate(a.results, spec.rate)
-    sdio.atomic_write_text(out / f"large_n_n{spec.n}.json", json.dumps(rec, indent=1, default=str) + "\n")
-    write_csv(out / f"growth_n{spec.n}.csv", ["t", "delta_y_d"], list(zip(res.t, res.delta_y)))
-    write_csv(out / f"eta_n{spec.n}.csv", ["t", "eta"], list(zip(res.eta_t, res.eta)))
+    t = tag(spec.n, spec.rate)
+    sdio.atomic_write_text(out / f"large_n_{t}.json", json.dumps(rec, indent=1, default=str) + "\n")
+    write_csv(out / f"growth_{t}.csv", ["t", "delta_y_d"], list(zip(res.t, res.delta_y)))
+    write_csv(out / f"eta_{t}.csv", ["t", "eta"], list(zip(res.eta_t, res.eta)))
     if ref is not None:
-        write_csv(out / f"growth_n{ref.spec['n']}.csv", ["t", "delta_y_d"], list(zip(ref.t, ref.delta_y)))
+        write_csv(out / f"growth_{tag(ref.spec['n'], spec.rate)}.csv", ["t", "delta_y_d"],
+                  list(zip(ref.t, ref.delta_y)))
     if not a.no_plot:
         plot(res, ref, out)
     for r in (res, ref):

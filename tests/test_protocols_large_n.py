@@ -64,17 +64,18 @@ def test_tiny_run_goes_through_every_stage(tmp_path):
 
 @needs_jit
 def test_script_writes_its_files(tmp_path):
-    """The script runs N and, by the same protocol, the reference N = 25, and writes both."""
+    """The script runs N and, by the same protocol, the reference N = 25, at ``--rate``, and
+    writes both under the tag of N and the rate."""
     proc = subprocess.run([sys.executable, str(REPO / "reproductions" / "large_n.py"), "--n", "16",
-                           "--max-strain", "1.5", "--segment", "1.5", "--results", str(tmp_path),
+                           "--rate", "25", "--max-strain", "1.5", "--segment", "1.5", "--results", str(tmp_path),
                            "--quiet", "--no-plot"], cwd=tmp_path, capture_output=True, text=True,
                           timeout=600, env={**os.environ, "OPENBLAS_NUM_THREADS": "1"})
     assert proc.returncode == 0, proc.stderr[-2000:]
     out = tmp_path / "large_n"
-    rec = json.loads((out / "large_n_n16.json").read_text())
-    assert rec["spec"]["n"] == 16 and rec["strain"] == pytest.approx(1.5)
+    rec = json.loads((out / "large_n_n16_gdot_25.json").read_text())
+    assert rec["spec"]["n"] == 16 and rec["spec"]["rate"] == 25.0 and rec["strain"] == pytest.approx(1.5)
     assert rec["reference"]["spec"]["n"] == 25 and rec["reference"]["strain"] == pytest.approx(1.5)
     assert rec["figure8_n25"] is None  # no figure 8 results under this root
-    for f in ("growth_n16.csv", "eta_n16.csv", "growth_n25.csv"):
+    for f in ("growth_n16_gdot_25.csv", "eta_n16_gdot_25.csv", "growth_n25_gdot_25.csv"):
         assert (out / f).is_file()
-    assert "N = 16, 20 1/s" in proc.stdout and "N = 25, 20 1/s" in proc.stdout
+    assert "N = 16, 25 1/s" in proc.stdout and "N = 25, 25 1/s" in proc.stdout
