@@ -2,7 +2,8 @@
 
 Protocol and its departures from figure 8's: :mod:`sdrepro.protocols.large_n`. Nothing is
 judged against the paper (it has no supercritical run beyond N = 36); the output states the
-fitted growth rate, its window, the onset and the cost per segment, for N and, by the same
+fitted growth rate, its window, the onset, the layers' breakup (psi, the sequential protocol's
+disorder rule) with eta-bar after it, and the cost per segment, for N and, by the same
 protocol, for the paper's N = 25 (``--reference-n``; ~30 s), and, when figure 8's results
 are present (``make figure8``), figure 8's N = 25 rate (a different start: the sequential
 protocol's layered state).
@@ -57,7 +58,11 @@ def summary(res) -> str:
             f"{'none' if res.onset is None else f'{res.onset:.1f}'}, pair {res.pair} ({res.how}); growth "
             + ("no window" if fit is None else
                f"{fit['rate']:.4f} +- {fit['stderr']:.4f} per strain over {fit['t_start']:.1f}-{fit['t_stop']:.1f}"
-               f" ({fit['decades']:.1f} decades, R^2 {fit['r2']:.4f})"))
+               f" ({fit['decades']:.1f} decades, R^2 {fit['r2']:.4f})")
+            + ("; layers intact" if res.breakup is None else
+               f"; layers break at {res.breakup['start']:.1f}"
+               + (f", eta-bar after {res.breakup['eta_mean']:.2f} +- {res.breakup['eta_err']:.2f}"
+                  if "eta_mean" in res.breakup else "")))
 
 
 def plot(res, ref, out: Path) -> None:
@@ -84,6 +89,10 @@ def plot(res, ref, out: Path) -> None:
     if res.onset is not None:
         for a in (a1, a2):
             a.axvline(res.onset, color="C3", ls=":")
+    if res.breakup is not None:
+        for a in (a1, a2):
+            a.axvline(res.breakup["start"], color="C2", ls="--", lw=0.8)
+        a2.text(res.breakup["start"], a2.get_ylim()[1], " layers break", color="C2", va="top", fontsize=7)
     a2.set_xlabel("strain since the rate was switched on")
     a2.set_ylabel(r"$\eta$")
     fig.tight_layout()

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from sdrepro import io as sdio
-from sdrepro.protocols.large_n import LargeNSpec, run_large_n
+from sdrepro.analysis.trajectory import Trajectory
+from sdrepro.protocols.large_n import LargeNSpec, layer_breakup, run_large_n
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -79,3 +80,42 @@ def test_script_writes_its_files(tmp_path):
     for f in ("growth_n16_gdot_25.csv", "eta_n16_gdot_25.csv", "growth_n25_gdot_25.csv"):
         assert (out / f).is_file()
     assert "N = 16, 25 1/s" in proc.stdout and "N = 25, 25 1/s" in proc.stdout
+
+
+def _layers_then_gas(t_break: float, t_end: float, n: int = 16, dt: float = 0.1, seed: int = 0):
+    """A synthetic trajectory: sqrt(N) exact layers (psi = 1) until ``t_break``, then uniform
+    random positions (psi ~ N^-1/2), eta 4 then 6 + noise."""
+    rng = np.random.default_rng(seed)
+    m = int(np.sqrt(n))
+    h = 2.0 * m  # cell side [a]
+    t = np.round(np.arange(0.0, t_end + dt / 2, dt), 10)
+    grid = np.array([((i + 0.5) * h / m, (j + 0.5) * h / m) for j in range(m) for i in range(m)])
+    pos = np.empty((len(t), n, 2))
+    eta = np.empty(len(t))
+    for k, tk in enumerate(t):
+        if tk < t_break:
+            pos[k] = grid + np.column_stack([rng.uniform(-0.3, 0.3, n), np.zeros(n)])  # x only: psi = 1
+            eta[k] = 4.0
+        else:
+            pos[k] = rng.uniform(0.0, h, (n, 2))
+            eta[k] = 6.0 + rng.normal(0.0, 0.1)
+    return Trajectory.from_arrays(t, pos, (h, h), eta=eta)
+
+
+def test_layer_breakup_finds_the_break_and_the_eta_after_it():
+    """On a trajectory built with exact layers until strain 10 and a random gas after (psi
+    known by construction), the breakup starts at the first gas sample and eta-bar after it is
+    the gas's eta (6, noise 0.1), not the layers' 4."""
+    res = layer_breakup(_layers_then_gas(10.0, 30.0, n=400), 400)
+    assert res is not None
+    assert res["start"] == pytest.approx(10.0)
+    assert res["end"] == pytest.approx(30.0)
+    assert res["psi_min"] < 0.2
+    assert res["eta_mean"] == pytest.approx(6.0, abs=0.05)
+    assert 0 < res["eta_err"] < 0.1
+
+
+def test_layer_breakup_none_for_layers_and_for_a_short_break():
+    """Layers throughout, or a gas for less than min_disordered_strain (5) at the end: no breakup."""
+    assert layer_breakup(_layers_then_gas(99.0, 20.0, n=400), 400) is None
+    assert layer_breakup(_layers_then_gas(17.0, 20.0, n=400), 400) is None

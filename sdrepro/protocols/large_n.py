@@ -27,7 +27,11 @@ Protocol, and where it departs from figure 8's (stated in the output):
    stored length, so nothing finished is run again), until the onset rule fires and
    ``after_onset`` strain units follow it, or ``max_strain`` is reached.
 4. **Analysis**: figure 8's pair choice and growth window
-   (:func:`sdrepro.protocols.onset.pair_series`, :func:`~sdrepro.protocols.onset.fit_growth`).
+   (:func:`sdrepro.protocols.onset.pair_series`, :func:`~sdrepro.protocols.onset.fit_growth`),
+   and the layers' breakup by the sequential protocol's disorder rule (:func:`layer_breakup`:
+   psi of sqrt(N) layers below ``psi_disordered`` for ``min_disordered_strain``) with eta-bar
+   after it. The onset rule (eta above 2 eta_0) and the breakup need not agree: at N = 400
+   the layers break while eta stays below 2 eta_0 (docs/findings.md).
 
 Costs are recorded per segment (wall time, steps, far-field rebuilds). Units: lengths in a,
 time in strain, rates in 1/s.
@@ -45,7 +49,7 @@ from sdrepro import paths
 from sdrepro import runs as store
 from sdrepro.protocols import onset as po
 
-__all__ = ["LargeNSpec", "LargeNResult", "run_large_n", "FOLDER"]
+__all__ = ["LargeNSpec", "LargeNResult", "run_large_n", "layer_breakup", "FOLDER"]
 
 #: Results folder (``<results>/large_n``).
 FOLDER = "large_n"
@@ -105,6 +109,7 @@ class LargeNResult:
     fit: dict | None
     segments: list = field(default_factory=list)
     notes: list = field(default_factory=list)
+    breakup: dict | None = None
     t: np.ndarray = field(default=None, repr=False)
     delta_y: np.ndarray = field(default=None, repr=False)
     eta_t: np.ndarray = field(default=None, repr=False)
@@ -123,6 +128,54 @@ def _segment_costs(run: po.RunData) -> dict:
     out["strain_reached"] = float(run.traj.t[-1])
     out["wall_s"] = float(run.wall_s)
     out["reused"] = bool(run.reused)
+    return out
+
+
+def layer_breakup(traj, n: int) -> dict | None:
+    """The layers' breakup in a run by the sequential protocol's disorder rule, and eta after it.
+
+    psi(t) of sqrt(N) layers (:func:`sdrepro.analysis.microstructure.layer_order_parameter`);
+    the first disordered period of :func:`~sdrepro.analysis.microstructure.order_intermittency`
+    with the thresholds of ``reference_data/rules.toml`` (``psi_ordered``, ``psi_disordered``,
+    ``min_disordered_strain``) that follows an ordered one and lasts at least
+    ``min_disordered_strain`` (as in :func:`sdrepro.protocols.sequential.analyse_run`). eta-bar is the time average from
+    that period's start plus T_e (the sequential protocol's running-average rule,
+    ``[sequential.te_rel_tol]``, on the samples after the start) to the run's end, with the
+    block standard error (:func:`sdrepro.analysis.timeseries.time_average`).
+
+    Args:
+        traj: the run's trajectory (``eta`` sampled with the positions), strains from its start.
+        n: particles (a square number).
+
+    Returns:
+        None when the layers do not break; else ``{"start", "end", "psi_min", "eta_mean",
+        "eta_err", "t_e", "n_samples"}`` (strains in the run's clock; ``end`` the period's
+        end, the run's last sample when it stays disordered).
+    """
+    from sdrepro.analysis import microstructure as micro
+    from sdrepro.analysis.timeseries import equilibration_time, time_average
+    from sdrepro.validation import load_rules
+
+    rules = load_rules()
+    ev = rules["evaluators"]
+    min_dis = float(ev["min_disordered_strain"].value)
+    inter = micro.order_intermittency(traj, math.isqrt(n), psi_ordered=float(ev["psi_ordered"].value),
+                                      psi_disordered=float(ev["psi_disordered"].value), min_duration=min_dis)
+    # a period at the run's end may be shorter than the rule's minimum: it does not count
+    after_order = [(a, b) for a, b in inter.disordered
+                   if b - a >= min_dis - 1e-9 and any(oa < a for oa, _ in inter.ordered)]
+    if not after_order:
+        return None
+    a, b = after_order[0]
+    t = np.asarray(traj.t, dtype=float)
+    sel = t >= a - 1e-9
+    out = {"start": float(a), "end": float(b), "psi_min": float(np.min(inter.psi[sel]))}
+    if np.count_nonzero(sel) >= 4:
+        eq = equilibration_time(t[sel], traj.eta[sel], method="running_average",
+                                rel_tol=float(rules["sequential"]["te_rel_tol"].value))
+        ta = time_average(t[sel], traj.eta[sel], t_e=eq.t_e)
+        out.update(eta_mean=float(ta.mean), eta_err=float(ta.std_error), t_e=float(eq.t_e),
+                   n_samples=int(ta.n_samples))
     return out
 
 
@@ -173,11 +226,12 @@ def run_large_n(spec: LargeNSpec = LargeNSpec()) -> LargeNResult:
     ]
     if onset is None:
         notes.append(f"no onset by strain {run.traj.t[-1]:.1f} (max_strain {spec.max_strain:g})")
+    breakup = layer_breakup(run.traj, spec.n)
     if stored is not None and stored > spec.max_strain + 1e-9:
         notes.append(f"the stored run is {stored:g} strain long, beyond max_strain {spec.max_strain:g}: "
                      "reused at its length")
     return LargeNResult(spec={k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(spec).items()},
                         eta0=eta0, onset=onset, strain=float(run.traj.t[-1]),
                         pair=tuple(int(m) for m in ps.track.members), how=ps.how, fit=fit_d,
-                        segments=segments, notes=notes, t=ps.t, delta_y=ps.delta_y,
+                        segments=segments, notes=notes, breakup=breakup, t=ps.t, delta_y=ps.delta_y,
                         eta_t=run.traj.t, eta=run.traj.eta)
