@@ -55,6 +55,7 @@ from typing import Callable, Iterable
 
 import numpy as np
 from numba import njit
+from scipy.linalg.blas import dsymv as _dsymv
 from scipy.linalg.lapack import dpotrs as _dpotrs
 
 from sdrepro import integrate
@@ -723,7 +724,12 @@ class PCGSolver:
     ``max_iter``); otherwise CG (Hestenes & Stiefel 1952; preconditioned form, Saad 2003,
     Iterative Methods for Sparse Linear Systems, alg. 9.1) starts from the previous solve's V
     (``warm_start``, default; V = 0 without it or for the first solve) and stops at
-    ``||b - R_VV V||_2 <= rtol ||b||_2``. With the factor of the same matrix it stops after
+    ``||b - R_VV V||_2 <= rtol ||b||_2``. The product R_VV p is scipy's dsymv on the lower
+    triangle, not numpy's ``@``: numpy and scipy each bring their own OpenBLAS with its own
+    thread pool, and alternating the two pools in every iteration (numpy's product, scipy's
+    dpotrs) made an evaluation at N = 400 with two BLAS threads 2.4-2.7x slower (43 against
+    18 ms and 36 against 13 ms in two runs of ``tools/pcg_product_probe.py``; docs/findings.md,
+    "Large N: what N = 400 costs"). With the factor of the same matrix it stops after
     exactly one iteration (the preconditioned system is the identity).
 
     Not bitwise the direct solve (it agrees to ``rtol`` times the condition number's effect,
@@ -773,7 +779,7 @@ class PCGSolver:
         x0 = self._x
         if self.warm_start and x0 is not None and x0.shape == b.shape:
             x = x0.copy()
-            r = b - A @ x
+            r = b - _dsymv(1.0, A, x, lower=1)
         else:
             x = np.zeros_like(b)
             r = b.copy()
@@ -781,7 +787,7 @@ class PCGSolver:
         p = z.copy()
         rz = float(r @ z)
         for k in range(1, self.max_iter + 1):
-            Ap = A @ p
+            Ap = _dsymv(1.0, A, p, lower=1)
             pAp = float(p @ Ap)
             if not (pAp > 0.0 and math.isfinite(pAp)):
                 return None, k  # not SPD (or broken down): refresh

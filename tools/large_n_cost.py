@@ -4,7 +4,9 @@ A run of ``--strain`` strain units at 20 1/s with the standard level's disordere
 (``sdrepro.runs.paper_scene(..., disordered=True)``: adaptive steps capped at dt_max, the far
 field rebuilt every T_inv = 0.01 strain at Ewald tol 1e-6, electrostatics and overlap
 repulsion), from the square lattice ("layered": the state the Delta y_D growth runs start
-from) or a random start ("disordered"), once per solver (``integrator.solver``: the direct
+from), a random start ("disordered") or a stored run's final state ("run", ``--run DIR``:
+e.g. the N = 400 growth run past its onset, the state a supercritical run is in once it
+disorders), once per solver (``integrator.solver``: the direct
 Cholesky and the PCG of ``sdrepro.engine.PCGSolver``), in this one process, one after the
 other. For each it prints the counts (steps, evaluations, far-field rebuilds; exact) and the
 wall time split into the far-field rebuilds (``engine.far_field_anchor``, timed by wrapping it)
@@ -30,15 +32,18 @@ RATE = 20.0
 TARGET_STRAIN = 150.0
 
 
-def measure(n: int, start: str, solver: str, strain: float, warm: float) -> dict:
-    init = "lattice" if start == "layered" else "random"
+def measure(n: int, start: str, solver: str, strain: float, warm: float, run_dir=None) -> dict:
+    init = {"layered": "lattice", "disordered": "random", "run": "run"}[start]
+    if init == "run" and run_dir is None:
+        raise SystemExit("--starts run: needs --run DIR (a stored run of N particles)")
     d = runs.paper_scene(RATE, "standard", n=n, init=init, seed=1 if init == "random" else None,
-                         disordered=True, duration=warm + strain)
+                         path=None if init != "run" else str(run_dir), disordered=True,
+                         duration=warm + strain)
     d["integrator"]["solver"] = solver
     scene = Scene.from_dict(d)
     sim = engine.Simulation(scene, solver=solver)
     if warm > 0:  # past the start (the random start's first steps are short)
-        sim.run(warm)
+        sim.run(sim.state.strain + warm)
     spent = {"far": 0.0}
     real = engine.far_field_anchor
 
@@ -75,12 +80,13 @@ def main(argv=None) -> int:
     ap.add_argument("--n", type=int, default=400, help="particles (a square number for the lattice)")
     ap.add_argument("--strain", type=float, default=0.05, help="measured strain per case")
     ap.add_argument("--warm", type=float, default=0.02, help="strain run before measuring")
-    ap.add_argument("--starts", default="layered,disordered")
+    ap.add_argument("--starts", default="layered,disordered", help="of layered, disordered, run")
+    ap.add_argument("--run", default=None, help="stored run directory for the start 'run'")
     ap.add_argument("--solvers", default="direct,pcg")
     a = ap.parse_args(argv)
     for start in a.starts.split(","):
         for solver in a.solvers.split(","):
-            r = measure(a.n, start, solver, a.strain, a.warm)
+            r = measure(a.n, start, solver, a.strain, a.warm, a.run)
             per = 1.0 / r["strain"]
             rest = r["wall_s"] - r["far_s"]
             extra = "".join(f" {k}={r[k]}" for k in ("pcg_factor", "pcg_solves", "pcg_iterations") if k in r)
