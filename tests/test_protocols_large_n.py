@@ -19,7 +19,8 @@ import pytest
 
 from sdrepro import io as sdio
 from sdrepro.analysis.trajectory import Trajectory
-from sdrepro.protocols.large_n import LargeNSpec, layer_breakup, run_large_n
+from sdrepro.protocols import onset as po
+from sdrepro.protocols.large_n import LargeNSpec, analyse, layer_breakup, run_large_n
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -61,6 +62,13 @@ def test_tiny_run_goes_through_every_stage(tmp_path):
     assert longer.strain == pytest.approx(4.5)
     np.testing.assert_array_equal(longer.delta_y[:len(res.delta_y)], res.delta_y)
     json.dumps(res.to_json(), default=str)
+    # layers intact, no onset: the pre-onset pair, no reference time
+    assert res.breakup is None and res.pair_reference is None and res.how == "pre-onset pair"
+    # the analysis of the stored run read back from its directory (tools/large_n_analyse.py)
+    run_dir = runs / "n16_gdot_20_from_n16_gdot_10_lattice_2_p1e-06_h01"
+    again_a = analyse(po.load_run(run_dir), res.eta0, 16)
+    assert again_a["pair"] == longer.pair and again_a["pair_reference"] is None
+    np.testing.assert_array_equal(again_a["delta_y"], longer.delta_y)
 
 
 @needs_jit
@@ -113,6 +121,10 @@ def test_layer_breakup_finds_the_break_and_the_eta_after_it():
     assert res["psi_min"] < 0.2
     assert res["eta_mean"] == pytest.approx(6.0, abs=0.05)
     assert 0 < res["eta_err"] < 0.1
+    # eta 6 stays below 2 eta_0 = 8: no onset, so the pair is chosen at the breakup
+    traj = _layers_then_gas(10.0, 30.0, n=400)
+    a = analyse(po.RunData("synthetic", Path("."), traj, 0.0, 0.0, True), 4.0, 400)
+    assert a["onset"] is None and a["pair_reference"] == "breakup" and a["breakup"]["start"] == pytest.approx(10.0)
 
 
 def test_layer_breakup_none_for_layers_and_for_a_short_break():

@@ -49,7 +49,7 @@ from sdrepro import paths
 from sdrepro import runs as store
 from sdrepro.protocols import onset as po
 
-__all__ = ["LargeNSpec", "LargeNResult", "run_large_n", "layer_breakup", "FOLDER"]
+__all__ = ["LargeNSpec", "LargeNResult", "run_large_n", "analyse", "layer_breakup", "FOLDER"]
 
 #: Results folder (``<results>/large_n``).
 FOLDER = "large_n"
@@ -110,6 +110,7 @@ class LargeNResult:
     segments: list = field(default_factory=list)
     notes: list = field(default_factory=list)
     breakup: dict | None = None
+    pair_reference: str | None = None
     t: np.ndarray = field(default=None, repr=False)
     delta_y: np.ndarray = field(default=None, repr=False)
     eta_t: np.ndarray = field(default=None, repr=False)
@@ -179,6 +180,36 @@ def layer_breakup(traj, n: int) -> dict | None:
     return out
 
 
+def analyse(run: po.RunData, eta0: float, n: int) -> dict:
+    """Onset, breakup, the followed pair and its growth fit of one supercritical run.
+
+    The pair is figure 8's (:func:`sdrepro.protocols.onset.choose_doublet`) at a reference
+    time: the onset (eta above 2 eta_0, :func:`~sdrepro.protocols.onset.onset_of`), or the
+    layers' breakup (:func:`layer_breakup`) when that comes first or there is no onset. The
+    growth of Delta y_D is an instability of the layers; once they are gone (at N = 400 the
+    onset came 32 strain after the breakup) a doublet found at the onset is one of the
+    disordered state, not the layers' growing mode. With neither, the pre-onset pair.
+
+    Returns ``{"onset", "breakup", "pair_reference"`` ("onset", "breakup" or None)``, "pair",
+    "how", "fit"`` (dict or None)``, "t", "delta_y"}``.
+    """
+    onset = po.onset_of(run, eta0)
+    breakup = layer_breakup(run.traj, n)
+    t_ref, ref = onset, (None if onset is None else "onset")
+    if breakup is not None and (onset is None or breakup["start"] < onset):
+        t_ref, ref = breakup["start"], "breakup"
+    track, how, _ = po.choose_doublet(run.traj, t_ref)
+    t, dy = po.growth_series(track)
+    fit = po.fit_growth(t, dy)
+    fit_d = None
+    if fit is not None:
+        fit_d = {k: float(getattr(fit, k)) for k in ("rate", "stderr", "log_amplitude", "r2", "t_start", "t_stop")}
+        fit_d["n_points"] = int(fit.n_points)
+        fit_d["decades"] = float(fit.decades)
+    return {"onset": onset, "breakup": breakup, "pair_reference": ref,
+            "pair": tuple(int(m) for m in track.members), "how": how, "fit": fit_d, "t": t, "delta_y": dy}
+
+
 def run_large_n(spec: LargeNSpec = LargeNSpec()) -> LargeNResult:
     """Run (or reuse) the ordered start, its perturbed copy and the supercritical segments."""
     from sdrepro.protocols import histories
@@ -211,13 +242,7 @@ def run_large_n(spec: LargeNSpec = LargeNSpec()) -> LargeNResult:
         onset = po.onset_of(run, eta0)
         if onset is not None and run.traj.t[-1] >= onset + spec.after_onset - 1e-9:
             break
-    ps = po.pair_series(run, eta0)
-    fit = po.fit_growth(ps.t, ps.delta_y)
-    fit_d = None
-    if fit is not None:
-        fit_d = {k: float(getattr(fit, k)) for k in ("rate", "stderr", "log_amplitude", "r2", "t_start", "t_stop")}
-        fit_d["n_points"] = int(fit.n_points)
-        fit_d["decades"] = float(fit.decades)
+    a = analyse(run, eta0, spec.n)
     notes = [
         f"ordered start: the lattice sheared {spec.start_length:g} strain at {spec.start_rate:g} 1/s "
         "(figure 8 starts from the sequential protocol's state)",
@@ -226,12 +251,14 @@ def run_large_n(spec: LargeNSpec = LargeNSpec()) -> LargeNResult:
     ]
     if onset is None:
         notes.append(f"no onset by strain {run.traj.t[-1]:.1f} (max_strain {spec.max_strain:g})")
-    breakup = layer_breakup(run.traj, spec.n)
+    if a["pair_reference"] == "breakup":
+        notes.append(f"the pair is chosen at the layers' breakup ({a['breakup']['start']:.1f}), "
+                     + ("no onset" if onset is None else f"before the onset ({onset:.1f})"))
     if stored is not None and stored > spec.max_strain + 1e-9:
         notes.append(f"the stored run is {stored:g} strain long, beyond max_strain {spec.max_strain:g}: "
                      "reused at its length")
     return LargeNResult(spec={k: (str(v) if isinstance(v, Path) else v) for k, v in asdict(spec).items()},
                         eta0=eta0, onset=onset, strain=float(run.traj.t[-1]),
-                        pair=tuple(int(m) for m in ps.track.members), how=ps.how, fit=fit_d,
-                        segments=segments, notes=notes, breakup=breakup, t=ps.t, delta_y=ps.delta_y,
+                        pair=a["pair"], how=a["how"], fit=a["fit"], segments=segments, notes=notes,
+                        breakup=a["breakup"], pair_reference=a["pair_reference"], t=a["t"], delta_y=a["delta_y"],
                         eta_t=run.traj.t, eta=run.traj.eta)

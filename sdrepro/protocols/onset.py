@@ -37,6 +37,7 @@ Units: SD units (lengths in a, time in strain); shear rates in 1/s.
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import sys
 import time
@@ -338,14 +339,32 @@ class SizeRun:
 
 
 # ----------------------------------------------------------------------------- runs
-def _data(res: store.RunResult) -> RunData:
-    with np.load(res.run_dir / "trajectory.npz") as d:
+def _trajectory(run_dir: Path) -> tuple[Trajectory, float]:
+    """A run's trajectory with ``t`` from its start, and the absolute strain of its first sample."""
+    with np.load(run_dir / "trajectory.npz") as d:
         t = np.asarray(d["t"], dtype=float)
         traj = Trajectory.from_arrays(t - t[0], d["positions"], d["box"], d["offsets"],
                                       d["velocities"] if "velocities" in d.files else None,
                                       d["eta"] if "eta" in d.files else None)
-    return RunData(res.run_dir.name, res.run_dir, traj, float(t[0]), res.wall_s,
-                   res.action == "reused")
+    return traj, float(t[0])
+
+
+def _data(res: store.RunResult) -> RunData:
+    traj, t0 = _trajectory(res.run_dir)
+    return RunData(res.run_dir.name, res.run_dir, traj, t0, res.wall_s, res.action == "reused")
+
+
+def load_run(run_dir) -> RunData:
+    """A stored run's :class:`RunData` read from its directory (``trajectory.npz``; the engine
+    wall time from ``metadata.json``, 0 if absent), to analyse a run made elsewhere."""
+    run_dir = Path(run_dir)
+    f = run_dir / "trajectory.npz"
+    if not f.is_file():
+        raise FileNotFoundError(f"run_dir: no trajectory.npz in {run_dir}; pass a run's --out directory")
+    meta = run_dir / "metadata.json"
+    wall = float(json.loads(meta.read_text()).get("wall_s", 0.0)) if meta.is_file() else 0.0
+    traj, t0 = _trajectory(run_dir)
+    return RunData(run_dir.name, run_dir, traj, t0, wall, True)
 
 
 def ensure(runs: Path, name: str, scene: dict, quiet: bool = True) -> RunData:
