@@ -26,12 +26,14 @@ Protocol, and where it departs from figure 8's (stated in the output):
    complete run in the store (a longer segment resumes the shorter; a rerun starts from the
    stored length, so nothing finished is run again), until the onset rule fires and
    ``after_onset`` strain units follow it, or ``max_strain`` is reached.
-4. **Analysis**: figure 8's pair choice and growth window
-   (:func:`sdrepro.protocols.onset.pair_series`, :func:`~sdrepro.protocols.onset.fit_growth`),
-   and the layers' breakup by the sequential protocol's disorder rule (:func:`layer_breakup`:
-   psi of sqrt(N) layers below ``psi_disordered`` for ``min_disordered_strain``) with eta-bar
-   after it. The onset rule (eta above 2 eta_0) and the breakup need not agree: at N = 400
-   the layers break while eta stays below 2 eta_0 (docs/findings.md).
+4. **Analysis** (:func:`analyse`): the layers' breakup by the sequential protocol's disorder
+   rule (:func:`layer_breakup`: psi of sqrt(N) layers below ``psi_disordered`` for
+   ``min_disordered_strain``) with eta-bar after it, and figure 8's pair choice
+   (:func:`sdrepro.protocols.onset.choose_doublet`) and growth window
+   (:func:`~sdrepro.protocols.onset.fit_growth`) at the onset or at the breakup, whichever
+   comes first. The onset rule (eta above 2 eta_0) and the breakup need not agree: at N = 400
+   the layers broke 32 strain before eta reached 2 eta_0 (docs/findings.md). The segments
+   stop on the onset rule only.
 
 Costs are recorded per segment (wall time, steps, far-field rebuilds). Units: lengths in a,
 time in strain, rates in 1/s.
@@ -139,8 +141,8 @@ def layer_breakup(traj, n: int) -> dict | None:
     the first disordered period of :func:`~sdrepro.analysis.microstructure.order_intermittency`
     with the thresholds of ``reference_data/rules.toml`` (``psi_ordered``, ``psi_disordered``,
     ``min_disordered_strain``) that follows an ordered one and lasts at least
-    ``min_disordered_strain`` (as in :func:`sdrepro.protocols.sequential.analyse_run`). eta-bar is the time average from
-    that period's start plus T_e (the sequential protocol's running-average rule,
+    ``min_disordered_strain`` (as in :func:`sdrepro.protocols.sequential.analyse_run`).
+    eta-bar is the time average from that period's start plus T_e (the sequential protocol's running-average rule,
     ``[sequential.te_rel_tol]``, on the samples after the start) to the run's end, with the
     block standard error (:func:`sdrepro.analysis.timeseries.time_average`).
 
