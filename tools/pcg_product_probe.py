@@ -11,6 +11,9 @@ prints, per window, the counts (steps, evaluations, CG iterations, refreshes, re
 exact, the same for both products at a given window) and the wall time per evaluation
 besides the far-field rebuilds.
 
+With ``--budgets 20,33,60`` it alternates the PCG's refresh budget (``PCGSolver.refresh_iterations``,
+in CG iterations; the product stays dsymv) instead of the product.
+
 Run it once per thread count, e.g.
   OPENBLAS_NUM_THREADS=2 .venv/bin/python tools/pcg_product_probe.py --run DIR
 Quote only ratios measured in one run.
@@ -34,6 +37,7 @@ def main(argv=None) -> int:
     ap.add_argument("--strain", type=float, default=0.04, help="strain per window")
     ap.add_argument("--rounds", type=int, default=2, help="numpy/dsymv window pairs")
     ap.add_argument("--warm", type=float, default=0.01)
+    ap.add_argument("--budgets", default=None, help="compare refresh budgets instead, e.g. 20,33,60")
     a = ap.parse_args(argv)
     n = len(load_final_positions(a.run))
     d = runs.paper_scene(20.0, "standard", n=n, init="run", path=a.run, disordered=True,
@@ -56,12 +60,17 @@ def main(argv=None) -> int:
         finally:
             spent["far"] += time.perf_counter() - t0
 
-    per = {"numpy": [], "dsymv": []}
+    if a.budgets:
+        cases = [(f"budget {b}", dsymv, int(b)) for b in a.budgets.split(",")]
+    else:
+        cases = [("numpy", numpy_product, None), ("dsymv", dsymv, None)]
+    per = {name: [] for name, _, _ in cases}
     engine.far_field_anchor = timed
     try:
         for _ in range(a.rounds):
-            for name, f in (("numpy", numpy_product), ("dsymv", dsymv)):
+            for name, f, budget in cases:
                 engine._dsymv = f
+                sim.cache.pcg.refresh_iterations = budget
                 s0, p, c = sim.state, sim.cache.pcg, sim.cache
                 it0, f0, b0, far0 = p.iterations, p.n_factor, c.n_far_builds, spent["far"]
                 t0 = time.perf_counter()
