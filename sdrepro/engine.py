@@ -720,8 +720,9 @@ class PCGSolver:
     when the iterations since the last refresh reach ``refresh_iterations`` (the
     rent-or-buy rule: the iterations cost as much as one factorisation then, so the
     amortised cost stays within 2x of the best refresh interval; default 3N/36, the
-    measured dpotrf / (dpotrs + R_VV product) time ratio at N = 400, floored at
-    ``max_iter``); otherwise CG (Hestenes & Stiefel 1952; preconditioned form, Saad 2003,
+    measured dpotrf / (dpotrs + R_VV product) time ratio at N = 400 with numpy's product,
+    floored at ``max_iter``; with dsymv the ratio is ~16, and at N = 400 after the layers
+    break the cost per evaluation is flat over budgets 20-60, docs/findings.md); otherwise CG (Hestenes & Stiefel 1952; preconditioned form, Saad 2003,
     Iterative Methods for Sparse Linear Systems, alg. 9.1) starts from the previous solve's V
     (``warm_start``, default; V = 0 without it or for the first solve) and stops at
     ``||b - R_VV V||_2 <= rtol ||b||_2``. The product R_VV p is scipy's dsymv on the lower
