@@ -138,10 +138,9 @@ def layer_breakup(traj, n: int) -> dict | None:
     """The layers' breakup in a run by the sequential protocol's disorder rule, and eta after it.
 
     psi(t) of sqrt(N) layers (:func:`sdrepro.analysis.microstructure.layer_order_parameter`);
-    the first disordered period of :func:`~sdrepro.analysis.microstructure.order_intermittency`
-    with the thresholds of ``reference_data/rules.toml`` (``psi_ordered``, ``psi_disordered``,
-    ``min_disordered_strain``) that follows an ordered one and lasts at least
-    ``min_disordered_strain`` (as in :func:`sdrepro.protocols.sequential.analyse_run`).
+    the first disordered period that counts by the sequential protocol's rule
+    (:func:`sdrepro.protocols.sequential.disorder_periods`: psi below ``psi_disordered``,
+    lasting at least ``min_disordered_strain``) and follows an ordered one.
     eta-bar is the time average from that period's start plus T_e (the sequential protocol's running-average rule,
     ``[sequential.te_rel_tol]``, on the samples after the start) to the run's end, with the
     block standard error (:func:`sdrepro.analysis.timeseries.time_average`).
@@ -155,18 +154,13 @@ def layer_breakup(traj, n: int) -> dict | None:
         "eta_err", "t_e", "n_samples"}`` (strains in the run's clock; ``end`` the period's
         end, the run's last sample when it stays disordered).
     """
-    from sdrepro.analysis import microstructure as micro
     from sdrepro.analysis.timeseries import equilibration_time, time_average
+    from sdrepro.protocols.sequential import disorder_periods
     from sdrepro.validation import load_rules
 
     rules = load_rules()
-    ev = rules["evaluators"]
-    min_dis = float(ev["min_disordered_strain"].value)
-    inter = micro.order_intermittency(traj, math.isqrt(n), psi_ordered=float(ev["psi_ordered"].value),
-                                      psi_disordered=float(ev["psi_disordered"].value), min_duration=min_dis)
-    # a period at the run's end may be shorter than the rule's minimum: it does not count
-    after_order = [(a, b) for a, b in inter.disordered
-                   if b - a >= min_dis - 1e-9 and any(oa < a for oa, _ in inter.ordered)]
+    inter, counted = disorder_periods(traj, math.isqrt(n))
+    after_order = [(a, b) for a, b in counted if any(oa < a for oa, _ in inter.ordered)]
     if not after_order:
         return None
     a, b = after_order[0]

@@ -68,6 +68,7 @@ __all__ = [
     "run_sequential",
     "planned_scenes",
     "analyse_run",
+    "disorder_periods",
     "continued",
     "write_rows_csv",
 ]
@@ -377,6 +378,22 @@ def run_sequential(spec: SequentialSpec, folder, *, progress: bool = True,
     return SequentialResult(spec, folder, results)
 
 
+def disorder_periods(traj, n_layers: int):
+    """psi's ordered and disordered periods by the disorder rule (module docstring), and the
+    disordered ones that count: ``(OrderIntermittency, [(start, end), ...])``, the second
+    those lasting at least ``min_disordered_strain`` (a period at a run's end may be shorter).
+    Thresholds from ``reference_data/rules.toml`` (``psi_ordered``, ``psi_disordered``,
+    ``min_disordered_strain``)."""
+    from sdrepro.analysis import microstructure as micro
+
+    ev = load_rules()["evaluators"]
+    min_dis = float(ev["min_disordered_strain"].value)
+    inter = micro.order_intermittency(traj, n_layers, psi_ordered=float(ev["psi_ordered"].value),
+                                      psi_disordered=float(ev["psi_disordered"].value),
+                                      min_duration=min_dis)
+    return inter, [(a, b) for a, b in inter.disordered if b - a >= min_dis - 1e-9]
+
+
 def analyse_run(res: rs.RunResult, n: int = 25) -> dict:
     """Per-run numbers: T_e, eta-bar with its error, max eta, psi, disorder (module docstring).
 
@@ -389,7 +406,6 @@ def analyse_run(res: rs.RunResult, n: int = 25) -> dict:
 
     rules = load_rules()
     seq, ev = rules["sequential"], rules["evaluators"]
-    min_dis = float(ev["min_disordered_strain"].value)
     t, eta = res.eta
     eq = equilibration_time(t, eta, method="running_average", rel_tol=float(seq["te_rel_tol"].value))
     ta = time_average(t, eta, t_e=eq.t_e)
@@ -397,15 +413,12 @@ def analyse_run(res: rs.RunResult, n: int = 25) -> dict:
     n_layers = math.isqrt(n)
     tr_rel = traj.t - res.start_strain
     sel = np.flatnonzero(tr_rel >= eq.t_e - 1e-9)
-    inter = micro.order_intermittency(traj, n_layers, psi_ordered=float(ev["psi_ordered"].value),
-                                      psi_disordered=float(ev["psi_disordered"].value),
-                                      min_duration=min_dis)
+    inter, counted = disorder_periods(traj, n_layers)
     t_e_abs = res.start_strain + eq.t_e
     # disorder that follows order: a start from a random configuration that never orders
     # (0.1 s^-1) has not "disordered" in the sense of the order-disorder transition (V4)
     never_ordered_random = res.scene.particles.init == "random" and not inter.ordered
-    disordered = not never_ordered_random and any(
-        b - a >= min_dis - 1e-9 and b > t_e_abs for a, b in inter.disordered)
+    disordered = not never_ordered_random and any(b > t_e_abs for a, b in counted)
     r0 = res.scene.cell_size / n_layers
     frac = micro.layer_fraction(traj, r0, sel, half_width=float(ev["g1_peak_half_width"].value))
     k = int(np.argmax(eta))
