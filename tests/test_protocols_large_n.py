@@ -90,7 +90,7 @@ def test_script_writes_its_files(tmp_path):
     assert "N = 16, 25 1/s" in proc.stdout and "N = 25, 25 1/s" in proc.stdout
 
 
-def _layers_then_gas(t_break: float, t_end: float, n: int = 16, dt: float = 0.1, seed: int = 0):
+def _layers_then_gas(t_break: float, t_end: float, n: int, dt: float = 0.1, seed: int = 0):
     """A synthetic trajectory: sqrt(N) exact layers (psi = 1) until ``t_break``, then uniform
     random positions (psi ~ N^-1/2), eta 4 then 6 + noise."""
     rng = np.random.default_rng(seed)
@@ -114,7 +114,8 @@ def test_layer_breakup_finds_the_break_and_the_eta_after_it():
     """On a trajectory built with exact layers until strain 10 and a random gas after (psi
     known by construction), the breakup starts at the first gas sample and eta-bar after it is
     the gas's eta (6, noise 0.1), not the layers' 4."""
-    res = layer_breakup(_layers_then_gas(10.0, 30.0, n=400), 400)
+    traj = _layers_then_gas(10.0, 30.0, n=400)
+    res = layer_breakup(traj, 400)
     assert res is not None
     assert res["start"] == pytest.approx(10.0)
     assert res["end"] == pytest.approx(30.0)
@@ -122,7 +123,6 @@ def test_layer_breakup_finds_the_break_and_the_eta_after_it():
     assert res["eta_mean"] == pytest.approx(6.0, abs=0.05)
     assert 0 < res["eta_err"] < 0.1
     # eta 6 stays below 2 eta_0 = 8: no onset, so the pair is chosen at the breakup
-    traj = _layers_then_gas(10.0, 30.0, n=400)
     a = analyse(po.RunData("synthetic", Path("."), traj, 0.0, 0.0, True), 4.0, 400)
     assert a["onset"] is None and a["pair_reference"] == "breakup" and a["breakup"]["start"] == pytest.approx(10.0)
 

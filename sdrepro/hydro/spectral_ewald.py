@@ -212,8 +212,9 @@ def solve_saddle_point(op: SpectralEwaldMobility, rnf, forces, rtol: float = 1e-
     M∞ product (``op.apply``) and one sparse R_nf product. Preconditioner (right, block upper
     triangular, as the block LU of the system): M∞ ≈ the isolated sphere's diagonal mobility,
     the inverse of ``pair_correction.ISOLATED_DIAGONAL`` (docs/theory.md §1.4), and the Schur
-    complement R_nf,KK + P_K M∞⁻¹ P_Kᵀ ≈ R_nf,KK + diag(1, 1, 4/3), factorised once by SuperLU (the near-field-plus-diagonal-far-field
-    preconditioner of Fast Stokesian Dynamics, Fiore & Swan 2019).
+    complement R_nf,KK + P_K M∞⁻¹ P_Kᵀ ≈ R_nf,KK + diag(1, 1, 4/3), factorised once by
+    SuperLU (the near-field-plus-diagonal-far-field preconditioner of Fast Stokesian
+    Dynamics, Fiore & Swan 2019).
 
     Args:
         op: the far-field operator of the configuration.
@@ -231,6 +232,8 @@ def solve_saddle_point(op: SpectralEwaldMobility, rnf, forces, rtol: float = 1e-
     import scipy.sparse as sp
     from scipy.sparse.linalg import LinearOperator, gmres, splu
 
+    from sdrepro.hydro.pair_correction import ISOLATED_DIAGONAL
+
     n = op.n
     kin = (6 * np.arange(n)[:, None] + np.arange(3)).ravel()  # P_K: U_x, U_y, Ω_z of each sphere
     rnf = sp.csr_matrix(rnf)
@@ -246,8 +249,6 @@ def solve_saddle_point(op: SpectralEwaldMobility, rnf, forces, rtol: float = 1e-
         top = op.apply(lam)
         top[kin] -= v
         return np.concatenate([top, lam[kin] + rkk @ v])
-
-    from sdrepro.hydro.pair_correction import ISOLATED_DIAGONAL
 
     minv = np.tile(ISOLATED_DIAGONAL, n)  # M~^-1: the isolated sphere's resistance
     lu = splu((rkk + sp.diags(minv[kin])).tocsc())
